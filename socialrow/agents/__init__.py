@@ -1,0 +1,1 @@
+"""Agents: protocol, registry and built-in agents."""

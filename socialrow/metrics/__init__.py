@@ -1,0 +1,1 @@
+"""Metrics layer: A_ROW geometry, right-of-way violations, headways, episode summaries."""
