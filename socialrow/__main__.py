@@ -1,0 +1,7 @@
+"""``python -m socialrow`` runs the CLI."""
+
+import sys
+
+from socialrow.cli import main
+
+sys.exit(main())

@@ -1,0 +1,183 @@
+"""The ``socialrow`` command line (typer): thin commands over the library.
+
+Bad input ends with a one-line reason on stderr and exit code 2, never a traceback.
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+from typing import Annotated
+
+import typer
+from rich.console import Console
+from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+from rich.table import Table
+
+app = typer.Typer(
+    name="socialrow",
+    help="Measure and train socially compliant driving: A_ROW right-of-way metrics on highway-env.",
+    no_args_is_help=True,
+    add_completion=False,
+    pretty_exceptions_enable=False,
+)
+console = Console()
+err_console = Console(stderr=True)
+
+
+def fail(message: str) -> typer.Exit:
+    """Print a one-line error and return the exit (code 2) to raise."""
+    err_console.print(f"[bold red]error:[/] {message}", highlight=False, soft_wrap=True)
+    return typer.Exit(code=2)
+
+
+def _progress() -> Progress:
+    return Progress(
+        TextColumn("[progress.description]{task.description}"),
+        BarColumn(),
+        MofNCompleteColumn(),
+        TimeElapsedColumn(),
+        console=err_console,
+        transient=False,
+    )
+
+
+@app.command()
+def evaluate(
+    agent: Annotated[
+        list[str],
+        typer.Option(
+            "--agent",
+            "-a",
+            help="Agent NAME[=COUNT]: a registered name, module:Class or a checkpoint "
+            "path; repeatable. All share one road unless --each.",
+        ),
+    ] = ["idm"],  # noqa: B006
+    density: Annotated[
+        str,
+        typer.Option(
+            help="Comma-separated densities: low, medium, high (60/100/150 veh/km) or numbers."
+        ),
+    ] = "medium",
+    episodes: Annotated[int, typer.Option(help="Episodes per density (and per world).")] = 10,
+    seed: Annotated[int, typer.Option(help="Evaluation seed; traffic seeds derive from it.")] = 0,
+    workers: Annotated[
+        int, typer.Option(help="Worker processes (results do not depend on it).")
+    ] = 1,
+    each: Annotated[
+        bool,
+        typer.Option(
+            "--each", help="Run every agent spec in its own world on identical traffic seeds."
+        ),
+    ] = False,
+    duration: Annotated[float, typer.Option(help="Episode duration [s].")] = 40.0,
+    out: Annotated[
+        Path | None,
+        typer.Option(help="Output directory: episodes.jsonl (resumable) and summary.csv/json/md."),
+    ] = None,
+    backend: Annotated[str, typer.Option(help="Where jobs run: 'local' processes.")] = "local",
+) -> None:
+    """Evaluate agents on ROW compliance, safety, efficiency and comfort (Table IV/V)."""
+    from socialrow.agents import AgentLoadError, load
+    from socialrow.evaluate import (
+        AgentSpec,
+        EvaluationError,
+        EvaluationPlan,
+        parse_densities,
+        summary_rows,
+        write_summaries,
+    )
+    from socialrow.evaluate import evaluate as run
+
+    if backend != "local":
+        raise fail(f"--backend {backend!r} is not available; use 'local'")
+    if duration <= 0:
+        raise fail(f"--duration must be positive, got {duration}")
+    try:
+        specs = tuple(AgentSpec.parse(a) for a in agent)
+        for spec in specs:
+            load(spec.spec)  # fail fast on unknown or unimportable agents
+        plan = EvaluationPlan(
+            agents=specs,
+            densities=parse_densities(density),
+            episodes=episodes,
+            seed=seed,
+            each=each,
+            env_options={"duration_s": duration},
+        )
+        if out is not None and out.exists() and not out.is_dir():
+            raise EvaluationError(f"--out {out} exists and is not a directory")
+        with _progress() as bar:
+            task = bar.add_task("episodes", total=len(plan.jobs()))
+            rows = run(
+                plan,
+                out_dir=out,
+                workers=workers,
+                progress=lambda done, total: bar.update(task, completed=done, total=total),
+            )
+    except (AgentLoadError, EvaluationError) as exc:
+        raise fail(str(exc)) from None
+    summary = write_summaries(rows, out) if out is not None else summary_rows(rows)
+    _print_summary(summary)
+    if out is not None:
+        console.print(f"wrote {out}/episodes.jsonl, summary.csv, summary.json, summary.md")
+
+
+def _print_summary(summary: list[dict]) -> None:
+    from socialrow.evaluate import TABLE_COLUMNS, _fmt
+
+    table = Table(title="socialrow evaluation (mean ± 95% CI)")
+    table.add_column("Density")
+    table.add_column("Agent")
+    for _, title in TABLE_COLUMNS:
+        table.add_column(title, justify="right")
+    table.add_column("n", justify="right")
+    for row in summary:
+        table.add_row(
+            str(row["density"]),
+            str(row["agent"]),
+            *[f"{_fmt(row[f'{m}_mean'])} ± {_fmt(row[f'{m}_ci95'])}" for m, _ in TABLE_COLUMNS],
+            str(row.get("n", "")),
+        )
+    console.print(table)
+
+
+@app.command("agents")
+def agents_command() -> None:
+    """List the registered agents and the distribution each comes from."""
+    from socialrow.agents.registry import check, registered
+
+    table = Table(title="socialrow agents (entry-point group socialrow.agents)")
+    for column in ("name", "target", "from", "status"):
+        table.add_column(column)
+    for entry in registered().values():
+        error = check(entry.name)
+        table.add_row(
+            entry.name,
+            entry.target,
+            entry.distribution,
+            "ok" if error is None else f"[red]{error}[/]",
+        )
+    console.print(table)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run the CLI; returns the exit code (0 success, 2 bad input)."""
+    try:
+        rc = app(args=argv, prog_name="socialrow", standalone_mode=False)
+        if isinstance(rc, int):
+            return rc
+    except typer.Exit as exc:
+        return int(exc.exit_code)
+    except typer.Abort:
+        err_console.print("aborted")
+        return 1
+    except typer.TyperException as exc:  # usage errors: unknown flag, bad value, …
+        message = exc.format_message() if hasattr(exc, "format_message") else str(exc)
+        fail(" ".join(str(message).split()))
+        return int(getattr(exc, "exit_code", 2))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

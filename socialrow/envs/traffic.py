@@ -1,0 +1,116 @@
+"""Spawning and recycling highway-env traffic at a given density.
+
+The simulated stretch is a window of ``stretch_m`` metres centred on the live agents. Its
+vehicle count is set by the density (vehicles/km, all lanes) and kept: an NPC that falls behind
+the window is moved to its front (and one that leaves ahead is moved behind), into the first lane
+with a free gap, so density is bounded while the local flow keeps varying. Recycled vehicles get
+a new metrics id: to the metrics layer they are new vehicles.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from highway_env.road.road import Road
+from highway_env.vehicle.behavior import IDMVehicle
+from highway_env.vehicle.kinematics import Vehicle
+
+from socialrow.envs.config import EnvConfig
+from socialrow.envs.vehicles import AgentVehicle
+
+MIN_RECYCLE_GAP_M = 20.0
+"""Free centre-to-centre distance needed to drop a recycled vehicle into a lane [m]."""
+
+
+def _equilibrium_speed(gap_m: float, desired_mps: float) -> float:
+    """Highest speed at which IDM's desired gap ``d0 + v·T`` fits the bumper gap [m/s]."""
+    d0 = IDMVehicle.DISTANCE_WANTED - Vehicle.LENGTH
+    return float(np.clip((gap_m - d0) / IDMVehicle.TIME_WANTED, 0.0, desired_mps))
+
+
+def spawn(
+    road: Road, config: EnvConfig, rng: np.random.Generator, centre_x_m: float
+) -> tuple[list[AgentVehicle], list[IDMVehicle]]:
+    """Place ``config.total_vehicles`` vehicles on the stretch around ``centre_x_m``.
+
+    Each lane gets an even share, evenly spaced with ±15 % jitter; the agents take the slots
+    nearest the centre. Initial speeds are drawn from the configured ranges and lowered to the
+    IDM equilibrium speed of the gap ahead, so dense traffic starts congested, not crashing.
+
+    Returns:
+        The agent vehicles (in order ``vehicle_0 …``) and the NPC vehicles.
+    """
+    lanes = road.network.graph["0"]["1"]
+    n_total = config.total_vehicles
+    counts = np.full(config.lanes_count, n_total // config.lanes_count)
+    counts[: n_total % config.lanes_count] += 1
+    counts = counts[rng.permutation(config.lanes_count)]
+    start = centre_x_m - config.stretch_m / 2
+    slots: list[tuple[float, int, float]] = []  # (x, lane, gap ahead)
+    for lane_id, count in enumerate(counts):
+        if count == 0:
+            continue
+        spacing = config.stretch_m / count
+        base = (np.arange(count) + 0.5) * spacing + rng.uniform(-0.15, 0.15, count) * spacing
+        xs = np.sort(start + (base + rng.uniform(0, spacing)) % config.stretch_m)
+        gaps = np.diff(np.append(xs, xs[0] + config.stretch_m)) - Vehicle.LENGTH
+        slots.extend((float(x), lane_id, float(g)) for x, g in zip(xs, gaps, strict=True))
+    order = np.argsort([abs(x - centre_x_m) for x, _, _ in slots], kind="stable")
+    agent_slots = {int(i) for i in order[: config.n_agents]}
+    npcs: list[IDMVehicle] = []
+    by_slot: dict[int, AgentVehicle] = {}
+    for k, (x, lane_id, gap) in enumerate(slots):
+        lane = lanes[lane_id]
+        position = lane.position(x - lane.start[0], 0.0)
+        if k in agent_slots:
+            speed = _equilibrium_speed(gap, rng.uniform(*config.agent_speed_range_mps))
+            agent = AgentVehicle(road, position, lane.heading_at(0.0), speed)
+            by_slot[k] = agent
+            road.vehicles.append(agent)
+        else:
+            target = float(rng.uniform(*config.npc_speed_range_mps))
+            speed = _equilibrium_speed(gap, float(rng.uniform(*config.npc_speed_range_mps)))
+            npc = IDMVehicle(road, position, lane.heading_at(0.0), speed, target_speed=target)
+            npc.randomize_behavior()
+            npcs.append(npc)
+            road.vehicles.append(npc)
+    # vehicle_0 is the rearmost agent, ties broken by lane.
+    agents = [by_slot[k] for k in sorted(agent_slots, key=lambda i: (slots[i][0], slots[i][1]))]
+    return agents, npcs
+
+
+def recycle(road: Road, config: EnvConfig, centre_x_m: float) -> list[Vehicle]:
+    """Move NPCs that left the stretch around ``centre_x_m`` to its other end.
+
+    Returns:
+        The vehicles that were moved (they should get new metrics ids).
+    """
+    half = config.stretch_m / 2
+    lanes = road.network.graph["0"]["1"]
+    moved: list[Vehicle] = []
+    xs = np.array([v.position[0] for v in road.vehicles])
+    lane_ids = np.array([v.lane_index[2] for v in road.vehicles])
+    for k, vehicle in enumerate(road.vehicles):
+        if isinstance(vehicle, AgentVehicle) or vehicle.crashed:
+            continue
+        x = xs[k]
+        if x < centre_x_m - half:
+            new_x = x + config.stretch_m
+        elif x > centre_x_m + half:
+            new_x = x - config.stretch_m
+        else:
+            continue
+        preferred = int(vehicle.lane_index[2])
+        for lane_id in sorted(range(len(lanes)), key=lambda i: (abs(i - preferred), i)):
+            clear = np.all(np.abs(xs[lane_ids == lane_id] - new_x) >= MIN_RECYCLE_GAP_M)
+            if clear:
+                lane = lanes[lane_id]
+                vehicle.position = lane.position(new_x - lane.start[0], 0.0)
+                vehicle.heading = lane.heading_at(0.0)
+                vehicle.on_state_update()
+                vehicle.target_lane_index = vehicle.lane_index
+                xs[k], lane_ids[k] = new_x, lane_id
+                moved.append(vehicle)
+                break
+    if moved and hasattr(road, "invalidate"):
+        road.invalidate()
+    return moved

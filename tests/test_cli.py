@@ -1,0 +1,62 @@
+"""The CLI: exit codes and one-line errors, listing agents, a tiny evaluation."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from socialrow.cli import main
+
+
+@pytest.mark.parametrize(
+    ("argv", "message"),
+    [
+        (["evaluate", "--agent", "nobody"], "unknown agent 'nobody'"),
+        (["evaluate", "--agent", "no_mod_xyz:Agent"], "cannot import module 'no_mod_xyz'"),
+        (["evaluate", "--density", "jam"], "unknown density 'jam'"),
+        (["evaluate", "--episodes", "0"], "--episodes must be at least 1"),
+        (["evaluate", "--episodes", "many"], "--episodes"),
+        (["evaluate", "--workers", "0"], "--workers must be at least 1"),
+        (["evaluate", "--no-such-flag"], "no-such-flag"),
+    ],
+)
+def test_bad_input_exits_2_with_one_line(
+    argv: list[str], message: str, capsys: pytest.CaptureFixture
+) -> None:
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert message in err
+    assert "Traceback" not in err
+
+
+def test_agents_lists_builtins(capsys: pytest.CaptureFixture) -> None:
+    assert main(["agents"]) == 0
+    out = capsys.readouterr().out
+    assert "idm" in out and "aggressive" in out and "socialrow" in out
+
+
+def test_evaluate_writes_outputs(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
+    out = tmp_path / "res"
+    argv = [
+        "evaluate",
+        "--agent",
+        "idm=2",
+        "--density",
+        "low",
+        "--episodes",
+        "1",
+        "--duration",
+        "3",
+        "--out",
+        str(out),
+    ]
+    assert main(argv) == 0
+    assert {p.name for p in out.iterdir()} >= {
+        "episodes.jsonl",
+        "summary.csv",
+        "summary.json",
+        "summary.md",
+    }
+    assert "idm" in capsys.readouterr().out
+    assert main(argv) == 0  # resumes: nothing left to run, same summary
