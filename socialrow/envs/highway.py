@@ -41,7 +41,6 @@ from socialrow.envs.config import EnvConfig
 from socialrow.envs.observation import N_FEATURES, build_observations
 from socialrow.envs.traffic import recycle, spawn
 from socialrow.envs.vehicles import ACCELERATION_BOUND_MPS2, STEERING_BOUND_RAD, AgentVehicle
-from socialrow.metrics.arow import arow_boxes
 from socialrow.metrics.headway import lane_leaders, time_headway, time_to_collision
 from socialrow.metrics.recorder import EpisodeMetrics, EpisodeRecorder
 from socialrow.metrics.rewards import SpeedTerm, sce_reward
@@ -313,9 +312,7 @@ class HighwayParallelEnv(ParallelEnv[str, np.ndarray, dict[str, Any]]):
         accel_long = np.einsum("ij,ij->i", acceleration, direction)
 
         density = n / (cfg.stretch_m / 1000.0)
-        violations: StepViolations = self._tracker.update(
-            t_s, ids, position[:, 0], position[:, 1], heading, speed, length, width, density
-        )
+        violations: StepViolations = self._tracker.update_snapshot(snapshot, density)
         row_of = {int(vid): k for k, vid in enumerate(ids.tolist())}
         agent_ids = [self._agent_id[a] for a in self.agents]
         crashed = {self._agent_id[a]: bool(self._agent_vehicle[a].crashed) for a in self.agents}
@@ -326,9 +323,7 @@ class HighwayParallelEnv(ParallelEnv[str, np.ndarray, dict[str, Any]]):
         thw = time_headway(gap, speed)
         lead_speed = np.where(leader >= 0, speed[np.maximum(leader, 0)], 0.0)
         ttc = np.where(leader >= 0, time_to_collision(gap, speed, lead_speed), np.inf)
-        boxes = arow_boxes(
-            position[:, 0], position[:, 1], heading, speed, length, width, density, cfg.arow
-        )
+        boxes = self._tracker.boxes  # the A_ROW boxes of this step, snapshot order
         self._last_state = {
             "snapshot": snapshot,
             "position": position,

@@ -1,0 +1,197 @@
+"""Absolute right-of-way area A_ROW (paper §III-C, eq. 5–7).
+
+A_ROW of vehicle j is a box ahead of j whose width is j's width ω and whose length is the
+density-discounted stopping distance (eq. 7)::
+
+    L = v² / (2 a_max) · 1 / (1 + k_ρ ρ)
+
+with v the speed [m/s], a_max the maximum deceleration [m/s²], ρ the road density
+[vehicles/km, all lanes together] and k_ρ the density coefficient [km/vehicle].
+
+Two forms are provided (:class:`ArowConfig`.form):
+
+* ``"oriented"`` (default): a box of length L and width ω along the heading θ, starting at
+  the front bumper (centre + length/2 along θ). Rotation and translation invariant.
+* ``"axis_aligned"``: the paper-exact eq. (5–6) with (x, y) the vehicle centre,
+  ``min(x, x + L cosθ) ≤ X ≤ max(x, x + L cosθ)`` and ``|Y − y| ≤ ω/2``. Its frame is the
+  world x-axis (heading 0, or π when cosθ < 0) and its extent along that axis is L|cosθ|.
+  It is NOT rotation invariant: the same scene rotated gives other boxes (a vehicle heading
+  along y has a zero-length box), so use it only to reproduce the paper on x-aligned roads.
+
+Every box is described in its own frame (origin, axis heading) as the rectangle
+``0 ≤ s ≤ length_m``, ``|n| ≤ width_m / 2``; :mod:`socialrow.metrics.violations` uses that
+frame to tell lateral entries from longitudinal ones.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Literal, NamedTuple
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from socialrow.metrics.geometry import FloatArray, _as_vector, _common_length, _corners
+
+ArowForm = Literal["oriented", "axis_aligned"]
+
+
+@dataclass(frozen=True)
+class ArowConfig:
+    """How A_ROW boxes are built."""
+
+    a_max_mps2: float = 5.0
+    """Maximum deceleration a_max in the stopping distance [m/s²], > 0."""
+    k_rho_km: float = 0.01
+    """Density coefficient k_ρ [km/vehicle], >= 0 (0.01 halves L at 100 vehicles/km)."""
+    form: ArowForm = "oriented"
+    """Box form: ``"oriented"`` along the heading from the front bumper, or the paper-exact
+    ``"axis_aligned"`` eq. (5–6) from the centre (not rotation invariant)."""
+    min_length_m: float = 0.0
+    """Floor on L [m], >= 0; 0 keeps the paper's zero-length (never overlapping) box at
+    standstill."""
+
+    def __post_init__(self) -> None:
+        if not (np.isfinite(self.a_max_mps2) and self.a_max_mps2 > 0):
+            raise ValueError(f"a_max_mps2 must be finite and > 0, got {self.a_max_mps2}")
+        if not (np.isfinite(self.k_rho_km) and self.k_rho_km >= 0):
+            raise ValueError(f"k_rho_km must be finite and >= 0, got {self.k_rho_km}")
+        if self.form not in ("oriented", "axis_aligned"):
+            raise ValueError(f"form must be 'oriented' or 'axis_aligned', got {self.form!r}")
+        if not (np.isfinite(self.min_length_m) and self.min_length_m >= 0):
+            raise ValueError(f"min_length_m must be finite and >= 0, got {self.min_length_m}")
+
+
+class ArowBoxes(NamedTuple):
+    """A_ROW boxes of N vehicles, each the rectangle ``0 ≤ s ≤ length_m, |n| ≤ width_m/2``
+    in its own frame (``s`` along ``axis_heading`` from ``origin``, ``n`` to the left)."""
+
+    corners: FloatArray
+    """``(N, 4, 2)`` world corners [m], counter-clockwise."""
+    origin: FloatArray
+    """``(N, 2)`` frame origin [m]: front bumper centre (oriented) or vehicle centre
+    (axis_aligned)."""
+    axis_heading: FloatArray
+    """``(N,)`` frame heading [rad]: the vehicle heading (oriented), 0 or π (axis_aligned)."""
+    length_m: FloatArray
+    """``(N,)`` box extent along ``axis_heading`` [m]: L (oriented) or L|cosθ|
+    (axis_aligned)."""
+    width_m: FloatArray
+    """``(N,)`` box width [m] (the vehicle width ω)."""
+    stopping_length_m: FloatArray
+    """``(N,)`` L of eq. (7) after ``min_length_m`` [m]."""
+
+
+def arow_length(
+    speed_mps: ArrayLike, density_veh_km: ArrayLike, a_max_mps2: float, k_rho_km: float
+) -> FloatArray:
+    """A_ROW length, eq. (7): ``L = v² / (2 a_max) · 1 / (1 + k_ρ ρ)``.
+
+    Args:
+        speed_mps: speed v [m/s], scalar or array (``|v|`` is used, so reversing counts too).
+        density_veh_km: road density ρ [vehicles/km, all lanes], ``>= 0``, scalar or an array
+            broadcastable against ``speed_mps``.
+        a_max_mps2: maximum deceleration [m/s²], ``> 0``.
+        k_rho_km: density coefficient [km/vehicle], ``>= 0``.
+
+    Returns:
+        Lengths [m] with the broadcast shape of the inputs (``(N,)`` for ``(N,)`` speeds).
+
+    Raises:
+        ValueError: on NaN/inf, shapes that do not broadcast or out-of-range parameters.
+    """
+    v = np.asarray(speed_mps, dtype=np.float64)
+    rho = np.asarray(density_veh_km, dtype=np.float64)
+    if not (np.isfinite(v).all() and np.isfinite(rho).all()):
+        raise ValueError("speed_mps and density_veh_km must be finite (no NaN or inf)")
+    if rho.size and rho.min() < 0:
+        raise ValueError(f"density_veh_km must be >= 0, got min {rho.min()}")
+    try:
+        np.broadcast_shapes(v.shape, rho.shape)
+    except ValueError:
+        raise ValueError(
+            f"density_veh_km shape {rho.shape} does not broadcast against speed {v.shape}"
+        ) from None
+    if not (np.isfinite(a_max_mps2) and a_max_mps2 > 0):
+        raise ValueError(f"a_max_mps2 must be finite and > 0, got {a_max_mps2}")
+    if not (np.isfinite(k_rho_km) and k_rho_km >= 0):
+        raise ValueError(f"k_rho_km must be finite and >= 0, got {k_rho_km}")
+    return _arow_length(v, rho, a_max_mps2, k_rho_km)
+
+
+def _arow_length(v: FloatArray, rho: FloatArray, a_max: float, k_rho: float) -> FloatArray:
+    """:func:`arow_length` without validation."""
+    out: FloatArray = v * v / (2.0 * a_max) / (1.0 + k_rho * rho)
+    return out
+
+
+def arow_boxes(
+    x: ArrayLike,
+    y: ArrayLike,
+    heading: ArrayLike,
+    speed: ArrayLike,
+    length: ArrayLike,
+    width: ArrayLike,
+    density_veh_km: ArrayLike,
+    config: ArowConfig | None = None,
+) -> ArowBoxes:
+    """A_ROW boxes of N vehicles.
+
+    Args:
+        x: vehicle centre x [m], shape ``(N,)``.
+        y: vehicle centre y [m], shape ``(N,)``.
+        heading: heading θ [rad], shape ``(N,)``.
+        speed: speed v [m/s], shape ``(N,)``.
+        length: vehicle length [m], ``> 0``, shape ``(N,)`` or scalar.
+        width: vehicle width ω [m], ``> 0``, shape ``(N,)`` or scalar.
+        density_veh_km: road density ρ [vehicles/km, all lanes], scalar or ``(N,)``.
+        config: box parameters; ``ArowConfig()`` when omitted.
+
+    Returns:
+        The boxes (see :class:`ArowBoxes`).
+
+    Raises:
+        ValueError: on mismatched shapes, NaN/inf or non-positive sizes.
+    """
+    n = _common_length(x=x, y=y, heading=heading, speed=speed)
+    return _arow_boxes(
+        _as_vector("x", x, n),
+        _as_vector("y", y, n),
+        _as_vector("heading", heading, n),
+        _as_vector("speed", speed, n),
+        _as_vector("length", length, n, strictly_positive=True),
+        _as_vector("width", width, n, strictly_positive=True),
+        _as_vector("density_veh_km", density_veh_km, n, min_value=0.0),
+        config if config is not None else ArowConfig(),
+    )
+
+
+def _arow_boxes(
+    x: FloatArray,
+    y: FloatArray,
+    heading: FloatArray,
+    speed: FloatArray,
+    length: FloatArray,
+    width: FloatArray,
+    density: FloatArray,
+    config: ArowConfig,
+) -> ArowBoxes:
+    """:func:`arow_boxes` on validated arrays."""
+    stop = _arow_length(speed, density, config.a_max_mps2, config.k_rho_km)
+    if config.min_length_m > 0.0:
+        stop = np.maximum(stop, config.min_length_m)
+    c, s = np.cos(heading), np.sin(heading)
+    if config.form == "oriented":
+        origin = np.stack([x + 0.5 * length * c, y + 0.5 * length * s], axis=1)
+        axis = heading
+        extent = stop
+        centre_x = origin[:, 0] + 0.5 * stop * c
+        centre_y = origin[:, 1] + 0.5 * stop * s
+    else:  # axis_aligned, eq. (5-6): from the centre along ±x by L cosθ
+        origin = np.stack([x, y], axis=1)
+        axis = np.where(c < 0.0, np.pi, 0.0)
+        extent = stop * np.abs(c)
+        centre_x = x + 0.5 * stop * c
+        centre_y = y
+    corners = _corners(centre_x, centre_y, axis, extent, width)
+    return ArowBoxes(corners, origin, axis, extent, width, stop)

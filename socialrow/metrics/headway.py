@@ -1,0 +1,125 @@
+"""Same-lane leaders, time headway (THW) and time to collision (TTC).
+
+Leaders are found in road coordinates — an integer lane id and the longitudinal coordinate
+``s`` of the vehicle centre along the road direction — never in raw world x/y, so headways
+are right on curved or diagonal roads as long as ``s`` is.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from socialrow.metrics.geometry import FloatArray, IntArray, _as_int_vector, _as_vector
+
+
+def lane_leaders(
+    lane: ArrayLike, s_m: ArrayLike, length_m: ArrayLike
+) -> tuple[IntArray, FloatArray]:
+    """The nearest vehicle ahead in the same lane, and the bumper-to-bumper gap to it.
+
+    Vehicles are grouped by lane id and ordered by ``s`` within a lane (a stable sort, so
+    equal ``s`` are ordered by row and the later row counts as ahead). Vehicles with a
+    negative (unknown) lane id have no leader and lead nobody.
+
+    Args:
+        lane: ``(N,)`` integer lane ids; negative = unknown.
+        s_m: ``(N,)`` longitudinal coordinate of the vehicle centre along the road [m].
+        length_m: ``(N,)`` (or scalar) vehicle lengths [m], > 0.
+
+    Returns:
+        ``(leader_idx, gap_m)``: ``(N,)`` int64 row of the leader (-1 for none) and ``(N,)``
+        gap ``(s_l − len_l/2) − (s_f + len_f/2)`` [m] (inf for none; negative when the
+        footprints overlap along the lane).
+
+    Raises:
+        ValueError: on bad shapes, NaN/inf or non-positive lengths.
+    """
+    ln = _as_int_vector("lane", lane)
+    n = ln.shape[0]
+    s = _as_vector("s_m", s_m, n)
+    length = _as_vector("length_m", length_m, n, strictly_positive=True)
+    return _lane_leaders(ln, s, length)
+
+
+def _lane_leaders(lane: IntArray, s: FloatArray, length: FloatArray) -> tuple[IntArray, FloatArray]:
+    """:func:`lane_leaders` on validated arrays."""
+    n = lane.shape[0]
+    leader = np.full(n, -1, dtype=np.int64)
+    gap = np.full(n, np.inf)
+    if n < 2:
+        return leader, gap
+    order = np.lexsort((s, lane))  # by lane, then s; stable, so ties keep row order
+    lane_sorted = lane[order]
+    follows = (lane_sorted[:-1] == lane_sorted[1:]) & (lane_sorted[:-1] >= 0)
+    fol, lead = order[:-1][follows], order[1:][follows]
+    leader[fol] = lead
+    gap[fol] = (s[lead] - 0.5 * length[lead]) - (s[fol] + 0.5 * length[fol])
+    return leader, gap
+
+
+def time_headway(gap_m: ArrayLike, speed_mps: ArrayLike) -> FloatArray:
+    """Time headway THW = gap / own speed.
+
+    Args:
+        gap_m: ``(N,)`` bumper-to-bumper gap to the leader [m]; inf = no leader. Negative gaps
+            (overlapping footprints) are clamped to 0, giving THW 0.
+        speed_mps: ``(N,)`` own speed [m/s].
+
+    Returns:
+        ``(N,)`` THW [s]; inf where there is no leader or the speed is ``<= 0``.
+
+    Raises:
+        ValueError: on mismatched shapes or NaN.
+    """
+    gap = np.asarray(gap_m, dtype=np.float64)
+    v = np.asarray(speed_mps, dtype=np.float64)
+    if gap.shape != v.shape:
+        raise ValueError(f"gap_m {gap.shape} and speed_mps {v.shape} must have one shape")
+    if np.isnan(gap).any() or not np.isfinite(v).all():
+        raise ValueError("gap_m must not be NaN and speed_mps must be finite")
+    return _time_headway(gap, v)
+
+
+def _time_headway(gap: FloatArray, v: FloatArray) -> FloatArray:
+    """:func:`time_headway` on validated arrays."""
+    ok = v > 0.0
+    out: FloatArray = np.full(np.shape(gap), np.inf)
+    np.divide(np.maximum(gap, 0.0), v, out=out, where=ok)
+    return out
+
+
+def time_to_collision(gap_m: ArrayLike, v_follower: ArrayLike, v_leader: ArrayLike) -> FloatArray:
+    """Time to collision TTC = gap / (v_follower − v_leader) while closing in.
+
+    Args:
+        gap_m: ``(N,)`` bumper-to-bumper gap [m]; inf = no leader; negative gaps are clamped
+            to 0 (TTC 0 while closing).
+        v_follower: ``(N,)`` follower speed [m/s].
+        v_leader: ``(N,)`` leader speed [m/s] (any finite value where there is no leader).
+
+    Returns:
+        ``(N,)`` TTC [s]; inf where not closing in (``v_follower <= v_leader``) or no leader.
+
+    Raises:
+        ValueError: on mismatched shapes or NaN.
+    """
+    gap = np.asarray(gap_m, dtype=np.float64)
+    vf = np.asarray(v_follower, dtype=np.float64)
+    vl = np.asarray(v_leader, dtype=np.float64)
+    if not (gap.shape == vf.shape == vl.shape):
+        raise ValueError(
+            f"gap_m {gap.shape}, v_follower {vf.shape} and v_leader {vl.shape} must match"
+        )
+    if np.isnan(gap).any() or not (np.isfinite(vf).all() and np.isfinite(vl).all()):
+        raise ValueError("gap_m must not be NaN and speeds must be finite")
+    return _time_to_collision(gap, vf, vl)
+
+
+def _time_to_collision(gap: FloatArray, vf: FloatArray, vl: FloatArray) -> FloatArray:
+    """:func:`time_to_collision` on validated arrays."""
+    closing = vf - vl
+    ok = (closing > 0.0) & np.isfinite(gap)
+    out: FloatArray = np.full(np.shape(gap), np.inf)
+    np.divide(np.maximum(gap, 0.0), closing, out=out, where=ok)
+    return out

@@ -1,0 +1,297 @@
+"""Per-episode accumulation of the per-step metrics into one row per vehicle (Tables IV–VI).
+
+:class:`EpisodeRecorder` is fed one :class:`~socialrow.metrics.snapshot.Snapshot` and the
+matching :class:`~socialrow.metrics.violations.StepViolations` per step, and accumulates, for
+the tracked vehicle ids, everything :class:`EpisodeMetrics` reports. All per-step work is
+vectorized over the tracked vehicles.
+
+* THW and TTC come from :func:`~socialrow.metrics.headway.lane_leaders` on the snapshot's
+  ``lane`` and ``s`` (the leader may be an untracked vehicle): THW = bumper gap ÷ own speed,
+  TTC = gap ÷ closing speed; their minima are ``inf`` when never defined.
+* Accelerations are backward differences of the speed, yaw rates wrapped differences of the
+  heading, both between consecutive samples of a vehicle at most 1.5 steps apart.
+* Lane changes count changes of the known lane id (negative = unknown, skipped).
+* ROW counts are taken from the ``started`` events of each
+  :class:`~socialrow.metrics.violations.StepViolations`, so they equal
+  :meth:`ViolationTracker.counts <socialrow.metrics.violations.ViolationTracker.counts>` when
+  every step of the tracker is passed on.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import asdict, dataclass, fields
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from socialrow.metrics.geometry import IntArray, _as_int_vector
+from socialrow.metrics.headway import _lane_leaders, _time_headway, _time_to_collision
+from socialrow.metrics.kinematics import wrap_angle
+from socialrow.metrics.snapshot import IdIndex, Snapshot
+from socialrow.metrics.violations import StepViolations
+
+# Consecutive samples of a vehicle further apart than this many steps are not differenced
+# (accelerations and yaw rates restart after a gap in a recorded track).
+_MAX_GAP_STEPS = 1.5
+
+
+@dataclass(frozen=True)
+class EpisodeMetrics:
+    """One vehicle's metrics over one episode (or one recorded track).
+
+    The field names are a public contract: CSV/JSON columns and table headers use them as
+    they are. ``min_thw_s`` and ``min_ttc_s`` are ``inf`` when never defined and the averages
+    of differences are ``nan`` for a vehicle seen at one step only; :meth:`as_dict` keeps these
+    floats as they are, writers turn them into their format's null or string.
+    """
+
+    avg_speed_mps: float
+    """Mean speed over the samples [m/s]."""
+    avg_abs_accel_mps2: float
+    """Mean |Δspeed/Δt| over consecutive samples [m/s²]."""
+    avg_abs_yaw_rate_radps: float
+    """Mean |wrapped Δheading/Δt| over consecutive samples [rad/s]."""
+    min_thw_s: float
+    """Minimum time headway: bumper gap to the same-lane leader ÷ own speed [s]."""
+    row_violations: int
+    """ROW violations committed (violation events as intruder)."""
+    row_violations_suffered: int
+    """ROW violations suffered (violation events as owner)."""
+    headway_intrusions: int
+    """Headway intrusions (closing onto a same-lane leader; events as owner)."""
+    peak_violation_area_m2: float
+    """Largest overlap area of the committed violations [m²] (0 without any)."""
+    lane_changes: int
+    """Completed lane changes (changes of the known lane id)."""
+    min_ttc_s: float
+    """Minimum time to collision with the same-lane leader [s]."""
+    collisions: int
+    """1 if the vehicle crashed during the episode, else 0."""
+    offroad: int
+    """1 if the vehicle left the road (or drove in a wrong lane), else 0."""
+    arrived: int
+    """1 if the vehicle arrived at its destination, else 0."""
+    duration_s: float
+    """Time observed: number of samples × dt [s]."""
+    distance_m: float
+    """Path length: sum of the displacements between consecutive samples [m]."""
+
+    def as_dict(self) -> dict[str, float | int]:
+        """The fields as a plain dict in declaration order (floats may be inf or nan)."""
+        return asdict(self)
+
+
+EPISODE_METRICS_FIELDS: tuple[str, ...] = tuple(f.name for f in fields(EpisodeMetrics))
+"""The column names of :class:`EpisodeMetrics`, in order."""
+
+# Per-slot accumulators: name -> (dtype, initial value).
+_STATE: dict[str, tuple[type, float]] = {
+    "n": (np.int64, 0),
+    "sum_speed": (np.float64, 0.0),
+    "n_diff": (np.int64, 0),
+    "sum_abs_accel": (np.float64, 0.0),
+    "sum_abs_yaw": (np.float64, 0.0),
+    "min_thw": (np.float64, np.inf),
+    "min_ttc": (np.float64, np.inf),
+    "lane_changes": (np.int64, 0),
+    "last_lane": (np.int64, -1),
+    "distance": (np.float64, 0.0),
+    "last_t": (np.float64, np.nan),
+    "last_speed": (np.float64, 0.0),
+    "last_heading": (np.float64, 0.0),
+    "last_x": (np.float64, 0.0),
+    "last_y": (np.float64, 0.0),
+    "collided": (np.bool_, 0),
+    "offroad": (np.bool_, 0),
+}
+
+
+class EpisodeRecorder:
+    """Accumulates per-step metrics of the tracked vehicles over one episode.
+
+    Args:
+        dt_s: nominal step [s], > 0: each sample counts ``dt_s`` towards ``duration_s``, and
+            samples of a vehicle more than 1.5 steps apart are not differenced.
+
+    Example:
+        >>> rec = EpisodeRecorder(0.1)
+        >>> for snap in snapshots:
+        ...     rec.update(snap, tracker.update_snapshot(snap, 100.0), agent_ids)
+        >>> rows = [m.as_dict() for m in rec.finish(arrived={0: True}).values()]
+    """
+
+    def __init__(self, dt_s: float) -> None:
+        if not (np.isfinite(dt_s) and dt_s > 0):
+            raise ValueError(f"dt_s must be finite and > 0, got {dt_s}")
+        self.dt_s = float(dt_s)
+        self._index = IdIndex()  # vehicle id -> slot of the accumulators
+        self._state: dict[str, NDArray[Any]] = {
+            k: np.full(0, v, dtype=d) for k, (d, v) in _STATE.items()
+        }
+        self._committed: dict[int, int] = {}
+        self._suffered: dict[int, int] = {}
+        self._headway: dict[int, int] = {}
+        self._peak_area: dict[int, float] = {}
+        self._t_s: float | None = None
+
+    def _slots(self, ids: IntArray) -> IntArray:
+        """Slots of ids, creating (and growing the accumulators for) unseen ids."""
+        slots = self._index.add(ids)
+        capacity = self._state["n"].size
+        if len(self._index) > capacity:
+            grow = max(len(self._index), 2 * capacity) - capacity
+            for key, (dtype, init) in _STATE.items():
+                self._state[key] = np.concatenate(
+                    [self._state[key], np.full(grow, init, dtype=dtype)]
+                )
+        return slots
+
+    def _flag(self, key: str, flags: Mapping[int, bool] | None) -> None:
+        """Sets a sticky boolean for the ids flagged True that have a slot."""
+        if not flags:
+            return
+        ids = np.fromiter((int(k) for k, v in flags.items() if v), dtype=np.int64)
+        if ids.size:
+            slots, found = self._index.find(ids)
+            self._state[key][slots[found]] = True
+
+    # ------------------------------------------------------------------ update
+    def update(
+        self,
+        snapshot: Snapshot,
+        violations: StepViolations | None,
+        track_ids: Sequence[int] | ArrayLike,
+        crashed: Mapping[int, bool] | None = None,
+        offroad: Mapping[int, bool] | None = None,
+    ) -> None:
+        """Accumulates one step.
+
+        Args:
+            snapshot: every vehicle at this step (leaders may be untracked vehicles).
+            violations: the tracker's result for this same step (``None`` to skip ROW
+                metrics). Event counts and peaks are kept for every id involved and reported
+                for the tracked ones.
+            track_ids: ids to summarise; ids absent from the snapshot are skipped this step.
+            crashed: ``{id: True}`` for vehicles that crashed at this step (sticky).
+            offroad: ``{id: True}`` for vehicles off the road / in a wrong lane (sticky).
+
+        Raises:
+            ValueError: on a non-increasing time or a ``violations`` of another step.
+        """
+        t = snapshot.t_s
+        if self._t_s is not None and t <= self._t_s:
+            raise ValueError(f"snapshot times must increase: {t} after {self._t_s}")
+        if violations is not None and violations.t_s != t:
+            raise ValueError(f"violations are for t={violations.t_s}, snapshot for t={t}")
+        self._t_s = t
+        tids = np.unique(_as_int_vector("track_ids", np.asarray(track_ids).reshape(-1)))
+        self._accumulate(snapshot, tids)
+        if violations is not None:
+            self._count_events(violations)
+        self._flag("collided", crashed)
+        self._flag("offroad", offroad)
+
+    def _accumulate(self, snap: Snapshot, tids: IntArray) -> None:
+        """Kinematics, headways and lanes of the tracked vehicles present in ``snap``."""
+        if snap.n == 0 or tids.size == 0:
+            return
+        order = np.argsort(snap.ids)
+        sorted_ids = snap.ids[order]
+        pos = np.minimum(np.searchsorted(sorted_ids, tids), sorted_ids.size - 1)
+        present = sorted_ids[pos] == tids
+        if not present.any():
+            return
+        rows = order[pos[present]]
+        slots = self._slots(tids[present])
+        st = self._state
+
+        leader, gap = _lane_leaders(snap.lane, snap.s, snap.length)
+        lead, g, v = leader[rows], gap[rows], snap.speed[rows]
+        v_lead = np.where(lead >= 0, snap.speed[lead], 0.0)
+        st["min_thw"][slots] = np.minimum(st["min_thw"][slots], _time_headway(g, v))
+        st["min_ttc"][slots] = np.minimum(st["min_ttc"][slots], _time_to_collision(g, v, v_lead))
+
+        t = snap.t_s
+        x, y, heading = snap.x[rows], snap.y[rows], snap.heading[rows]
+        last_t = st["last_t"][slots]
+        seen = ~np.isnan(last_t)
+        st["distance"][slots] += np.where(
+            seen, np.hypot(x - st["last_x"][slots], y - st["last_y"][slots]), 0.0
+        )
+        dt = t - last_t
+        diff = seen & (dt <= _MAX_GAP_STEPS * self.dt_s)
+        dt = np.where(diff, dt, 1.0)
+        accel = np.abs(v - st["last_speed"][slots]) / dt
+        yaw = np.abs(wrap_angle(heading - st["last_heading"][slots])) / dt
+        st["sum_abs_accel"][slots] += np.where(diff, accel, 0.0)
+        st["sum_abs_yaw"][slots] += np.where(diff, yaw, 0.0)
+        st["n_diff"][slots] += diff
+
+        lane = snap.lane[rows]
+        last_lane = st["last_lane"][slots]
+        st["lane_changes"][slots] += (lane >= 0) & (last_lane >= 0) & (lane != last_lane)
+        st["last_lane"][slots] = np.where(lane >= 0, lane, last_lane)
+
+        st["n"][slots] += 1
+        st["sum_speed"][slots] += v
+        st["last_t"][slots] = t
+        st["last_speed"][slots] = v
+        st["last_heading"][slots] = heading
+        st["last_x"][slots] = x
+        st["last_y"][slots] = y
+
+    def _count_events(self, step: StepViolations) -> None:
+        """Counts started events and keeps committed violations' peak areas."""
+        for ev in step.started:
+            if ev.kind == "violation":
+                self._committed[ev.intruder_id] = self._committed.get(ev.intruder_id, 0) + 1
+                self._suffered[ev.owner_id] = self._suffered.get(ev.owner_id, 0) + 1
+            else:
+                self._headway[ev.owner_id] = self._headway.get(ev.owner_id, 0) + 1
+        rows = np.nonzero(step.kind == "violation")[0]
+        for i, a in zip(step.intruder_id[rows].tolist(), step.area_m2[rows].tolist(), strict=True):
+            if a > self._peak_area.get(i, 0.0):
+                self._peak_area[i] = a
+
+    # ------------------------------------------------------------------ results
+    def finish(self, arrived: Mapping[int, bool] | None = None) -> dict[int, EpisodeMetrics]:
+        """The metrics of every tracked vehicle seen at least once, in order of first sight.
+
+        Args:
+            arrived: ``{id: True}`` for vehicles that reached their destination.
+
+        Returns:
+            ``{vehicle_id: EpisodeMetrics}``.
+        """
+        st = self._state
+        arrived = arrived or {}
+        out: dict[int, EpisodeMetrics] = {}
+        for slot, vid in enumerate(self._index.ids.tolist()):
+            n = int(st["n"][slot])
+            if n == 0:
+                continue
+            n_diff = int(st["n_diff"][slot])
+            out[vid] = EpisodeMetrics(
+                avg_speed_mps=float(st["sum_speed"][slot]) / n,
+                avg_abs_accel_mps2=float(st["sum_abs_accel"][slot]) / n_diff
+                if n_diff
+                else float("nan"),
+                avg_abs_yaw_rate_radps=float(st["sum_abs_yaw"][slot]) / n_diff
+                if n_diff
+                else float("nan"),
+                min_thw_s=float(st["min_thw"][slot]),
+                row_violations=self._committed.get(vid, 0),
+                row_violations_suffered=self._suffered.get(vid, 0),
+                headway_intrusions=self._headway.get(vid, 0),
+                peak_violation_area_m2=self._peak_area.get(vid, 0.0),
+                lane_changes=int(st["lane_changes"][slot]),
+                min_ttc_s=float(st["min_ttc"][slot]),
+                collisions=int(bool(st["collided"][slot])),
+                offroad=int(bool(st["offroad"][slot])),
+                arrived=int(bool(arrived.get(vid, False))),
+                duration_s=n * self.dt_s,
+                distance_m=float(st["distance"][slot]),
+            )
+        return out
