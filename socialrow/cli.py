@@ -21,7 +21,8 @@ app = typer.Typer(
     add_completion=False,
     pretty_exceptions_enable=False,
 )
-console = Console()
+# Pipes and files get a wide console so tables are not squeezed to 80 columns.
+console = Console(width=None if sys.stdout.isatty() else 160)
 err_console = Console(stderr=True)
 
 
@@ -123,22 +124,33 @@ def evaluate(
         console.print(f"wrote {out}/episodes.jsonl, summary.csv, summary.json, summary.md")
 
 
-def _print_summary(summary: list[dict]) -> None:
-    from socialrow.evaluate import TABLE_COLUMNS, _fmt
+SHORT_TITLES = {
+    "avg_speed_mps": "speed m/s",
+    "avg_abs_accel_mps2": "|acc| m/s²",
+    "avg_abs_yaw_rate_radps": "|yaw| rad/s",
+    "min_thw_s": "min THW s",
+    "row_violations": "ROW viol.",
+    "lane_changes": "lane chg.",
+    "collisions": "collisions",
+}
 
-    table = Table(title="socialrow evaluation (mean ± 95% CI)")
-    table.add_column("Density")
-    table.add_column("Agent")
-    for _, title in TABLE_COLUMNS:
-        table.add_column(title, justify="right")
+
+def _print_summary(summary: list[dict]) -> None:
+    """The Table IV/V summary as a rich table (mean ± 95 % CI half-width)."""
+    from socialrow.evaluate import TABLE_COLUMNS, format_number
+
+    table = Table(title="socialrow evaluation: mean ± 95% CI over episodes")
+    table.add_column("density", no_wrap=True)
+    table.add_column("agent", no_wrap=True)
+    for metric, _ in TABLE_COLUMNS:
+        table.add_column(SHORT_TITLES.get(metric, metric), justify="right", no_wrap=True)
     table.add_column("n", justify="right")
     for row in summary:
-        table.add_row(
-            str(row["density"]),
-            str(row["agent"]),
-            *[f"{_fmt(row[f'{m}_mean'])} ± {_fmt(row[f'{m}_ci95'])}" for m, _ in TABLE_COLUMNS],
-            str(row.get("n", "")),
-        )
+        cells = [
+            f"{format_number(row[f'{m}_mean'], 2)}±{format_number(row[f'{m}_ci95'], 2)}"
+            for m, _ in TABLE_COLUMNS
+        ]
+        table.add_row(str(row["density"]), str(row["agent"]), *cells, str(row.get("n", "")))
     console.print(table)
 
 

@@ -305,7 +305,8 @@ def _atomic_write(path: Path, text: str) -> None:
     os.replace(tmp, path)
 
 
-def _fmt(value: Any, digits: int = 3) -> str:
+def format_number(value: Any, digits: int = 3) -> str:
+    """A number with ``digits`` decimals; an en dash for missing or non-finite values."""
     if value is None or (isinstance(value, float) and not math.isfinite(value)):
         return "–"
     return f"{value:.{digits}f}"
@@ -318,7 +319,9 @@ def markdown_table(summary: Iterable[dict[str, Any]]) -> str:
     for row in summary:
         cells = [str(row["density"]), str(row["agent"])]
         for metric, _ in TABLE_COLUMNS:
-            cells.append(f"{_fmt(row[f'{metric}_mean'])} ± {_fmt(row[f'{metric}_ci95'])}")
+            cells.append(
+                f"{format_number(row[f'{metric}_mean'])} ± {format_number(row[f'{metric}_ci95'])}"
+            )
         cells.append(str(row.get("n", "")))
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"
