@@ -33,7 +33,7 @@ def test_vehicle_count_follows_density_and_is_kept(density: object, expected: in
 
 def test_left_maneuver_moves_to_the_left_lane_and_keep_completes_it() -> None:
     env = parallel_env(density="low", n_agents=1, seed=4, duration_s=20.0, lanes_count=4)
-    obs, infos = env.reset(seed=4)
+    _, infos = env.reset(seed=4)
     start_lane = infos["vehicle_0"]["lane_index"]
     if start_lane == 0:  # pick the direction that exists
         first, expected = MANEUVER_RIGHT, 1
@@ -139,3 +139,35 @@ def test_zero_heading_offset_steers_exactly_like_highway_env() -> None:
     for lane_id in range(4):
         target = ("0", "1", lane_id)
         assert vehicle.offset_steering_control(target, 0.0) == vehicle.steering_control(target)
+
+
+@pytest.mark.parametrize(("density", "n_agents", "seed"), [("low", 1, 0), ("high", 4, 1)])
+def test_fast_road_gives_the_stock_trajectories(density: str, n_agents: int, seed: int) -> None:
+    """socialrow's world with FastRoad vs with highway-env's own Road: identical, exactly."""
+    from socialrow.agents import load
+
+    def run(fast: bool) -> list[np.ndarray]:
+        env = parallel_env(density=density, n_agents=n_agents, fast_road=fast, duration_s=40.0)
+        agents = {
+            a: load("aggressive" if k % 2 else "idm") for k, a in enumerate(env.possible_agents)
+        }
+        for k, agent in enumerate(agents.values()):
+            agent.reset(seed=seed + k)
+        obs, infos = env.reset(seed=seed)
+        states = []
+        while env.agents:
+            obs, _, _, _, infos = env.step({a: agents[a].act(obs[a], infos[a]) for a in env.agents})
+            states.append(
+                np.array(
+                    [
+                        [v.metrics_id, *v.position, v.heading, v.speed, v.lane_index[2]]
+                        for v in env.road.vehicles
+                    ]
+                )
+            )
+        return states
+
+    stock, fast = run(False), run(True)
+    assert len(stock) == len(fast) >= 100
+    for a, b in zip(stock, fast, strict=True):
+        np.testing.assert_array_equal(a, b)  # bit-identical, not merely close

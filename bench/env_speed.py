@@ -1,0 +1,280 @@
+"""Steps per second of stock highway-env against socialrow's FastRoad, on identical traffic.
+
+For every (vehicles, controlled vehicles) cell, two ``HighwayEnv`` s are reset with the same seed,
+one on highway-env's ``Road`` and one on :class:`socialrow.envs.fast_road.FastRoad`
+(:class:`~socialrow.envs.fast_road.FastHighwayEnv`), and stepped in alternating blocks of a few
+steps, so that load changes on the machine hit both alike. Two measurements:
+
+* ``world``: the world step only, ``road.act(); road.step(dt)`` (IDM/MOBIL traffic, kinematics,
+  collisions);
+* ``full``: ``env.step(action)`` with the fixed action IDLE for every controlled vehicle,
+  Kinematics observation (``MultiAgentObservation`` of Kinematics for several), rewards, info.
+
+10 Hz simulation and policy (``simulation_frequency = policy_frequency = 10``); ``vehicles`` is
+highway-env's ``vehicles_count`` (NPCs; the controlled vehicles come on top) at the default
+``vehicles_density = 1``. The two envs must end in the same state (``identical`` in the output).
+If ``socialrow.envs.parallel_env`` imports, :func:`bench_socialrow_env` also times socialrow's
+own PettingZoo env with as many vehicles.
+
+Usage::
+
+    python bench/env_speed.py                 # full grid, 100 steps per measurement
+    python bench/env_speed.py --quick         # 2 x 2 cells, 20 steps: a smoke run
+    python bench/env_speed.py --steps 200 --json bench/results/env_speed.json
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import sys
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import asdict, dataclass
+from importlib.metadata import version
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from highway_env.envs.highway_env import HighwayEnv
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # run from a checkout
+
+from socialrow.envs.fast_road import FastHighwayEnv
+
+VEHICLES: tuple[int, ...] = (10, 50, 100, 150)
+AGENTS: tuple[int, ...] = (1, 4, 8)
+QUICK_VEHICLES: tuple[int, ...] = (10, 50)
+QUICK_AGENTS: tuple[int, ...] = (1, 4)
+IDLE = 1
+"""``DiscreteMetaAction`` index of IDLE."""
+BLOCK = 5
+"""Steps run on one env before switching to the other [steps]."""
+WARMUP = 3
+"""Untimed steps before each measurement [steps]."""
+
+
+@dataclass
+class Cell:
+    """One cell of the table (rates in steps/s)."""
+
+    vehicles: int
+    agents: int
+    steps: int
+    world_stock: float
+    world_fast: float
+    world_ratio: float
+    full_stock: float
+    full_fast: float
+    full_ratio: float
+    identical: bool
+    socialrow: float | None = None
+
+
+def highway_config(n_vehicles: int, n_agents: int) -> dict[str, Any]:
+    """highway-env config of a cell: 10 Hz, Kinematics, DiscreteMetaAction, no time limit."""
+    config: dict[str, Any] = {
+        "vehicles_count": n_vehicles,
+        "controlled_vehicles": n_agents,
+        "simulation_frequency": 10,  # [Hz]
+        "policy_frequency": 10,  # [Hz]
+        "duration": 10_000,  # [s], never truncates here
+    }
+    if n_agents > 1:
+        config["action"] = {
+            "type": "MultiAgentAction",
+            "action_config": {"type": "DiscreteMetaAction"},
+        }
+        config["observation"] = {
+            "type": "MultiAgentObservation",
+            "observation_config": {"type": "Kinematics"},
+        }
+    return config
+
+
+def make_pair(n_vehicles: int, n_agents: int, seed: int) -> tuple[HighwayEnv, HighwayEnv]:
+    """A stock and a FastRoad ``HighwayEnv``, reset with the same seed."""
+    config = highway_config(n_vehicles, n_agents)
+    stock, fast = HighwayEnv(config=config), FastHighwayEnv(config=config)
+    stock.reset(seed=seed)
+    fast.reset(seed=seed)
+    return stock, fast
+
+
+def world_state(env: HighwayEnv) -> list[tuple[Any, ...]]:
+    """Position, heading, speed, lane and crash flag of every vehicle."""
+    return [
+        (*v.position.tolist(), float(v.heading), float(v.speed), v.lane_index, v.crashed)
+        for v in env.road.vehicles
+    ]
+
+
+def _interleaved(
+    step_a: Callable[[], object], step_b: Callable[[], object], steps: int
+) -> tuple[float, float]:
+    """Run both step functions ``steps`` times in alternating blocks; steps/s of each."""
+    for _ in range(WARMUP):
+        step_a()
+        step_b()
+    time_a = time_b = 0.0
+    done = 0
+    while done < steps:
+        block = min(BLOCK, steps - done)
+        start = time.perf_counter()
+        for _ in range(block):
+            step_a()
+        middle = time.perf_counter()
+        for _ in range(block):
+            step_b()
+        time_b += time.perf_counter() - middle
+        time_a += middle - start
+        done += block
+    return steps / time_a, steps / time_b
+
+
+def bench_world(n_vehicles: int, n_agents: int, steps: int, seed: int = 0) -> tuple[float, ...]:
+    """World-step rates ``(stock, fast)`` [steps/s] and whether the end states agree."""
+    stock, fast = make_pair(n_vehicles, n_agents, seed)
+    dt = 1 / stock.config["simulation_frequency"]  # [s]
+
+    def world(env: HighwayEnv) -> Callable[[], None]:
+        def step() -> None:
+            env.road.act()
+            env.road.step(dt)
+
+        return step
+
+    rate_stock, rate_fast = _interleaved(world(stock), world(fast), steps)
+    return rate_stock, rate_fast, float(world_state(stock) == world_state(fast))
+
+
+def bench_full(n_vehicles: int, n_agents: int, steps: int, seed: int = 0) -> tuple[float, ...]:
+    """``env.step`` rates ``(stock, fast)`` [steps/s] and whether the end states agree."""
+    stock, fast = make_pair(n_vehicles, n_agents, seed)
+    action: int | tuple[int, ...] = IDLE if n_agents == 1 else (IDLE,) * n_agents
+    rate_stock, rate_fast = _interleaved(
+        lambda: stock.step(action), lambda: fast.step(action), steps
+    )
+    return rate_stock, rate_fast, float(world_state(stock) == world_state(fast))
+
+
+# ------------------------------------------------------------------------------------------------
+# Hook: socialrow's own PettingZoo env. Skipped (None) while socialrow.envs.parallel_env does not
+# import or cannot build the cell.
+# ------------------------------------------------------------------------------------------------
+def bench_socialrow_env(n_vehicles: int, n_agents: int, steps: int) -> float | None:
+    """Steps/s of ``socialrow.envs.parallel_env`` with ``n_vehicles`` vehicles, or ``None``.
+
+    The density is chosen so that the env's simulated stretch holds ``n_vehicles`` vehicles
+    (agents included): ``density = 1000 · n_vehicles / stretch_m`` [vehicles/km]. Every agent
+    sends ``{"maneuver": 1, "control": [0, 0]}`` (keep lane, no offset, no acceleration).
+    """
+    try:
+        from socialrow.envs import parallel_env
+        from socialrow.envs.config import EnvConfig
+
+        stretch_m = EnvConfig().stretch_m
+    except Exception:
+        return None
+    try:
+        env = parallel_env(
+            scenario="highway", density=1000.0 * n_vehicles / stretch_m, n_agents=n_agents, seed=0
+        )
+        env.reset(seed=0)
+    except (ValueError, TypeError):  # the cell is outside the env's valid configurations
+        return None
+    control = np.zeros(2, np.float32)
+
+    def step() -> None:
+        if not env.agents:
+            env.reset(seed=0)
+        env.step({agent: {"maneuver": 1, "control": control} for agent in env.agents})
+
+    for _ in range(WARMUP):
+        step()
+    start = time.perf_counter()
+    for _ in range(steps):
+        step()
+    rate = steps / (time.perf_counter() - start)
+    env.close()
+    return rate
+
+
+def run(
+    vehicles: Sequence[int], agents: Sequence[int], steps: int, progress: bool = True
+) -> list[Cell]:
+    """Measure every (vehicles, agents) cell."""
+    cells = []
+    for n_vehicles in vehicles:
+        for n_agents in agents:
+            world_stock, world_fast, same_world = bench_world(n_vehicles, n_agents, steps)
+            full_stock, full_fast, same_full = bench_full(n_vehicles, n_agents, steps)
+            cell = Cell(
+                vehicles=n_vehicles,
+                agents=n_agents,
+                steps=steps,
+                world_stock=world_stock,
+                world_fast=world_fast,
+                world_ratio=world_fast / world_stock,
+                full_stock=full_stock,
+                full_fast=full_fast,
+                full_ratio=full_fast / full_stock,
+                identical=bool(same_world and same_full),
+                socialrow=bench_socialrow_env(n_vehicles, n_agents, steps),
+            )
+            cells.append(cell)
+            if progress:
+                print(format_row(cell), flush=True)
+    return cells
+
+
+HEADER = (
+    f"{'vehicles':>8} {'agents':>6} | {'world stock':>11} {'fast':>8} {'ratio':>6} | "
+    f"{'full stock':>10} {'fast':>8} {'ratio':>6} | {'same':>4} | {'socialrow':>9}"
+)
+
+
+def format_row(cell: Cell) -> str:
+    """One table row; rates in steps/s."""
+    socialrow = f"{cell.socialrow:9.1f}" if cell.socialrow is not None else f"{'-':>9}"
+    return (
+        f"{cell.vehicles:8d} {cell.agents:6d} | {cell.world_stock:11.1f} {cell.world_fast:8.1f} "
+        f"{cell.world_ratio:5.1f}x | {cell.full_stock:10.1f} {cell.full_fast:8.1f} "
+        f"{cell.full_ratio:5.1f}x | {'yes' if cell.identical else 'NO':>4} | {socialrow}"
+    )
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the benchmark; print the table and optionally write JSON. Returns the exit status."""
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--quick", action="store_true", help="2 x 2 cells, 20 steps each")
+    parser.add_argument("--steps", type=int, default=None, help="timed steps per measurement")
+    parser.add_argument("--json", type=Path, default=None, help="write the results here")
+    args = parser.parse_args(argv)
+    steps = args.steps or (20 if args.quick else 100)
+    vehicles, agents = (QUICK_VEHICLES, QUICK_AGENTS) if args.quick else (VEHICLES, AGENTS)
+    print(f"steps/s, {steps} timed steps per measurement, 10 Hz, one process")
+    print(HEADER)
+    cells = run(vehicles, agents, steps)
+    if args.json is not None:
+        payload = {
+            "meta": {
+                "steps": steps,
+                "python": platform.python_version(),
+                "highway_env": version("highway-env"),
+                "numpy": np.__version__,
+                "machine": platform.machine(),
+                "processor": platform.processor() or platform.machine(),
+                "cpu_count": os.cpu_count(),
+            },
+            "cells": [asdict(cell) for cell in cells],
+        }
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        args.json.write_text(json.dumps(payload, indent=2) + "\n")
+    return 0 if all(cell.identical for cell in cells) else 1
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
