@@ -71,6 +71,11 @@ class Cell:
     full_ratio: float
     identical: bool
     socialrow: float | None = None
+    """socialrow's env, steps/s (idm agents, env.step only)."""
+    socialrow_ratio: float | None = None
+    """socialrow's env against stock highway-env's full step."""
+    metrics_share: float | None = None
+    """Share of socialrow's step spent in the metrics layer."""
 
 
 def highway_config(n_vehicles: int, n_agents: int) -> dict[str, Any]:
@@ -164,42 +169,67 @@ def bench_full(n_vehicles: int, n_agents: int, steps: int, seed: int = 0) -> tup
 # Hook: socialrow's own PettingZoo env. Skipped (None) while socialrow.envs.parallel_env does not
 # import or cannot build the cell.
 # ------------------------------------------------------------------------------------------------
-def bench_socialrow_env(n_vehicles: int, n_agents: int, steps: int) -> float | None:
-    """Steps/s of ``socialrow.envs.parallel_env`` with ``n_vehicles`` vehicles, or ``None``.
+def bench_socialrow_env(
+    n_vehicles: int, n_agents: int, steps: int, density: str | float | None = None
+) -> tuple[float, float] | None:
+    """Steps/s of ``socialrow.envs.parallel_env`` and the metrics layer's share of a step.
 
     The density is chosen so that the env's simulated stretch holds ``n_vehicles`` vehicles
-    (agents included): ``density = 1000 · n_vehicles / stretch_m`` [vehicles/km]. Every agent
-    sends ``{"maneuver": 1, "control": [0, 0]}`` (keep lane, no offset, no acceleration).
+    (agents included): ``density = 1000 · n_vehicles / stretch_m`` [vehicles/km], unless a
+    preset is given. Agents are driven by the ``idm`` rule agent; only ``env.step`` is timed.
+    The metrics share is the time spent in ``ViolationTracker.update_snapshot`` (A_ROW boxes
+    and violation events of every vehicle) and ``EpisodeRecorder.update`` (THW, TTC, lanes)
+    over the whole step time. ``None`` when the cell is outside the env's valid configurations.
     """
-    try:
-        from socialrow.envs import parallel_env
-        from socialrow.envs.config import EnvConfig
+    from socialrow.agents import load
+    from socialrow.envs import parallel_env
+    from socialrow.envs.config import EnvConfig
 
-        stretch_m = EnvConfig().stretch_m
-    except Exception:
-        return None
+    stretch_m = EnvConfig().stretch_m
     try:
         env = parallel_env(
-            scenario="highway", density=1000.0 * n_vehicles / stretch_m, n_agents=n_agents, seed=0
+            scenario="highway",
+            density=density if density is not None else 1000.0 * n_vehicles / stretch_m,
+            n_agents=n_agents,
+            seed=0,
+            duration_s=1e4,
         )
-        env.reset(seed=0)
-    except (ValueError, TypeError):  # the cell is outside the env's valid configurations
+    except (ValueError, TypeError):
         return None
-    control = np.zeros(2, np.float32)
+    drivers = {a: load("idm") for a in env.possible_agents}
+    metrics_time = [0.0]
 
-    def step() -> None:
+    def timed(method: Callable[..., Any]) -> Callable[..., Any]:
+        def wrapper(*args: Any, **kwargs: Any) -> Any:
+            start = time.perf_counter()
+            try:
+                return method(*args, **kwargs)
+            finally:
+                metrics_time[0] += time.perf_counter() - start
+
+        return wrapper
+
+    def reset() -> tuple[dict, dict]:
+        for k, driver in enumerate(drivers.values()):
+            driver.reset(seed=k)
+        out = env.reset(seed=0)
+        env._tracker.update_snapshot = timed(env._tracker.update_snapshot)  # type: ignore[method-assign]
+        env._recorder.update = timed(env._recorder.update)  # type: ignore[method-assign]
+        return out
+
+    obs, infos = reset()
+    step_time = 0.0
+    for k in range(WARMUP + steps):
         if not env.agents:
-            env.reset(seed=0)
-        env.step({agent: {"maneuver": 1, "control": control} for agent in env.agents})
-
-    for _ in range(WARMUP):
-        step()
-    start = time.perf_counter()
-    for _ in range(steps):
-        step()
-    rate = steps / (time.perf_counter() - start)
+            obs, infos = reset()
+        actions = {a: drivers[a].act(obs[a], infos[a]) for a in env.agents}
+        if k == WARMUP:
+            step_time, metrics_time[0] = 0.0, 0.0
+        start = time.perf_counter()
+        obs, _, _, _, infos = env.step(actions)
+        step_time += time.perf_counter() - start
     env.close()
-    return rate
+    return steps / step_time, metrics_time[0] / step_time
 
 
 def run(
@@ -222,8 +252,11 @@ def run(
                 full_fast=full_fast,
                 full_ratio=full_fast / full_stock,
                 identical=bool(same_world and same_full),
-                socialrow=bench_socialrow_env(n_vehicles, n_agents, steps),
             )
+            measured = bench_socialrow_env(n_vehicles + n_agents, n_agents, steps)
+            if measured is not None:
+                cell.socialrow, cell.metrics_share = measured
+                cell.socialrow_ratio = cell.socialrow / full_stock
             cells.append(cell)
             if progress:
                 print(format_row(cell), flush=True)
@@ -232,18 +265,64 @@ def run(
 
 HEADER = (
     f"{'vehicles':>8} {'agents':>6} | {'world stock':>11} {'fast':>8} {'ratio':>6} | "
-    f"{'full stock':>10} {'fast':>8} {'ratio':>6} | {'same':>4} | {'socialrow':>9}"
+    f"{'full stock':>10} {'fast':>8} {'ratio':>6} | {'same':>4} | {'socialrow':>9} "
+    f"{'vs stock':>8} {'metrics':>7}"
 )
 
 
 def format_row(cell: Cell) -> str:
     """One table row; rates in steps/s."""
-    socialrow = f"{cell.socialrow:9.1f}" if cell.socialrow is not None else f"{'-':>9}"
+    if cell.socialrow is not None:
+        socialrow = (
+            f"{cell.socialrow:9.1f} {cell.socialrow_ratio:7.1f}x {100 * cell.metrics_share:6.1f}%"
+        )
+    else:
+        socialrow = f"{'-':>9} {'-':>8} {'-':>7}"
     return (
         f"{cell.vehicles:8d} {cell.agents:6d} | {cell.world_stock:11.1f} {cell.world_fast:8.1f} "
         f"{cell.world_ratio:5.1f}x | {cell.full_stock:10.1f} {cell.full_fast:8.1f} "
         f"{cell.full_ratio:5.1f}x | {'yes' if cell.identical else 'NO':>4} | {socialrow}"
     )
+
+
+def run_presets(agents: Sequence[int], steps: int) -> list[dict[str, Any]]:
+    """socialrow's env at the density presets against stock with as many vehicles."""
+    from socialrow.envs import DENSITY_PRESETS
+    from socialrow.envs.config import EnvConfig
+
+    print(
+        "\ndensity presets (400 m stretch): socialrow env vs stock highway-env, same vehicle count"
+    )
+    print(
+        f"{'density':>8} {'vehicles':>8} {'agents':>6} | {'stock':>7} {'socialrow':>9} "
+        f"{'ratio':>6} {'metrics':>7}"
+    )
+    rows = []
+    for name, density in DENSITY_PRESETS.items():
+        total = EnvConfig(density_veh_km=density).total_vehicles
+        for n_agents in agents:
+            stock, _, _ = bench_full(total - n_agents, n_agents, steps)
+            measured = bench_socialrow_env(total, n_agents, steps, density=name)
+            if measured is None:
+                continue
+            rate, share = measured
+            rows.append(
+                {
+                    "density": name,
+                    "vehicles": total,
+                    "agents": n_agents,
+                    "stock": stock,
+                    "socialrow": rate,
+                    "ratio": rate / stock,
+                    "metrics_share": share,
+                }
+            )
+            print(
+                f"{name:>8} {total:8d} {n_agents:6d} | {stock:7.1f} {rate:9.1f} "
+                f"{rate / stock:5.1f}x {100 * share:6.1f}%",
+                flush=True,
+            )
+    return rows
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -258,6 +337,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     print(f"steps/s, {steps} timed steps per measurement, 10 Hz, one process")
     print(HEADER)
     cells = run(vehicles, agents, steps)
+    presets = run_presets(agents, steps)
     if args.json is not None:
         payload = {
             "meta": {
@@ -270,6 +350,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                 "cpu_count": os.cpu_count(),
             },
             "cells": [asdict(cell) for cell in cells],
+            "presets": presets,
         }
         args.json.parent.mkdir(parents=True, exist_ok=True)
         args.json.write_text(json.dumps(payload, indent=2) + "\n")
