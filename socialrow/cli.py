@@ -135,9 +135,16 @@ SHORT_TITLES = {
 }
 
 
+def format_number(value: object, digits: int = 3) -> str:
+    """See :func:`socialrow.evaluate.format_number` (imported lazily: it pulls in the env)."""
+    from socialrow.evaluate import format_number as fmt
+
+    return fmt(value, digits)
+
+
 def _print_summary(summary: list[dict]) -> None:
     """The Table IV/V summary as a rich table (mean ± 95 % CI half-width)."""
-    from socialrow.evaluate import TABLE_COLUMNS, format_number
+    from socialrow.evaluate import TABLE_COLUMNS
 
     table = Table(title="socialrow evaluation: mean ± 95% CI over episodes")
     table.add_column("density", no_wrap=True)
@@ -152,6 +159,86 @@ def _print_summary(summary: list[dict]) -> None:
         ]
         table.add_row(str(row["density"]), str(row["agent"]), *cells, str(row.get("n", "")))
     console.print(table)
+
+
+@app.command()
+def score(
+    files: Annotated[
+        list[Path],
+        typer.Argument(
+            help="Recordings: CSV/Parquet tables, folders, archives or CommonRoad .xml."
+        ),
+    ],
+    format: Annotated[
+        str,
+        typer.Option("--format", help="auto | highd | ngsim | interaction | commonroad | generic."),
+    ] = "auto",
+    columns: Annotated[
+        str | None, typer.Option(help="Column renaming old=new,... (e.g. car=vehicle_id,px=x_m).")
+    ] = None,
+    units: Annotated[str, typer.Option(help="Length units of the file: auto | m | ft.")] = "auto",
+    density: Annotated[
+        str,
+        typer.Option(
+            help="A_ROW density ρ [veh/km, all lanes]: a number, or auto (measured per frame)."
+        ),
+    ] = "auto",
+    out: Annotated[
+        Path | None,
+        typer.Option(help="Per-vehicle scores: .csv, .parquet or .json (written atomically)."),
+    ] = None,
+    events: Annotated[
+        Path | None,
+        typer.Option("--events", help="Every ROW violation event: .csv, .parquet or .json."),
+    ] = None,
+) -> None:
+    """Score recorded trajectories for ROW violations, THW, TTC, comfort and lane changes."""
+    from socialrow.metrics.readers import TrajectoryError
+    from socialrow.metrics.scoring import score_files
+
+    try:
+        with _progress() as bar:
+            task = bar.add_task("frames", total=None)
+            results = score_files(
+                files,
+                format=format,
+                columns=columns,
+                units=units,
+                density=density,
+                out=out,
+                events_out=events,
+                progress=lambda done, total: bar.update(task, completed=done, total=total),
+            )
+    except (TrajectoryError, ValueError, OSError) as exc:
+        raise fail(" ".join(str(exc).split())) from None
+    table = Table(title="socialrow score")
+    for column in (
+        "file",
+        "format",
+        "vehicles",
+        "frames",
+        "ROW viol.",
+        "headway intr.",
+        "median min THW s",
+    ):
+        table.add_column(column, justify="left" if column in ("file", "format") else "right")
+    for path, result in zip(files, results, strict=True):
+        summary = result.summary()
+        table.add_row(
+            str(path),
+            f"{result.info.format}{' (detected)' if result.info.detected else ''}",
+            str(summary.get("vehicles", "")),
+            str(summary.get("frames", "")),
+            str(summary.get("row_violations", "")),
+            str(summary.get("headway_intrusions", "")),
+            format_number(summary.get("median_min_thw_s"), 2),
+        )
+        for warning in result.info.warnings:
+            err_console.print(f"[yellow]warning:[/] {path}: {warning}", highlight=False)
+    console.print(table)
+    for path in (out, events):
+        if path is not None:
+            console.print(f"wrote {path}")
 
 
 @app.command("agents")

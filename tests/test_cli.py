@@ -60,3 +60,42 @@ def test_evaluate_writes_outputs(tmp_path: Path, capsys: pytest.CaptureFixture) 
     }
     assert "idm" in capsys.readouterr().out
     assert main(argv) == 0  # resumes: nothing left to run, same summary
+
+
+DATA = Path(__file__).resolve().parent / "data"
+
+
+def test_score_writes_scores_and_events(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
+    out, events = tmp_path / "scores.csv", tmp_path / "events.json"
+    argv = [
+        "score",
+        str(DATA / "ngsim_i80_pairs_cut.parquet"),
+        "--out",
+        str(out),
+        "--events",
+        str(events),
+    ]
+    assert main(argv) == 0
+    header = out.read_text().splitlines()[0]
+    assert "row_violations" in header and "min_thw_s" in header
+    assert events.exists()
+    assert "ngsim (detected)" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize(
+    ("argv", "message"),
+    [
+        (["score", "/no/such/file.csv"], "no such file"),
+        (["score", str(DATA / "README.md")], "README.md"),
+        (["score", str(DATA / "ngsim_i80_pairs_cut.parquet"), "--format", "weird"], "weird"),
+    ],
+)
+def test_score_bad_input_exits_2(
+    argv: list[str], message: str, capsys: pytest.CaptureFixture, tmp_path: Path
+) -> None:
+    out = tmp_path / "kept.csv"
+    out.write_text("previous results\n")
+    assert main([*argv, "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert message in err and "Traceback" not in err
+    assert out.read_text() == "previous results\n"  # nothing already written is lost

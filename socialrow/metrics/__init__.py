@@ -24,6 +24,9 @@ from socialrow.metrics.kinematics import (
     yaw_rate,
 )
 from socialrow.metrics.overlap import candidate_pairs, penetration_depth, polygon_overlap_area
+
+# after the core: the scorer builds on it
+from socialrow.metrics.readers import TrajectoryError, read_trajectories
 from socialrow.metrics.recorder import EPISODE_METRICS_FIELDS, EpisodeMetrics, EpisodeRecorder
 from socialrow.metrics.rewards import (
     RewardWeights,
@@ -36,6 +39,7 @@ from socialrow.metrics.rewards import (
     speed_reward,
     terminal_reward,
 )
+from socialrow.metrics.scoring import ScoreOptions, Scores, score_files, score_trajectories
 from socialrow.metrics.snapshot import Snapshot
 from socialrow.metrics.summary import mean_ci95, summarize
 from socialrow.metrics.violations import StepViolations, ViolationEvent, ViolationTracker
@@ -47,9 +51,12 @@ __all__ = [
     "EpisodeMetrics",
     "EpisodeRecorder",
     "RewardWeights",
+    "ScoreOptions",
+    "Scores",
     "Snapshot",
     "SpeedTerm",
     "StepViolations",
+    "TrajectoryError",
     "ViolationEvent",
     "ViolationTracker",
     "arow_boxes",
@@ -64,11 +71,14 @@ __all__ = [
     "penetration_depth",
     "polygon_areas",
     "polygon_overlap_area",
+    "read_trajectories",
     "rectangle_corners",
     "row_reward",
     "row_rewards",
     "safety_reward",
     "sce_reward",
+    "score_files",
+    "score_trajectories",
     "speed_reward",
     "summarize",
     "terminal_reward",

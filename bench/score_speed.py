@@ -1,0 +1,158 @@
+"""How fast ``score_trajectories`` scores recordings, against reading the same CSV with pyarrow.
+
+Generates highway traffic (4 lanes, one direction, a fixed number of vehicles per frame,
+rows sorted by vehicle like highD's tracks files), writes it as a generic CSV and, for each
+size, in a fresh process (so that peak memory is its own):
+
+* ``read``: ``pyarrow.csv.read_csv`` of the whole file (all columns, all cores),
+* ``load``: socialrow's reader (batches, checks, sorting, derived heading) alone,
+* ``score``: ``score_trajectories`` end to end (reading included),
+
+and prints rows/s, µs per row, the ratio score/read and the peak resident memory. Ratios are
+measured in one run on one machine; absolute numbers are for that machine only.
+
+    python bench/score_speed.py            # 10k, 100k, 1M, 10M rows
+    python bench/score_speed.py --quick    # stops at 1M
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import resource
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+import pyarrow as pa
+import pyarrow.csv as pacsv
+
+DT_S = 0.1
+LIFE_FRAMES = 300  # each vehicle is seen for 30 s
+
+
+def generate(rows: int, per_frame: int, seed: int = 0) -> pa.Table:
+    """Highway traffic with about ``per_frame`` vehicles in every frame, ``rows`` rows.
+
+    Vehicles enter at x = 0 every ``LIFE_FRAMES / per_frame`` frames on lanes 0-3 in turn at
+    22-28 m/s, drift ±0.2 m laterally, and one in five changes lane once; faster vehicles
+    catch up with slower ones, which gives headway intrusions and some cut-ins.
+    """
+    rng = np.random.default_rng(seed)
+    n_veh = max(1, -(-rows // LIFE_FRAMES))
+    entry = (np.arange(n_veh) * LIFE_FRAMES // per_frame).astype(np.int64)
+    lane0 = np.arange(n_veh) % 4
+    change = rng.uniform(size=n_veh) < 0.2
+    lane1 = np.where(change, np.clip(lane0 + rng.choice([-1, 1], n_veh), 0, 3), lane0)
+    speed = rng.uniform(22.0, 28.0, n_veh)
+    k = np.tile(np.arange(LIFE_FRAMES), n_veh)
+    vid = np.repeat(np.arange(n_veh), LIFE_FRAMES)
+    t_life = k * DT_S
+    frac = np.clip((t_life - 10.0) / 3.0, 0.0, 1.0)  # lane change between 10 s and 13 s
+    y = 3.7 * (lane0[vid] + (lane1[vid] - lane0[vid]) * frac) + rng.normal(0, 0.1, k.size)
+    v = speed[vid] + 0.5 * np.sin(t_life / 3.0 + vid)
+    x = speed[vid] * t_life - 1.5 * np.cos(t_life / 3.0 + vid) + 1.5 * np.cos(vid)
+    frame = entry[vid] + k
+    table = pa.table(
+        {
+            "vehicle_id": vid,
+            "frame": frame,
+            "t_s": np.round(frame * DT_S, 3),
+            "x_m": np.round(x, 3),
+            "y_m": np.round(y, 3),
+            "speed_mps": np.round(v, 3),
+            "length_m": np.repeat(np.round(rng.uniform(4.0, 5.5, n_veh), 2), LIFE_FRAMES),
+            "width_m": np.repeat(np.round(rng.uniform(1.7, 2.0, n_veh), 2), LIFE_FRAMES),
+        }
+    )
+    return table.slice(0, rows)
+
+
+def peak_rss_mib() -> float:
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+
+
+def measure(path: str) -> dict[str, float]:
+    """Times reading and scoring one file (run in a fresh process)."""
+    from socialrow.metrics.readers import read_trajectories
+    from socialrow.metrics.scoring import score_trajectories
+
+    t0 = time.perf_counter()
+    table = pacsv.read_csv(path)
+    t_read = time.perf_counter() - t0
+    rows = table.num_rows
+    del table
+    t0 = time.perf_counter()
+    tr = read_trajectories(path)
+    t_load = time.perf_counter() - t0
+    frames = tr.info.num_frames
+    del tr
+    rss_before = peak_rss_mib()
+    t0 = time.perf_counter()
+    sc = score_trajectories(path)
+    t_score = time.perf_counter() - t0
+    return {
+        "rows": rows,
+        "frames": frames,
+        "read_s": t_read,
+        "load_s": t_load,
+        "score_s": t_score,
+        "events": len(sc.events),
+        "peak_rss_mib": peak_rss_mib(),
+        "rss_before_score_mib": rss_before,
+    }
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true", help="stop at 1M rows")
+    parser.add_argument("--per-frame", type=int, default=50, help="vehicles per frame")
+    parser.add_argument("--sizes", type=str, default=None, help="comma-separated row counts")
+    parser.add_argument("--json", type=Path, default=None, help="also write the results here")
+    parser.add_argument("--_measure", type=str, default=None, help=argparse.SUPPRESS)
+    args = parser.parse_args(argv)
+    if args._measure:
+        print(json.dumps(measure(args._measure)))
+        return 0
+    if args.sizes:
+        sizes = [int(s) for s in args.sizes.split(",")]
+    else:
+        sizes = [10_000, 100_000, 1_000_000] + ([] if args.quick else [10_000_000])
+    results = []
+    with tempfile.TemporaryDirectory(prefix="socialrow-bench-") as tmp:
+        for n in sizes:
+            path = Path(tmp) / f"traffic_{n}.csv"
+            pacsv.write_csv(generate(n, args.per_frame), path)
+            out = subprocess.run(
+                [sys.executable, __file__, "--_measure", str(path)],
+                check=True,
+                capture_output=True,
+                text=True,
+            )
+            r = json.loads(out.stdout.strip().splitlines()[-1])
+            r["file_mib"] = path.stat().st_size / 2**20
+            path.unlink()
+            results.append(r)
+            us = 1e6 * r["score_s"] / r["rows"]
+            print(
+                f"{r['rows']:>10,} rows {r['frames']:>8,} frames {r['file_mib']:7.1f} MiB | "
+                f"read {r['read_s']:7.2f} s  load {r['load_s']:7.2f} s  score {r['score_s']:8.2f} s"
+                f" | {r['rows'] / r['score_s']:>9,.0f} rows/s  {us:6.2f} µs/row"
+                f"  score/read {r['score_s'] / r['read_s']:6.1f}x"
+                f" | peak RSS {r['peak_rss_mib']:7.0f} MiB  events {r['events']}",
+                flush=True,
+            )
+    if len(results) >= 3:  # per-row cost of the largest size against the second smallest
+        ref, big = results[1], results[-1]
+        growth = (big["score_s"] / big["rows"]) / (ref["score_s"] / ref["rows"])
+        print(f"cost per row, {big['rows']:,} vs {ref['rows']:,} rows: {growth:.2f}x")
+    if args.json:
+        args.json.write_text(json.dumps(results, indent=1))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,432 @@
+"""socialrow's canonical trajectory frame and the checks and repairs that lead to it.
+
+Every reader ends in :class:`Trajectories`: one row per (vehicle, frame), sorted by frame then
+vehicle id, with the columns of :data:`CANONICAL_COLUMNS`:
+
+=================  =====  ==========================================================
+column             unit   meaning
+=================  =====  ==========================================================
+``vehicle_id``     –      integer id (text ids are numbered, see ``info.id_labels``)
+``frame``          –      integer frame number; frames are ``dt_s`` apart
+``t_s``            s      time
+``x_m``, ``y_m``   m      centre of the vehicle
+``heading_rad``    rad    heading (from the data, its velocity, or its motion)
+``speed_mps``      m/s    speed (from the data, its velocity, or its motion)
+``length_m``       m      length along the heading, > 0
+``width_m``        m      width across the heading, > 0
+``lane_id``        –      lane from the data, ``-1`` where the data has none
+=================  =====  ==========================================================
+
+Checks and repairs (each a :class:`TrajectoryError` naming file, column and row, or a note in
+``info``):
+
+* rows in any order are **sorted** (by vehicle and frame to derive motion, then by frame and
+  vehicle); two rows of one vehicle for one frame (or one time) are **refused**;
+* a time column that goes backwards while frames go forwards is refused;
+* headings missing from the data come from the velocity vector, or else from the motion over
+  ``heading_window_s`` (central difference); while a vehicle stands still it keeps its last
+  heading; speeds missing come from the velocity vector or the same central difference;
+* a vehicle seen in a single frame is kept (it has no motion: speed 0 unless the data gives
+  one) and listed in ``info.warnings``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+
+import numpy as np
+import pyarrow as pa
+from numpy.typing import NDArray
+
+from socialrow.metrics.readers.columns import RawTable
+from socialrow.metrics.readers.formats import Prepared
+
+FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.int64]
+
+CANONICAL_COLUMNS: tuple[str, ...] = (
+    "vehicle_id",
+    "frame",
+    "t_s",
+    "x_m",
+    "y_m",
+    "heading_rad",
+    "speed_mps",
+    "length_m",
+    "width_m",
+    "lane_id",
+)
+
+MIN_HEADING_SPEED_MPS = 0.5
+"""Below this speed a velocity vector's direction is not trusted as heading [m/s]."""
+MIN_HEADING_DISPLACEMENT_M = 0.25
+"""Below this displacement over the heading window the motion gives no heading [m]."""
+
+
+@dataclass(frozen=True)
+class ReadInfo:
+    """What a reader did.
+
+    Attributes:
+        source: the path (or ``"<table>"``) read.
+        format: the format read (``highd``, ``ngsim``, ``interaction``, ``commonroad``,
+            ``generic``).
+        detected: ``True`` when ``format="auto"`` chose it.
+        dt_s: time between frames [s].
+        units: ``"m"`` or ``"ft"``: the length unit of the source.
+        lane_source: ``"data"`` (a lane column), ``"lanelets"`` (CommonRoad map) or
+            ``"none"`` (``lane_id`` is -1; scoring clusters lateral positions).
+        time_origin_s: subtracted from the source's clock (NGSIM ``Global_Time``) [s].
+        num_rows: rows read.
+        num_vehicles: distinct vehicles.
+        num_frames: distinct frames.
+        notes: conversions applied (coordinate swaps, unit conversion, frame alignment …).
+        warnings: assumptions made (default sizes, single-frame vehicles …).
+        id_labels: vehicle id → the source's text id, when ids were text.
+    """
+
+    source: str
+    format: str
+    detected: bool
+    dt_s: float
+    units: str
+    lane_source: str
+    time_origin_s: float
+    num_rows: int
+    num_vehicles: int
+    num_frames: int
+    notes: tuple[str, ...] = ()
+    warnings: tuple[str, ...] = ()
+    id_labels: Mapping[int, str] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class Trajectories:
+    """A recording in socialrow's canonical frame (see the module docstring).
+
+    All arrays have shape ``(R,)`` and are sorted by ``(frame, vehicle_id)``.
+    """
+
+    vehicle_id: IntArray
+    frame: IntArray
+    t_s: FloatArray
+    x_m: FloatArray
+    y_m: FloatArray
+    heading_rad: FloatArray
+    speed_mps: FloatArray
+    length_m: FloatArray
+    width_m: FloatArray
+    lane_id: IntArray
+    info: ReadInfo
+
+    @property
+    def num_rows(self) -> int:
+        """R, the number of (vehicle, frame) rows."""
+        return int(self.vehicle_id.shape[0])
+
+    def frame_starts(self) -> IntArray:
+        """Row index where each distinct frame starts, plus ``R`` at the end: ``(F + 1,)``."""
+        if self.num_rows == 0:
+            return np.zeros(1, dtype=np.int64)
+        cut = np.flatnonzero(np.diff(self.frame)) + 1
+        return np.concatenate([[0], cut, [self.num_rows]]).astype(np.int64)
+
+    def to_arrow(self) -> pa.Table:
+        """The canonical columns as a pyarrow table (info in the schema metadata)."""
+        arrays = [pa.array(getattr(self, c)) for c in CANONICAL_COLUMNS]
+        meta = {"socialrow.format": self.info.format, "socialrow.source": self.info.source}
+        return pa.Table.from_arrays(arrays, names=list(CANONICAL_COLUMNS), metadata=meta)
+
+    def with_lanes(self, lane_id: IntArray, lane_source: str) -> Trajectories:
+        """A copy with other lane ids (e.g. from lateral clustering)."""
+        from dataclasses import replace
+
+        return replace(self, lane_id=lane_id, info=replace(self.info, lane_source=lane_source))
+
+
+def _segments(sorted_vcode: IntArray) -> tuple[IntArray, IntArray]:
+    """Per-row start and end (exclusive) of each row's vehicle segment in vehicle order."""
+    n = sorted_vcode.shape[0]
+    cut = np.flatnonzero(np.diff(sorted_vcode)) + 1
+    starts = np.concatenate([[0], cut]).astype(np.int64)
+    ends = np.concatenate([cut, [n]]).astype(np.int64)
+    lengths = ends - starts
+    return np.repeat(starts, lengths), np.repeat(ends, lengths)
+
+
+def _fill_within(
+    values: FloatArray, valid: NDArray[np.bool_], start: IntArray, end: IntArray
+) -> tuple[FloatArray, NDArray[np.bool_]]:
+    """Forward-fills invalid entries from the same segment, then back-fills the leading ones.
+
+    Returns:
+        The filled values and whether each entry could be filled.
+    """
+    n = values.shape[0]
+    ar = np.arange(n)
+    fwd = np.where(valid, ar, -1)
+    np.maximum.accumulate(fwd, out=fwd)
+    ok_f = fwd >= start
+    bwd = np.where(valid, ar, n)
+    bwd = np.minimum.accumulate(bwd[::-1])[::-1]
+    ok_b = bwd < end
+    src = np.where(ok_f, fwd, np.where(ok_b, bwd, 0))
+    return values[src], ok_f | ok_b
+
+
+def _dominant_axis(heading: FloatArray, weight: FloatArray) -> float:
+    """Axial (mod π) mean direction of headings [rad]."""
+    if heading.size == 0:
+        return 0.0
+    z = np.sum(weight * np.exp(2j * heading))
+    return float(np.angle(z) / 2.0) if abs(z) > 0 else 0.0
+
+
+def finalize(
+    p: Prepared,
+    *,
+    source: str,
+    detected: bool,
+    heading_window_s: float = 1.0,
+    lane_source: str | None = None,
+) -> Trajectories:
+    """Sorts, checks and completes a prepared recording.
+
+    The prepared arrays are released as soon as their sorted copies exist, so that the peak
+    memory stays a small multiple of the canonical table.
+
+    Args:
+        p: the prepared recording (any row order); its arrays are consumed.
+        source: label for ``info.source``.
+        detected: whether the format was auto-detected.
+        heading_window_s: span of the central difference that derives heading and speed from
+            motion [s].
+        lane_source: overrides ``info.lane_source``.
+
+    Returns:
+        The canonical recording.
+
+    Raises:
+        TrajectoryError: on duplicate (vehicle, frame) rows, time going backwards within a
+            vehicle, or times off the frame grid.
+    """
+    raw = p.raw
+    n = p.vehicle_id.shape[0]
+    vid = p.vehicle_id
+    vmin = int(vid.min())
+    vrange = int(vid.max()) - vmin + 1
+    warnings = list(p.warnings)
+    notes = list(p.notes)
+    time_col = "time" if "time" in raw.columns else None
+    lane_given = bool((p.lane_id >= 0).any())
+    assert p.t_s is not None
+
+    # 1. vehicle order, frames, time checks
+    if p.frames_from_time:
+        order = np.lexsort((p.t_s, vid))
+        vid_v = vid[order]
+        t_v = p.t_s[order]
+        same = vid_v[1:] == vid_v[:-1]
+        _check_duplicates(raw, order, same & (t_v[1:] == t_v[:-1]), vid_v, t_v, "time", "time")
+        dt = _mode_step(np.diff(t_v)[same], p.frame_rate_hz)
+        grid = (t_v - float(p.t_s.min())) / dt
+        frame_v = np.round(grid).astype(np.int64)
+        bad = np.flatnonzero(np.abs(grid - frame_v) > 0.25)
+        del grid
+        if bad.size:
+            i = int(order[bad[0]])
+            raise raw.error(
+                time_col,
+                i,
+                f"time {p.t_s[i] + p.time_origin_s:.6g} s is off the {dt:g} s frame grid "
+                "(irregular sampling is not supported)",
+            )
+    else:
+        assert p.frame is not None
+        frame = p.frame.astype(np.int64)
+        p.frame = None
+        fmin = int(frame.min())
+        span = int(frame.max()) - fmin + 1
+        if vrange * span < 2**62:
+            order = np.argsort((vid - vmin) * span + (frame - fmin), kind="stable")
+        else:  # pragma: no cover - astronomically sparse ids and frames
+            order = np.lexsort((frame, vid))
+        vid_v = vid[order]
+        frame_v = frame[order]
+        del frame
+        same = vid_v[1:] == vid_v[:-1]
+        _check_duplicates(
+            raw, order, same & (frame_v[1:] == frame_v[:-1]), vid_v, frame_v, "frame", "frame"
+        )
+        t_v = p.t_s[order]
+        if time_col is not None:
+            back = np.flatnonzero(same & (t_v[1:] <= t_v[:-1]))
+            if back.size:
+                k = int(back[0])
+                raise raw.error(
+                    time_col,
+                    int(order[k + 1]),
+                    f"time goes backwards for vehicle {_shown(raw, vid_v[k])}: frame "
+                    f"{frame_v[k + 1]} at {t_v[k + 1]:.6g} s after frame {frame_v[k]} at "
+                    f"{t_v[k]:.6g} s",
+                )
+        if p.frame_rate_hz is not None and time_col is None:
+            dt = 1.0 / p.frame_rate_hz
+        else:
+            dframe = np.diff(frame_v)[same]
+            dt = _mode_step(np.diff(t_v)[same] / np.maximum(dframe, 1), p.frame_rate_hz)
+            del dframe
+    p.t_s = None
+    if np.any(order[1:] < order[:-1]):
+        notes.append("rows sorted by vehicle and frame")
+
+    # 2. motion-derived quantities, in vehicle order
+    start, end = _segments(vid_v)
+    x_v = p.x_m[order]
+    y_v = p.y_m[order]
+    p.x_m = p.y_m = _EMPTY
+    k = max(1, round(heading_window_s / (2.0 * dt)))
+    ar = np.arange(n)
+    lo = np.maximum(ar - k, start)
+    hi = np.minimum(ar + k, end - 1)
+    del ar
+    dx, dy, dtt = x_v[hi] - x_v[lo], y_v[hi] - y_v[lo], t_v[hi] - t_v[lo]
+    del lo, hi
+    disp = np.hypot(dx, dy)
+    if p.speed_mps is not None:
+        speed_v = p.speed_mps[order]
+    elif p.vx_mps is not None and p.vy_mps is not None:
+        speed_v = np.hypot(p.vx_mps[order], p.vy_mps[order])
+    else:
+        with np.errstate(divide="ignore", invalid="ignore"):
+            speed_v = np.where(dtt > 0, disp / np.where(dtt > 0, dtt, 1.0), 0.0)
+        notes.append(f"speed from motion (central difference over {2 * k * dt:g} s)")
+    p.speed_mps = None
+    del dtt
+    if p.heading_rad is not None:
+        heading_v = np.asarray(p.heading_rad[order], dtype=np.float64)
+    else:
+        valid = disp >= MIN_HEADING_DISPLACEMENT_M
+        heading_v = np.arctan2(dy, dx)
+        if p.vx_mps is not None and p.vy_mps is not None:
+            vx, vy = p.vx_mps[order], p.vy_mps[order]
+            valid_v = np.hypot(vx, vy) >= MIN_HEADING_SPEED_MPS
+            heading_v = np.where(valid_v, np.arctan2(vy, vx), heading_v)
+            valid |= valid_v
+            del vx, vy, valid_v
+            notes.append("heading from the velocity vector")
+        else:
+            notes.append(f"heading from motion (central difference over {2 * k * dt:g} s)")
+        if not valid.all():
+            heading_v, filled = _fill_within(heading_v, valid, start, end)
+            if not filled.all():
+                axis = _dominant_axis(heading_v[filled], np.ones(int(filled.sum())))
+                heading_v = np.where(filled, heading_v, axis)
+                still = np.unique(vid_v[~filled])
+                warnings.append(
+                    f"{still.size} vehicle(s) never move (e.g. {_shown(raw, still[0])}); "
+                    "heading set to the road's dominant direction"
+                )
+        del valid
+    p.heading_rad = p.vx_mps = p.vy_mps = None
+    del dx, dy, disp
+    heading_v = np.arctan2(np.sin(heading_v), np.cos(heading_v))
+    length_v = p.length_m[order]
+    p.length_m = _EMPTY
+    if p.position_reference == "front":
+        x_v -= 0.5 * length_v * np.cos(heading_v)
+        y_v -= 0.5 * length_v * np.sin(heading_v)
+    seg_len = end - start
+    singles = np.unique(vid_v[seg_len == 1])
+    del start, end, seg_len
+    if singles.size:
+        warnings.append(
+            f"{singles.size} vehicle(s) seen in a single frame (e.g. {_shown(raw, singles[0])}): "
+            "no motion to score for them"
+        )
+    num_vehicles = 1 + int(np.count_nonzero(~same)) if n else 0
+    del same
+
+    # 3. canonical order: frame, then vehicle
+    fmin = int(frame_v.min())
+    fspan = int(frame_v.max()) - fmin + 1
+    if vrange * fspan < 2**62:
+        final = np.argsort((frame_v - fmin) * vrange + (vid_v - vmin), kind="stable")
+    else:  # pragma: no cover
+        final = np.lexsort((vid_v, frame_v))
+    frame_out = frame_v[final]
+    del frame_v
+    width_out = p.width_m[order[final]]
+    lane_out = p.lane_id[order[final]]
+    p.width_m, p.lane_id = _EMPTY, _EMPTY_INT
+    info = ReadInfo(
+        source=source,
+        format=p.format,
+        detected=detected,
+        dt_s=float(dt),
+        units=p.units,
+        lane_source=lane_source or ("data" if lane_given else "none"),
+        time_origin_s=p.time_origin_s,
+        num_rows=n,
+        num_vehicles=num_vehicles,
+        num_frames=1 + int(np.count_nonzero(np.diff(frame_out))) if n else 0,
+        notes=tuple(dict.fromkeys(notes)),
+        warnings=tuple(dict.fromkeys(warnings)),
+        id_labels=dict(raw.id_labels),
+    )
+    return Trajectories(
+        vehicle_id=vid_v[final],
+        frame=frame_out,
+        t_s=t_v[final],
+        x_m=x_v[final],
+        y_m=y_v[final],
+        heading_rad=heading_v[final],
+        speed_mps=np.asarray(speed_v[final], dtype=np.float64),
+        length_m=length_v[final],
+        width_m=np.asarray(width_out, dtype=np.float64),
+        lane_id=lane_out.astype(np.int64, copy=False),
+        info=info,
+    )
+
+
+_EMPTY = np.zeros(0)
+_EMPTY_INT = np.zeros(0, dtype=np.int64)
+
+
+def _shown(raw: RawTable, vid: int | np.integer) -> object:
+    """A vehicle id as the source wrote it."""
+    return raw.id_labels.get(int(vid), int(vid))
+
+
+def _mode_step(steps: FloatArray, rate_hz: float | None) -> float:
+    """The most common positive step [s] (the frame period), or ``1 / rate_hz``."""
+    pos = steps[steps > 0]
+    if pos.size == 0:
+        return 1.0 / rate_hz if rate_hz else 0.1
+    vals, counts = np.unique(np.round(pos, 6), return_counts=True)
+    return float(vals[np.argmax(counts)])
+
+
+def _check_duplicates(
+    raw: RawTable,
+    order: IntArray,
+    dup: NDArray[np.bool_],
+    vid_v: IntArray,
+    key_v: NDArray[np.generic],
+    field_name: str,
+    what: str,
+) -> None:
+    hits = np.flatnonzero(dup)
+    if not hits.size:
+        return
+    k = int(hits[0])
+    a, b = sorted((int(order[k]), int(order[k + 1])))
+    _label_a, row_a = raw.locate(a)
+    _label_b, row_b = raw.locate(b)
+    raise raw.error(
+        field_name,
+        b,
+        f"duplicate row: vehicle {_shown(raw, vid_v[k])} has two rows for {what} {key_v[k]} "
+        f"(rows {row_a} and {row_b}); remove one",
+    )

@@ -1,0 +1,484 @@
+"""The table formats: which columns each reads and how they map to socialrow's frame.
+
+======================  =====================================================================
+format                  columns (case-insensitive; a trailing ``(unit)`` is ignored)
+======================  =====================================================================
+``highd``               ``id, frame, x, y, width, height, xVelocity, yVelocity`` [, ``laneId``]
+                        — x, y: upper-left corner of the bounding box [m]; width: length
+                        along x, height: width [m]; frame rate 25 Hz (``frame_rate_hz``, or
+                        ``frameRate`` of a ``NN_recordingMeta.csv`` beside the tracks file).
+``ngsim``               ``Vehicle_ID, Frame_ID, Local_X, Local_Y`` [, ``Global_Time`` (ms),
+                        ``v_Length, v_Width, v_Vel, Lane_ID``] — Local_Y is the longitudinal
+                        axis, so ``x_m = Local_Y`` and ``y_m = Local_X``; positions are the
+                        *front* centre of the vehicle; 10 Hz; feet unless the names say
+                        metres (``units``).
+``interaction``         ``track_id, frame_id, x, y`` [, ``timestamp_ms, vx, vy, psi_rad,
+                        length, width, agent_type``] — centre positions [m], 10 Hz.
+``generic``             ``vehicle_id, x_m, y_m`` and ``frame`` and/or ``t_s`` [, ``heading_rad,
+                        speed_mps, vx_mps, vy_mps, length_m, width_m, lane_id``] — centre
+                        positions; other names via ``columns={"old": "new"}``.
+======================  =====================================================================
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import NDArray
+
+from socialrow.metrics.readers.columns import Field, RawTable, normalize_name
+from socialrow.metrics.readers.errors import TrajectoryError
+
+FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.int64]
+
+FEET_TO_M = 0.3048
+"""Exact length of the international foot [m]."""
+DEFAULT_LENGTH_M = 5.0
+"""Length assumed for a vehicle whose size the recording lacks [m]."""
+DEFAULT_WIDTH_M = 2.0
+"""Width assumed for a vehicle whose size the recording lacks [m]."""
+VULNERABLE_SIZE_M = (1.0, 0.8)
+"""(length, width) assumed for INTERACTION ``pedestrian/bicycle`` agents without a size [m]."""
+HIGHD_FRAME_RATE_HZ = 25.0
+NGSIM_FRAME_RATE_HZ = 10.0
+INTERACTION_FRAME_RATE_HZ = 10.0
+
+TABLE_FORMATS = ("highd", "ngsim", "interaction", "generic")
+ALL_FORMATS = ("auto", *TABLE_FORMATS, "commonroad")
+
+
+def _f(
+    name: str, *aliases: str, kind: str = "float", required: bool = False, positive: bool = False
+) -> Field:
+    return Field(name, aliases, kind, required, positive)  # type: ignore[arg-type]
+
+
+FIELDS: dict[str, tuple[Field, ...]] = {
+    "highd": (
+        _f("vehicle_id", "id", kind="id", required=True),
+        _f("frame", "frame", required=True),
+        _f("x", "x", required=True),
+        _f("y", "y", required=True),
+        _f("length", "width", required=True, positive=True),
+        _f("width", "height", required=True, positive=True),
+        _f("vx", "xvelocity", required=True),
+        _f("vy", "yvelocity", required=True),
+        _f("lane", "laneid"),
+    ),
+    "ngsim": (
+        _f("vehicle_id", "vehicle_id", kind="id", required=True),
+        _f("frame", "frame_id", required=True),
+        _f("time", "global_time"),
+        _f("x", "local_y", required=True),  # longitudinal
+        _f("y", "local_x", required=True),  # lateral
+        _f("length", "v_length", positive=True),
+        _f("width", "v_width", positive=True),
+        _f("speed", "v_vel"),
+        _f("lane", "lane_id"),
+    ),
+    "interaction": (
+        _f("vehicle_id", "track_id", kind="id", required=True),
+        _f("frame", "frame_id", required=True),
+        _f("time", "timestamp_ms"),
+        _f("x", "x", required=True),
+        _f("y", "y", required=True),
+        _f("vx", "vx"),
+        _f("vy", "vy"),
+        _f("heading", "psi_rad"),
+        _f("length", "length", positive=True),
+        _f("width", "width", positive=True),
+        _f("agent_type", "agent_type", kind="text"),
+    ),
+    "generic": (
+        _f("vehicle_id", "vehicle_id", kind="id", required=True),
+        _f("frame", "frame"),
+        _f("time", "t_s"),
+        _f("x", "x_m", required=True),
+        _f("y", "y_m", required=True),
+        _f("heading", "heading_rad"),
+        _f("speed", "speed_mps"),
+        _f("vx", "vx_mps"),
+        _f("vy", "vy_mps"),
+        _f("length", "length_m", positive=True),
+        _f("width", "width_m", positive=True),
+        _f("lane", "lane_id"),
+    ),
+}
+
+_SIGNATURES: dict[str, tuple[frozenset[str], ...]] = {
+    # every set of one tuple must be present
+    "highd": (frozenset({"id", "frame", "x", "y", "width", "height", "xvelocity", "yvelocity"}),),
+    "ngsim": (frozenset({"vehicle_id", "frame_id", "local_x", "local_y"}),),
+    "interaction": (frozenset({"track_id", "frame_id", "x", "y"}),),
+    "generic": (frozenset({"vehicle_id", "x_m", "y_m"}),),
+}
+
+
+def detect_table_format(names: list[str]) -> str | None:
+    """The table format whose signature columns ``names`` holds, or ``None``.
+
+    Args:
+        names: column names (after any renaming).
+    """
+    keys = {normalize_name(n)[0] for n in names}
+    for fmt, sets in _SIGNATURES.items():
+        if all(s <= keys for s in sets):
+            if fmt == "generic" and not ({"frame", "t_s"} & keys):
+                continue
+            return fmt
+    return None
+
+
+def signature_text() -> str:
+    """What auto-detection looks for, for error messages."""
+    parts = [f"{fmt} ({', '.join(sorted(s[0]))})" for fmt, s in _SIGNATURES.items()]
+    return "; ".join(parts).replace("x_m, y_m)", "x_m, y_m, frame|t_s)")
+
+
+@dataclass
+class Prepared:
+    """A recording mapped to socialrow's axes, before sorting and derivation.
+
+    Every array has the source's row order; ``None`` means the source lacks the quantity
+    and :mod:`socialrow.metrics.readers.canonical` derives it.
+    """
+
+    raw: RawTable
+    format: str
+    vehicle_id: IntArray
+    x_m: FloatArray
+    y_m: FloatArray
+    length_m: FloatArray
+    width_m: FloatArray
+    lane_id: IntArray
+    frame: FloatArray | None = None
+    t_s: FloatArray | None = None
+    heading_rad: FloatArray | None = None
+    speed_mps: FloatArray | None = None
+    vx_mps: FloatArray | None = None
+    vy_mps: FloatArray | None = None
+    frame_rate_hz: float | None = None
+    position_reference: str = "centre"
+    """``"centre"`` or ``"front"`` (NGSIM): front positions are moved back by length/2."""
+    frames_from_time: bool = False
+    """Derive frames from ``t_s`` (no frame column, or NGSIM frames that restart)."""
+    units: str = "m"
+    time_origin_s: float = 0.0
+    notes: list[str] = field(default_factory=list)
+    warnings: list[str] = field(default_factory=list)
+
+
+def _units_from_names(raw: RawTable, fields: tuple[str, ...]) -> str | None:
+    for name in fields:
+        unit = raw.units.get(name)
+        if unit in ("m", "meter", "meters", "metre", "metres", "m/s", "mps"):
+            return "m"
+        if unit in ("ft", "feet", "foot", "ft/s", "fps"):
+            return "ft"
+    return None
+
+
+def _resolve_units(raw: RawTable, requested: str, fmt: str, label: str) -> tuple[str, list[str]]:
+    """Chooses feet or metres; returns the unit and any warning."""
+    if requested not in ("auto", "m", "ft"):
+        raise TrajectoryError(label, f"unknown units {requested!r}; use 'auto', 'm' or 'ft'")
+    warnings: list[str] = []
+    length = raw.get("length")
+    median_length = (
+        float(np.median(np.asarray(length, dtype=np.float64)))
+        if length is not None and len(length)
+        else None
+    )
+    if requested == "auto":
+        unit = _units_from_names(raw, ("x", "y", "speed", "length"))
+        if unit is None:
+            if fmt == "ngsim":
+                # NGSIM's own files name columns Local_X … and measure in feet; re-exports
+                # in metres (e.g. the shared samples) use lower-case names.
+                col = raw.columns.get("y", "")
+                unit = "ft" if col[:1].isupper() else "m"
+            else:
+                unit = "m"
+        if median_length is not None:
+            if unit == "m" and median_length > 9.0:
+                warnings.append(
+                    f"median vehicle length {median_length:.1f} looks like feet; read as feet"
+                )
+                unit = "ft"
+            elif unit == "ft" and median_length < 3.0:
+                warnings.append(
+                    f"median vehicle length {median_length:.1f} looks like metres; read as metres"
+                )
+                unit = "m"
+        return unit, warnings
+    if median_length is not None:
+        in_m = median_length * (FEET_TO_M if requested == "ft" else 1.0)
+        if not 1.0 <= in_m <= 25.0:
+            warnings.append(
+                f"with units={requested!r} the median vehicle length is {in_m:.1f} m; "
+                "check the units"
+            )
+    return requested, warnings
+
+
+def _as_lane(raw: RawTable) -> IntArray:
+    lane = raw.get("lane")
+    if lane is None:
+        return np.full(raw.num_rows, -1, dtype=np.int64)
+    v = np.asarray(lane, dtype=np.float64)
+    bad = np.flatnonzero(v != np.round(v))
+    if bad.size:
+        raise raw.error("lane", int(bad[0]), f"lane id {float(v[bad[0]])!r} is not an integer")
+    return v.astype(np.int64)
+
+
+def _sizes(
+    raw: RawTable, p_warn: list[str], default: tuple[float, float]
+) -> tuple[FloatArray, FloatArray]:
+    n = raw.num_rows
+    length, width = raw.get("length"), raw.get("width")
+    missing = [name for name, v in (("length", length), ("width", width)) if v is None]
+    if missing:
+        p_warn.append(
+            f"no vehicle {' and '.join(missing)} in the data; assumed "
+            f"{default[0]:g} m x {default[1]:g} m"
+        )
+    lo = np.full(n, default[0]) if length is None else np.asarray(length, dtype=np.float64)
+    wo = np.full(n, default[1]) if width is None else np.asarray(width, dtype=np.float64)
+    return lo, wo
+
+
+def _recording_meta_rate(label: str) -> float | None:
+    """``frameRate`` of highD's ``NN_recordingMeta.csv`` next to ``NN_tracks.csv``."""
+    base = os.path.basename(label)
+    if not base.endswith("_tracks.csv"):
+        return None
+    meta = os.path.join(os.path.dirname(label), base.replace("_tracks.csv", "_recordingMeta.csv"))
+    if not os.path.isfile(meta):
+        return None
+    import csv
+
+    try:
+        with open(meta, newline="") as fh:
+            row = next(csv.DictReader(fh))
+        return float(row["frameRate"])
+    except (KeyError, ValueError, StopIteration, OSError):
+        return None
+
+
+def prepare(
+    raw: RawTable,
+    fmt: str,
+    *,
+    label: str,
+    units: str = "auto",
+    frame_rate_hz: float | None = None,
+    default_size_m: tuple[float, float] = (DEFAULT_LENGTH_M, DEFAULT_WIDTH_M),
+) -> Prepared:
+    """Maps a format's raw fields to socialrow's axes and units.
+
+    Args:
+        raw: the fields read with ``FIELDS[fmt]``.
+        fmt: one of :data:`TABLE_FORMATS`.
+        label: the source, for messages.
+        units: ``"auto"``, ``"m"`` or ``"ft"`` (lengths; speeds per second accordingly).
+        frame_rate_hz: frames per second when the data has no time column.
+        default_size_m: (length, width) for vehicles without a size [m].
+
+    Returns:
+        The prepared recording.
+
+    Raises:
+        TrajectoryError: on unknown units, non-integer frames or lane ids, or a generic table
+            without ``frame`` and ``t_s``.
+    """
+    warnings: list[str] = []
+    unit, unit_warnings = _resolve_units(raw, units, fmt, label)
+    warnings += unit_warnings
+    scale = FEET_TO_M if unit == "ft" else 1.0
+
+    def get(name: str) -> FloatArray | None:
+        v = raw.get(name)
+        return None if v is None else np.asarray(v, dtype=np.float64)
+
+    def scaled(name: str) -> FloatArray | None:
+        v = get(name)
+        if v is None or scale == 1.0:
+            return v
+        return v * scale
+
+    x, y = scaled("x"), scaled("y")
+    assert x is not None and y is not None
+    lane = _as_lane(raw)
+    frame = get("frame")
+    if frame is not None:
+        bad = np.flatnonzero(frame != np.round(frame))
+        if bad.size:
+            raise raw.error(
+                "frame", int(bad[0]), f"frame {float(frame[bad[0]])!r} is not an integer"
+            )
+    vid = np.asarray(raw.values["vehicle_id"], dtype=np.int64)
+    if fmt == "highd":
+        length, width = _sizes(raw, warnings, default_size_m)
+        length, width = _scale(length, scale), _scale(width, scale)
+        rate = frame_rate_hz or _recording_meta_rate(label) or HIGHD_FRAME_RATE_HZ
+        assert frame is not None
+        p = Prepared(
+            raw,
+            fmt,
+            vid,
+            x + 0.5 * length,
+            y + 0.5 * width,
+            length,
+            width,
+            lane,
+            frame=frame,
+            t_s=frame / rate,
+            vx_mps=scaled("vx"),
+            vy_mps=scaled("vy"),
+            frame_rate_hz=rate,
+            units=unit,
+        )
+        p.notes.append("positions moved from the bounding box's upper-left corner to its centre")
+    elif fmt == "ngsim":
+        length, width = _sizes(raw, warnings, default_size_m)
+        if raw.get("length") is not None:
+            length = _scale(length, scale)
+        if raw.get("width") is not None:
+            width = _scale(width, scale)
+        gt = get("time")
+        rate = frame_rate_hz or NGSIM_FRAME_RATE_HZ
+        p = Prepared(
+            raw,
+            fmt,
+            vid,
+            x,
+            y,
+            length,
+            width,
+            lane,
+            frame=frame,
+            speed_mps=scaled("speed"),
+            frame_rate_hz=rate,
+            position_reference="front",
+            units=unit,
+        )
+        if gt is not None:
+            p.time_origin_s = float(gt.min()) / 1000.0
+            p.t_s = (gt - gt.min()) / 1000.0
+            p.frames_from_time = _frames_restart(frame, gt)
+            if p.frames_from_time:
+                p.notes.append(
+                    "Frame_ID restarts or disagrees with Global_Time: frames aligned on Global_Time"
+                )
+        else:
+            assert frame is not None
+            p.t_s = frame / rate
+        p.notes.append(
+            "x_m = Local_Y (longitudinal), y_m = Local_X (lateral); front-centre "
+            "positions moved back by half the vehicle length"
+        )
+    elif fmt == "interaction":
+        given_l, given_w = get("length"), get("width")
+        agent = raw.get("agent_type")
+        if given_l is None or given_w is None:
+            vulnerable = (
+                np.array(["pedestrian" in str(a) or "bicycle" in str(a) for a in agent])
+                if agent is not None
+                else np.zeros(raw.num_rows, dtype=bool)
+            )
+            warnings.append(
+                "no length/width in the data; assumed "
+                f"{VULNERABLE_SIZE_M[0]:g} m x {VULNERABLE_SIZE_M[1]:g} m for pedestrians and "
+                f"bicycles, {default_size_m[0]:g} m x {default_size_m[1]:g} m for vehicles"
+            )
+        if given_l is None:
+            length = np.where(vulnerable, VULNERABLE_SIZE_M[0], default_size_m[0])
+        else:
+            length = _scale(given_l, scale)
+        if given_w is None:
+            width = np.where(vulnerable, VULNERABLE_SIZE_M[1], default_size_m[1])
+        else:
+            width = _scale(given_w, scale)
+        ts = get("time")
+        rate = frame_rate_hz or INTERACTION_FRAME_RATE_HZ
+        assert frame is not None
+        p = Prepared(
+            raw,
+            fmt,
+            vid,
+            x,
+            y,
+            length,
+            width,
+            lane,
+            frame=frame,
+            t_s=ts / 1000.0 if ts is not None else frame / rate,
+            heading_rad=get("heading"),
+            vx_mps=scaled("vx"),
+            vy_mps=scaled("vy"),
+            frame_rate_hz=rate,
+            units=unit,
+        )
+    elif fmt == "generic":
+        if frame is None and raw.get("time") is None:
+            raise TrajectoryError(
+                label,
+                f"needs a 'frame' or a 't_s' column; the file has: {', '.join(raw.all_columns)}",
+            )
+        length, width = _sizes(raw, warnings, default_size_m)
+        if raw.get("length") is not None:
+            length = _scale(length, scale)
+        if raw.get("width") is not None:
+            width = _scale(width, scale)
+        t = get("time")
+        p = Prepared(
+            raw,
+            fmt,
+            vid,
+            x,
+            y,
+            length,
+            width,
+            lane,
+            frame=frame,
+            t_s=t,
+            heading_rad=get("heading"),
+            speed_mps=scaled("speed"),
+            vx_mps=scaled("vx"),
+            vy_mps=scaled("vy"),
+            frame_rate_hz=frame_rate_hz,
+            units=unit,
+            frames_from_time=frame is None,
+        )
+        if t is None:
+            rate = frame_rate_hz or 10.0
+            if frame_rate_hz is None:
+                warnings.append("no t_s column and no frame_rate_hz: assumed 10 Hz")
+            assert frame is not None
+            p.t_s, p.frame_rate_hz = frame / rate, rate
+    else:  # pragma: no cover - callers validate the name
+        raise TrajectoryError(label, f"unknown format {fmt!r}")
+    if unit == "ft":
+        p.notes.append("lengths converted from feet to metres")
+    p.warnings += warnings
+    return p
+
+
+def _scale(v: FloatArray, scale: float) -> FloatArray:
+    """``v * scale`` without a copy when the scale is 1."""
+    return v if scale == 1.0 else v * scale
+
+
+def _frames_restart(frame: FloatArray | None, gt_ms: FloatArray) -> bool:
+    """Whether frame numbers fail to follow Global_Time one-to-one (e.g. NGSIM periods)."""
+    if frame is None or frame.size < 2:
+        return frame is None
+    order = np.argsort(gt_ms, kind="stable")
+    g, f = gt_ms[order], frame[order]
+    same_time = np.diff(g) == 0
+    df = np.diff(f)
+    return bool(np.any(df[~same_time] <= 0) or np.any(df[same_time] != 0))

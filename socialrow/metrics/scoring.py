@@ -1,0 +1,644 @@
+"""Scoring recorded trajectories with the same metrics as simulated episodes.
+
+:func:`score_trajectories` reads a recording (:mod:`socialrow.metrics.readers`), gives every
+row a road frame and a lane (:mod:`socialrow.metrics.lanes` where the data has no lanes) and
+replays it frame by frame through the very code that scores simulated episodes: one
+:class:`~socialrow.metrics.snapshot.Snapshot` per frame into
+:class:`~socialrow.metrics.violations.ViolationTracker` and
+:class:`~socialrow.metrics.recorder.EpisodeRecorder`. Each frame is vectorized over its
+vehicles; the only Python loop is the one over frames.
+
+The result, :class:`Scores`, holds one row per vehicle (:data:`SCORE_COLUMNS`) and every ROW
+event (:data:`EVENT_COLUMNS`), and says which format was read and what was assumed.
+
+Density ρ of A_ROW (eq. 7): with ``density="auto"``, the number of vehicles present in a
+frame on the vehicle's direction group (all its lanes) divided by the length of road that
+group covers over the whole recording (the range of ``s``, at least ``min_stretch_m``);
+recordings that only contain some of the vehicles on the road underestimate it — pass a
+number [vehicles/km] then.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import math
+import os
+import tempfile
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field, fields
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pyarrow as pa
+import pyarrow.compute as pc
+import pyarrow.csv as pacsv
+import pyarrow.parquet as pq
+from numpy.typing import NDArray
+
+from socialrow.metrics.arow import ArowConfig
+from socialrow.metrics.lanes import (
+    GROUP_GAP_RAD,
+    LANE_WIDTH_M,
+    MIN_DWELL_S,
+    RoadFrames,
+    cluster_lanes,
+    road_frames,
+)
+from socialrow.metrics.readers import (
+    ReadInfo,
+    Trajectories,
+    TrajectoryError,
+    TrajectorySource,
+    read_trajectories,
+)
+from socialrow.metrics.recorder import EpisodeMetrics, EpisodeRecorder
+from socialrow.metrics.snapshot import Snapshot
+from socialrow.metrics.violations import ViolationEvent, ViolationTracker
+
+FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.int64]
+Progress = Callable[[int, int], None]
+"""``progress(done_frames, total_frames)``, called after each chunk of frames."""
+
+SCORE_COLUMNS: tuple[str, ...] = (
+    "vehicle_id",
+    "first_t_s",
+    "last_t_s",
+    "frames",
+    "duration_s",
+    "distance_m",
+    "avg_speed_mps",
+    "avg_abs_accel_mps2",
+    "avg_abs_yaw_rate_radps",
+    "min_thw_s",
+    "min_ttc_s",
+    "row_violations",
+    "row_violations_suffered",
+    "headway_intrusions",
+    "peak_violation_area_m2",
+    "peak_violation_depth_m",
+    "lane_changes",
+)
+"""Columns of the per-vehicle table, in order (``source`` and ``source_id`` may be added).
+
+``row_violations`` … ``lane_changes``, ``duration_s`` (frames × dt, the time observed) and
+``distance_m`` mean exactly what :class:`~socialrow.metrics.recorder.EpisodeMetrics` says;
+``peak_violation_depth_m`` is the largest penetration depth of the violations the vehicle
+committed [m]; ``first_t_s``/``last_t_s`` bound its track [s]; ``frames`` counts its rows.
+``min_thw_s``/``min_ttc_s`` are inf where never defined; the averages of differences are NaN
+for single-frame vehicles. The simulator-only fields ``collisions``, ``offroad`` and
+``arrived`` are left out: a recording says nothing about them."""
+
+EVENT_COLUMNS: tuple[str, ...] = (
+    "owner_id",
+    "intruder_id",
+    "kind",
+    "responsible_id",
+    "start_s",
+    "end_s",
+    "duration_s",
+    "peak_area_m2",
+    "peak_depth_m",
+)
+"""Columns of the events table (:class:`~socialrow.metrics.violations.ViolationEvent`);
+``end_s``/``duration_s`` are null for an event still active when the recording ends."""
+
+_RECORDER_COLUMNS = tuple(c for c in SCORE_COLUMNS if c in {f.name for f in fields(EpisodeMetrics)})
+_INT_COLUMNS = {
+    "vehicle_id",
+    "frames",
+    "row_violations",
+    "row_violations_suffered",
+    "headway_intrusions",
+    "lane_changes",
+}
+
+
+@dataclass(frozen=True)
+class ScoreOptions:
+    """How a recording is scored (units in brackets)."""
+
+    arow: ArowConfig = field(default_factory=ArowConfig)
+    """A_ROW geometry: maximum deceleration, density coefficient, box form."""
+    density: float | str = "auto"
+    """Road density ρ for A_ROW [vehicles/km, all lanes], or ``"auto"`` (module docstring)."""
+    lanes: str = "auto"
+    """``"auto"`` (the data's lanes if any, else clustered), ``"data"`` or ``"cluster"``."""
+    lane_width_m: float = LANE_WIDTH_M
+    """Nominal lane width for lateral clustering [m]."""
+    min_dwell_s: float = MIN_DWELL_S
+    """Shortest visit of a clustered lane that counts as being in it [s]."""
+    group_gap_rad: float = GROUP_GAP_RAD
+    """Angle between vehicle directions that separates direction groups [rad]."""
+    min_stretch_m: float = 100.0
+    """Floor on the road length used by ``density="auto"`` [m]."""
+    chunk_frames: int = 1000
+    """Frames per chunk between progress calls."""
+
+    def __post_init__(self) -> None:
+        if isinstance(self.density, str):
+            if self.density != "auto":
+                raise ValueError(f"density must be a number or 'auto', got {self.density!r}")
+        elif not (math.isfinite(self.density) and self.density >= 0):
+            raise ValueError(f"density must be finite and >= 0, got {self.density}")
+        if self.lanes not in ("auto", "data", "cluster"):
+            raise ValueError(f"lanes must be 'auto', 'data' or 'cluster', got {self.lanes!r}")
+        for name in ("lane_width_m", "min_stretch_m"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v > 0):
+                raise ValueError(f"{name} must be finite and > 0, got {v}")
+        if not (math.isfinite(self.min_dwell_s) and self.min_dwell_s >= 0):
+            raise ValueError(f"min_dwell_s must be finite and >= 0, got {self.min_dwell_s}")
+        if self.chunk_frames < 1:
+            raise ValueError(f"chunk_frames must be >= 1, got {self.chunk_frames}")
+
+
+@dataclass(frozen=True)
+class Scores:
+    """The scores of one recording.
+
+    Attributes:
+        vehicles: one row per vehicle, columns :data:`SCORE_COLUMNS` (plus ``source_id``
+            when the source's ids were text), sorted by ``vehicle_id``.
+        events: every A_ROW event in start order.
+        info: what was read (``info.format``, ``info.detected``, notes, warnings …).
+        lane_source: ``"data"``, ``"lanelets"`` or ``"clustered"``.
+        density_veh_km: the density used: the given number, or the mean over rows of the
+            automatic one [vehicles/km].
+        directions_rad: travel direction of each direction group [rad].
+        stretch_m: road length covered by each direction group [m].
+        num_lanes: distinct (known) lanes the vehicles used.
+    """
+
+    vehicles: pa.Table
+    events: tuple[ViolationEvent, ...]
+    info: ReadInfo
+    lane_source: str
+    density_veh_km: float
+    directions_rad: tuple[float, ...]
+    stretch_m: tuple[float, ...]
+    num_lanes: int
+
+    def events_table(self) -> pa.Table:
+        """The events as a table with :data:`EVENT_COLUMNS`."""
+        return events_table(self.events)
+
+    def summary(self) -> dict[str, Any]:
+        """Headline figures of the recording (plain JSON-able values)."""
+        v = self.vehicles
+        kinds = [e.kind for e in self.events]
+        thw = np.asarray(v.column("min_thw_s").to_numpy(zero_copy_only=False), dtype=float)
+        finite_thw = thw[np.isfinite(thw)]
+        hours = float(pc.sum(v.column("duration_s")).as_py() or 0.0) / 3600.0
+        return {
+            "source": self.info.source,
+            "format": self.info.format,
+            "detected": self.info.detected,
+            "vehicles": v.num_rows,
+            "frames": self.info.num_frames,
+            "rows": self.info.num_rows,
+            "dt_s": self.info.dt_s,
+            "lane_source": self.lane_source,
+            "lanes": self.num_lanes,
+            "density_veh_km": self.density_veh_km,
+            "row_violations": kinds.count("violation"),
+            "headway_intrusions": kinds.count("headway_intrusion"),
+            "violations_per_vehicle_hour": kinds.count("violation") / hours if hours else 0.0,
+            "median_min_thw_s": float(np.median(finite_thw)) if finite_thw.size else None,
+            "median_avg_speed_mps": float(
+                np.nanmedian(v.column("avg_speed_mps").to_numpy(zero_copy_only=False))
+            )
+            if v.num_rows
+            else None,
+            "lane_changes": int(pc.sum(v.column("lane_changes")).as_py() or 0),
+        }
+
+
+def events_table(events: Sequence[ViolationEvent]) -> pa.Table:
+    """Events as a pyarrow table with :data:`EVENT_COLUMNS`."""
+    return pa.table(
+        {
+            "owner_id": pa.array([e.owner_id for e in events], pa.int64()),
+            "intruder_id": pa.array([e.intruder_id for e in events], pa.int64()),
+            "kind": pa.array([e.kind for e in events], pa.string()),
+            "responsible_id": pa.array([e.responsible_id for e in events], pa.int64()),
+            "start_s": pa.array([e.start_s for e in events], pa.float64()),
+            "end_s": pa.array([e.end_s for e in events], pa.float64()),
+            "duration_s": pa.array([e.duration_s for e in events], pa.float64()),
+            "peak_area_m2": pa.array([e.peak_area_m2 for e in events], pa.float64()),
+            "peak_depth_m": pa.array([e.peak_depth_m for e in events], pa.float64()),
+        }
+    )
+
+
+def parse_density(text: str | float | None) -> float | str:
+    """The CLI's ``--density N|auto`` as a number [vehicles/km] or ``"auto"``.
+
+    Raises:
+        TrajectoryError: on anything else or a negative number.
+    """
+    if text is None:
+        return "auto"
+    if isinstance(text, int | float):
+        value = float(text)
+    elif text.strip().lower() == "auto":
+        return "auto"
+    else:
+        try:
+            value = float(text)
+        except ValueError:
+            raise TrajectoryError("--density", f"{text!r} is neither a number nor 'auto'") from None
+    if not (math.isfinite(value) and value >= 0):
+        raise TrajectoryError("--density", f"must be >= 0 vehicles/km, got {text!r}")
+    return value
+
+
+def road_lanes(tr: Trajectories, options: ScoreOptions) -> tuple[RoadFrames, IntArray, str]:
+    """The road frame of every row and the lanes scoring uses.
+
+    Returns:
+        ``(frames, lane_id, lane_source)``; ``lane_source`` is the data's (``"data"``,
+        ``"lanelets"``) or ``"clustered"``.
+
+    Raises:
+        TrajectoryError: with ``lanes="data"`` on a recording without lanes.
+    """
+    frames = road_frames(
+        tr.vehicle_id,
+        tr.x_m,
+        tr.y_m,
+        tr.heading_rad,
+        tr.speed_mps,
+        group_gap_rad=options.group_gap_rad,
+    )
+    has_lanes = bool((tr.lane_id >= 0).any())
+    if options.lanes == "data" or (options.lanes == "auto" and has_lanes):
+        if not has_lanes:
+            raise TrajectoryError(tr.info.source, "lanes='data' but the recording has no lane ids")
+        return frames, tr.lane_id, tr.info.lane_source
+    lane = cluster_lanes(
+        frames,
+        tr.vehicle_id,
+        lane_width_m=options.lane_width_m,
+        min_dwell_s=options.min_dwell_s,
+        dt_s=tr.info.dt_s,
+    )
+    return frames, lane, "clustered"
+
+
+def _row_density(
+    tr: Trajectories, frames: RoadFrames, starts: IntArray, options: ScoreOptions
+) -> FloatArray:
+    """ρ of every row [vehicles/km] (module docstring)."""
+    if not isinstance(options.density, str):
+        return np.full(tr.num_rows, float(options.density))
+    nframes = starts.size - 1
+    frame_index = np.repeat(np.arange(nframes), np.diff(starts))
+    g = frames.directions_rad.size
+    key = frame_index * g + frames.group
+    counts = np.bincount(key, minlength=nframes * g).astype(np.float64)
+    stretch_km = np.maximum(frames.stretch_m, options.min_stretch_m) / 1000.0
+    return counts[key] / stretch_km[frames.group]
+
+
+def score_trajectories(
+    source: TrajectorySource | Trajectories,
+    format: str = "auto",
+    *,
+    columns: Mapping[str, str] | str | None = None,
+    units: str = "auto",
+    frame_rate_hz: float | None = None,
+    density: float | str = "auto",
+    arow: ArowConfig | None = None,
+    lanes: str = "auto",
+    lane_width_m: float = LANE_WIDTH_M,
+    options: ScoreOptions | None = None,
+    progress: Progress | None = None,
+) -> Scores:
+    """Scores a recording: per-vehicle ROW, safety, efficiency and comfort metrics.
+
+    Args:
+        source: anything :func:`~socialrow.metrics.readers.read_trajectories` reads (a file,
+            folder, archive, pyarrow table or column mapping), or :class:`Trajectories`.
+        format: ``auto``, ``highd``, ``ngsim``, ``interaction``, ``commonroad`` or
+            ``generic``.
+        columns: source column renaming ``{"old": "new"}`` or ``"old=new,..."``.
+        units: ``auto``, ``m`` or ``ft`` (length unit of the source).
+        frame_rate_hz: frames per second where the source has no time column.
+        density: ρ for A_ROW [vehicles/km, all lanes] or ``"auto"`` (from the recording).
+        arow: A_ROW geometry; ``ArowConfig()`` when omitted.
+        lanes: ``auto`` (data lanes, else clustering), ``data`` or ``cluster``.
+        lane_width_m: nominal lane width for clustering [m].
+        options: all scoring options at once (overrides ``density``, ``arow``, ``lanes`` and
+            ``lane_width_m``).
+        progress: ``progress(done_frames, total_frames)`` after each chunk of frames.
+
+    Returns:
+        The :class:`Scores`.
+
+    Raises:
+        TrajectoryError: on any input the readers refuse (one line naming file, column, row).
+    """
+    if options is None:
+        try:
+            options = ScoreOptions(
+                arow=arow if arow is not None else ArowConfig(),
+                density=density,
+                lanes=lanes,
+                lane_width_m=lane_width_m,
+            )
+        except ValueError as exc:
+            raise TrajectoryError("options", str(exc)) from None
+    tr = (
+        source
+        if isinstance(source, Trajectories)
+        else read_trajectories(
+            source, format, columns=columns, units=units, frame_rate_hz=frame_rate_hz
+        )
+    )
+    return _score(tr, options, progress)
+
+
+def _score(tr: Trajectories, options: ScoreOptions, progress: Progress | None) -> Scores:
+    frames, lane, lane_source = road_lanes(tr, options)
+    starts = tr.frame_starts()
+    nframes = starts.size - 1
+    dens = _row_density(tr, frames, starts, options)
+    dt = tr.info.dt_s
+    tracker = ViolationTracker(options.arow)
+    recorder = EpisodeRecorder(dt)
+    if tr.num_rows:
+        f0 = int(tr.frame[0])
+        t0 = float(tr.t_s[0])
+        frame_times = t0 + (tr.frame[starts[:-1]] - f0) * dt
+    else:
+        frame_times = np.zeros(0)
+    ids, x, y, th = tr.vehicle_id, tr.x_m, tr.y_m, tr.heading_rad
+    v, ln, wd, s = tr.speed_mps, tr.length_m, tr.width_m, frames.s_m
+    for c0 in range(0, nframes, options.chunk_frames):
+        c1 = min(nframes, c0 + options.chunk_frames)
+        for k in range(c0, c1):
+            a, b = int(starts[k]), int(starts[k + 1])
+            snap = Snapshot(
+                float(frame_times[k]),
+                ids[a:b],
+                x[a:b],
+                y[a:b],
+                th[a:b],
+                v[a:b],
+                ln[a:b],
+                wd[a:b],
+                lane[a:b],
+                s[a:b],
+            )
+            step = tracker.update_snapshot(snap, dens[a:b])
+            recorder.update(snap, step, snap.ids)
+        if progress is not None:
+            progress(c1, nframes)
+    metrics = recorder.finish()
+    events = tracker.events
+    table = _vehicle_table(tr, metrics, events)
+    return Scores(
+        vehicles=table,
+        events=events,
+        info=tr.info,
+        lane_source=lane_source,
+        density_veh_km=float(dens.mean()) if dens.size else 0.0,
+        directions_rad=tuple(float(d) for d in frames.directions_rad),
+        stretch_m=tuple(float(d) for d in frames.stretch_m),
+        num_lanes=int(np.unique(lane[lane >= 0]).size),
+    )
+
+
+def _vehicle_table(
+    tr: Trajectories, metrics: Mapping[int, EpisodeMetrics], events: Sequence[ViolationEvent]
+) -> pa.Table:
+    """One row per vehicle, sorted by id."""
+    vids, first_idx, counts = np.unique(tr.vehicle_id, return_index=True, return_counts=True)
+    last_t = np.full(vids.size, -np.inf)
+    code = np.searchsorted(vids, tr.vehicle_id)
+    np.maximum.at(last_t, code, tr.t_s)
+    depth: dict[int, float] = {}
+    for e in events:
+        if e.kind == "violation":
+            depth[e.intruder_id] = max(depth.get(e.intruder_id, 0.0), e.peak_depth_m)
+    cols: dict[str, list[Any]] = {c: [] for c in SCORE_COLUMNS}
+    for vid in vids.tolist():
+        m = metrics[vid].as_dict()
+        for c in _RECORDER_COLUMNS:
+            cols[c].append(m[c])
+        cols["peak_violation_depth_m"].append(depth.get(vid, 0.0))
+    cols["vehicle_id"] = vids.tolist()
+    cols["first_t_s"] = tr.t_s[first_idx].tolist()
+    cols["last_t_s"] = last_t.tolist()
+    cols["frames"] = counts.tolist()
+    arrays = {
+        c: pa.array(cols[c], pa.int64() if c in _INT_COLUMNS else pa.float64())
+        for c in SCORE_COLUMNS
+    }
+    if tr.info.id_labels:
+        arrays["source_id"] = pa.array([tr.info.id_labels.get(i, str(i)) for i in vids.tolist()])
+    meta = {
+        "socialrow.format": tr.info.format,
+        "socialrow.source": tr.info.source,
+    }
+    return pa.table(arrays, metadata=meta)
+
+
+# ---------------------------------------------------------------------- writing
+
+
+def _json_value(v: Any) -> Any:
+    if isinstance(v, float) and not math.isfinite(v):
+        return None
+    return v
+
+
+def write_table(table: pa.Table, path: str | os.PathLike[str]) -> Path:
+    """Writes a table atomically as CSV, Parquet or JSON, by the file's extension.
+
+    The table goes to a temporary file in the destination folder first and replaces
+    ``path`` only when complete, so an error never leaves a half-written file. CSV keeps
+    ``inf``/``nan`` as text; JSON (a list of records) writes them as ``null``.
+
+    Args:
+        table: what to write.
+        path: ``*.csv``, ``*.parquet`` / ``*.pq`` or ``*.json``.
+
+    Returns:
+        The path written.
+
+    Raises:
+        TrajectoryError: on another extension.
+    """
+    out = Path(path)
+    suffix = out.suffix.lower()
+    if suffix not in (".csv", ".parquet", ".pq", ".json"):
+        raise TrajectoryError(str(out), "output must end in .csv, .parquet or .json")
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{out.name}.", suffix=".tmp", dir=out.parent)
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            if suffix == ".csv":
+                pacsv.write_csv(table, fh)
+            elif suffix in (".parquet", ".pq"):
+                pq.write_table(table, fh)
+            else:
+                records = [{k: _json_value(v) for k, v in row.items()} for row in table.to_pylist()]
+                fh.write(json.dumps(records, indent=1, allow_nan=False).encode())
+        os.replace(tmp, out)
+    except BaseException:
+        with contextlib.suppress(OSError):
+            os.unlink(tmp)
+        raise
+    return out
+
+
+def score_files(
+    paths: Sequence[str | os.PathLike[str]],
+    format: str = "auto",
+    columns: Mapping[str, str] | str | None = None,
+    units: str = "auto",
+    density: float | str | None = "auto",
+    out: str | os.PathLike[str] | None = None,
+    events_out: str | os.PathLike[str] | None = None,
+    progress: Progress | None = None,
+    *,
+    frame_rate_hz: float | None = None,
+    options: ScoreOptions | None = None,
+) -> list[Scores]:
+    """Scores several recordings; what ``socialrow score FILE...`` runs.
+
+    Every file is scored on its own (vehicles of different files never interact). The
+    outputs, written only after every file has been scored (atomically, see
+    :func:`write_table`), stack the files' tables with a leading ``source`` column.
+
+    Args:
+        paths: recordings (files, folders or archives).
+        format: ``auto`` or a format name, for every file.
+        columns: renaming ``{"old": "new"}`` or ``"old=new,..."`` for every file.
+        units: ``auto``, ``m`` or ``ft``.
+        density: ρ [vehicles/km], ``"auto"`` or a ``--density`` string.
+        out: per-vehicle table destination (``.csv``, ``.parquet``, ``.json``) or ``None``.
+        events_out: events table destination or ``None``.
+        progress: ``progress(done_frames, total_frames)`` summed over the files read so far
+            (``total_frames`` grows as each file is read).
+        frame_rate_hz: frames per second where a file has no time column.
+        options: scoring options (its ``density`` is replaced by ``density``).
+
+    Returns:
+        The scores of each file, in order.
+
+    Raises:
+        TrajectoryError: on the first bad file (nothing is written then).
+    """
+    if not paths:
+        raise TrajectoryError("score", "no file given")
+    dens = parse_density(density)
+    base = options or ScoreOptions()
+    try:
+        opts = ScoreOptions(
+            **{**{f.name: getattr(base, f.name) for f in fields(base)}, "density": dens}
+        )
+    except ValueError as exc:
+        raise TrajectoryError("options", str(exc)) from None
+    for target in (out, events_out):
+        if target is not None and Path(target).suffix.lower() not in (
+            ".csv",
+            ".parquet",
+            ".pq",
+            ".json",
+        ):
+            raise TrajectoryError(str(target), "output must end in .csv, .parquet or .json")
+    results: list[Scores] = []
+    done_before = 0
+    total_known = 0
+    for path in paths:
+        tr = read_trajectories(
+            path, format, columns=columns, units=units, frame_rate_hz=frame_rate_hz
+        )
+        total_known += tr.info.num_frames
+
+        def relay(
+            done: int, _total: int, base_done: int = done_before, total: int = total_known
+        ) -> None:
+            if progress is not None:
+                progress(base_done + done, total)
+
+        results.append(_score(tr, opts, relay))
+        done_before += tr.info.num_frames
+    if out is not None:
+        write_table(_stack([r.vehicles for r in results], results), out)
+    if events_out is not None:
+        write_table(_stack([r.events_table() for r in results], results), events_out)
+    return results
+
+
+def _stack(tables: list[pa.Table], results: list[Scores]) -> pa.Table:
+    """Concatenates per-file tables with a leading ``source`` column."""
+    parts = []
+    for t, r in zip(tables, results, strict=True):
+        t = t.replace_schema_metadata(None)
+        src = pa.array([os.path.basename(r.info.source.rstrip("/"))] * t.num_rows, pa.string())
+        parts.append(t.add_column(0, "source", src))
+    return pa.concat_tables(parts, promote_options="default")
+
+
+def headway_series(
+    source: TrajectorySource | Trajectories,
+    format: str = "auto",
+    *,
+    columns: Mapping[str, str] | str | None = None,
+    units: str = "auto",
+    options: ScoreOptions | None = None,
+) -> pa.Table:
+    """Per-row same-lane leader, gap, THW and TTC of a recording (the per-frame inputs of
+    ``min_thw_s``/``min_ttc_s``), computed for all frames at once with
+    :func:`~socialrow.metrics.headway.lane_leaders`, :func:`~socialrow.metrics.headway.time_headway`
+    and :func:`~socialrow.metrics.headway.time_to_collision`.
+
+    Args:
+        source: as for :func:`score_trajectories`.
+        format: as for :func:`score_trajectories`.
+        columns: as for :func:`score_trajectories`.
+        units: as for :func:`score_trajectories`.
+        options: lane options (``lanes``, ``lane_width_m`` …).
+
+    Returns:
+        A table with ``vehicle_id, frame, t_s, lane_id, leader_id`` (-1 for none),
+        ``gap_m`` (bumper to bumper; inf for none), ``thw_s`` and ``ttc_s`` (inf where
+        undefined), in canonical row order.
+
+    Raises:
+        TrajectoryError: on input the readers refuse.
+    """
+    from socialrow.metrics.headway import lane_leaders, time_headway, time_to_collision
+
+    opts = options or ScoreOptions()
+    tr = (
+        source
+        if isinstance(source, Trajectories)
+        else read_trajectories(source, format, columns=columns, units=units)
+    )
+    frames, lane, _src = road_lanes(tr, opts)
+    starts = tr.frame_starts()
+    frame_index = np.repeat(np.arange(starts.size - 1), np.diff(starts))
+    span = int(lane.max()) + 1 if lane.size else 1
+    key = np.where(lane >= 0, frame_index * span + lane, -1)
+    leader, gap = lane_leaders(key, frames.s_m, tr.length_m)
+    v = tr.speed_mps
+    v_lead = np.where(leader >= 0, v[np.maximum(leader, 0)], 0.0)
+    return pa.table(
+        {
+            "vehicle_id": tr.vehicle_id,
+            "frame": tr.frame,
+            "t_s": tr.t_s,
+            "lane_id": lane,
+            "leader_id": np.where(leader >= 0, tr.vehicle_id[np.maximum(leader, 0)], -1),
+            "gap_m": gap,
+            "thw_s": time_headway(gap, v),
+            "ttc_s": time_to_collision(gap, v, v_lead),
+        }
+    )
