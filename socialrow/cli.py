@@ -236,9 +236,9 @@ def score(
         for warning in result.info.warnings:
             err_console.print(f"[yellow]warning:[/] {path}: {warning}", highlight=False)
     console.print(table)
-    for path in (out, events):
-        if path is not None:
-            console.print(f"wrote {path}")
+    for written in (out, events):
+        if written is not None:
+            console.print(f"wrote {written}")
 
 
 @app.command("agents")
