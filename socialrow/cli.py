@@ -25,6 +25,22 @@ app = typer.Typer(
 console = Console(width=None if sys.stdout.isatty() else 160)
 err_console = Console(stderr=True)
 
+train_app = typer.Typer(
+    help="Train SF-HLDM and the DQN-family baselines (weights-only checkpoints, --resume).",
+    no_args_is_help=True,
+)
+app.add_typer(train_app, name="train")
+
+
+def _register_trainers() -> None:
+    """Each learned agent family adds its ``socialrow train <name>`` commands."""
+    from socialrow.agents.baselines.cli import register as register_baselines
+
+    register_baselines(train_app)
+
+
+_register_trainers()
+
 
 def fail(message: str) -> typer.Exit:
     """Print a one-line error and return the exit (code 2) to raise."""

@@ -14,10 +14,12 @@ vehicle is responsible for (:attr:`StepViolations.responsible_id`), ΔA is the s
 the overlap area since the previous step (the whole area at the step an event starts), and T
 the event's age; a shrinking overlap therefore earns a small positive term, as in the paper.
 
-Default weights put each per-step term at O(0.1–1) for typical values: a 2–5 m/s speed
-deviation gives r_v ≈ −0.2…−0.5; a 0.5 m/s² change of acceleration within 0.1 s gives
-r_c ≈ −0.25; a TTC of 1.75 s gives r_s = −0.5; a cut-in adding 2 m² of overlap at its start
-gives r_d = −0.8. The terminal reward is a one-off ±O(100), as in the paper.
+Default weights put each per-step term at O(0.01–0.1) for typical values, so that 400 steps
+(40 s) of ordinary driving cost O(10) against the one-off terminal rewards ±O(100) of the paper:
+a 2–5 m/s speed deviation gives r_v ≈ −0.02…−0.05; a 0.5 m/s² change of acceleration within
+0.1 s gives r_c ≈ −0.025; a TTC of 1.75 s gives r_s = −0.05. The A_ROW term is weighted up so
+that social compliance is felt: a cut-in adding 2 m² of overlap at its start gives r_d = −4,
+and over a whole event, entering and leaving, it nets about −ω_d × peak area.
 """
 
 from __future__ import annotations
@@ -35,13 +37,16 @@ from socialrow.metrics.violations import StepViolations
 class RewardWeights:
     """Weights and constants of the SCE reward (eq. 9–13)."""
 
-    speed: float = 0.1
+    # The per-step weights are scaled so that a whole 40 s episode of ordinary driving costs far
+    # less than a collision (-60): with ω_v = 0.1 a 4 m/s speed deficit alone cost -160 per
+    # episode, and learners found crashing early cheaper than driving on.
+    speed: float = 0.01
     """ω_v [1/(m/s)], >= 0: weight of the time-weighted speed deviation."""
-    comfort: float = 0.05
+    comfort: float = 0.005
     """ω_c [1/(m/s³)], >= 0: weight of the change of acceleration per time."""
-    safety: float = 1.0
+    safety: float = 0.1
     """ω_s [-], >= 0: weight of the TTC shortfall (a fraction in [0, 1])."""
-    row: float = 0.2
+    row: float = 1.0
     """ω_d [1/m²], >= 0: weight of the A_ROW overlap change."""
     terminal: float = 1.0
     """ω_t [-], >= 0: scale of the terminal reward."""

@@ -20,7 +20,7 @@ from socialrow.metrics import (
     terminal_reward,
 )
 
-W = RewardWeights()  # speed 0.1, comfort 0.05, safety 1, row 0.2, v_ref 15, beta 1
+W = RewardWeights(speed=0.1, comfort=0.05, safety=1.0, row=0.2)  # v_ref 15, beta 1
 
 
 def test_speed_term_time_weighted_deviation() -> None:

@@ -1,0 +1,148 @@
+"""The deployed baselines: greedy policies over a trained Q-network.
+
+``DDQNAgent()``, ``DQfDAgent()``, ``BCD3QNAgent()`` and ``DuelingDQNAgent()`` load the
+checkpoints shipped in ``socialrow/checkpoints/`` (so ``socialrow evaluate --agent ddqn`` works
+out of the box); give a path to load another one. Checkpoints are weights-only
+(:mod:`socialrow.agents.checkpoint`) and name their class in ``"agent"``, so
+``socialrow.agents.load("run/ddqn.pt")`` restores them too.
+"""
+
+from __future__ import annotations
+
+from importlib import resources
+from pathlib import Path
+from typing import Any, ClassVar, Self
+
+import numpy as np
+import torch
+
+from socialrow.agents.base import Action
+from socialrow.agents.baselines.actions import DiscreteActionSet
+from socialrow.agents.baselines.config import ALGORITHMS, algorithm
+from socialrow.agents.baselines.networks import q_network
+from socialrow.agents.checkpoint import read_checkpoint
+from socialrow.agents.features import flatten_observation
+
+
+def shipped_checkpoint(name: str) -> Path:
+    """Path of the checkpoint shipped for baseline ``name`` (it may be missing)."""
+    return Path(str(resources.files("socialrow") / "checkpoints" / f"{name}.pt"))
+
+
+def agent_target(name: str) -> str:
+    """``module:Class`` of the agent class of baseline ``name`` (stored in checkpoints)."""
+    return f"socialrow.agents.baselines:{AGENT_CLASSES[name].__name__}"
+
+
+class DQNAgent:
+    """Greedy policy ``argmax_a Q(s, a)`` of a DQN-family baseline (any of the four)."""
+
+    algorithm: ClassVar[str | None] = None
+    """Baseline whose shipped checkpoint the no-argument constructor loads (None: give one)."""
+
+    def __init__(self, checkpoint: Path | str | None = None) -> None:
+        """
+        Args:
+            checkpoint: a ``.pt`` written by :func:`socialrow.agents.baselines.train`; None
+                loads the shipped ``socialrow/checkpoints/<algorithm>.pt``.
+
+        Raises:
+            FileNotFoundError: no such checkpoint (or none shipped).
+            ValueError: the checkpoint is not one of this baseline.
+        """
+        if checkpoint is None:
+            if self.algorithm is None:
+                raise ValueError("DQNAgent needs a checkpoint path")
+            path = shipped_checkpoint(self.algorithm)
+            if not path.is_file():
+                raise FileNotFoundError(
+                    f"no shipped checkpoint {path.name}; train one with "
+                    f"'socialrow train {self.algorithm} --out DIR' and pass DIR/{path.name}"
+                )
+        else:
+            path = Path(checkpoint)
+            if not path.is_file():
+                raise FileNotFoundError(f"checkpoint {path} does not exist")
+        self._restore(read_checkpoint(path))
+
+    @classmethod
+    def from_checkpoint(cls, checkpoint: dict[str, Any]) -> Self:
+        """Rebuild from a checkpoint dict read with ``weights_only=True``."""
+        agent = cls.__new__(cls)
+        agent._restore(checkpoint)
+        return agent
+
+    def _restore(self, checkpoint: dict[str, Any]) -> None:
+        name = checkpoint.get("algorithm")
+        if name not in ALGORITHMS:
+            raise ValueError(f"checkpoint names no known baseline (algorithm={name!r})")
+        if self.algorithm is not None and name != self.algorithm:
+            raise ValueError(f"checkpoint is a {name} agent, not {self.algorithm}")
+        spec = algorithm(name)
+        config = spec.config.from_dict(checkpoint["config"])
+        self.name: str = name
+        self.config = config
+        self.actions = DiscreteActionSet(
+            accelerations_mps2=tuple(float(a) for a in checkpoint["accelerations_mps2"])
+        )
+        self.observation_shape = tuple(int(d) for d in checkpoint["observation_shape"])
+        self.network = q_network(
+            int(np.prod(self.observation_shape)),
+            self.actions.n,
+            config.hidden,
+            config.hidden_layers,
+            spec.dueling,
+        )
+        self.network.load_state_dict(checkpoint["state_dict"])
+        self.network.eval()
+        self.network.requires_grad_(False)
+
+    def reset(self, seed: int | None = None) -> None:
+        """Nothing to reset: the greedy policy is deterministic and stateless."""
+
+    def q_values(self, observation: np.ndarray) -> np.ndarray:
+        """Q-values (n_actions,) of one raw observation ``(1 + K, 10)`` (or (B, n_actions))."""
+        if tuple(np.shape(observation))[-2:] != self.observation_shape:
+            raise ValueError(
+                f"observation shape {np.shape(observation)} does not end in "
+                f"{self.observation_shape}, the shape this network was trained on"
+            )
+        with torch.no_grad():
+            return self.network(flatten_observation(observation)).numpy()
+
+    def act(self, observation: np.ndarray, info: dict[str, Any]) -> Action:
+        """The discrete action with the highest Q-value, as the hierarchical env action."""
+        return self.actions.decode(int(np.argmax(self.q_values(observation))))
+
+
+class DDQNAgent(DQNAgent):
+    """Double DQN (shipped checkpoint ``ddqn.pt``)."""
+
+    algorithm = "ddqn"
+
+
+class DQfDAgent(DQNAgent):
+    """Deep Q-learning from demonstrations (shipped checkpoint ``dqfd.pt``)."""
+
+    algorithm = "dqfd"
+
+
+class BCD3QNAgent(DQNAgent):
+    """Behaviour cloning + double dueling DQN (shipped checkpoint ``bc-d3qn.pt``)."""
+
+    algorithm = "bc-d3qn"
+
+
+class DuelingDQNAgent(DQNAgent):
+    """Dueling DQN, DulDQN in the paper (shipped checkpoint ``dueling-dqn.pt``)."""
+
+    algorithm = "dueling-dqn"
+
+
+AGENT_CLASSES: dict[str, type[DQNAgent]] = {
+    "ddqn": DDQNAgent,
+    "dqfd": DQfDAgent,
+    "bc-d3qn": BCD3QNAgent,
+    "dueling-dqn": DuelingDQNAgent,
+}
+"""Agent class of each baseline (what its entry point names)."""

@@ -1,0 +1,263 @@
+"""``socialrow train ddqn|dqfd|bc-d3qn|dueling-dqn``: thin typer commands over :func:`train`.
+
+``register(train_app)`` adds the four commands to socialrow's ``train`` sub-app;
+``python -m socialrow.agents.baselines.cli ddqn --quick --out runs/x`` runs them standalone
+(``main(argv)`` is the in-process form the tests call). Bad input ends with a one-line reason
+and exit code 2.
+"""
+
+from __future__ import annotations
+
+import logging
+import shlex
+import sys
+from pathlib import Path
+from typing import Annotated, Any
+
+import typer
+from rich.console import Console
+from rich.progress import (
+    BarColumn,
+    MofNCompleteColumn,
+    Progress,
+    TaskID,
+    TextColumn,
+    TimeElapsedColumn,
+    TimeRemainingColumn,
+)
+
+from socialrow.agents.baselines.config import ALGORITHMS, BCD3QNConfig, DQfDConfig, DQNConfig
+
+console = Console()
+err_console = Console(stderr=True)
+
+Density = Annotated[
+    str, typer.Option(help="Training density: low, medium, high (60/100/150 veh/km) or a number.")
+]
+Steps = Annotated[
+    int | None, typer.Option(help="Agent training steps (default 20,000; --quick 160).")
+]
+Seed = Annotated[int, typer.Option(help="Seed of networks, exploration, replay and traffic.")]
+Out = Annotated[
+    Path | None,
+    typer.Option(
+        help="Output directory (default runs/<algo>): <algo>.pt, checkpoints/, tensorboard/."
+    ),
+]
+Resume = Annotated[
+    bool,
+    typer.Option(
+        "--resume",
+        help="Continue from the newest checkpoint in --out (its configuration; --steps may "
+        "extend the budget, other options are ignored).",
+    ),
+]
+Quick = Annotated[
+    bool, typer.Option("--quick", help="Tiny budget for tests and CI (seconds); never for results.")
+]
+EvalEvery = Annotated[int | None, typer.Option(help="Agent steps between greedy evaluations.")]
+CheckpointEvery = Annotated[
+    int | None, typer.Option(help="Agent steps between training checkpoints.")
+]
+Threads = Annotated[int, typer.Option(help="torch intra-op threads.")]
+Tensorboard = Annotated[
+    bool, typer.Option("--tensorboard/--no-tensorboard", help="Write TensorBoard scalars.")
+]
+DemoSteps = Annotated[
+    int | None, typer.Option(help="idm demonstration transitions (default 5,000; --quick 60).")
+]
+PretrainUpdates = Annotated[
+    int | None,
+    typer.Option(help="Pre-training updates on the demonstrations (default 2,000; --quick 10)."),
+]
+
+
+def _fail(message: str) -> typer.Exit:
+    err_console.print(f"[bold red]error:[/] {message}", highlight=False, soft_wrap=True)
+    return typer.Exit(code=2)
+
+
+def _command_line(algo: str, options: dict[str, Any]) -> str:
+    """The canonical ``socialrow train`` command reproducing a run."""
+    parts = ["socialrow", "train", algo]
+    for name, value in options.items():
+        flag = "--" + name.replace("_", "-")
+        if value is None or value is False:
+            continue
+        if value is True:
+            parts.append(flag)
+        else:
+            parts += [flag, str(value)]
+    return shlex.join(parts)
+
+
+def _run(algo: str, *, quick: bool, threads: int, options: dict[str, Any]) -> None:
+    import torch
+
+    from socialrow.agents.baselines.training import TrainingError, train
+
+    if threads < 1:
+        raise _fail(f"--threads must be at least 1, got {threads}")
+    torch.set_num_threads(threads)
+    logging.getLogger("torchrl").setLevel(logging.WARNING)
+    config_cls = ALGORITHMS[algo].config
+    out = options.pop("out") or Path("runs") / algo
+    resume = options.pop("resume")
+    tensorboard = options.pop("tensorboard")
+    given = {k: v for k, v in options.items() if v is not None}
+    command = _command_line(
+        algo,
+        {
+            **options,
+            "out": out,
+            "quick": quick,
+            "resume": resume,
+            "threads": threads,
+            "no_tensorboard": not tensorboard,
+        },
+    )
+    try:
+        config: DQNConfig | None
+        if resume:  # the checkpoint's configuration; only --steps may change it
+            config = None if options["steps"] is None else config_cls.build(steps=options["steps"])
+        else:
+            config = config_cls.quick(**given) if quick else config_cls.build(**given)
+    except (TypeError, ValueError) as exc:
+        raise _fail(str(exc)) from None
+    progress = Progress(
+        TextColumn("[progress.description]{task.description}"),
+        BarColumn(),
+        MofNCompleteColumn(),
+        TimeElapsedColumn(),
+        TimeRemainingColumn(),
+        console=err_console,
+    )
+    tasks: dict[str, TaskID] = {}
+
+    def report(phase: str, done: int, total: int) -> None:
+        if phase not in tasks:
+            tasks[phase] = progress.add_task(f"{algo} {phase}", total=total)
+        progress.update(tasks[phase], completed=done, total=total)
+
+    try:
+        with progress:
+            path = train(
+                algo,
+                config,
+                out,
+                progress=report,
+                resume=resume,
+                command=command,
+                tensorboard=tensorboard,
+            )
+    except (TrainingError, ValueError) as exc:
+        raise _fail(str(exc)) from None
+    console.print(f"wrote {path} and {path.with_suffix('.json')}")
+
+
+def _plain_command(algo: str) -> Any:
+    def command(
+        density: Density = "medium",
+        steps: Steps = None,
+        seed: Seed = 0,
+        out: Out = None,
+        resume: Resume = False,
+        quick: Quick = False,
+        eval_every: EvalEvery = None,
+        checkpoint_every: CheckpointEvery = None,
+        threads: Threads = 1,
+        tensorboard: Tensorboard = True,
+    ) -> None:
+        _run(
+            algo,
+            quick=quick,
+            threads=threads,
+            options={
+                "density": density,
+                "steps": steps,
+                "seed": seed,
+                "eval_every": eval_every,
+                "checkpoint_every": checkpoint_every,
+                "out": out,
+                "resume": resume,
+                "tensorboard": tensorboard,
+            },
+        )
+
+    return command
+
+
+def _demo_command(algo: str) -> Any:
+    def command(
+        density: Density = "medium",
+        steps: Steps = None,
+        seed: Seed = 0,
+        out: Out = None,
+        resume: Resume = False,
+        quick: Quick = False,
+        demo_steps: DemoSteps = None,
+        pretrain_updates: PretrainUpdates = None,
+        eval_every: EvalEvery = None,
+        checkpoint_every: CheckpointEvery = None,
+        threads: Threads = 1,
+        tensorboard: Tensorboard = True,
+    ) -> None:
+        _run(
+            algo,
+            quick=quick,
+            threads=threads,
+            options={
+                "density": density,
+                "steps": steps,
+                "seed": seed,
+                "demo_steps": demo_steps,
+                "pretrain_updates": pretrain_updates,
+                "eval_every": eval_every,
+                "checkpoint_every": checkpoint_every,
+                "out": out,
+                "resume": resume,
+                "tensorboard": tensorboard,
+            },
+        )
+
+    return command
+
+
+def register(train_app: typer.Typer) -> None:
+    """Add the ``ddqn``, ``dqfd``, ``bc-d3qn`` and ``dueling-dqn`` commands to ``train_app``."""
+    for name, spec in ALGORITHMS.items():
+        uses_demos = issubclass(spec.config, DQfDConfig | BCD3QNConfig)
+        factory = _demo_command if uses_demos else _plain_command
+        train_app.command(name, help=f"Train {spec.title}. {spec.summary}")(factory(name))
+
+
+app = typer.Typer(
+    name="train",
+    help="Train the DQN-family baselines (paper §IV-C).",
+    no_args_is_help=True,
+    add_completion=False,
+    pretty_exceptions_enable=False,
+)
+register(app)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run the standalone ``train`` app; returns the exit code (0 success, 2 bad input)."""
+    try:
+        rc = app(args=argv, prog_name="socialrow train", standalone_mode=False)
+        if isinstance(rc, int):
+            return rc
+    except typer.Exit as exc:
+        return int(exc.exit_code)
+    except typer.Abort:
+        err_console.print("aborted")
+        return 1
+    except typer.TyperException as exc:  # usage errors: unknown flag, bad value, …
+        message = exc.format_message() if hasattr(exc, "format_message") else str(exc)
+        _fail(" ".join(str(message).split()))
+        return int(getattr(exc, "exit_code", 2))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,283 @@
+"""Configuration of the DQN-family baselines (paper §IV-C): one frozen dataclass per family.
+
+The defaults match SF-HLDM's Table II budget so the comparison is fair: 20,000 training steps
+(agent transitions, one gradient update each), discount 0.97, replay capacity 1e6, hidden
+layers of 128, target update rate 1e-3, batch 256, rewards scaled by 0.1, seed 0.
+:meth:`DQNConfig.quick` is a tiny configuration for tests and CI only.
+
+``DQfD`` and ``BC+D3QN`` additionally learn from demonstrations of the ``idm`` rule agent,
+collected before training; those demonstrator steps are extra to the 20,000 agent steps.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, fields
+from typing import Any, ClassVar, Literal, Self
+
+
+@dataclass(frozen=True)
+class DQNConfig:
+    """Double DQN training (``ddqn`` and ``dueling-dqn``); the base of the other two."""
+
+    density_veh_km: float = 100.0
+    """Traffic density of the training road [vehicles/km, all lanes] (100 = ``medium``)."""
+    duration_s: float = 40.0
+    """Training episode duration [s]."""
+    seed: int = 0
+    """Seed of the networks, the exploration, the replay sampling and the training traffic."""
+    steps: int = 20_000
+    """Training steps: agent transitions collected (Table II)."""
+    hidden: int = 128
+    """Features of each hidden layer (Table II)."""
+    hidden_layers: int = 2
+    """Hidden layers before the Q-values (dueling: one shared, then one per stream)."""
+    gamma: float = 0.97
+    """Discount factor per 0.1 s step (Table II)."""
+    buffer_size: int = 1_000_000
+    """Replay capacity [transitions] (Table II); storage is allocated for at most
+    ``steps`` (+ demonstrations) since a run never holds more."""
+    batch_size: int = 256
+    """Transitions per gradient update (as SF-HLDM's TD3)."""
+    learning_rate: float = 5e-4
+    """Adam learning rate."""
+    tau: float = 1e-3
+    """Target update rate: the target network moves this fraction toward the online one per
+    update (torchrl ``SoftUpdate``; Table II)."""
+    learning_starts: int = 1_000
+    """Agent transitions collected before the first gradient update."""
+    train_every: int = 1
+    """Agent steps per gradient update."""
+    reward_scale: float = 0.1
+    """Rewards are multiplied by this in the TD targets (±100 terminal rewards become ±10)."""
+    loss_function: Literal["l2", "smooth_l1", "l1"] = "smooth_l1"
+    """TD regression loss (Huber, as in the DQN papers)."""
+    double_dqn: bool = True
+    """Double DQN targets: the online network picks argmax_a Q(s', a), the target evaluates it."""
+    max_grad_norm: float = 10.0
+    """Gradient norm clip per update."""
+    epsilon_start: float = 1.0
+    """Initial ε of the ε-greedy exploration."""
+    epsilon_end: float = 0.05
+    """Final ε, reached after ``exploration_steps``."""
+    exploration_steps: int = 10_000
+    """Agent steps over which ε anneals linearly."""
+    eval_every: int = 2_000
+    """Agent steps between greedy evaluation episodes (logged to TensorBoard)."""
+    eval_episodes: int = 2
+    """Greedy episodes per evaluation, on fixed seeds."""
+    checkpoint_every: int = 2_000
+    """Agent steps between training checkpoints (written at the next episode end)."""
+
+    algorithms: ClassVar[tuple[str, ...]] = ("ddqn", "dueling-dqn")
+    """Algorithms this configuration class trains."""
+    _quick: ClassVar[dict[str, Any]] = {
+        "duration_s": 5.0,
+        "steps": 160,
+        "hidden": 32,
+        "batch_size": 16,
+        "learning_starts": 40,
+        "exploration_steps": 100,
+        "eval_every": 80,
+        "eval_episodes": 1,
+        "checkpoint_every": 80,
+    }
+
+    def __post_init__(self) -> None:
+        positive = ("density_veh_km", "duration_s", "learning_rate", "reward_scale")
+        for name in positive:
+            if not getattr(self, name) > 0:
+                raise ValueError(f"{name} must be positive, got {getattr(self, name)}")
+        at_least_one = (
+            "hidden",
+            "hidden_layers",
+            "buffer_size",
+            "batch_size",
+            "train_every",
+            "exploration_steps",
+            "eval_every",
+            "eval_episodes",
+            "checkpoint_every",
+        )
+        for name in at_least_one:
+            if getattr(self, name) < 1:
+                raise ValueError(f"{name} must be at least 1, got {getattr(self, name)}")
+        if self.steps < 0 or self.learning_starts < 0:
+            raise ValueError("steps and learning_starts must be >= 0")
+        if not 0.0 < self.gamma < 1.0:
+            raise ValueError(f"gamma must be in (0, 1), got {self.gamma}")
+        if not 0.0 < self.tau <= 1.0:
+            raise ValueError(f"tau must be in (0, 1], got {self.tau}")
+        if not 0.0 <= self.epsilon_end <= self.epsilon_start <= 1.0:
+            raise ValueError(
+                "need 0 <= epsilon_end <= epsilon_start <= 1, got "
+                f"{self.epsilon_end} and {self.epsilon_start}"
+            )
+        if self.loss_function not in ("l2", "smooth_l1", "l1"):
+            raise ValueError(f"loss_function must be l2, smooth_l1 or l1, not {self.loss_function}")
+        if self.max_grad_norm <= 0:
+            raise ValueError(f"max_grad_norm must be positive, got {self.max_grad_norm}")
+
+    @classmethod
+    def quick(cls, **overrides: Any) -> Self:
+        """A tiny budget for tests and CI (seconds on one core); never for results."""
+        options: dict[str, Any] = {}
+        for klass in reversed(cls.__mro__):
+            options.update(getattr(klass, "_quick", {}))
+        options.update(overrides)
+        return cls.build(**options)
+
+    @classmethod
+    def build(cls, **options: Any) -> Self:
+        """Build from keyword options, refusing unknown names; ``density`` may be a preset."""
+        if "density" in options:
+            from socialrow.envs.densities import parse_density  # importing envs loads highway-env
+
+            options["density_veh_km"] = parse_density(options.pop("density"))
+        known = {f.name for f in fields(cls)}
+        unknown = sorted(set(options) - known)
+        if unknown:
+            raise TypeError(
+                f"unknown {cls.__name__} option(s) {', '.join(unknown)}; "
+                f"known: {', '.join(sorted(known))}"
+            )
+        return cls(**options)
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain JSON-like values (what a checkpoint stores)."""
+        return dataclasses.asdict(self)
+
+    @classmethod
+    def from_dict(cls, values: dict[str, Any]) -> Self:
+        """Inverse of :meth:`to_dict`; unknown keys raise ``TypeError``."""
+        return cls.build(**dict(values))
+
+
+@dataclass(frozen=True)
+class DQfDConfig(DQNConfig):
+    """DQfD (Hester et al. 2018): demonstrations, pre-training, then mixed replay."""
+
+    demo_steps: int = 5_000
+    """Demonstrator (``idm``) transitions collected before training [steps]."""
+    pretrain_updates: int = 2_000
+    """Gradient updates on the demonstrations alone before interacting."""
+    n_step: int = 10
+    """Look-ahead of the n-step TD loss [steps] (DQfD: 10)."""
+    margin: float = 0.8
+    """Large-margin l(a_E, a) for a ≠ a_E in the supervised loss (DQfD: 0.8)."""
+    n_step_weight: float = 1.0
+    """λ₁: weight of the n-step TD loss."""
+    supervised_weight: float = 1.0
+    """λ₂: weight of the large-margin supervised loss (on demonstration samples only)."""
+    l2_weight: float = 1e-5
+    """λ₃: weight of the L2 penalty Σ w² over the Q-network's parameters."""
+    demo_fraction: float = 0.25
+    """Share of every post-pre-training batch drawn from the demonstrations [0, 1]."""
+    epsilon_start: float = 0.2
+    """Initial ε (the pre-trained network already drives)."""
+    exploration_steps: int = 5_000
+    """Agent steps over which ε anneals linearly."""
+
+    algorithms: ClassVar[tuple[str, ...]] = ("dqfd",)
+    _quick: ClassVar[dict[str, Any]] = {"demo_steps": 60, "pretrain_updates": 10, "n_step": 3}
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        if self.demo_steps < 1 or self.n_step < 1 or self.pretrain_updates < 0:
+            raise ValueError("demo_steps and n_step must be >= 1, pretrain_updates >= 0")
+        if self.margin < 0 or min(self.n_step_weight, self.supervised_weight) < 0:
+            raise ValueError("margin and the loss weights must be >= 0")
+        if self.l2_weight < 0:
+            raise ValueError(f"l2_weight must be >= 0, got {self.l2_weight}")
+        if not 0.0 <= self.demo_fraction <= 1.0:
+            raise ValueError(f"demo_fraction must be in [0, 1], got {self.demo_fraction}")
+
+
+@dataclass(frozen=True)
+class BCD3QNConfig(DQNConfig):
+    """BC+D3QN: behaviour-cloning pre-training, then double dueling DQN fine-tuning."""
+
+    demo_steps: int = 5_000
+    """Demonstrator (``idm``) transitions collected before training [steps]; they also
+    pre-fill the replay buffer."""
+    pretrain_updates: int = 2_000
+    """Behaviour-cloning updates (cross-entropy of softmax(Q) against a_E)."""
+    epsilon_start: float = 0.2
+    """Initial ε (the cloned network already drives)."""
+    exploration_steps: int = 5_000
+    """Agent steps over which ε anneals linearly."""
+
+    algorithms: ClassVar[tuple[str, ...]] = ("bc-d3qn",)
+    _quick: ClassVar[dict[str, Any]] = {"demo_steps": 60, "pretrain_updates": 10}
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        if self.demo_steps < 1 or self.pretrain_updates < 0:
+            raise ValueError("demo_steps must be >= 1 and pretrain_updates >= 0")
+
+
+Demonstrations = Literal["none", "dqfd", "bc"]
+
+
+@dataclass(frozen=True)
+class Algorithm:
+    """What distinguishes one baseline from another."""
+
+    name: str
+    """Registered agent name and ``socialrow train`` command."""
+    title: str
+    """Name in the paper's tables."""
+    config: type[DQNConfig]
+    """Its configuration class."""
+    dueling: bool
+    """Dueling value/advantage heads (torchrl ``DuelingMlpDQNet``) instead of a plain MLP."""
+    demonstrations: Demonstrations
+    """How ``idm`` demonstrations are used: not at all, DQfD's losses, or behaviour cloning."""
+    summary: str
+    """One line for ``--help`` and the docs."""
+
+
+ALGORITHMS: dict[str, Algorithm] = {
+    "ddqn": Algorithm(
+        "ddqn",
+        "DDQN",
+        DQNConfig,
+        dueling=False,
+        demonstrations="none",
+        summary="Double DQN: the online network selects the next action, the target evaluates it.",
+    ),
+    "dqfd": Algorithm(
+        "dqfd",
+        "DQfD",
+        DQfDConfig,
+        dueling=False,
+        demonstrations="dqfd",
+        summary="DQfD: idm demonstrations, pre-training with 1-step + n-step TD, large-margin "
+        "and L2 losses, then mixed agent/demonstration replay.",
+    ),
+    "bc-d3qn": Algorithm(
+        "bc-d3qn",
+        "BC+D3QN",
+        BCD3QNConfig,
+        dueling=True,
+        demonstrations="bc",
+        summary="BC+D3QN: behaviour cloning of idm demonstrations, then double dueling DQN.",
+    ),
+    "dueling-dqn": Algorithm(
+        "dueling-dqn",
+        "DulDQN",
+        DQNConfig,
+        dueling=True,
+        demonstrations="none",
+        summary="Dueling DQN: value and mean-subtracted advantage streams on double DQN.",
+    ),
+}
+"""The four baselines of the paper's Tables IV/V, by registered name."""
+
+
+def algorithm(name: str) -> Algorithm:
+    """Look up a baseline by name (``ddqn``, ``dqfd``, ``bc-d3qn``, ``dueling-dqn``)."""
+    try:
+        return ALGORITHMS[name]
+    except KeyError:
+        raise ValueError(f"unknown baseline {name!r}; use one of {', '.join(ALGORITHMS)}") from None
