@@ -8,8 +8,14 @@ size, in a fresh process (so that peak memory is its own):
 * ``load``: socialrow's reader (batches, checks, sorting, derived heading) alone,
 * ``score``: ``score_trajectories`` end to end (reading included),
 
+each process first reading and scoring the file's first 2,000 rows untimed (one-time import
+and thread-pool costs would otherwise land on the first measurement),
+
 and prints rows/s, µs per row, the ratio score/read and the peak resident memory. Ratios are
-measured in one run on one machine; absolute numbers are for that machine only.
+measured in one run on one machine; absolute numbers are for that machine only. Each step is
+timed in wall time and in the process's CPU time (all its threads: pyarrow reads with every
+core), and the ratio is given for both: on a machine shared with other jobs the CPU time is
+the steadier one (a busy machine stretches wall time, not the work done).
 
     python bench/score_speed.py            # 10k, 100k, 1M, 10M rows
     python bench/score_speed.py --quick    # stops at 1M
@@ -75,31 +81,50 @@ def peak_rss_mib() -> float:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
 
 
+def warm_up(path: str) -> None:
+    """Reads and scores the first rows of ``path`` once, untimed, so that one-time costs
+    (lazy imports such as scipy's, pyarrow's thread pool) are not charged to the first size."""
+    from socialrow.metrics.scoring import score_trajectories
+
+    small = Path(path).with_suffix(".warmup.csv")
+    with open(path, encoding="utf-8") as src, open(small, "w", encoding="utf-8") as dst:
+        dst.writelines(line for _, line in zip(range(2001), src, strict=False))
+    pacsv.read_csv(small)
+    try:
+        score_trajectories(str(small))
+    finally:
+        small.unlink()
+
+
 def measure(path: str) -> dict[str, float]:
-    """Times reading and scoring one file (run in a fresh process)."""
+    """Times reading and scoring one file (run in a fresh process, after :func:`warm_up`)."""
     from socialrow.metrics.readers import read_trajectories
     from socialrow.metrics.scoring import score_trajectories
 
-    t0 = time.perf_counter()
+    warm_up(path)
+    t0, c0 = time.perf_counter(), time.process_time()
     table = pacsv.read_csv(path)
-    t_read = time.perf_counter() - t0
+    t_read, c_read = time.perf_counter() - t0, time.process_time() - c0
     rows = table.num_rows
     del table
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     tr = read_trajectories(path)
-    t_load = time.perf_counter() - t0
+    t_load, c_load = time.perf_counter() - t0, time.process_time() - c0
     frames = tr.info.num_frames
     del tr
     rss_before = peak_rss_mib()
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     sc = score_trajectories(path)
-    t_score = time.perf_counter() - t0
+    t_score, c_score = time.perf_counter() - t0, time.process_time() - c0
     return {
         "rows": rows,
         "frames": frames,
         "read_s": t_read,
         "load_s": t_load,
         "score_s": t_score,
+        "read_cpu_s": c_read,
+        "load_cpu_s": c_load,
+        "score_cpu_s": c_score,
         "events": len(sc.events),
         "peak_rss_mib": peak_rss_mib(),
         "rss_before_score_mib": rss_before,
@@ -137,18 +162,25 @@ def main(argv: list[str] | None = None) -> int:
             path.unlink()
             results.append(r)
             us = 1e6 * r["score_s"] / r["rows"]
+            ratio_cpu = r["score_cpu_s"] / max(r["read_cpu_s"], 1e-9)
             print(
                 f"{r['rows']:>10,} rows {r['frames']:>8,} frames {r['file_mib']:7.1f} MiB | "
                 f"read {r['read_s']:7.2f} s  load {r['load_s']:7.2f} s  score {r['score_s']:8.2f} s"
                 f" | {r['rows'] / r['score_s']:>9,.0f} rows/s  {us:6.2f} µs/row"
                 f"  score/read {r['score_s'] / r['read_s']:6.1f}x"
+                f" | CPU read {r['read_cpu_s']:7.2f} s  load {r['load_cpu_s']:7.2f} s"
+                f"  score {r['score_cpu_s']:8.2f} s  score/read {ratio_cpu:6.1f}x"
                 f" | peak RSS {r['peak_rss_mib']:7.0f} MiB  events {r['events']}",
                 flush=True,
             )
     if len(results) >= 3:  # per-row cost of the largest size against the second smallest
         ref, big = results[1], results[-1]
         growth = (big["score_s"] / big["rows"]) / (ref["score_s"] / ref["rows"])
-        print(f"cost per row, {big['rows']:,} vs {ref['rows']:,} rows: {growth:.2f}x")
+        growth_cpu = (big["score_cpu_s"] / big["rows"]) / (ref["score_cpu_s"] / ref["rows"])
+        print(
+            f"cost per row, {big['rows']:,} vs {ref['rows']:,} rows: {growth:.2f}x wall,"
+            f" {growth_cpu:.2f}x CPU"
+        )
     if args.json:
         args.json.write_text(json.dumps(results, indent=1))
     return 0

@@ -26,7 +26,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from socialrow.metrics.geometry import IntArray, _as_int_vector
+from socialrow.metrics.geometry import FloatArray, IntArray, _as_int_vector
 from socialrow.metrics.headway import _lane_leaders, _time_headway, _time_to_collision
 from socialrow.metrics.kinematics import wrap_angle
 from socialrow.metrics.snapshot import IdIndex, Snapshot
@@ -106,6 +106,46 @@ _STATE: dict[str, tuple[type, float]] = {
     "collided": (np.bool_, 0),
     "offroad": (np.bool_, 0),
 }
+
+
+def _increments(
+    dt: FloatArray,
+    dx: FloatArray,
+    dy: FloatArray,
+    dv: FloatArray,
+    dheading: FloatArray,
+    max_gap_s: float,
+) -> tuple[FloatArray, FloatArray, FloatArray, NDArray[np.bool_]]:
+    """What one sample adds to its vehicle's sums, from the changes since its previous sample
+    (shared by :class:`EpisodeRecorder` and :mod:`socialrow.metrics.batch`).
+
+    Args:
+        dt: ``(K,)`` time since the previous sample [s]; NaN where there is none.
+        dx: ``(K,)`` change of x since then [m] (any value where there is none).
+        dy: ``(K,)`` change of y [m].
+        dv: ``(K,)`` change of speed [m/s].
+        dheading: ``(K,)`` change of heading [rad], unwrapped.
+        max_gap_s: samples further apart than this are not differenced [s].
+
+    Returns:
+        ``(distance, abs_accel, abs_yaw_rate, differenced)``: the displacement [m] (0 without
+        a previous sample), |Δv/Δt| [m/s²] and |wrapped Δθ/Δt| [rad/s] (0 where not
+        differenced), and whether the sample was differenced, each ``(K,)``.
+    """
+    seen = ~np.isnan(dt)
+    step = np.where(seen, np.hypot(dx, dy), 0.0)
+    diff = seen & (dt <= max_gap_s)
+    dt = np.where(diff, dt, 1.0)
+    accel = np.abs(dv) / dt
+    yaw = np.abs(wrap_angle(dheading)) / dt
+    return step, np.where(diff, accel, 0.0), np.where(diff, yaw, 0.0), diff
+
+
+def _lane_changed(lane: IntArray, last_lane: IntArray) -> NDArray[np.bool_]:
+    """Whether a sample in ``lane`` completes a change from the last known ``last_lane``
+    (negative = unknown, never a change)."""
+    changed: NDArray[np.bool_] = (lane >= 0) & (last_lane >= 0) & (lane != last_lane)
+    return changed
 
 
 class EpisodeRecorder:
@@ -215,23 +255,22 @@ class EpisodeRecorder:
 
         t = snap.t_s
         x, y, heading = snap.x[rows], snap.y[rows], snap.heading[rows]
-        last_t = st["last_t"][slots]
-        seen = ~np.isnan(last_t)
-        st["distance"][slots] += np.where(
-            seen, np.hypot(x - st["last_x"][slots], y - st["last_y"][slots]), 0.0
+        step, accel, yaw, diff = _increments(
+            t - st["last_t"][slots],
+            x - st["last_x"][slots],
+            y - st["last_y"][slots],
+            v - st["last_speed"][slots],
+            heading - st["last_heading"][slots],
+            _MAX_GAP_STEPS * self.dt_s,
         )
-        dt = t - last_t
-        diff = seen & (dt <= _MAX_GAP_STEPS * self.dt_s)
-        dt = np.where(diff, dt, 1.0)
-        accel = np.abs(v - st["last_speed"][slots]) / dt
-        yaw = np.abs(wrap_angle(heading - st["last_heading"][slots])) / dt
-        st["sum_abs_accel"][slots] += np.where(diff, accel, 0.0)
-        st["sum_abs_yaw"][slots] += np.where(diff, yaw, 0.0)
+        st["distance"][slots] += step
+        st["sum_abs_accel"][slots] += accel
+        st["sum_abs_yaw"][slots] += yaw
         st["n_diff"][slots] += diff
 
         lane = snap.lane[rows]
         last_lane = st["last_lane"][slots]
-        st["lane_changes"][slots] += (lane >= 0) & (last_lane >= 0) & (lane != last_lane)
+        st["lane_changes"][slots] += _lane_changed(lane, last_lane)
         st["last_lane"][slots] = np.where(lane >= 0, lane, last_lane)
 
         st["n"][slots] += 1

@@ -2,11 +2,14 @@
 
 :func:`score_trajectories` reads a recording (:mod:`socialrow.metrics.readers`), gives every
 row a road frame and a lane (:mod:`socialrow.metrics.lanes` where the data has no lanes) and
-replays it frame by frame through the very code that scores simulated episodes: one
+replays it in batches of whole frames (up to ``chunk_frames`` frames and 65,536 rows) through
+:mod:`socialrow.metrics.batch`, which vectorizes each batch over all its frames and gives
+exactly what the simulator's per-step path gives (one
 :class:`~socialrow.metrics.snapshot.Snapshot` per frame into
 :class:`~socialrow.metrics.violations.ViolationTracker` and
-:class:`~socialrow.metrics.recorder.EpisodeRecorder`. Each frame is vectorized over its
-vehicles; the only Python loop is the one over frames.
+:class:`~socialrow.metrics.recorder.EpisodeRecorder`): the same events and per-vehicle
+metrics, bit for bit, from the same formulas (``tests/metrics/test_batch.py`` compares them).
+The per-step path stays available as ``_score(..., per_frame=True)``, the reference.
 
 The result, :class:`Scores`, holds one row per vehicle (:data:`SCORE_COLUMNS`) and every ROW
 event (:data:`EVENT_COLUMNS`), and says which format was read and what was assumed.
@@ -38,6 +41,7 @@ import pyarrow.parquet as pq
 from numpy.typing import NDArray
 
 from socialrow.metrics.arow import ArowConfig
+from socialrow.metrics.batch import BatchEpisodeRecorder, BatchViolationTracker, FrameBatch
 from socialrow.metrics.lanes import (
     GROUP_GAP_RAD,
     LANE_WIDTH_M,
@@ -105,6 +109,9 @@ EVENT_COLUMNS: tuple[str, ...] = (
 """Columns of the events table (:class:`~socialrow.metrics.violations.ViolationEvent`);
 ``end_s``/``duration_s`` are null for an event still active when the recording ends."""
 
+# Rows per batch of the batched replay: about 10 MB of per-row work arrays.
+_MAX_BATCH_ROWS = 65_536
+
 _RECORDER_COLUMNS = tuple(c for c in SCORE_COLUMNS if c in {f.name for f in fields(EpisodeMetrics)})
 _INT_COLUMNS = {
     "vehicle_id",
@@ -135,7 +142,8 @@ class ScoreOptions:
     min_stretch_m: float = 100.0
     """Floor on the road length used by ``density="auto"`` [m]."""
     chunk_frames: int = 1000
-    """Frames per chunk between progress calls."""
+    """Frames per chunk between progress calls (each chunk is scored in batches of whole
+    frames of at most 65,536 rows, see :mod:`socialrow.metrics.batch`)."""
 
     def __post_init__(self) -> None:
         if isinstance(self.density, str):
@@ -361,22 +369,111 @@ def score_trajectories(
     return _score(tr, options, progress)
 
 
-def _score(tr: Trajectories, options: ScoreOptions, progress: Progress | None) -> Scores:
+def _score(
+    tr: Trajectories,
+    options: ScoreOptions,
+    progress: Progress | None,
+    *,
+    per_frame: bool = False,
+    max_batch_rows: int = _MAX_BATCH_ROWS,
+) -> Scores:
+    """Scores read trajectories; ``per_frame=True`` replays them one frame at a time through
+    the per-step classes instead (the reference the batched path must equal)."""
     frames, lane, lane_source = road_lanes(tr, options)
     starts = tr.frame_starts()
-    nframes = starts.size - 1
     dens = _row_density(tr, frames, starts, options)
-    dt = tr.info.dt_s
+    replay = _replay_per_frame if per_frame else _replay_batched
+    columns, events = replay(tr, lane, frames.s_m, dens, starts, options, progress, max_batch_rows)
+    table = _vehicle_table(tr, columns, events)
+    return Scores(
+        vehicles=table,
+        events=events,
+        info=tr.info,
+        lane_source=lane_source,
+        density_veh_km=float(dens.mean()) if dens.size else 0.0,
+        directions_rad=tuple(float(d) for d in frames.directions_rad),
+        stretch_m=tuple(float(d) for d in frames.stretch_m),
+        num_lanes=int(np.unique(lane[lane >= 0]).size),
+    )
+
+
+def _frame_times(tr: Trajectories, starts: IntArray) -> FloatArray:
+    """Time of each distinct frame [s]: the first frame's time plus frame steps × dt."""
+    if not tr.num_rows:
+        return np.zeros(0)
+    f0, t0 = int(tr.frame[0]), float(tr.t_s[0])
+    times = t0 + (tr.frame[starts[:-1]] - f0) * tr.info.dt_s
+    return np.asarray(times, dtype=np.float64)
+
+
+_Replay = tuple[dict[str, NDArray[Any]], tuple[ViolationEvent, ...]]
+
+
+def _replay_batched(
+    tr: Trajectories,
+    lane: IntArray,
+    s: FloatArray,
+    dens: FloatArray,
+    starts: IntArray,
+    options: ScoreOptions,
+    progress: Progress | None,
+    max_batch_rows: int,
+) -> _Replay:
+    """The recording through :mod:`socialrow.metrics.batch`, in batches of at most
+    ``options.chunk_frames`` frames and (unless a single frame has more) ``max_batch_rows``
+    rows; progress after each chunk of ``chunk_frames`` frames."""
+    nframes = starts.size - 1
+    whole = FrameBatch(
+        _frame_times(tr, starts),
+        starts,
+        tr.vehicle_id,
+        tr.x_m,
+        tr.y_m,
+        tr.heading_rad,
+        tr.speed_mps,
+        tr.length_m,
+        tr.width_m,
+        lane,
+        s,
+        dens,
+    )
+    tracker = BatchViolationTracker(options.arow)
+    recorder = BatchEpisodeRecorder(tr.info.dt_s)
+    for c0 in range(0, nframes, options.chunk_frames):
+        c1 = min(nframes, c0 + options.chunk_frames)
+        b0 = c0
+        while b0 < c1:  # batches of whole frames up to max_batch_rows rows
+            limit = starts[b0] + max_batch_rows
+            b1 = int(np.searchsorted(starts, limit, side="right")) - 1
+            b1 = min(max(b1, b0 + 1), c1)
+            batch = whole.frames(b0, b1)
+            tracker.update(batch)
+            recorder.update(batch, int(starts[b0]))
+            b0 = b1
+        if progress is not None:
+            progress(c1, nframes)
+    return recorder.columns(tracker), tracker.events
+
+
+def _replay_per_frame(
+    tr: Trajectories,
+    lane: IntArray,
+    s: FloatArray,
+    dens: FloatArray,
+    starts: IntArray,
+    options: ScoreOptions,
+    progress: Progress | None,
+    max_batch_rows: int,
+) -> _Replay:
+    """The recording one :class:`Snapshot` per frame through :class:`ViolationTracker` and
+    :class:`EpisodeRecorder` (the simulator's path)."""
+    del max_batch_rows
+    nframes = starts.size - 1
+    frame_times = _frame_times(tr, starts)
     tracker = ViolationTracker(options.arow)
-    recorder = EpisodeRecorder(dt)
-    if tr.num_rows:
-        f0 = int(tr.frame[0])
-        t0 = float(tr.t_s[0])
-        frame_times = t0 + (tr.frame[starts[:-1]] - f0) * dt
-    else:
-        frame_times = np.zeros(0)
+    recorder = EpisodeRecorder(tr.info.dt_s)
     ids, x, y, th = tr.vehicle_id, tr.x_m, tr.y_m, tr.heading_rad
-    v, ln, wd, s = tr.speed_mps, tr.length_m, tr.width_m, frames.s_m
+    v, ln, wd = tr.speed_mps, tr.length_m, tr.width_m
     for c0 in range(0, nframes, options.chunk_frames):
         c1 = min(nframes, c0 + options.chunk_frames)
         for k in range(c0, c1):
@@ -398,42 +495,40 @@ def _score(tr: Trajectories, options: ScoreOptions, progress: Progress | None) -
         if progress is not None:
             progress(c1, nframes)
     metrics = recorder.finish()
-    events = tracker.events
-    table = _vehicle_table(tr, metrics, events)
-    return Scores(
-        vehicles=table,
-        events=events,
-        info=tr.info,
-        lane_source=lane_source,
-        density_veh_km=float(dens.mean()) if dens.size else 0.0,
-        directions_rad=tuple(float(d) for d in frames.directions_rad),
-        stretch_m=tuple(float(d) for d in frames.stretch_m),
-        num_lanes=int(np.unique(lane[lane >= 0]).size),
-    )
+    vids = list(metrics)
+    columns: dict[str, NDArray[Any]] = {"vehicle_id": np.asarray(vids, dtype=np.int64)}
+    for c in _RECORDER_COLUMNS:
+        columns[c] = np.asarray([getattr(metrics[v_], c) for v_ in vids])
+    return columns, tracker.events
 
 
 def _vehicle_table(
-    tr: Trajectories, metrics: Mapping[int, EpisodeMetrics], events: Sequence[ViolationEvent]
+    tr: Trajectories, metrics: Mapping[str, NDArray[Any]], events: Sequence[ViolationEvent]
 ) -> pa.Table:
-    """One row per vehicle, sorted by id."""
-    vids, first_idx, counts = np.unique(tr.vehicle_id, return_index=True, return_counts=True)
-    last_t = np.full(vids.size, -np.inf)
-    code = np.searchsorted(vids, tr.vehicle_id)
-    np.maximum.at(last_t, code, tr.t_s)
-    depth: dict[int, float] = {}
-    for e in events:
-        if e.kind == "violation":
-            depth[e.intruder_id] = max(depth.get(e.intruder_id, 0.0), e.peak_depth_m)
-    cols: dict[str, list[Any]] = {c: [] for c in SCORE_COLUMNS}
-    for vid in vids.tolist():
-        m = metrics[vid].as_dict()
-        for c in _RECORDER_COLUMNS:
-            cols[c].append(m[c])
-        cols["peak_violation_depth_m"].append(depth.get(vid, 0.0))
-    cols["vehicle_id"] = vids.tolist()
-    cols["first_t_s"] = tr.t_s[first_idx].tolist()
-    cols["last_t_s"] = last_t.tolist()
-    cols["frames"] = counts.tolist()
+    """One row per vehicle, sorted by id, from the recorder's columns (any vehicle order),
+    which may hold each vehicle's ``frames``, ``first_row`` and ``last_row`` already."""
+    if "first_row" in metrics:  # rows are sorted by frame: a track's times increase
+        row = np.argsort(metrics["vehicle_id"])
+        vids, counts = metrics["vehicle_id"][row], metrics["frames"][row]
+        first_t, last_t = tr.t_s[metrics["first_row"][row]], tr.t_s[metrics["last_row"][row]]
+    else:
+        vids, first_idx, counts = np.unique(tr.vehicle_id, return_index=True, return_counts=True)
+        first_t, last_t = tr.t_s[first_idx], np.full(vids.size, -np.inf)
+        np.maximum.at(last_t, np.searchsorted(vids, tr.vehicle_id), tr.t_s)
+    depth = np.zeros(vids.size)
+    viol = [e for e in events if e.kind == "violation"]
+    if viol:
+        who = np.searchsorted(vids, np.array([e.intruder_id for e in viol], dtype=np.int64))
+        np.maximum.at(depth, who, np.array([e.peak_depth_m for e in viol]))
+    row = np.argsort(metrics["vehicle_id"], kind="stable")  # recorder order -> id order
+    if not np.array_equal(metrics["vehicle_id"][row], vids):
+        raise AssertionError("the recorder's vehicles differ from the recording's")
+    cols: dict[str, Any] = {c: np.asarray(metrics[c])[row] for c in _RECORDER_COLUMNS}
+    cols["peak_violation_depth_m"] = depth
+    cols["vehicle_id"] = vids
+    cols["first_t_s"] = first_t
+    cols["last_t_s"] = last_t
+    cols["frames"] = counts
     arrays = {
         c: pa.array(cols[c], pa.int64() if c in _INT_COLUMNS else pa.float64())
         for c in SCORE_COLUMNS

@@ -209,9 +209,14 @@ class _EventTable:
         }
 
     def append(
-        self, owner: IntArray, intruder: IntArray, headway: NDArray[np.bool_], t: float
+        self,
+        owner: IntArray,
+        intruder: IntArray,
+        headway: NDArray[np.bool_],
+        t: float | FloatArray,
     ) -> IntArray:
-        """Adds active events starting at ``t`` with zero area; returns their rows."""
+        """Adds active events starting at ``t`` (one time, or one per event) with zero area;
+        returns their rows."""
         k = owner.shape[0]
         if self.size + k > self.col["owner"].shape[0]:
             cap = max(2 * self.col["owner"].shape[0], self.size + k)
@@ -426,19 +431,11 @@ class ViolationTracker:
         self, boxes: ArowBoxes, fps: FloatArray
     ) -> tuple[IntArray, IntArray, FloatArray, FloatArray]:
         """Owner rows, intruder rows, areas and depths of the overlapping pairs."""
-        owners = np.nonzero(boxes.length_m * boxes.width_m > DEGENERATE_AREA_M2)[0]
+        owners = _owner_rows(boxes)
         ia, ib = _candidate_pairs(boxes.corners[owners], fps, False)
         ia = owners[ia]
         keep = ia != ib
-        ia, ib = ia[keep], ib[keep]
-        if ia.size == 0:
-            empty = np.zeros(0)
-            return ia, ib, empty, empty.copy()
-        area = _overlap_area_ccw(boxes.corners[ia], fps[ib])
-        hit = area > self.min_overlap_m2
-        ia, ib, area = ia[hit], ib[hit], area[hit]
-        depth = _penetration_depth_ccw(boxes.corners[ia], fps[ib]) if ia.size else area.copy()
-        return ia, ib, area, depth
+        return _overlapping_pairs(boxes.corners, fps, ia[keep], ib[keep], self.min_overlap_m2)
 
     def _advance(
         self,
@@ -508,29 +505,93 @@ class ViolationTracker:
     def _attribute(self, frame: _Frame, ia: IntArray, ib: IntArray) -> NDArray[np.bool_]:
         """For new overlaps (owner rows ``ia``, intruder rows ``ib`` of ``frame``): True where
         the event is a headway intrusion, False where it is a violation (module rules)."""
-        box = frame.boxes
-        # Current-geometry rule: intruder centre inside the owner's lateral band.
-        centre = 0.5 * (frame.footprints[ib, 0] + frame.footprints[ib, 2])
-        n_centre = _to_frame(centre, box.origin[ia], box.axis_heading[ia])[:, 1]
-        headway = np.abs(n_centre) <= 0.5 * box.width_m[ia] + _SEPARATION_TOL_M
         prev = self._prev
         if prev is None:
-            return headway
+            return _attribute_pairs(frame.boxes, frame.footprints, ia, ib)
         ja, found_a = prev.lookup(frame.ids[ia])
         jb, found_b = prev.lookup(frame.ids[ib])
-        seen = found_a & found_b
-        if not seen.any():
-            return headway
-        pb = prev.boxes
-        ja, jb = ja[seen], jb[seen]
-        lon_p, lat_p = _signed_gaps(prev.footprints[jb], _box_rows(pb, ja))
-        lon_n, lat_n = _signed_gaps(frame.footprints[ib[seen]], _box_rows(box, ia[seen]))
-        lat_out = lat_p > _SEPARATION_TOL_M
-        lon_out = lon_p > _SEPARATION_TOL_M
-        with np.errstate(divide="ignore", invalid="ignore"):
-            f_lat = np.where(lat_out, lat_p / (lat_p - np.minimum(lat_n, 0.0)), 0.0)
-            f_lon = np.where(lon_out, lon_p / (lon_p - np.minimum(lon_n, 0.0)), 0.0)
-        decided = np.where(lat_out & lon_out, f_lon > f_lat + _TIE_TOL, lon_out)
-        sub = headway[seen]
-        headway[seen] = np.where(lat_out | lon_out, decided, sub)
+        return _attribute_pairs(
+            frame.boxes,
+            frame.footprints,
+            ia,
+            ib,
+            (prev.boxes, prev.footprints, ja, jb, found_a & found_b),
+        )
+
+
+def _owner_rows(boxes: ArowBoxes) -> IntArray:
+    """Rows whose box is not degenerate (only those can be entered)."""
+    return np.nonzero(boxes.length_m * boxes.width_m > DEGENERATE_AREA_M2)[0]
+
+
+def _overlapping_pairs(
+    box_corners: FloatArray, fps: FloatArray, ia: IntArray, ib: IntArray, min_overlap_m2: float
+) -> tuple[IntArray, IntArray, FloatArray, FloatArray]:
+    """The candidate pairs (box ``ia`` entered by footprint ``ib``) whose overlap area exceeds
+    ``min_overlap_m2``, with their areas [m²] and SAT depths [m]; shared by the per-step
+    tracker and the batched path (:mod:`socialrow.metrics.batch`).
+
+    Args:
+        box_corners: ``(N, 4, 2)`` A_ROW boxes [m], counter-clockwise.
+        fps: ``(M, 4, 2)`` footprints [m], counter-clockwise.
+        ia: ``(P,)`` box rows of the candidate pairs (non-degenerate boxes only).
+        ib: ``(P,)`` footprint rows of the candidate pairs.
+        min_overlap_m2: threshold on the area [m²].
+
+    Returns:
+        ``(ia, ib, area, depth)`` of the overlapping pairs, in the order given.
+    """
+    if ia.size == 0:
+        empty = np.zeros(0)
+        return ia, ib, empty, empty.copy()
+    qa, qb = box_corners[ia], fps[ib]
+    area = _overlap_area_ccw(qa, qb)
+    hit = area > min_overlap_m2
+    if not hit.all():
+        ia, ib, area, qa, qb = ia[hit], ib[hit], area[hit], qa[hit], qb[hit]
+    depth = _penetration_depth_ccw(qa, qb) if ia.size else area.copy()
+    return ia, ib, area, depth
+
+
+def _attribute_pairs(
+    box: ArowBoxes,
+    fps: FloatArray,
+    ia: IntArray,
+    ib: IntArray,
+    previous: tuple[ArowBoxes, FloatArray, IntArray, IntArray, NDArray[np.bool_]] | None = None,
+) -> NDArray[np.bool_]:
+    """Attribution of new overlaps (module rules): True for a headway intrusion, False for a
+    violation. Shared by the per-step tracker and the batched path.
+
+    Args:
+        box: the boxes at the start step (rows ``ia`` are the owners).
+        fps: ``(N, 4, 2)`` footprints at the start step (rows ``ib`` are the intruders).
+        ia: ``(K,)`` owner rows.
+        ib: ``(K,)`` intruder rows.
+        previous: ``(boxes, footprints, ja, jb, seen)`` of the previous step: the owner's and
+            intruder's rows there and whether both were present; ``None`` without one.
+
+    Returns:
+        ``(K,)`` bool.
+    """
+    # Current-geometry rule: intruder centre inside the owner's lateral band.
+    centre = 0.5 * (fps[ib, 0] + fps[ib, 2])
+    n_centre = _to_frame(centre, box.origin[ia], box.axis_heading[ia])[:, 1]
+    headway = np.abs(n_centre) <= 0.5 * box.width_m[ia] + _SEPARATION_TOL_M
+    if previous is None:
         return headway
+    pb, pfps, ja, jb, seen = previous
+    if not seen.any():
+        return headway
+    ja, jb = ja[seen], jb[seen]
+    lon_p, lat_p = _signed_gaps(pfps[jb], _box_rows(pb, ja))
+    lon_n, lat_n = _signed_gaps(fps[ib[seen]], _box_rows(box, ia[seen]))
+    lat_out = lat_p > _SEPARATION_TOL_M
+    lon_out = lon_p > _SEPARATION_TOL_M
+    with np.errstate(divide="ignore", invalid="ignore"):
+        f_lat = np.where(lat_out, lat_p / (lat_p - np.minimum(lat_n, 0.0)), 0.0)
+        f_lon = np.where(lon_out, lon_p / (lon_p - np.minimum(lon_n, 0.0)), 0.0)
+    decided = np.where(lat_out & lon_out, f_lon > f_lat + _TIE_TOL, lon_out)
+    sub = headway[seen]
+    headway[seen] = np.where(lat_out | lon_out, decided, sub)
+    return headway

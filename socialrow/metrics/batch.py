@@ -1,0 +1,684 @@
+"""Batched scoring of recordings: many frames per NumPy call, the per-step results exactly.
+
+A simulated episode steps one frame at a time and is scored by
+:class:`~socialrow.metrics.violations.ViolationTracker` and
+:class:`~socialrow.metrics.recorder.EpisodeRecorder`. A recording is known in full, so
+:func:`~socialrow.metrics.scoring.score_trajectories` feeds it to the two classes here in
+:class:`FrameBatch` es of many consecutive frames (rows sorted by frame, then vehicle id) and
+each batch costs a fixed number of NumPy calls, whatever its number of frames:
+
+* :class:`BatchViolationTracker` builds the A_ROW boxes and footprints of every row of the
+  batch at once, finds the candidate pairs of all its frames with one sort and sweep
+  (:func:`~socialrow.metrics.overlap._candidate_pairs_grouped`: the same bounding-box test as
+  the per-step broad phase), computes the exact overlap areas and SAT depths of those pairs in
+  a few vectorized calls, and turns the overlapping (owner, intruder, frame) triples into events
+  by run-length encoding each pair's consecutive frames; events still open at the batch's last
+  frame are carried into the next batch. A new event is attributed from the pair's geometry at
+  the previous frame (the batch keeps the previous batch's last frame for its first one).
+* :class:`BatchEpisodeRecorder` finds every frame's same-lane leaders with one sort over
+  ``(frame, lane, s)`` and accumulates each vehicle's sums, minima and lane changes with
+  ``ufunc.at`` group-bys over vehicle slots, carrying each vehicle's last sample across
+  batches.
+
+**Equivalence.** For the same frames (per step: one frame's rows in the same order) both give
+what the per-step classes give: the same events — pairs, kinds, responsible ids, start and end
+times, peak areas and depths — and the same per-vehicle metrics, **bit for bit**, because every
+number comes from the same operations on the same operands. Most formulas are shared with the
+per-step classes (:func:`~socialrow.metrics.arow._arow_length`,
+:func:`~socialrow.metrics.violations._overlapping_pairs` with the overlap kernels,
+:func:`~socialrow.metrics.violations._attribute_pairs`,
+:func:`~socialrow.metrics.headway._time_headway`,
+:func:`~socialrow.metrics.headway._time_to_collision`,
+:func:`~socialrow.metrics.recorder._increments`); two are restated here in a faster layout
+with the same arithmetic, operation for operation, and tested bit for bit against the
+originals: :func:`_geometry` (``arow._arow_boxes`` and ``geometry._corners``) and
+:func:`_frame_lane_leaders` (``headway._lane_leaders``). Every reduction is either exact in
+any order (maxima, minima, integer counts) or a sum accumulated sample after sample in time
+order, as the per-step recorder does (``np.add.at`` applies its additions in index order); the
+broad phase keeps the pairs whose bounding boxes overlap or touch, the per-step test (and any
+pair it could add or miss by rounding has a zero exact area anyway).
+``tests/metrics/test_batch.py`` checks all this on random recordings, with batches of one
+frame up to whole recordings, and on the real samples.
+
+Inputs are trusted: the readers have validated them (finite values, positive sizes, unique
+(vehicle, frame) rows, sorted rows), so nothing is checked again here except that time moves
+forward from one batch to the next. Memory is proportional to the batch.
+"""
+
+from __future__ import annotations
+
+from dataclasses import fields
+from typing import Any, NamedTuple
+
+import numpy as np
+from numpy.typing import NDArray
+
+from socialrow.metrics.arow import ArowBoxes, ArowConfig, _arow_length
+from socialrow.metrics.geometry import FloatArray, IntArray
+from socialrow.metrics.headway import _time_headway, _time_to_collision
+from socialrow.metrics.overlap import Bounds, _candidate_pairs_grouped
+from socialrow.metrics.recorder import (
+    _MAX_GAP_STEPS,
+    EpisodeMetrics,
+    _increments,
+    _lane_changed,
+)
+from socialrow.metrics.snapshot import IdIndex
+from socialrow.metrics.violations import (
+    ViolationEvent,
+    _attribute_pairs,
+    _EventTable,
+    _overlapping_pairs,
+    _owner_rows,
+)
+
+# Exact overlap areas are computed this many pairs at a time: the clipping works on arrays of
+# 32 values per pair, which stay in the cache at this size (2-4x faster than 16k pairs).
+_PAIRS_PER_CALL = 2048
+
+
+class FrameBatch(NamedTuple):
+    """``F`` consecutive frames of a recording: ``R`` rows sorted by frame, then vehicle id.
+
+    The per-row arrays are ``(R,)``; frame ``f`` holds rows ``starts[f]:starts[f + 1]``.
+    """
+
+    t_s: FloatArray
+    """``(F,)`` time of each frame [s], strictly increasing."""
+    starts: IntArray
+    """``(F + 1,)`` first row of each frame, then ``R``; ``starts[0] == 0``."""
+    ids: IntArray
+    """Vehicle ids, unique within a frame and ascending."""
+    x: FloatArray
+    """Vehicle centre x [m]."""
+    y: FloatArray
+    """Vehicle centre y [m]."""
+    heading: FloatArray
+    """Heading [rad]."""
+    speed: FloatArray
+    """Speed [m/s]."""
+    length: FloatArray
+    """Vehicle length [m], > 0."""
+    width: FloatArray
+    """Vehicle width [m], > 0."""
+    lane: IntArray
+    """Lane id, negative = unknown."""
+    s: FloatArray
+    """Longitudinal coordinate of the centre along the road [m]."""
+    density: FloatArray
+    """Road density ρ of A_ROW [vehicles/km, all lanes], >= 0."""
+
+    @property
+    def num_frames(self) -> int:
+        """F."""
+        return int(self.t_s.shape[0])
+
+    @property
+    def num_rows(self) -> int:
+        """R."""
+        return int(self.ids.shape[0])
+
+    def frame_index(self) -> IntArray:
+        """``(R,)`` frame (0 … F−1) of each row."""
+        return np.repeat(np.arange(self.num_frames, dtype=np.int64), np.diff(self.starts))
+
+    def frames(self, first: int, stop: int) -> FrameBatch:
+        """The frames ``first … stop − 1`` (views, not copies)."""
+        a, b = int(self.starts[first]), int(self.starts[stop])
+        rows = slice(a, b)
+        return FrameBatch(
+            self.t_s[first:stop],
+            self.starts[first : stop + 1] - a,
+            *(getattr(self, f)[rows] for f in _ROW_FIELDS),
+        )
+
+
+_ROW_FIELDS = FrameBatch._fields[2:]
+
+
+def _copy(batch: FrameBatch) -> FrameBatch:
+    """A batch that owns its arrays (so a kept frame does not pin a whole recording)."""
+    return FrameBatch._make(np.array(a, copy=True) for a in batch)
+
+
+def _join(first: FrameBatch, second: FrameBatch) -> FrameBatch:
+    """The frames of ``first`` followed by those of ``second``."""
+    return FrameBatch(
+        np.concatenate([first.t_s, second.t_s]),
+        np.concatenate([first.starts[:-1], second.starts + first.num_rows]),
+        *(np.concatenate([getattr(first, f), getattr(second, f)]) for f in _ROW_FIELDS),
+    )
+
+
+def _rectangles(
+    cx: FloatArray,
+    cy: FloatArray,
+    c: FloatArray,
+    s: FloatArray,
+    length: FloatArray,
+    width: FloatArray,
+) -> tuple[FloatArray, Bounds]:
+    """:func:`~socialrow.metrics.geometry._corners` from the heading's cosine and sine, and
+    the corners' bounding boxes (:func:`~socialrow.metrics.overlap._bounds`).
+
+    The same arithmetic, operation for operation (so the same bits): corner ``j`` is
+    ``(cx + u_j·length·c) − w_j·width·s`` and ``(cy + u_j·length·s) + w_j·width·c`` with
+    ``u_j, w_j = ±0.5``, where ``±0.5·length·c`` is ``±(0.5·length·c)`` exactly. Written on
+    whole columns rather than ``(N, 4)`` broadcasts, whose inner loops of 4 values cost about
+    5× more; and the cosine and sine are shared with the caller. The bounds follow from the
+    rounding being monotone: e.g. the smallest of the four rounded x's is
+    ``min(cx − lc, cx + lc) − |ws|``, rounded.
+    """
+    half_l, half_w = 0.5 * length, 0.5 * width
+    lc, ls, wc, ws = half_l * c, half_l * s, half_w * c, half_w * s
+    back_x, front_x, back_y, front_y = cx - lc, cx + lc, cy - ls, cy + ls
+    out = np.empty((cx.shape[0], 4, 2))
+    # rear-right, front-right, front-left, rear-left (geometry._UNIT_CORNERS)
+    np.add(back_x, ws, out=out[:, 0, 0])
+    np.subtract(back_y, wc, out=out[:, 0, 1])
+    np.add(front_x, ws, out=out[:, 1, 0])
+    np.subtract(front_y, wc, out=out[:, 1, 1])
+    np.subtract(front_x, ws, out=out[:, 2, 0])
+    np.add(front_y, wc, out=out[:, 2, 1])
+    np.subtract(back_x, ws, out=out[:, 3, 0])
+    np.add(back_y, wc, out=out[:, 3, 1])
+    aws, awc = np.abs(ws), np.abs(wc)
+    bounds = (
+        np.minimum(back_x, front_x) - aws,
+        np.maximum(back_x, front_x) + aws,
+        np.minimum(back_y, front_y) - awc,
+        np.maximum(back_y, front_y) + awc,
+    )
+    return out, bounds
+
+
+class _Geometry(NamedTuple):
+    """The A_ROW boxes and footprints of a batch's rows, with their bounding boxes."""
+
+    boxes: ArowBoxes
+    box_bounds: Bounds
+    footprints: FloatArray
+    footprint_bounds: Bounds
+
+
+def _geometry(batch: FrameBatch, config: ArowConfig) -> _Geometry:
+    """A_ROW boxes and footprints of every row: :func:`~socialrow.metrics.arow._arow_boxes`
+    and :func:`~socialrow.metrics.geometry._corners`, bit for bit (tested), sharing one cosine
+    and sine per row."""
+    x, y, heading, length, width = batch.x, batch.y, batch.heading, batch.length, batch.width
+    stop = _arow_length(batch.speed, batch.density, config.a_max_mps2, config.k_rho_km)
+    if config.min_length_m > 0.0:
+        stop = np.maximum(stop, config.min_length_m)
+    c, s = np.cos(heading), np.sin(heading)
+    if config.form == "oriented":
+        origin = np.stack([x + 0.5 * length * c, y + 0.5 * length * s], axis=1)
+        axis, extent, ac, as_ = heading, stop, c, s
+        centre_x = origin[:, 0] + 0.5 * stop * c
+        centre_y = origin[:, 1] + 0.5 * stop * s
+    else:  # axis_aligned
+        origin = np.stack([x, y], axis=1)
+        axis = np.where(c < 0.0, np.pi, 0.0)
+        extent = stop * np.abs(c)
+        centre_x = x + 0.5 * stop * c
+        centre_y = y
+        ac, as_ = np.cos(axis), np.sin(axis)
+    corners, box_bounds = _rectangles(centre_x, centre_y, ac, as_, extent, width)
+    fps, fp_bounds = _rectangles(x, y, c, s, length, width)
+    return _Geometry(
+        ArowBoxes(corners, origin, axis, extent, width, stop), box_bounds, fps, fp_bounds
+    )
+
+
+def _frame_lane_leaders(
+    fidx: IntArray, lane: IntArray, s: FloatArray, length: FloatArray
+) -> tuple[IntArray, FloatArray]:
+    """:func:`~socialrow.metrics.headway._lane_leaders` of every frame at once: the same
+    leaders and the same gap arithmetic (tested bit for bit), with lanes of different frames
+    kept apart and a cheaper sort.
+
+    ``_lane_leaders`` orders rows by ``np.lexsort((s, lane))``, stable; here the same order
+    comes from the dense rank of ``s`` (one unstable sort) and an unstable sort of the unique
+    integers ``(group · R + rank) · R + row``, about 3× faster on a batch.
+    """
+    n = lane.shape[0]
+    leader = np.full(n, -1, dtype=np.int64)
+    gap = np.full(n, np.inf)
+    if n < 2:
+        return leader, gap
+    span = max(int(lane.max()) + 1, 1)
+    group = np.where(lane >= 0, fidx * span + lane, -1) + 1  # >= 0; 0 = unknown lane
+    by_s = np.argsort(s)
+    s_sorted = s[by_s]
+    rank = np.empty(n, dtype=np.int64)  # dense rank of s: equal s, equal rank
+    rank[by_s] = np.cumsum(np.concatenate([[0], s_sorted[1:] != s_sorted[:-1]]))
+    if int(group.max()) < (2**62) // (n * n):
+        order = np.argsort((group * n + rank) * n + np.arange(n))  # unique keys
+    else:  # pragma: no cover - lane ids or frames beyond about 2**30
+        order = np.lexsort((s, group))
+    g_sorted = group[order]
+    follows = (g_sorted[:-1] == g_sorted[1:]) & (g_sorted[:-1] > 0)
+    fol, lead = order[:-1][follows], order[1:][follows]
+    leader[fol] = lead
+    gap[fol] = (s[lead] - 0.5 * length[lead]) - (s[fol] + 0.5 * length[fol])
+    return leader, gap
+
+
+def _rows_in_frame(
+    ids: IntArray, starts: IntArray, frame: IntArray, query: IntArray
+) -> tuple[IntArray, NDArray[np.bool_]]:
+    """Row of vehicle ``query[k]`` in frame ``frame[k]`` (ids ascending within each frame),
+    by a binary search vectorized over the queries; and whether it is there."""
+    lo = starts[frame].copy()
+    end = starts[frame + 1]
+    hi = end.copy()
+    last = max(ids.shape[0] - 1, 0)
+    while True:
+        active = lo < hi
+        if not active.any():
+            break
+        mid = (lo + hi) >> 1
+        less = ids[np.minimum(mid, last)] < query
+        lo = np.where(active & less, mid + 1, lo)
+        hi = np.where(active & ~less, mid, hi)
+    found = (lo < end) & (ids[np.minimum(lo, last)] == query)
+    return lo, found
+
+
+class BatchViolationTracker:
+    """:class:`~socialrow.metrics.violations.ViolationTracker` over batches of frames.
+
+    Feeding it a recording's frames in batches of any sizes gives the events the per-step
+    tracker gives when fed the same frames one at a time (module docstring).
+
+    Args:
+        config: how boxes are built; ``ArowConfig()`` when omitted.
+        min_overlap_m2: overlap area [m²] above which a footprint is inside a box.
+    """
+
+    def __init__(self, config: ArowConfig | None = None, *, min_overlap_m2: float = 1e-6):
+        if not (np.isfinite(min_overlap_m2) and min_overlap_m2 >= 0):
+            raise ValueError(f"min_overlap_m2 must be finite and >= 0, got {min_overlap_m2}")
+        self.config = config if config is not None else ArowConfig()
+        self.min_overlap_m2 = float(min_overlap_m2)
+        self._index = IdIndex()  # ids of vehicles in events -> codes of the pair keys
+        self._table = _EventTable()
+        self._open_key = np.zeros(0, dtype=np.int64)  # sorted pair keys of the open events
+        self._open_row = np.zeros(0, dtype=np.int64)  # their event rows
+        self._prev: FrameBatch | None = None  # the last frame seen, for attribution
+        self._events_cache: tuple[ViolationEvent, ...] | None = None
+
+    # ------------------------------------------------------------------ queries
+    @property
+    def events(self) -> tuple[ViolationEvent, ...]:
+        """All events so far, finished and open, in start order (as the per-step tracker)."""
+        if self._events_cache is None:
+            self._events_cache = tuple(self._table.frozen(r) for r in range(self._table.size))
+        return self._events_cache
+
+    def event_columns(self) -> dict[str, NDArray[Any]]:
+        """The events as columns ``owner, intruder, headway, start, end`` (NaN while open),
+        ``peak_area, peak_depth``, each ``(E,)``, in start order."""
+        n = self._table.size
+        return {k: v[:n].copy() for k, v in self._table.col.items() if k != "last_area"}
+
+    def count_arrays(self, ids: IntArray) -> tuple[IntArray, IntArray, IntArray]:
+        """``(committed, suffered, headway_intrusions)`` of each of ``ids`` (zeros for ids in
+        no event), each ``(N,)`` int64."""
+        c = self.event_columns()
+        hw = c["headway"]
+        query = np.asarray(ids, dtype=np.int64)
+
+        def count(who: IntArray) -> IntArray:
+            if who.size == 0:
+                return np.zeros(query.shape[0], dtype=np.int64)
+            uniq, n = np.unique(who, return_counts=True)
+            pos = np.minimum(np.searchsorted(uniq, query), uniq.size - 1)
+            return np.where(uniq[pos] == query, n[pos], 0).astype(np.int64)
+
+        return count(c["intruder"][~hw]), count(c["owner"][~hw]), count(c["owner"][hw])
+
+    # ------------------------------------------------------------------ update
+    def update(self, batch: FrameBatch) -> None:
+        """Advances the tracker by the batch's frames.
+
+        Raises:
+            ValueError: when the batch starts no later than the last frame seen.
+        """
+        if batch.num_frames == 0:
+            return
+        prev = self._prev
+        if prev is not None and not batch.t_s[0] > prev.t_s[-1]:
+            raise ValueError(f"t_s must increase: {batch.t_s[0]} after {prev.t_s[-1]}")
+        # The previous frame goes first: its geometry attributes events starting at frame 0.
+        work = batch if prev is None else _join(prev, batch)
+        base = 0 if prev is None else 1  # frame of work holding the batch's first frame
+        fidx = work.frame_index()
+        geo = _geometry(work, self.config)
+        boxes, fps = geo.boxes, geo.footprints
+        h = int(work.starts[base])  # rows before h: the previous frame, context only
+        owners = _owner_rows(boxes)
+        owners = owners[owners >= h]
+        ia, ib = _candidate_pairs_grouped(
+            tuple(v[owners] for v in geo.box_bounds),  # type: ignore[arg-type]
+            fidx[owners],
+            tuple(v[h:] for v in geo.footprint_bounds),  # type: ignore[arg-type]
+            fidx[h:],
+        )
+        ia, ib = owners[ia], ib + h
+        keep = ia != ib
+        ia, ib, area, depth = self._exact(boxes.corners, fps, ia[keep], ib[keep])
+        self._events(work, fidx, base, boxes, fps, ia, ib, area, depth)
+        self._prev = _copy(batch.frames(batch.num_frames - 1, batch.num_frames))
+        self._events_cache = None
+
+    def _exact(
+        self, box_corners: FloatArray, fps: FloatArray, ia: IntArray, ib: IntArray
+    ) -> tuple[IntArray, IntArray, FloatArray, FloatArray]:
+        """:func:`~socialrow.metrics.violations._overlapping_pairs` in cache-sized slices."""
+        parts = [
+            _overlapping_pairs(
+                box_corners,
+                fps,
+                ia[k : k + _PAIRS_PER_CALL],
+                ib[k : k + _PAIRS_PER_CALL],
+                self.min_overlap_m2,
+            )
+            for k in range(0, max(ia.shape[0], 1), _PAIRS_PER_CALL)
+        ]
+        if len(parts) == 1:
+            return parts[0]
+        a, b, area, depth = zip(*parts, strict=True)
+        return np.concatenate(a), np.concatenate(b), np.concatenate(area), np.concatenate(depth)
+
+    def _events(
+        self,
+        work: FrameBatch,
+        fidx: IntArray,
+        base: int,
+        boxes: ArowBoxes,
+        fps: FloatArray,
+        ia: IntArray,
+        ib: IntArray,
+        area: FloatArray,
+        depth: FloatArray,
+    ) -> None:
+        """Run-length encodes each pair's overlapping frames into events (module docstring)."""
+        table, col = self._table, self._table.col
+        last_frame = work.num_frames - 1
+        if ia.size == 0:
+            if self._open_row.size:  # nothing overlaps at the batch's first frame
+                col["end"][self._open_row] = work.t_s[base]
+                self._open_key = self._open_row = np.zeros(0, dtype=np.int64)
+            return
+        owner, intruder, k = work.ids[ia], work.ids[ib], fidx[ia]
+        order = np.lexsort((k, intruder, owner))
+        owner, intruder, k = owner[order], intruder[order], k[order]
+        ia, ib, area, depth = ia[order], ib[order], area[order], depth[order]
+        brk = np.ones(k.shape[0], dtype=bool)
+        brk[1:] = (
+            (owner[1:] != owner[:-1]) | (intruder[1:] != intruder[:-1]) | (k[1:] != k[:-1] + 1)
+        )
+        first = np.flatnonzero(brk)
+        last = np.append(first[1:] - 1, k.shape[0] - 1)
+        r_owner, r_intruder, k0, k1 = owner[first], intruder[first], k[first], k[last]
+        peak_area = np.maximum.reduceat(area, first)
+        peak_depth = np.maximum.reduceat(depth, first)
+        ids = np.unique(np.concatenate([r_owner, r_intruder]))
+        self._index.add(ids[~self._index.find(ids)[1]])
+        key = (self._index.find(r_owner)[0] << 31) | self._index.find(r_intruder)[0]
+
+        # Runs continuing an event open at the previous frame; open events not continued end.
+        cont = np.zeros(first.shape[0], dtype=bool)
+        rows = np.empty(first.shape[0], dtype=np.int64)
+        n_open = self._open_key.shape[0]
+        if n_open:
+            pos = np.minimum(np.searchsorted(self._open_key, key), n_open - 1)
+            cont = (k0 == base) & (self._open_key[pos] == key)
+            rows[cont] = self._open_row[pos[cont]]
+            matched = np.zeros(n_open, dtype=bool)
+            matched[pos[cont]] = True
+            col["end"][self._open_row[~matched]] = work.t_s[base]
+
+        new = np.flatnonzero(~cont)
+        if new.size:
+            new = new[np.lexsort((r_intruder[new], r_owner[new], k0[new]))]  # start order
+            kn = k0[new]
+            oa, ob = ia[first[new]], ib[first[new]]
+            has_prev = kn > 0
+            prev_frame = np.maximum(kn - 1, 0)
+            ja, fa = _rows_in_frame(work.ids, work.starts, prev_frame, work.ids[oa])
+            jb, fb = _rows_in_frame(work.ids, work.starts, prev_frame, work.ids[ob])
+            headway = _attribute_pairs(boxes, fps, oa, ob, (boxes, fps, ja, jb, has_prev & fa & fb))
+            rows[new] = table.append(r_owner[new], r_intruder[new], headway, work.t_s[kn])
+
+        col["peak_area"][rows] = np.maximum(col["peak_area"][rows], peak_area)
+        col["peak_depth"][rows] = np.maximum(col["peak_depth"][rows], peak_depth)
+        ends = k1 < last_frame
+        col["end"][rows[ends]] = work.t_s[k1[ends] + 1]
+        open_key, open_row = key[~ends], rows[~ends]
+        by_key = np.argsort(open_key)
+        self._open_key, self._open_row = open_key[by_key], open_row[by_key]
+
+
+# Per-slot accumulators of the batched recorder: name -> (dtype, initial value), as
+# EpisodeRecorder's (socialrow.metrics.recorder._STATE) without the simulator-only flags.
+_STATE: dict[str, tuple[type, float]] = {
+    "n": (np.int64, 0),
+    "sum_speed": (np.float64, 0.0),
+    "n_diff": (np.int64, 0),
+    "sum_abs_accel": (np.float64, 0.0),
+    "sum_abs_yaw": (np.float64, 0.0),
+    "min_thw": (np.float64, np.inf),
+    "min_ttc": (np.float64, np.inf),
+    "lane_changes": (np.int64, 0),
+    "last_lane": (np.int64, -1),
+    "distance": (np.float64, 0.0),
+    "last_t": (np.float64, np.nan),
+    "last_speed": (np.float64, 0.0),
+    "last_heading": (np.float64, 0.0),
+    "last_x": (np.float64, 0.0),
+    "last_y": (np.float64, 0.0),
+    "first_row": (np.int64, -1),
+    "last_row": (np.int64, -1),
+}
+
+
+class BatchEpisodeRecorder:
+    """:class:`~socialrow.metrics.recorder.EpisodeRecorder` over batches of frames, tracking
+    every vehicle of the recording (module docstring).
+
+    Args:
+        dt_s: nominal step [s], > 0 (see :class:`~socialrow.metrics.recorder.EpisodeRecorder`).
+    """
+
+    def __init__(self, dt_s: float) -> None:
+        if not (np.isfinite(dt_s) and dt_s > 0):
+            raise ValueError(f"dt_s must be finite and > 0, got {dt_s}")
+        self.dt_s = float(dt_s)
+        self._index = IdIndex()  # vehicle id -> slot, in order of first sight
+        self._state: dict[str, NDArray[Any]] = {
+            k: np.full(0, v, dtype=d) for k, (d, v) in _STATE.items()
+        }
+        self._t_s: float | None = None
+
+    def _slots(self, ids: IntArray) -> IntArray:
+        """Slots of the rows' ids; unseen ids get the next slots in order of first row."""
+        slots, found = self._index.find(ids)
+        if found.all():
+            return slots
+        new, first_row = np.unique(ids[~found], return_index=True)
+        self._index.add(new[np.argsort(first_row, kind="stable")])
+        size, capacity = len(self._index), self._state["n"].shape[0]
+        if size > capacity:
+            grow = max(size, 2 * capacity) - capacity
+            for key, (dtype, init) in _STATE.items():
+                self._state[key] = np.concatenate(
+                    [self._state[key], np.full(grow, init, dtype=dtype)]
+                )
+        return self._index.find(ids)[0]
+
+    def update(self, batch: FrameBatch, row0: int = 0) -> None:
+        """Accumulates the batch's frames (every vehicle in them is tracked).
+
+        Args:
+            batch: the next frames.
+            row0: index of the batch's first row in the whole recording (for
+                :meth:`columns`' ``first_row`` and ``last_row``).
+
+        Raises:
+            ValueError: when the batch starts no later than the last frame seen.
+        """
+        if batch.num_frames == 0:
+            return
+        if self._t_s is not None and not batch.t_s[0] > self._t_s:
+            raise ValueError(f"snapshot times must increase: {batch.t_s[0]} after {self._t_s}")
+        self._t_s = float(batch.t_s[-1])
+        n = batch.num_rows
+        if n == 0:
+            return
+        st = self._state
+        fidx = batch.frame_index()
+        slot = self._slots(batch.ids)
+        v = batch.speed
+
+        leader, gap = _frame_lane_leaders(fidx, batch.lane, batch.s, batch.length)
+        v_lead = np.where(leader >= 0, v[leader], 0.0)
+        np.minimum.at(st["min_thw"], slot, _time_headway(gap, v))
+        np.minimum.at(st["min_ttc"], slot, _time_to_collision(gap, v, v_lead))
+
+        # Each row's previous sample of its vehicle: the row before it in vehicle order, or
+        # the vehicle's last sample of an earlier batch.
+        order = np.argsort(slot, kind="stable")  # by vehicle, then time
+        sl = slot[order]
+        head = np.ones(n, dtype=bool)
+        head[1:] = sl[1:] != sl[:-1]
+        seg = np.flatnonzero(head)
+        seg_slot = sl[seg]
+        tail = np.append(seg[1:] - 1, n - 1)
+
+        def previous(values: NDArray[Any], last: NDArray[Any]) -> NDArray[Any]:
+            out = np.empty_like(values)
+            out[1:] = values[:-1]
+            out[seg] = last[seg_slot]
+            return out
+
+        t = batch.t_s[fidx][order]
+        x, y = batch.x[order], batch.y[order]
+        vg, heading = v[order], batch.heading[order]
+        step, accel, yaw, diff = _increments(
+            t - previous(t, st["last_t"]),
+            x - previous(x, st["last_x"]),
+            y - previous(y, st["last_y"]),
+            vg - previous(vg, st["last_speed"]),
+            heading - previous(heading, st["last_heading"]),
+            _MAX_GAP_STEPS * self.dt_s,
+        )
+        # Sums accumulate sample after sample in time order (np.add.at goes in index order).
+        np.add.at(st["distance"], sl, step)
+        np.add.at(st["sum_abs_accel"], sl, accel)
+        np.add.at(st["sum_abs_yaw"], sl, yaw)
+        np.add.at(st["sum_speed"], sl, vg)
+        cap = st["n"].shape[0]
+        st["n_diff"] += np.bincount(sl[diff], minlength=cap)
+        st["n"] += np.bincount(sl, minlength=cap)
+
+        # Lane changes against the last known lane before each row.
+        lane = batch.lane[order]
+        known = np.where(lane >= 0, np.arange(n), -1)
+        np.maximum.accumulate(known, out=known)
+        before = np.empty(n, dtype=np.int64)
+        before[0] = -1
+        before[1:] = known[:-1]
+        seg_start = np.repeat(seg, np.diff(np.append(seg, n)))
+        last_lane = np.where(before >= seg_start, lane[np.maximum(before, 0)], st["last_lane"][sl])
+        st["lane_changes"] += np.bincount(sl[_lane_changed(lane, last_lane)], minlength=cap)
+        tail_known = known[tail]
+        has_lane = tail_known >= seg
+        st["last_lane"][seg_slot[has_lane]] = lane[tail_known[has_lane]]
+
+        st["last_t"][seg_slot] = t[tail]
+        st["last_speed"][seg_slot] = vg[tail]
+        st["last_heading"][seg_slot] = heading[tail]
+        st["last_x"][seg_slot] = x[tail]
+        st["last_y"][seg_slot] = y[tail]
+        rows = row0 + order
+        fresh = st["first_row"][seg_slot] < 0
+        st["first_row"][seg_slot[fresh]] = rows[seg[fresh]]
+        st["last_row"][seg_slot] = rows[tail]
+
+    # ------------------------------------------------------------------ results
+    def columns(self, tracker: BatchViolationTracker | None = None) -> dict[str, NDArray[Any]]:
+        """Every vehicle's metrics as columns, in order of first sight.
+
+        Args:
+            tracker: the tracker fed the same batches, for the ROW columns (zeros without).
+
+        Returns:
+            ``{"vehicle_id": …}`` and one ``(V,)`` array per field of
+            :class:`~socialrow.metrics.recorder.EpisodeMetrics` (``collisions``, ``offroad``
+            and ``arrived`` are 0: a recording says nothing about them), then ``frames``
+            (samples of each vehicle), ``first_row`` and ``last_row`` (its first and last
+            row in the recording, counted from the ``row0`` of the updates).
+        """
+        st = self._state
+        size = len(self._index)
+        ids = self._index.ids.copy()
+        n = st["n"][:size]
+        n_diff = st["n_diff"][:size]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            accel = np.where(n_diff > 0, st["sum_abs_accel"][:size] / n_diff, np.nan)
+            yaw = np.where(n_diff > 0, st["sum_abs_yaw"][:size] / n_diff, np.nan)
+            speed = st["sum_speed"][:size] / n
+        zeros = np.zeros(size, dtype=np.int64)
+        committed = suffered = headway = zeros
+        peak = np.zeros(size)
+        if tracker is not None:
+            committed, suffered, headway = tracker.count_arrays(ids)
+            ev = tracker.event_columns()
+            viol = ~ev["headway"]
+            if viol.any():
+                pos = np.searchsorted(np.sort(ids), ev["intruder"][viol])
+                by_id = np.argsort(ids)
+                slot = by_id[np.minimum(pos, size - 1)]
+                found = ids[slot] == ev["intruder"][viol]
+                np.maximum.at(peak, slot[found], ev["peak_area"][viol][found])
+        return {
+            "vehicle_id": ids,
+            "avg_speed_mps": speed,
+            "avg_abs_accel_mps2": accel,
+            "avg_abs_yaw_rate_radps": yaw,
+            "min_thw_s": st["min_thw"][:size].copy(),
+            "row_violations": committed,
+            "row_violations_suffered": suffered,
+            "headway_intrusions": headway,
+            "peak_violation_area_m2": peak,
+            "lane_changes": st["lane_changes"][:size].copy(),
+            "min_ttc_s": st["min_ttc"][:size].copy(),
+            "collisions": zeros,
+            "offroad": zeros,
+            "arrived": zeros,
+            "duration_s": n * self.dt_s,
+            "distance_m": st["distance"][:size].copy(),
+            "frames": n.copy(),
+            "first_row": st["first_row"][:size].copy(),
+            "last_row": st["last_row"][:size].copy(),
+        }
+
+    def finish(self, tracker: BatchViolationTracker | None = None) -> dict[int, EpisodeMetrics]:
+        """The metrics of every vehicle seen, in order of first sight, as
+        :meth:`EpisodeRecorder.finish <socialrow.metrics.recorder.EpisodeRecorder.finish>`
+        gives them.
+
+        Args:
+            tracker: the tracker fed the same batches, for the ROW fields.
+
+        Returns:
+            ``{vehicle_id: EpisodeMetrics}``.
+        """
+        cols = self.columns(tracker)
+        names = [f.name for f in fields(EpisodeMetrics)]
+        values = [cols[c].tolist() for c in names]
+        return {
+            vid: EpisodeMetrics(**dict(zip(names, row, strict=True)))
+            for vid, *row in zip(cols["vehicle_id"].tolist(), *values, strict=True)
+        }
