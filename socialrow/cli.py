@@ -35,7 +35,9 @@ app.add_typer(train_app, name="train")
 def _register_trainers() -> None:
     """Each learned agent family adds its ``socialrow train <name>`` commands."""
     from socialrow.agents.baselines.cli import register as register_baselines
+    from socialrow.agents.sfhldm.cli import register as register_sfhldm
 
+    register_sfhldm(train_app)
     register_baselines(train_app)
 
 

@@ -1,0 +1,123 @@
+"""The trained SF-HLDM policy as a socialrow :class:`~socialrow.agents.Agent`.
+
+``SFHLDMAgent()`` loads the shipped ``socialrow/checkpoints/sf-hldm.pt``; ``SFHLDMSAgent()``
+and ``SFHLDMEAgent()`` the ablations' ``sf-hldm-s.pt`` and ``sf-hldm-e.pt``. Any of them takes
+another checkpoint path, and ``from_checkpoint(dict)`` rebuilds one from a checkpoint that
+:func:`socialrow.agents.load` has read (``weights_only=True``).
+
+Each step the agent appends the observation to its history (H observations, the first one
+repeated at the start of an episode), runs the actor and decodes the action vector: the
+argmax of the three maneuver scores is the maneuver, the two bounded components the heading
+offset [rad] and the acceleration [m/s²]. The policy is deterministic; ``reset(seed)`` only
+clears the history.
+
+The full model was trained with the intention slots filled by the model named in its
+checkpoint's ``config["intention_checkpoint"]`` (exposed as :attr:`intention_checkpoint`),
+or with zeros when that is None; an evaluation should attach the same model to its env.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any, ClassVar
+
+import numpy as np
+import torch
+
+from socialrow.agents.base import Action, make_action
+from socialrow.agents.checkpoint import read_checkpoint
+from socialrow.agents.sfhldm.config import VARIANTS, NetworkConfig, network_from_dict
+from socialrow.agents.sfhldm.history import ObservationHistory
+from socialrow.agents.sfhldm.networks import Actor, decode_action
+from socialrow.agents.sfhldm.rollout import CHECKPOINT_DIR
+
+
+class SFHLDMAgent:
+    """SF-HLDM driving one vehicle.
+
+    Args:
+        checkpoint: a ``.pt`` written by ``socialrow train sf-hldm…``; default: the shipped one.
+
+    Raises:
+        FileNotFoundError: the checkpoint does not exist.
+        ValueError: it is not a weights-only SF-HLDM checkpoint (the message says why).
+    """
+
+    default_checkpoint: ClassVar[str] = "sf-hldm.pt"
+    """File in ``socialrow/checkpoints`` that the no-argument constructor loads."""
+
+    def __init__(self, checkpoint: str | Path | None = None) -> None:
+        path = (
+            Path(checkpoint) if checkpoint is not None else CHECKPOINT_DIR / self.default_checkpoint
+        )
+        if not path.is_file():
+            raise FileNotFoundError(
+                f"SF-HLDM checkpoint {path} does not exist (train one: socialrow train "
+                f"{self.default_checkpoint.removesuffix('.pt')})"
+            )
+        try:
+            data = read_checkpoint(path)
+        except Exception as exc:
+            reason = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+            raise ValueError(f"{path}: not a weights-only SF-HLDM checkpoint ({reason})") from exc
+        self._setup(data, str(path))
+
+    @classmethod
+    def from_checkpoint(cls, checkpoint: dict[str, Any]) -> SFHLDMAgent:
+        """Rebuild an agent from a checkpoint dict (as read with ``weights_only=True``)."""
+        agent = cls.__new__(cls)
+        agent._setup(checkpoint, "checkpoint")
+        return agent
+
+    def _setup(self, checkpoint: dict[str, Any], where: str) -> None:
+        config = checkpoint.get("config")
+        if not isinstance(config, dict) or config.get("variant") not in VARIANTS:
+            raise ValueError(f"{where}: not an SF-HLDM checkpoint (config.variant missing)")
+        try:
+            self.network: NetworkConfig = network_from_dict(config["network"])
+        except (KeyError, TypeError, ValueError) as exc:
+            raise ValueError(f"{where}: bad network config ({exc})") from exc
+        self.variant: str = config["variant"]
+        """``sf-hldm``, ``sf-hldm-s`` or ``sf-hldm-e``."""
+        self.intention_checkpoint: str | None = config.get("intention_checkpoint")
+        """Intention model the policy was trained with (a file name in socialrow/checkpoints)."""
+        self.actor = Actor(self.network)
+        try:
+            self.actor.load_state_dict(checkpoint["state_dict"])
+        except (KeyError, RuntimeError) as exc:
+            first = str(exc).strip().splitlines()[0]
+            raise ValueError(f"{where}: weights do not fit the network config ({first})") from exc
+        self.actor.eval()
+        self._history = ObservationHistory(self.network.history_length, self.network.use_intention)
+        self._shape = (1 + self.network.observed_vehicles, 10)
+
+    def reset(self, seed: int | None = None) -> None:
+        """Start a new episode (clears the observation history)."""
+        self._history.reset()
+
+    def action_vector(self, observation: np.ndarray) -> np.ndarray:
+        """Push ``observation`` into the history and return the actor's ``(5,)`` action vector."""
+        obs = np.asarray(observation, dtype=np.float32)
+        if obs.shape != self._shape:
+            raise ValueError(f"observation must have shape {self._shape}, got {obs.shape}")
+        history = self._history.push(obs)
+        with torch.no_grad():
+            return self.actor(torch.from_numpy(history)).numpy()
+
+    def act(self, observation: np.ndarray, info: dict[str, Any]) -> Action:
+        """The hierarchical action for the Table I observation (``info`` is not used)."""
+        vector = torch.from_numpy(self.action_vector(observation))
+        maneuver, control = decode_action(vector)
+        return make_action(int(maneuver), float(control[0]), float(control[1]))
+
+
+class SFHLDMSAgent(SFHLDMAgent):
+    """The SF-HLDM-S ablation (no situation awareness); default ``sf-hldm-s.pt``."""
+
+    default_checkpoint: ClassVar[str] = "sf-hldm-s.pt"
+
+
+class SFHLDMEAgent(SFHLDMAgent):
+    """The SF-HLDM-E ablation (no GA); default ``sf-hldm-e.pt``."""
+
+    default_checkpoint: ClassVar[str] = "sf-hldm-e.pt"

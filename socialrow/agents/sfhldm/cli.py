@@ -1,0 +1,218 @@
+"""``socialrow train sf-hldm | sf-hldm-s | sf-hldm-e``: thin typer commands over :func:`train`.
+
+``register(train_app)`` adds the three commands to the ``socialrow train`` sub-app;
+:func:`main` runs them stand-alone (``python -m socialrow.agents.sfhldm.cli sf-hldm --quick``).
+Bad input ends with a one-line reason and exit code 2.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import sys
+from pathlib import Path
+from typing import Annotated, Any
+
+import typer
+from rich.console import Console
+from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+
+from socialrow.agents.sfhldm.config import VARIANTS, TrainConfig, quick, table_ii, to_dict
+
+err_console = Console(stderr=True)
+console = Console()
+
+HELP = {
+    "sf-hldm": "Train SF-HLDM: GA (evotorch) over the actor's weights, then TD3 (torchrl) with an "
+    "LSTM over the observation history and the intention slots.",
+    "sf-hldm-s": "Train the SF-HLDM-S ablation: no situation awareness (MLP on the current "
+    "observation, intention slots zeroed), GA then TD3.",
+    "sf-hldm-e": "Train the SF-HLDM-E ablation: no evolutionary optimisation (TD3 from a random "
+    "initialisation).",
+}
+
+
+def _fail(message: str) -> typer.Exit:
+    err_console.print(f"[bold red]error:[/] {message}", highlight=False, soft_wrap=True)
+    return typer.Exit(code=2)
+
+
+def build_config(
+    variant: str,
+    *,
+    quick_run: bool,
+    density: str,
+    steps: int | None,
+    generations: int | None,
+    population: int | None,
+    fitness_episodes: int | None,
+    seed: int,
+    n_agents: int,
+    ga_workers: int,
+    erl_period: int,
+    intention: str | None,
+) -> TrainConfig:
+    """The run's configuration: Table II (or ``quick``) with the command-line overrides."""
+    from socialrow.envs.densities import parse_density
+
+    try:
+        parsed = parse_density(density)
+    except (ValueError, KeyError) as exc:
+        raise ValueError(f"--density {density!r}: {exc}") from None
+    base = quick(variant) if quick_run else table_ii(variant)
+    td3 = base.td3 if steps is None else dataclasses.replace(base.td3, steps=steps)
+    ga_changes: dict[str, Any] = {"num_actors": ga_workers, "erl_period_steps": erl_period}
+    if generations is not None:
+        ga_changes["generations"] = generations
+    if population is not None:
+        ga_changes["population"] = population
+        ga_changes["tournament_size"] = min(base.ga.tournament_size, population)
+    if fitness_episodes is not None:
+        ga_changes["fitness_episodes"] = fitness_episodes
+    ga = dataclasses.replace(base.ga, **ga_changes)
+    return dataclasses.replace(
+        base,
+        density=density if density in ("low", "medium", "high") else parsed,
+        seed=seed,
+        n_agents=n_agents,
+        td3=td3,
+        ga=ga,
+        intention_checkpoint=intention if not quick_run or intention != "auto" else None,
+    )
+
+
+def _command(variant: str) -> Any:
+    def command(
+        density: Annotated[
+            str,
+            typer.Option(help="Training density: low, medium, high (60/100/150 veh/km) or veh/km."),
+        ] = "medium",
+        steps: Annotated[
+            int | None, typer.Option(help="TD3 training steps (Table II: 20000).", min=0)
+        ] = None,
+        generations: Annotated[
+            int | None, typer.Option(help="GA generations (Table II: 100).", min=0)
+        ] = None,
+        population: Annotated[
+            int | None, typer.Option(help="GA population (Table II: 50).", min=2)
+        ] = None,
+        fitness_episodes: Annotated[
+            int | None, typer.Option(help="Episodes per fitness evaluation (fixed seeds).", min=1)
+        ] = None,
+        seed: Annotated[int, typer.Option(help="Seed of networks, noise, GA and traffic.")] = 0,
+        agents: Annotated[
+            int, typer.Option(help="Controlled vehicles per training world (shared policy).", min=1)
+        ] = 1,
+        ga_workers: Annotated[
+            int, typer.Option(help="Ray actors evaluating GA fitness (0 = in-process).", min=0)
+        ] = 0,
+        erl_period: Annotated[
+            int,
+            typer.Option(
+                help="Interleaved ERL: inject the TD3 actor every N steps (0 = off).", min=0
+            ),
+        ] = 0,
+        intention: Annotated[
+            str | None,
+            typer.Option(help="Intention checkpoint for SI_i: a .pt path, 'auto' or 'none'."),
+        ] = "auto",
+        threads: Annotated[int, typer.Option(help="torch CPU threads.", min=1)] = 1,
+        out: Annotated[
+            Path | None, typer.Option(help="Output directory (default runs/<variant>).")
+        ] = None,
+        resume: Annotated[
+            bool, typer.Option("--resume", help="Continue from OUT/last.pt (same options).")
+        ] = False,
+        quick_run: Annotated[
+            bool, typer.Option("--quick", help="Tiny configuration for tests and CI.")
+        ] = False,
+    ) -> None:
+        import torch
+
+        from socialrow.agents.sfhldm.train import TrainingError, train
+
+        try:
+            config = build_config(
+                variant,
+                quick_run=quick_run,
+                density=density,
+                steps=steps,
+                generations=generations,
+                population=population,
+                fitness_episodes=fitness_episodes,
+                seed=seed,
+                n_agents=agents,
+                ga_workers=ga_workers,
+                erl_period=erl_period,
+                intention=None if intention in (None, "none") else intention,
+            )
+        except (ValueError, TypeError) as exc:
+            raise _fail(str(exc)) from None
+        out_dir = out if out is not None else Path("runs") / variant
+        if out_dir.exists() and not out_dir.is_dir():
+            raise _fail(f"--out {out_dir} exists and is not a directory")
+        if (out_dir / "last.pt").exists() and not resume:
+            raise _fail(f"{out_dir} holds a run already: pass --resume or another --out")
+        torch.set_num_threads(threads)
+        progress = Progress(
+            TextColumn("[progress.description]{task.description}"),
+            BarColumn(),
+            MofNCompleteColumn(),
+            TimeElapsedColumn(),
+            console=err_console,
+        )
+        tasks: dict[str, Any] = {}
+
+        def report(stage: str, done: int, total: int) -> None:
+            if stage not in tasks:
+                label = "GA generations" if stage == "ga" else "TD3 steps"
+                tasks[stage] = progress.add_task(label, total=total)
+            progress.update(tasks[stage], completed=done, total=total)
+
+        try:
+            with progress:
+                path = train(config, out_dir, progress=report, resume=resume)
+        except (TrainingError, FileNotFoundError, RuntimeError) as exc:
+            raise _fail(str(exc)) from None
+        console.print(f"wrote {path}  (TensorBoard: tensorboard --logdir {out_dir / 'tb'})")
+
+    command.__doc__ = HELP[variant]
+    return command
+
+
+def register(train_app: typer.Typer) -> None:
+    """Add the ``sf-hldm``, ``sf-hldm-s`` and ``sf-hldm-e`` commands to ``train_app``."""
+    for variant in VARIANTS:
+        train_app.command(variant, help=HELP[variant])(_command(variant))
+
+
+app = typer.Typer(
+    name="sfhldm-train",
+    help="Train SF-HLDM and its ablations.",
+    no_args_is_help=True,
+    add_completion=False,
+    pretty_exceptions_enable=False,
+)
+register(app)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run the commands stand-alone; returns the exit code (0 success, 2 bad input)."""
+    try:
+        rc = app(args=argv, prog_name="sfhldm-train", standalone_mode=False)
+        if isinstance(rc, int):
+            return rc
+    except typer.Exit as exc:
+        return int(exc.exit_code)
+    except typer.Abort:
+        return 1
+    except typer.TyperException as exc:
+        message = exc.format_message() if hasattr(exc, "format_message") else str(exc)
+        _fail(" ".join(str(message).split()))
+        return int(getattr(exc, "exit_code", 2))
+    return 0
+
+
+__all__ = ["app", "build_config", "main", "register", "to_dict"]
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,86 @@
+"""Training curves like the paper's Fig. 11: average reward per episode of several runs.
+
+Reads each run's ``episodes.csv`` (written by :func:`socialrow.agents.sfhldm.train.train`) and
+plots the moving average of the episode return over the TD3 training steps, with a band of
+± one moving standard deviation.
+"""
+
+from __future__ import annotations
+
+import csv
+from collections.abc import Mapping
+from pathlib import Path
+
+import numpy as np
+
+
+def read_episodes(run_dir: Path | str) -> tuple[np.ndarray, np.ndarray]:
+    """(step at the episode's end, episode return) of a run's training episodes.
+
+    Episodes that a resumed run superseded (logged after the checkpoint it resumed from) are
+    dropped, so the steps increase.
+    """
+    path = Path(run_dir) / "episodes.csv"
+    with path.open(newline="") as f:
+        rows = list(csv.DictReader(f))
+    if not rows:
+        raise ValueError(f"{path}: no episodes")
+    kept: list[tuple[float, float]] = []
+    for r in rows:  # a resumed run redoes the steps after its last checkpoint: drop the old ones
+        step = float(r["step"])
+        while kept and kept[-1][0] >= step:
+            kept.pop()
+        kept.append((step, float(r["return"])))
+    steps = np.array([k[0] for k in kept])
+    returns = np.array([k[1] for k in kept])
+    return steps, returns
+
+
+def moving(values: np.ndarray, window: int) -> tuple[np.ndarray, np.ndarray]:
+    """Trailing moving mean and standard deviation over ``window`` values (fewer at the start)."""
+    mean = np.empty(len(values))
+    std = np.empty(len(values))
+    for i in range(len(values)):
+        chunk = values[max(0, i + 1 - window) : i + 1]
+        mean[i], std[i] = chunk.mean(), chunk.std()
+    return mean, std
+
+
+def plot_training_curves(
+    runs: Mapping[str, Path | str], out_png: Path | str, window: int = 20, title: str | None = None
+) -> Path:
+    """Plot the runs' moving-average episode reward against the training step.
+
+    Args:
+        runs: label → run directory (holding ``episodes.csv``).
+        out_png: image to write.
+        window: episodes in the moving average.
+        title: figure title.
+
+    Returns:
+        ``out_png``.
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    colors = {"SF-HLDM": "tab:red", "SF-HLDM-S": "tab:blue", "SF-HLDM-E": "tab:orange"}
+    fig, ax = plt.subplots(figsize=(7.0, 4.0), dpi=120)
+    for label, run_dir in runs.items():
+        steps, returns = read_episodes(run_dir)
+        mean, std = moving(returns, window)
+        color = colors.get(label)
+        ax.plot(steps, mean, label=label, color=color, linewidth=1.6)
+        ax.fill_between(steps, mean - std, mean + std, color=color, alpha=0.15, linewidth=0)
+    ax.set_xlabel("TD3 training step (agent transitions)")
+    ax.set_ylabel(f"episode reward (SCE return), moving mean of {window}")
+    ax.set_title(title or "Average reward per episode (cf. paper Fig. 11)")
+    ax.grid(alpha=0.3)
+    ax.legend()
+    fig.tight_layout()
+    out = Path(out_png)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out)
+    plt.close(fig)
+    return out

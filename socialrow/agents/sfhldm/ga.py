@@ -1,0 +1,270 @@
+"""The genetic algorithm (DERL) over the actor's weights, with evotorch.
+
+The genome is the actor's flattened weights (``torch.nn.utils.parameters_to_vector``). The
+population starts as independently initialised actors (PyTorch's default initialisation, one
+seed each), not as uniform noise. Each generation, evotorch's ``GeneticAlgorithm`` applies
+``OnePointCrossOver(tournament_size=…, cross_over_rate=…)`` and ``GaussianMutation(stdev=…,
+mutation_probability=…)`` (Table II) to make as many children as the population holds, and
+keeps the best ``population`` of parents and children (elitism). The fitness is deterministic
+(fixed seeds, deterministic policy), so parents are not re-evaluated and the best fitness never
+decreases.
+
+:class:`EnvFitness` measures an actor in the env (:mod:`socialrow.agents.sfhldm.fitness`);
+any callable ``actor -> Fitness | float`` works (tests use a quadratic). With
+``num_actors > 0`` evotorch spreads the evaluations over Ray actors (ray must be installed);
+otherwise they run in-process, one after the other.
+
+Interleaved ERL (:meth:`Evolution.inject`): the TD3 actor replaces the worst individual (and
+is evaluated), then evolution goes on.
+"""
+
+from __future__ import annotations
+
+import functools
+import importlib.util
+import math
+from collections.abc import Callable
+from typing import Any
+
+import torch
+from evotorch import Problem, Solution, SolutionBatch
+from evotorch.algorithms import GeneticAlgorithm
+from evotorch.operators import GaussianMutation, OnePointCrossOver
+from torch import nn
+
+from socialrow.agents.sfhldm.config import GAConfig, NetworkConfig
+from socialrow.agents.sfhldm.fitness import TERMS, Fitness, fitness
+from socialrow.agents.sfhldm.networks import Actor, actor_vector, load_actor_vector
+from socialrow.agents.sfhldm.rollout import attach_intention, policy_of, run_episodes
+
+FitnessFunction = Callable[[nn.Module], "Fitness | float"]
+"""Scores an actor; larger is better."""
+
+
+class EnvFitness:
+    """Fitness of an actor driving in the env on fixed seeds (picklable for Ray actors).
+
+    Args:
+        env_options: keyword options of :func:`socialrow.envs.parallel_env` (without seed).
+        network: the actor's network config (history length, intention use).
+        config: GA config (episodes, their duration and seeds, the weights).
+        intention_checkpoint: intention model filling SI_i, or None.
+    """
+
+    def __init__(
+        self,
+        env_options: dict[str, Any],
+        network: NetworkConfig,
+        config: GAConfig,
+        intention_checkpoint: str | None = None,
+    ) -> None:
+        self.env_options = {**env_options, "duration_s": config.fitness_duration_s}
+        self.network = network
+        self.config = config
+        self.intention_checkpoint = intention_checkpoint
+        self._env: Any = None
+
+    def _make_env(self) -> Any:
+        from pathlib import Path
+
+        from socialrow.envs import parallel_env
+
+        env = parallel_env(**self.env_options)
+        path = self.intention_checkpoint
+        attach_intention(env, Path(path) if path and self.network.use_intention else None)
+        return env
+
+    def __call__(self, actor: nn.Module) -> Fitness:
+        if self._env is None:
+            self._env = self._make_env()
+        cfg = self.config
+        seeds = range(cfg.fitness_seed, cfg.fitness_seed + cfg.fitness_episodes)
+        results = run_episodes(
+            self._env,
+            policy_of(actor),
+            seeds,
+            self.network.history_length,
+            self.network.use_intention,
+        )
+        return fitness(results, cfg.weights, self._env.config.reward.v_ref_mps)
+
+    def __getstate__(self) -> dict[str, Any]:
+        state = self.__dict__.copy()
+        state["_env"] = None
+        return state
+
+
+class ActorProblem(Problem):
+    """An evotorch ``Problem`` whose solutions are an actor's flattened weights (maximised).
+
+    Args:
+        make_actor: builds a fresh actor (its shape defines the genome).
+        fitness_fn: scores an actor.
+        seed: seed of the initial population and of evotorch's generator.
+        num_actors: Ray actors for parallel evaluation (0 = in-process).
+    """
+
+    def __init__(
+        self,
+        make_actor: Callable[[], nn.Module],
+        fitness_fn: FitnessFunction,
+        seed: int = 0,
+        num_actors: int = 0,
+    ) -> None:
+        if num_actors > 0 and importlib.util.find_spec("ray") is None:
+            raise RuntimeError("GA num_actors > 0 needs ray (pip install 'socialrow[ray]')")
+        self._make_actor = make_actor
+        self._fitness_fn = fitness_fn
+        self._init_seed = seed
+        self._filled = 0
+        with torch.random.fork_rng():
+            torch.manual_seed(seed)
+            self._template = make_actor()
+        super().__init__(
+            "max",
+            solution_length=actor_vector(self._template).numel(),
+            dtype=torch.float32,
+            seed=seed,
+            eval_data_length=len(TERMS),
+            num_actors=num_actors if num_actors > 0 else None,
+        )
+
+    def _fill(self, values: torch.Tensor) -> None:
+        with torch.random.fork_rng():
+            for row in range(values.shape[0]):
+                torch.manual_seed(self._init_seed * 1_000_003 + self._filled)
+                self._filled += 1
+                values[row] = actor_vector(self._make_actor())
+
+    def _evaluate(self, solution: Solution) -> None:
+        load_actor_vector(self._template, torch.as_tensor(solution.values))
+        result = self._fitness_fn(self._template)
+        if isinstance(result, Fitness):
+            solution.set_evals(result.value, list(result.terms()))
+        else:
+            solution.set_evals(float(result), [math.nan] * len(TERMS))
+
+
+class Evolution:
+    """A GA run: the problem, evotorch's ``GeneticAlgorithm`` and the best individual so far.
+
+    Args:
+        problem: the actor problem.
+        config: GA hyper-parameters.
+    """
+
+    def __init__(self, problem: ActorProblem, config: GAConfig) -> None:
+        self.problem = problem
+        self.config = config
+        self.algorithm = GeneticAlgorithm(
+            problem,
+            popsize=config.population,
+            operators=[
+                OnePointCrossOver(
+                    problem,
+                    tournament_size=config.tournament_size,
+                    cross_over_rate=config.crossover_rate,
+                ),
+                GaussianMutation(
+                    problem,
+                    stdev=config.mutation_stdev,
+                    mutation_probability=config.mutation_probability,
+                ),
+            ],
+            elitist=True,
+            re_evaluate=False,
+        )
+        self.generation = 0
+        """Generations evolved so far."""
+        self.best_fitness = -math.inf
+        """Best fitness ever seen."""
+        self.best_terms: tuple[float, ...] = (math.nan,) * len(TERMS)
+        """Safety, Efficiency, Comfort, SCE_Score of the best individual."""
+        self.best_vector: torch.Tensor | None = None
+        """Genome of the best individual."""
+
+    @property
+    def population(self) -> SolutionBatch:
+        """The current (evaluated) population."""
+        return self.algorithm.population
+
+    def step(self) -> dict[str, float]:
+        """Evolve one generation; returns its best and mean fitness and the best's terms."""
+        self.algorithm.step()
+        self.generation += 1
+        return self._record()
+
+    def _record(self) -> dict[str, float]:
+        evals = self.population.access_evals()
+        fit = evals[:, 0]
+        k = int(torch.argmax(fit))
+        if float(fit[k]) > self.best_fitness:
+            self.best_fitness = float(fit[k])
+            self.best_terms = tuple(float(v) for v in evals[k, 1:])
+            self.best_vector = self.population.access_values(keep_evals=True)[k].clone()
+        out = {"fitness_best": self.best_fitness, "fitness_mean": float(fit.mean())}
+        out.update(
+            {f"best_{name}": value for name, value in zip(TERMS, self.best_terms, strict=True)}
+        )
+        return out
+
+    def best_actor_state(self, actor: nn.Module) -> dict[str, torch.Tensor]:
+        """Load the best genome into ``actor`` and return its state dict."""
+        if self.best_vector is None:
+            raise RuntimeError("no generation has been evolved yet")
+        load_actor_vector(actor, self.best_vector)
+        return {k: v.detach().clone() for k, v in actor.state_dict().items()}
+
+    def inject(self, actor: nn.Module) -> float:
+        """Interleaved ERL: evaluate ``actor`` and let it replace the worst individual.
+
+        Returns:
+            the injected actor's fitness.
+        """
+        if self.generation == 0:
+            self.step()  # the population must exist and be evaluated first
+        batch = self.problem.generate_batch(1)
+        batch.access_values()[0] = actor_vector(actor)
+        self.problem.evaluate(batch)
+        evals = self.population.access_evals()
+        worst = int(torch.argmin(evals[:, 0]))
+        self.population.access_values(keep_evals=True)[worst] = batch.access_values(
+            keep_evals=True
+        )[0]
+        evals[worst] = batch.access_evals()[0]
+        self._record()
+        return float(batch.access_evals()[0, 0])
+
+    def state_dict(self) -> dict[str, Any]:
+        """Population, evaluations and counters (tensors and plain values)."""
+        return {
+            "values": self.population.access_values(keep_evals=True).clone(),
+            "evals": self.population.access_evals().clone(),
+            "generation": self.generation,
+            "best_fitness": self.best_fitness,
+            "best_terms": list(self.best_terms),
+            "best_vector": self.best_vector,
+        }
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        """Restore :meth:`state_dict` (the next step re-evaluates nothing it has)."""
+        self.population.access_values(keep_evals=True)[:] = state["values"]
+        self.population.access_evals()[:] = state["evals"]
+        self.algorithm._first_iter = False  # the restored population is already evaluated
+        self.generation = int(state["generation"])
+        self.best_fitness = float(state["best_fitness"])
+        self.best_terms = tuple(float(v) for v in state["best_terms"])
+        self.best_vector = state["best_vector"]
+
+
+def make_evolution(
+    network: NetworkConfig,
+    config: GAConfig,
+    fitness_fn: FitnessFunction,
+    seed: int = 0,
+) -> Evolution:
+    """An :class:`Evolution` of actors of ``network`` scored by ``fitness_fn``."""
+    problem = ActorProblem(
+        functools.partial(Actor, network), fitness_fn, seed=seed, num_actors=config.num_actors
+    )
+    return Evolution(problem, config)

@@ -1,0 +1,170 @@
+"""Running a policy for whole episodes in the PettingZoo env, and what each episode gave.
+
+Used by the GA's fitness (fixed seeds, deterministic policy) and by the evaluation episodes
+during training. A *policy* maps a batch of encoded histories ``(B, H, D)`` to action vectors
+``(B, 5)`` (see :mod:`socialrow.agents.sfhldm.networks`).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from socialrow.agents.sfhldm.history import ObservationHistory
+from socialrow.agents.sfhldm.networks import decode_action
+
+Policy = Callable[[np.ndarray], np.ndarray]
+"""``(B, H, D)`` encoded histories → ``(B, 5)`` action vectors."""
+
+CHECKPOINT_DIR = Path(__file__).resolve().parents[2] / "checkpoints"
+"""``socialrow/checkpoints``: the shipped weights."""
+INTENTION_CHECKPOINT = CHECKPOINT_DIR / "sta_intention.pt"
+"""The intention model ``intention_checkpoint="auto"`` uses when it exists."""
+
+
+@dataclass(frozen=True)
+class EpisodeResult:
+    """One vehicle's episode, as the fitness and the training logs need it."""
+
+    sce_return: float
+    """Sum of the SCE rewards r_v + r_c + r_s + r_d + r_t over the episode [-]."""
+    steps: int
+    """Decisions taken [steps]."""
+    driven_s: float
+    """Time driven before the episode ended [s]."""
+    planned_s: float
+    """Episode duration had nothing ended it [s]."""
+    avg_speed_mps: float
+    """Mean speed [m/s]."""
+    mean_ttc_shortfall: float
+    """Mean over steps of ``max(0, (3.5 − TTC) / 3.5)`` (0 = never below 3.5 s) [-]."""
+    mean_abs_jerk_mps3: float
+    """Mean |Δa/Δt| of the longitudinal acceleration [m/s³]."""
+    crashed: bool
+    """The vehicle collided."""
+    offroad: bool
+    """The vehicle left the road."""
+    arrived: bool
+    """The vehicle reached the end of its route."""
+    metrics: dict[str, float]
+    """The env's Table IV :class:`~socialrow.metrics.recorder.EpisodeMetrics` as a dict."""
+
+
+@dataclass
+class _Tally:
+    """Running sums of one vehicle's episode."""
+
+    ret: float = 0.0
+    steps: int = 0
+    shortfall: float = 0.0
+    speeds: list[float] = field(default_factory=list)
+
+
+def policy_of(actor: torch.nn.Module) -> Policy:
+    """A deterministic policy from an actor module."""
+
+    def policy(history: np.ndarray) -> np.ndarray:
+        with torch.no_grad():
+            return actor(torch.as_tensor(history, dtype=torch.float32)).numpy()
+
+    return policy
+
+
+def resolve_intention(spec: str | None) -> Path | None:
+    """The intention checkpoint a run uses: ``auto`` → the shipped one when present."""
+    if spec is None:
+        return None
+    if spec == "auto":
+        return INTENTION_CHECKPOINT if INTENTION_CHECKPOINT.is_file() else None
+    path = Path(spec)
+    if not path.is_file():
+        raise FileNotFoundError(f"intention checkpoint {path} does not exist")
+    return path
+
+
+def attach_intention(env: Any, checkpoint: Path | None) -> None:
+    """Fill the env's intention slots with the model in ``checkpoint`` (None: leave zeros)."""
+    if checkpoint is None:
+        return
+    from socialrow.intention.attach import IntentionAttachment
+
+    cfg = env.config
+    env.set_intention_model(
+        IntentionAttachment(
+            checkpoint, dt_s=cfg.dt_s, lane_width_m=cfg.lane_width_m, lanes_count=cfg.lanes_count
+        )
+    )
+
+
+def run_episodes(
+    env: Any,
+    policy: Policy,
+    seeds: list[int] | range,
+    history_length: int,
+    use_intention: bool,
+) -> list[EpisodeResult]:
+    """Run one episode per seed with a deterministic policy driving every agent.
+
+    Args:
+        env: a socialrow ``ParallelEnv`` (its ``n_agents`` vehicles all follow ``policy``).
+        policy: the policy.
+        seeds: traffic seeds, one episode each.
+        history_length: H of the policy's input.
+        use_intention: keep the intention slots in the input.
+
+    Returns:
+        One result per agent and episode, episode-major.
+    """
+    cfg = env.config
+    dt = cfg.dt_s
+    results: list[EpisodeResult] = []
+    for seed in seeds:
+        observations, infos = env.reset(seed=int(seed))
+        histories = {a: ObservationHistory(history_length, use_intention) for a in env.agents}
+        stats = {a: _Tally() for a in env.agents}
+        last_info = dict(infos)
+        while env.agents:
+            agents = list(env.agents)
+            batch = np.stack([histories[a].push(observations[a]) for a in agents])
+            maneuver, control = decode_action(torch.as_tensor(policy(batch)))
+            actions = {
+                a: {"maneuver": int(maneuver[i]), "control": control[i].numpy()}
+                for i, a in enumerate(agents)
+            }
+            observations, rewards, _, _, infos = env.step(actions)
+            for a in agents:
+                s, info = stats[a], infos[a]
+                s.ret += float(rewards[a])
+                s.steps += 1
+                ttc = float(info["ttc_s"])
+                s.shortfall += max(0.0, (3.5 - ttc) / 3.5) if math.isfinite(ttc) else 0.0
+                s.speeds.append(float(info["speed_mps"]))
+                last_info[a] = info
+        for a, s in stats.items():
+            info = last_info[a]
+            speeds = np.asarray(s.speeds)
+            accel = np.diff(speeds) / dt
+            jerk = np.abs(np.diff(accel)) / dt
+            metrics = {k: float(v) for k, v in env.episode_metrics[a].as_dict().items()}
+            results.append(
+                EpisodeResult(
+                    sce_return=s.ret,
+                    steps=s.steps,
+                    driven_s=s.steps * dt,
+                    planned_s=cfg.duration_s,
+                    avg_speed_mps=float(speeds.mean()) if len(speeds) else 0.0,
+                    mean_ttc_shortfall=s.shortfall / max(s.steps, 1),
+                    mean_abs_jerk_mps3=float(jerk.mean()) if len(jerk) else 0.0,
+                    crashed=bool(info["crashed"]),
+                    offroad=bool(info["offroad"]),
+                    arrived=bool(info["arrived"]),
+                    metrics=metrics,
+                )
+            )
+    return results

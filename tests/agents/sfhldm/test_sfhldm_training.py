@@ -1,0 +1,161 @@
+"""``--quick`` training end to end, checkpoints that reproduce actions, refused checkpoints."""
+
+from __future__ import annotations
+
+import csv
+import json
+import shutil
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+import typer
+from typer.testing import CliRunner
+
+from socialrow.agents import AgentLoadError, load
+from socialrow.agents.checkpoint import read_checkpoint
+from socialrow.agents.sfhldm.agent import SFHLDMAgent
+from socialrow.agents.sfhldm.cli import main, register
+from socialrow.agents.sfhldm.config import from_dict, quick, to_dict
+from socialrow.agents.sfhldm.train import TrainingError, train
+from socialrow.envs import parallel_env
+
+
+def test_quick_training_end_to_end_under_a_minute(quick_run: tuple[Path, float, str]) -> None:
+    out, elapsed, output = quick_run
+    assert elapsed < 60.0, f"--quick took {elapsed:.1f} s"
+    assert "wrote" in output
+    for name in ("sf-hldm.pt", "last.pt", "config.json", "episodes.csv", "generations.csv"):
+        assert (out / name).is_file(), name
+    assert any((out / "tb").iterdir())
+    with (out / "generations.csv").open() as f:
+        rows = list(csv.DictReader(f))
+    assert [int(r["generation"]) for r in rows] == [1, 2]
+    best = [float(r["fitness_best"]) for r in rows]
+    assert best[1] >= best[0]
+    with (out / "episodes.csv").open() as f:
+        assert len(list(csv.DictReader(f))) >= 3
+    config = json.loads((out / "config.json").read_text())
+    assert config["td3"]["steps"] == 300 and config["seed"] == 3
+    checkpoint = read_checkpoint(out / "sf-hldm.pt")
+    assert checkpoint["agent"] == "sf-hldm" and checkpoint["steps"] >= 300
+    assert checkpoint["generations"] == 2
+
+
+def _drive(agent: object, steps: int = 30) -> list[np.ndarray]:
+    env = parallel_env(density="medium", n_agents=1, duration_s=10.0)
+    observations, infos = env.reset(seed=11)
+    agent.reset(seed=0)  # type: ignore[attr-defined]
+    actions = []
+    for _ in range(steps):
+        if not env.agents:
+            break
+        action = agent.act(observations["vehicle_0"], infos["vehicle_0"])  # type: ignore[attr-defined]
+        actions.append(np.concatenate([[action["maneuver"]], action["control"]]))
+        observations, _, _, _, infos = env.step({"vehicle_0": action})
+    return actions
+
+
+def test_loaded_checkpoint_reproduces_the_same_actions(
+    quick_run: tuple[Path, float, str], sfhldm_entry_points: None
+) -> None:
+    path = quick_run[0] / "sf-hldm.pt"
+    first = _drive(load(str(path)))
+    second = _drive(load(str(path)))
+    direct = _drive(SFHLDMAgent(path))
+    assert len(first) >= 10
+    np.testing.assert_array_equal(np.array(first), np.array(second))
+    np.testing.assert_array_equal(np.array(first), np.array(direct))
+    # and the resumable state is a loadable agent too, with the same final weights
+    np.testing.assert_array_equal(np.array(_drive(load(str(path.parent / "last.pt")))), first)
+
+
+class Payload:
+    """Pickled code inside a checkpoint: ``weights_only`` loading must refuse it."""
+
+    def __reduce__(self) -> tuple:
+        return (print, ("pwned",))
+
+
+def test_corrupt_or_pickled_code_checkpoints_are_refused(
+    tmp_path: Path, quick_run: tuple[Path, float, str], sfhldm_entry_points: None
+) -> None:
+    good = read_checkpoint(quick_run[0] / "sf-hldm.pt")
+    corrupt = tmp_path / "corrupt.pt"
+    corrupt.write_bytes((quick_run[0] / "sf-hldm.pt").read_bytes()[:200])
+    pickled = tmp_path / "pickled.pt"
+    torch.save({**good, "extra": Payload()}, pickled)
+    wrong = tmp_path / "wrong.pt"
+    torch.save({**good, "state_dict": {"head.0.weight": torch.zeros(2, 2)}}, wrong)
+    foreign = tmp_path / "foreign.pt"
+    torch.save({**good, "config": {"variant": "ddqn"}}, foreign)
+    for path, reason in (
+        (corrupt, "not a weights-only socialrow checkpoint"),
+        (pickled, "not a weights-only socialrow checkpoint"),
+        (wrong, "weights do not fit the network config"),
+        (foreign, "not an SF-HLDM checkpoint"),
+    ):
+        with pytest.raises(AgentLoadError, match=reason) as info:
+            load(str(path))
+        assert "\n" not in str(info.value)
+        with pytest.raises(ValueError):
+            SFHLDMAgent(path)
+    with pytest.raises(FileNotFoundError, match="does not exist"):
+        SFHLDMAgent(tmp_path / "missing.pt")
+
+
+def test_resume_refuses_another_configuration_and_finished_runs_stop(
+    quick_run: tuple[Path, float, str],
+) -> None:
+    out = quick_run[0]
+    config = from_dict(json.loads((out / "config.json").read_text()))
+    assert train(config, out, resume=True) == out / "sf-hldm.pt"  # nothing left to do
+    with pytest.raises(TrainingError, match="different configuration"):
+        train(quick(seed=4), out, resume=True)
+
+
+def test_resume_may_extend_the_budget(tmp_path: Path, quick_run: tuple[Path, float, str]) -> None:
+    out = tmp_path / "run"
+    shutil.copytree(quick_run[0], out)
+    config = from_dict(json.loads((out / "config.json").read_text()))
+    longer = replace(config, td3=replace(config.td3, steps=config.td3.steps + 40))
+    path = train(longer, out, resume=True)
+    checkpoint = read_checkpoint(path)
+    assert checkpoint["steps"] >= config.td3.steps + 40
+    assert checkpoint["generations"] == config.ga.generations  # the GA is not redone
+    assert json.loads((out / "config.json").read_text())["td3"]["steps"] == config.td3.steps + 40
+
+
+def test_cli_refuses_bad_input(tmp_path: Path, quick_run: tuple[Path, float, str]) -> None:
+    app = typer.Typer()
+    register(app)
+    result = CliRunner().invoke(app, ["sf-hldm", "--quick", "--out", str(quick_run[0])])
+    assert result.exit_code == 2 and "--resume" in result.output
+    assert main(["sf-hldm-e", "--quick", "--density", "jam", "--out", str(tmp_path)]) == 2
+    assert main(["sf-hldm", "--population", "1"]) == 2
+
+
+def test_config_round_trips_and_refuses_unknown_keys() -> None:
+    config = quick("sf-hldm-s")
+    assert from_dict(to_dict(config)) == config
+    with pytest.raises(ValueError, match="unknown TD3Config field"):
+        from_dict({**to_dict(config), "td3": {"stepz": 3}})
+    with pytest.raises(ValueError, match="sf-hldm-s never uses the intention"):
+        from_dict(
+            {**to_dict(config), "network": {**to_dict(config)["network"], "use_intention": True}}
+        )
+
+
+def test_training_curve_png(tmp_path: Path, quick_run: tuple[Path, float, str]) -> None:
+    from matplotlib.image import imread
+
+    from socialrow.agents.sfhldm.curves import moving, plot_training_curves
+
+    mean, std = moving(np.array([1.0, 3.0, 5.0]), window=2)
+    np.testing.assert_allclose(mean, [1.0, 2.0, 4.0])
+    np.testing.assert_allclose(std, [0.0, 1.0, 1.0])
+    png = plot_training_curves({"SF-HLDM": quick_run[0]}, tmp_path / "curve.png", window=2)
+    pixels = imread(png)
+    assert pixels.shape[0] > 100 and pixels[..., :3].std() > 0.05  # not a blank image
