@@ -14,8 +14,8 @@ $(STAMP): pyproject.toml
 	touch $(STAMP)
 
 run: $(STAMP)
-	$(BIN)/socialrow evaluate --agent idm --agent aggressive --density low,medium,high \
-		--episodes 3 --duration 20 --seed 0 --workers 2 --out results/run
+	$(BIN)/socialrow evaluate --agent idm --agent aggressive --agent sf-hldm --agent ddqn --each \
+		--density low,medium,high --episodes 3 --duration 20 --seed 0 --workers 2 --out results/run
 
 test: $(STAMP)
 	$(BIN)/python -m pytest -n 2 -q
