@@ -44,6 +44,16 @@ def _register_trainers() -> None:
 _register_trainers()
 
 
+def _mount_intention() -> None:
+    """``socialrow intention dataset|train|evaluate|…`` (the S-TA model and its baselines)."""
+    from socialrow.intention.cli import app as intention_app
+
+    app.add_typer(intention_app, name="intention")
+
+
+_mount_intention()
+
+
 def fail(message: str) -> typer.Exit:
     """Print a one-line error and return the exit (code 2) to raise."""
     err_console.print(f"[bold red]error:[/] {message}", highlight=False, soft_wrap=True)

@@ -1,0 +1,499 @@
+"""``socialrow intention …``: datasets, training, Table III and the look-back sweep.
+
+A typer app meant to be mounted by the main CLI (``app.add_typer(intention.cli.app,
+name="intention")``); it also runs alone (``python -m socialrow.intention.cli``). Commands are
+thin: they parse, call the library and render (rich progress bars and tables). Bad input ends
+with a one-line reason on stderr and exit code 2.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import shlex
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from pathlib import Path
+from typing import TYPE_CHECKING, Annotated
+
+import typer
+from rich.console import Console
+from rich.progress import (
+    BarColumn,
+    MofNCompleteColumn,
+    Progress,
+    TaskID,
+    TextColumn,
+    TimeElapsedColumn,
+)
+from rich.table import Table
+
+if TYPE_CHECKING:
+    from socialrow.intention.dataset import IntentionDataset
+    from socialrow.intention.evaluate import RunResult
+    from socialrow.intention.train import TrainConfig
+
+app = typer.Typer(
+    name="intention",
+    help="Intention inference (left / keep / right): datasets, S-TA and baselines, Table III.",
+    no_args_is_help=True,
+    add_completion=False,
+    pretty_exceptions_enable=False,
+)
+console = Console()
+err_console = Console(stderr=True)
+
+
+def _fail(message: str) -> typer.Exit:
+    err_console.print(f"[bold red]error:[/] {message}", highlight=False, soft_wrap=True)
+    return typer.Exit(code=2)
+
+
+@contextmanager
+def _bars() -> Iterator[Callable[[str, int, int], None]]:
+    """A progress callback drawing one rich bar per stage name.
+
+    hmmlearn's "Model is not converging" log lines (Baum-Welch wobbling by a fraction of a
+    unit of log-likelihood) are silenced meanwhile: they would tear the bars.
+    """
+    hmm_log = logging.getLogger("hmmlearn")
+    level = hmm_log.level
+    hmm_log.setLevel(logging.ERROR)
+    progress = Progress(
+        TextColumn("[progress.description]{task.description}"),
+        BarColumn(),
+        MofNCompleteColumn(),
+        TimeElapsedColumn(),
+        console=err_console,
+        transient=False,
+    )
+    tasks: dict[str, TaskID] = {}
+
+    def callback(stage: str, done: int, total: int) -> None:
+        if stage not in tasks:
+            tasks[stage] = progress.add_task(stage, total=total)
+        progress.update(tasks[stage], completed=done, total=total)
+
+    try:
+        with progress:
+            yield callback
+    finally:
+        hmm_log.setLevel(level)
+
+
+def _floats(text: str, name: str) -> list[float]:
+    try:
+        values = [float(v) for v in text.split(",") if v.strip()]
+    except ValueError:
+        raise _fail(f"{name} must be comma-separated numbers, got {text!r}") from None
+    if not values:
+        raise _fail(f"{name} is empty")
+    return values
+
+
+def _ints(text: str, name: str) -> list[int]:
+    values = _floats(text, name)
+    if any(v != int(v) for v in values):
+        raise _fail(f"{name} must be integers, got {text!r}")
+    return [int(v) for v in values]
+
+
+def _load(path: Path) -> IntentionDataset:
+    from socialrow.intention.dataset import DatasetError, IntentionDataset
+
+    try:
+        return IntentionDataset.load(path)
+    except DatasetError as exc:
+        raise _fail(str(exc)) from None
+
+
+def _crop(ds: IntentionDataset, lookback_s: float | None) -> IntentionDataset:
+    """The dataset with its windows cut to their last ``lookback_s`` (None: as stored)."""
+    if lookback_s is None:
+        return ds
+    dt = float(ds.metadata.get("layout", {}).get("dt_s", 0.1))
+    steps = round(lookback_s / dt)
+    if not 1 <= steps <= ds.lookback_steps or abs(steps * dt - lookback_s) > 1e-6:
+        raise _fail(
+            f"--lookback-s must be a multiple of {dt:g} s up to the dataset's "
+            f"{ds.lookback_steps * dt:g} s, got {lookback_s:g}"
+        )
+    return ds.crop(steps)
+
+
+def _train_config(
+    max_epochs: int, batch_size: int, max_train_windows: int, threads: int
+) -> TrainConfig:
+    """The training settings; also sets torch's thread count for this process."""
+    import torch
+
+    from socialrow.intention.train import TrainConfig
+
+    if threads < 1:
+        raise _fail(f"--threads must be >= 1, got {threads}")
+    torch.set_num_threads(threads)
+
+    try:
+        return TrainConfig(
+            max_epochs=max_epochs, batch_size=batch_size, max_train_windows=max_train_windows
+        )
+    except ValueError as exc:
+        raise _fail(str(exc)) from None
+
+
+def _journal(
+    command: str, out: Path, data: Path, lookback_s: float | None, cfg: TrainConfig
+) -> tuple[list[RunResult], Callable[[RunResult], None]]:
+    """Runs already in ``out/runs.jsonl`` for the same data and settings, and an appender.
+
+    Re-running an interrupted ``evaluate`` or ``sweep`` with the same arguments resumes it:
+    finished (model, seed, look-back) runs are read back instead of trained again.
+    """
+    from dataclasses import asdict
+
+    from socialrow.intention.evaluate import run_from_dict, run_to_dict
+
+    out.mkdir(parents=True, exist_ok=True)
+    journal = out / "runs.jsonl"
+    key = {
+        "command": command,
+        "data": str(data.resolve()),
+        "data_bytes": data.stat().st_size,
+        "lookback_s": lookback_s,
+        "train": asdict(cfg),
+    }
+    done: list[RunResult] = []
+    if journal.exists():
+        for line in journal.read_text().splitlines():
+            try:
+                entry = json.loads(line)
+                if entry.get("key") == key:
+                    done.append(run_from_dict(entry["run"]))
+            except (json.JSONDecodeError, KeyError, TypeError):
+                continue  # a line cut short by an interruption
+
+    def append(run: RunResult) -> None:
+        with journal.open("a") as fh:
+            fh.write(json.dumps({"key": key, "run": run_to_dict(run)}) + "\n")
+
+    return done, append
+
+
+def _counts_table(title: str, counts: dict[str, dict[str, int]]) -> Table:
+    table = Table(title=title)
+    table.add_column("split")
+    for name in ("left", "keep", "right"):
+        table.add_column(name, justify="right")
+    for split, row in counts.items():
+        table.add_row(split, *(str(row[c]) for c in ("left", "keep", "right")))
+    return table
+
+
+@app.command()
+def dataset(
+    out: Annotated[Path, typer.Option(help="Parquet file to write.")],
+    source: Annotated[
+        str, typer.Option(help="'env' (socialrow's highway traffic) or 'ngsim-us101'.")
+    ] = "env",
+    data: Annotated[
+        Path | None,
+        typer.Option(help="The NGSIM US-101 tar.gz (or folder) for --source ngsim-us101."),
+    ] = None,
+    total_s: Annotated[
+        float, typer.Option(help="Simulated time over all episodes [s].")
+    ] = 10_000.0,
+    episode_s: Annotated[float, typer.Option(help="Length of one episode [s].")] = 100.0,
+    density: Annotated[
+        str, typer.Option(help="Comma-separated densities, cycled over episodes.")
+    ] = "low,medium,high",
+    seed: Annotated[int, typer.Option(help="Env seeds start here; split and balancing too.")] = 0,
+    lookback_s: Annotated[float, typer.Option(help="Window length [s].")] = 4.0,
+    horizon_s: Annotated[float, typer.Option(help="Label horizon after the window [s].")] = 2.0,
+    stride_s: Annotated[float, typer.Option(help="Spacing of window ends [s].")] = 0.2,
+    test_fraction: Annotated[float, typer.Option(help="Share of episodes held out.")] = 0.2,
+) -> None:
+    """Record traffic, cut labelled windows, split 8:2 by episode, balance, write Parquet."""
+    from socialrow.intention.dataset import DatasetConfig, DatasetError, WindowConfig, build_dataset
+    from socialrow.intention.recordings import build_recorded_dataset
+
+    try:
+        windows = WindowConfig(lookback_s=lookback_s, horizon_s=horizon_s, stride_s=stride_s)
+        if source == "env":
+            densities: list[str | float] = []
+            for name in density.split(","):
+                name = name.strip()
+                try:
+                    densities.append(float(name))
+                except ValueError:
+                    densities.append(name)
+            cfg = DatasetConfig(
+                total_s=total_s,
+                episode_s=episode_s,
+                densities=tuple(densities),
+                seed=seed,
+                windows=windows,
+                test_fraction=test_fraction,
+            )
+            from socialrow.envs import parse_density
+
+            for d in densities:
+                parse_density(d)
+            with _bars() as bar:
+                result = build_dataset(cfg, bar)
+        elif source == "ngsim-us101":
+            if data is None:
+                raise _fail(
+                    "--source ngsim-us101 needs --data PATH (the tar.gz of per-vehicle CSVs)"
+                )
+            with _bars() as bar:
+                result = build_recorded_dataset(
+                    data, windows=windows, seed=seed, test_fraction=test_fraction, progress=bar
+                )
+        else:
+            raise _fail(f"--source must be 'env' or 'ngsim-us101', got {source!r}")
+    except (DatasetError, ValueError) as exc:
+        raise _fail(str(exc)) from None
+    path = result.save(out)
+    for split, classes in result.metadata.get("missing_classes", {}).items():
+        err_console.print(f"[yellow]warning:[/] no {'/'.join(classes)} window in {split}")
+    console.print(
+        _counts_table(
+            f"{path}", {"train": result.train.class_counts(), "test": result.test.class_counts()}
+        )
+    )
+
+
+@app.command()
+def train(
+    data: Annotated[Path, typer.Argument(help="Dataset Parquet file.")],
+    out: Annotated[Path, typer.Option(help="Checkpoint .pt to write (a .json goes beside it).")],
+    model: Annotated[str, typer.Option(help="sta, lstm-rnn, bi-lstm or slowfast.")] = "sta",
+    seed: Annotated[int, typer.Option(help="Training seed.")] = 0,
+    max_epochs: Annotated[int, typer.Option(help="Upper bound on epochs (early stopping).")] = 40,
+    batch_size: Annotated[int, typer.Option(help="Windows per mini-batch.")] = 256,
+    max_train_windows: Annotated[
+        int, typer.Option(help="Subsample training windows (0: all).")
+    ] = 0,
+    lookback_s: Annotated[
+        float | None,
+        typer.Option(help="Cut the stored windows to their last LOOKBACK_S seconds."),
+    ] = None,
+    threads: Annotated[
+        int, typer.Option(help="torch CPU threads (small recurrent models: 1 is fastest).")
+    ] = 1,
+) -> None:
+    """Train one neural model and save it as a weights-only checkpoint plus JSON config."""
+    import torch
+
+    from socialrow.intention.evaluate import scores
+    from socialrow.intention.train import NEURAL_KINDS, save_checkpoint
+    from socialrow.intention.train import train as fit
+
+    if model not in NEURAL_KINDS:
+        raise _fail(f"--model must be one of {', '.join(NEURAL_KINDS)}, got {model!r}")
+    if out.suffix != ".pt":
+        raise _fail(f"--out must end in .pt, got {out}")
+    ds = _crop(_load(data), lookback_s)
+    cfg = _train_config(max_epochs, batch_size, max_train_windows, threads)
+    with _bars() as bar:
+        predictor = fit(model, ds.train, seed=seed, config=cfg, progress=bar)
+    test = scores(ds.test.label, predictor.predict(ds.test)) if len(ds.test) else None
+    command = shlex.join(
+        [
+            "socialrow",
+            "intention",
+            "train",
+            str(data),
+            "--out",
+            str(out),
+            "--model",
+            model,
+            "--seed",
+            str(seed),
+            "--max-epochs",
+            str(max_epochs),
+            "--batch-size",
+            str(batch_size),
+            "--max-train-windows",
+            str(max_train_windows),
+            *([] if lookback_s is None else ["--lookback-s", f"{lookback_s:g}"]),
+            "--threads",
+            str(threads),
+        ]
+    )
+    h = predictor.history
+    training = {
+        "command": command,
+        "data": {
+            "file": data.name,
+            "source": ds.metadata.get("source"),
+            "config": ds.metadata.get("config"),
+            "train_windows": len(ds.train),
+            "test_windows": len(ds.test),
+        },
+        "seed": seed,
+        "epochs": len(h.train_loss),
+        "best_epoch": h.best_epoch,
+        "seconds": round(h.seconds, 1),
+        "cpu_seconds": round(h.cpu_seconds, 1),
+        "torch_threads": torch.get_num_threads(),
+        "test_scores_pct": None
+        if test is None
+        else {k: round(v, 2) for k, v in vars(test).items()},
+    }
+    assert isinstance(predictor.model, torch.nn.Module)
+    pt, js = save_checkpoint(
+        predictor.model, out, layout=ds.metadata.get("layout"), training=training
+    )
+    if test is not None:
+        console.print(
+            f"test: precision {test.precision:.1f} %, recall {test.recall:.1f} %, "
+            f"F1 {test.f1:.1f} %, accuracy {test.accuracy:.1f} %"
+        )
+    console.print(f"wrote {pt} and {js} ({h.seconds:.0f} s, best epoch {h.best_epoch})")
+
+
+@app.command()
+def evaluate(
+    data: Annotated[Path, typer.Argument(help="Dataset Parquet file.")],
+    out: Annotated[Path, typer.Option(help="Output folder (table3.md/.csv, runs.csv, PNG).")],
+    models: Annotated[
+        str, typer.Option(help="Comma-separated: hmm-bf,hmm-aio,lstm-rnn,bi-lstm,slowfast,sta.")
+    ] = "hmm-bf,hmm-aio,lstm-rnn,bi-lstm,slowfast,sta",
+    seeds: Annotated[str, typer.Option(help="Comma-separated training seeds.")] = "0,1,2",
+    max_epochs: Annotated[int, typer.Option(help="Upper bound on epochs.")] = 40,
+    batch_size: Annotated[int, typer.Option(help="Windows per mini-batch.")] = 256,
+    max_train_windows: Annotated[
+        int, typer.Option(help="Subsample training windows (0: all).")
+    ] = 0,
+    lookback_s: Annotated[
+        float | None,
+        typer.Option(help="Cut the stored windows to their last LOOKBACK_S seconds."),
+    ] = None,
+    threads: Annotated[
+        int, typer.Option(help="torch CPU threads (small recurrent models: 1 is fastest).")
+    ] = 1,
+) -> None:
+    """Table III: train every model with every seed, test, write mean ± std and Fig. 7.
+
+    Every finished run is appended to OUT/runs.jsonl; the same command run again resumes.
+    """
+    from socialrow.intention.evaluate import (
+        intention_table,
+        mean_confusion,
+        plot_confusion,
+        summarize,
+        write_table,
+    )
+    from socialrow.intention.train import MODEL_KINDS, MODEL_NAMES
+
+    kinds = [m.strip() for m in models.split(",") if m.strip()]
+    unknown = [m for m in kinds if m not in MODEL_KINDS]
+    if unknown or not kinds:
+        raise _fail(f"--models must name some of {', '.join(MODEL_KINDS)}; got {models!r}")
+    seed_list = _ints(seeds, "--seeds")
+    ds = _crop(_load(data), lookback_s)
+    if len(ds.test) == 0:
+        raise _fail(f"{data}: the dataset has no test windows")
+    cfg = _train_config(max_epochs, batch_size, max_train_windows, threads)
+    done, append = _journal("evaluate", out, data, lookback_s, cfg)
+    with _bars() as bar:
+        results = intention_table(
+            ds, kinds, seed_list, cfg, progress=bar, done=done, on_result=append
+        )
+    paths = write_table(results, out)
+    if "sta" in kinds:
+        paths["confusion"] = plot_confusion(
+            mean_confusion(results, "sta"),
+            out / "confusion_sta.png",
+            title=f"S-TA, mean of {len(seed_list)} seed(s)",
+        )
+    table = Table(title=f"Table III — {len(ds.test)} test windows, seeds {seeds}")
+    for col in ("model", "Pr (%)", "Re (%)", "F1 (%)", "Acc (%)"):
+        table.add_column(col, justify="left" if col == "model" else "right")
+    for row in summarize(results):
+        table.add_row(
+            MODEL_NAMES[row.model],
+            *(
+                f"{getattr(row.mean, m):.1f} ± {getattr(row.std, m):.1f}"
+                for m in ("precision", "recall", "f1", "accuracy")
+            ),
+        )
+    console.print(table)
+    console.print("wrote " + ", ".join(str(p) for p in paths.values()))
+
+
+@app.command()
+def sweep(
+    data: Annotated[Path, typer.Argument(help="Dataset cut with the longest look-back.")],
+    out: Annotated[Path, typer.Option(help="Output folder (lookback.csv, lookback.png).")],
+    lookbacks: Annotated[str, typer.Option(help="Comma-separated look-backs [s].")] = "1,2,3,4,5,6",
+    model: Annotated[str, typer.Option(help="Model to sweep.")] = "sta",
+    seeds: Annotated[str, typer.Option(help="Comma-separated training seeds.")] = "0,1,2",
+    max_epochs: Annotated[int, typer.Option(help="Upper bound on epochs.")] = 40,
+    batch_size: Annotated[int, typer.Option(help="Windows per mini-batch.")] = 256,
+    max_train_windows: Annotated[
+        int, typer.Option(help="Subsample training windows (0: all).")
+    ] = 0,
+    threads: Annotated[
+        int, typer.Option(help="torch CPU threads (small recurrent models: 1 is fastest).")
+    ] = 1,
+) -> None:
+    """Fig. 5: precision / recall / F1 against the look-back window (resumable, as evaluate)."""
+    from socialrow.intention.evaluate import lookback_sweep, write_sweep
+    from socialrow.intention.train import MODEL_KINDS
+
+    if model not in MODEL_KINDS:
+        raise _fail(f"--model must be one of {', '.join(MODEL_KINDS)}, got {model!r}")
+    values = _floats(lookbacks, "--lookbacks")
+    ds = _load(data)
+    cfg = _train_config(max_epochs, batch_size, max_train_windows, threads)
+    dt = float(ds.metadata.get("layout", {}).get("dt_s", 0.1))
+    done, append = _journal("sweep", out, data, None, cfg)
+    try:
+        with _bars() as bar:
+            results = lookback_sweep(
+                ds, values, model, _ints(seeds, "--seeds"), cfg, bar, done=done, on_result=append
+            )
+    except ValueError as exc:
+        raise _fail(str(exc)) from None
+    paths = write_sweep(results, out, dt)
+    console.print("wrote " + ", ".join(str(p) for p in paths.values()))
+
+
+@app.command()
+def info(
+    path: Annotated[Path, typer.Argument(help="A dataset .parquet or a checkpoint .pt.")],
+) -> None:
+    """Describe a dataset (counts, config) or a checkpoint (kind, config, how it was trained)."""
+    from socialrow.intention.train import CheckpointError, read_checkpoint_config
+
+    if path.suffix == ".pt":
+        try:
+            meta = read_checkpoint_config(path)
+        except CheckpointError as exc:
+            raise _fail(str(exc)) from None
+        console.print_json(json.dumps(meta))
+        return
+    ds = _load(path)
+    console.print(
+        _counts_table(str(path), {"train": ds.train.class_counts(), "test": ds.test.class_counts()})
+    )
+    console.print_json(json.dumps({k: v for k, v in ds.metadata.items() if k != "counts"}))
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run the app in-process (``argv`` without the program name); returns the exit code."""
+    try:
+        code = app(args=argv, prog_name="socialrow intention", standalone_mode=False)
+    except typer.Abort:
+        return 1
+    except typer.TyperException as exc:  # usage errors (typer's own click): one line, exit 2
+        message = exc.format_message() if hasattr(exc, "format_message") else str(exc)
+        err_console.print(f"[bold red]error:[/] {message}", highlight=False)
+        return 2
+    return int(code or 0)
+
+
+if __name__ == "__main__":  # pragma: no cover
+    raise SystemExit(main())

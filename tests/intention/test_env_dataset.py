@@ -1,0 +1,65 @@
+"""Datasets recorded from socialrow's highway env."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from socialrow.intention.dataset import (
+    DatasetConfig,
+    Frames,
+    WindowConfig,
+    build_dataset,
+    record_env,
+)
+
+SHORT = DatasetConfig(
+    total_s=12, episode_s=12, densities=("medium",), windows=WindowConfig(stride_s=0.5)
+)
+
+
+@pytest.fixture(scope="module")
+def frames() -> Frames:
+    return record_env(SHORT)
+
+
+def test_tracks_are_cut_at_teleports(frames: Frames) -> None:
+    n_vehicles = int((frames.step == 0).sum())
+    assert n_vehicles == 40  # 100 veh/km on the 400 m stretch
+    tracks = np.unique(frames.track)
+    assert len(tracks) > n_vehicles  # some vehicles were recycled and got a new track
+    for track in tracks:
+        rows = np.flatnonzero(frames.track == track)
+        assert (np.diff(frames.step[rows]) == 1).all()
+        jumps = np.hypot(np.diff(frames.s[rows]), np.diff(frames.y[rows]))
+        assert jumps.max(initial=0.0) <= 10.0
+    # the one agent is never a target (the env removes it from the road when its episode ends)
+    assert (~frames.target).sum() in (frames.step.max(), frames.step.max() + 1)
+    assert set(np.unique(frames.lane)) <= {0, 1, 2, 3}
+
+
+def test_recording_is_deterministic(frames: Frames) -> None:
+    again = record_env(SHORT)
+    for f in dataclasses.fields(Frames):
+        np.testing.assert_array_equal(getattr(again, f.name), getattr(frames, f.name), f.name)
+
+
+def test_build_dataset_over_densities() -> None:
+    cfg = DatasetConfig(
+        total_s=12,
+        episode_s=4,
+        densities=("low", "medium", "high"),
+        windows=WindowConfig(lookback_s=1.0, horizon_s=1.0, stride_s=0.5),
+    )
+    ds = build_dataset(cfg)
+    assert not set(ds.train.episode.tolist()) & set(ds.test.episode.tolist())
+    assert len(np.unique(np.r_[ds.train.episode, ds.test.episode])) <= 3
+    assert ds.metadata["config"]["densities"] == ["low", "medium", "high"]
+    assert ds.metadata["layout"]["lookback_steps"] == 10
+    assert ds.metadata["simulated_s"] == pytest.approx(12.3, abs=0.5)
+    train_counts = np.bincount(ds.train.label, minlength=3)
+    present = train_counts[train_counts > 0]
+    assert (present == present[0]).all()  # balanced
+    assert set(np.unique(ds.train.density_veh_km)) <= {60.0, 100.0, 150.0}
