@@ -36,7 +36,7 @@ import math
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, Protocol, TypeVar
 
 import numpy as np
 import pyarrow as pa
@@ -425,13 +425,113 @@ def frame_features(
     return regions, ego
 
 
+@dataclass
+class WindowIndex:
+    """N labelled windows by position only: which frame rows they span, no features yet.
+
+    Cutting, splitting and balancing work on this light index; features are gathered
+    (:meth:`materialize`) only for the windows kept — the unbalanced windows of a long
+    recording (mostly *keep*) would not fit in memory with their features.
+    """
+
+    order: NDArray[np.int64]
+    """(R,) frame rows sorted by (scene, track, step); a window is a run of it."""
+    end: NDArray[np.int64]
+    """(N,) position in ``order`` of each window's last row."""
+    lookback_steps: int
+    """Window length T [steps]."""
+    label: NDArray[np.int64]
+    """(N,) class: 0 left, 1 keep, 2 right."""
+    episode: NDArray[np.int64]
+    """(N,) split unit."""
+    track: NDArray[np.int64]
+    """(N,) track of the target vehicle."""
+    end_step: NDArray[np.int64]
+    """(N,) step of the window's last frame."""
+    density_veh_km: NDArray[np.float64]
+    """(N,) traffic density [veh/km] (NaN when unknown)."""
+
+    def __len__(self) -> int:
+        return int(self.label.shape[0])
+
+    def subset(self, index: np.ndarray) -> WindowIndex:
+        """The windows at ``index`` (integer indices or a boolean mask)."""
+        per_window = ("end", "label", "episode", "track", "end_step", "density_veh_km")
+        return dataclasses.replace(
+            self, **{name: getattr(self, name)[index] for name in per_window}
+        )
+
+    def class_counts(self) -> dict[str, int]:
+        """Number of windows per class name."""
+        counts = np.bincount(self.label, minlength=3)
+        return {name: int(c) for name, c in zip(CLASSES, counts, strict=True)}
+
+    def rows(self) -> NDArray[np.int64]:
+        """(N, T) frame rows of every window, oldest first."""
+        offsets = np.arange(-self.lookback_steps + 1, 1)
+        return self.order[self.end[:, None] + offsets[None, :]]
+
+    def materialize(self, regions: np.ndarray, ego: np.ndarray) -> Windows:
+        """The windows with their features, from the per-row blocks of :func:`frame_features`."""
+        if len(self) == 0:
+            return Windows.empty(self.lookback_steps)
+        rows = self.rows()
+        return Windows(
+            regions=regions[rows],
+            ego=ego[rows],
+            label=self.label,
+            episode=self.episode,
+            track=self.track,
+            end_step=self.end_step,
+            density_veh_km=self.density_veh_km,
+        )
+
+
+def index_windows(frames: Frames, windows: WindowConfig | None = None) -> WindowIndex:
+    """Cut and label the windows of every target vehicle's tracks (module docstring).
+
+    Returns:
+        All windows, unbalanced, in (scene, track, step) order, without features.
+    """
+    wcfg = windows or WindowConfig()
+    t_len, horizon, stride = wcfg.lookback_steps, wcfg.horizon_steps, wcfg.stride_steps
+    order = np.lexsort((frames.step, frames.track, frames.scene))
+    position = np.empty(len(order), np.int64)
+    position[order] = np.arange(len(order))
+    ends: list[int] = []
+    labels: list[int] = []
+    for rows in _track_slices(frames, order):
+        if len(rows) < t_len + horizon or not frames.target[rows[0]]:
+            continue
+        lanes = frames.lane[rows]
+        first = int(position[rows[0]])
+        for end in range(t_len - 1, len(rows) - horizon, stride):
+            label = label_window(lanes, end, horizon)
+            if label is None or (lanes[end - t_len + 1 : end + 1] < 0).any():
+                continue
+            ends.append(first + end)
+            labels.append(label)
+    end_pos = np.array(ends, np.int64)
+    last = order[end_pos] if len(end_pos) else np.zeros(0, np.int64)
+    return WindowIndex(
+        order=order,
+        end=end_pos,
+        lookback_steps=t_len,
+        label=np.array(labels, np.int64),
+        episode=frames.episode[last],
+        track=frames.track[last],
+        end_step=frames.step[last],
+        density_veh_km=frames.density_veh_km[last],
+    )
+
+
 def windows_from_frames(
     frames: Frames,
     windows: WindowConfig | None = None,
     features: FeatureConfig | None = None,
     progress: ProgressCallback | None = None,
 ) -> Windows:
-    """Cut and label the windows of every target vehicle's tracks (module docstring).
+    """All windows of ``frames`` with their features (:func:`index_windows` + features).
 
     Args:
         frames: the recorded rows.
@@ -442,41 +542,23 @@ def windows_from_frames(
     Returns:
         All windows, unbalanced, in (scene, track, step) order.
     """
-    wcfg = windows or WindowConfig()
-    t_len, horizon, stride = wcfg.lookback_steps, wcfg.horizon_steps, wcfg.stride_steps
+    index = index_windows(frames, windows)
     regions, ego = frame_features(frames, features, progress)
-    order = np.lexsort((frames.step, frames.track, frames.scene))
-    picked: list[np.ndarray] = []
-    labels: list[int] = []
-    for rows in _track_slices(frames, order):
-        if len(rows) < t_len + horizon or not frames.target[rows[0]]:
-            continue
-        lanes = frames.lane[rows]
-        for end in range(t_len - 1, len(rows) - horizon, stride):
-            label = label_window(lanes, end, horizon)
-            if label is None or (lanes[end - t_len + 1 : end + 1] < 0).any():
-                continue
-            picked.append(rows[end - t_len + 1 : end + 1])
-            labels.append(label)
-    if not picked:
-        return Windows.empty(t_len)
-    idx = np.stack(picked)  # (N, T) row indices
-    last = idx[:, -1]
-    return Windows(
-        regions=regions[idx],
-        ego=ego[idx],
-        label=np.array(labels, np.int64),
-        episode=frames.episode[last],
-        track=frames.track[last],
-        end_step=frames.step[last],
-        density_veh_km=frames.density_veh_km[last],
-    )
+    return index.materialize(regions, ego)
 
 
 # ---------------------------------------------------------------------------- split / balance
-def split_by_episode(
-    windows: Windows, test_fraction: float, rng: np.random.Generator
-) -> tuple[Windows, Windows]:
+class _Splittable(Protocol):
+    label: NDArray[np.int64]
+    episode: NDArray[np.int64]
+
+    def subset(self, index: np.ndarray) -> Any: ...
+
+
+W = TypeVar("W", bound=_Splittable)
+
+
+def split_by_episode(windows: W, test_fraction: float, rng: np.random.Generator) -> tuple[W, W]:
     """Split whole episodes ``1 − test_fraction : test_fraction`` (seeded shuffle of episodes).
 
     Returns:
@@ -490,7 +572,7 @@ def split_by_episode(
     return windows.subset(~is_test), windows.subset(is_test)
 
 
-def balance(windows: Windows, rng: np.random.Generator) -> Windows:
+def balance(windows: W, rng: np.random.Generator) -> W:
     """Down-sample every class to the count of the rarest class present (seeded, order kept).
 
     A class with no window at all is ignored (the others are balanced among themselves).
@@ -649,6 +731,25 @@ def layout_metadata(windows: WindowConfig, features: FeatureConfig) -> dict[str,
     }
 
 
+def _split(
+    windows: W, seed: int, test_fraction: float, balanced: bool, metadata: dict[str, Any] | None
+) -> tuple[W, W, dict[str, Any]]:
+    rng = np.random.default_rng(seed)
+    train, test = split_by_episode(windows, test_fraction, rng)
+    if balanced:
+        train, test = balance(train, rng), balance(test, rng)
+    meta = dict(metadata or {})
+    counts = np.bincount(windows.label, minlength=3)
+    meta["unbalanced_counts"] = {n: int(c) for n, c in zip(CLASSES, counts, strict=True)}
+    missing = {}
+    for name, part in (("train", train), ("test", test)):
+        present = np.bincount(part.label, minlength=3)
+        if (present == 0).any():
+            missing[name] = [CLASSES[c] for c in range(3) if present[c] == 0]
+    meta["missing_classes"] = missing
+    return train, test, meta
+
+
 def make_dataset(
     windows: Windows,
     *,
@@ -658,18 +759,30 @@ def make_dataset(
     metadata: dict[str, Any] | None = None,
 ) -> IntentionDataset:
     """Split by episode, then balance each split (seeded by ``seed``)."""
-    rng = np.random.default_rng(seed)
-    train, test = split_by_episode(windows, test_fraction, rng)
-    if balanced:
-        train, test = balance(train, rng), balance(test, rng)
-    meta = dict(metadata or {})
-    meta["unbalanced_counts"] = windows.class_counts()
-    missing = {
-        name: [c for c, n in part.class_counts().items() if n == 0]
-        for name, part in (("train", train), ("test", test))
-    }
-    meta["missing_classes"] = {k: v for k, v in missing.items() if v}
+    train, test, meta = _split(windows, seed, test_fraction, balanced, metadata)
     return IntentionDataset(train, test, meta)
+
+
+def dataset_from_frames(
+    frames: Frames,
+    windows: WindowConfig,
+    features: FeatureConfig,
+    *,
+    seed: int,
+    test_fraction: float = 0.2,
+    balanced: bool = True,
+    metadata: dict[str, Any] | None = None,
+    progress: ProgressCallback | None = None,
+) -> IntentionDataset:
+    """Cut, split by episode and balance on the light index, then gather the kept windows.
+
+    Gives the same dataset as ``make_dataset(windows_from_frames(frames, …), …)`` without ever
+    holding the features of the unbalanced windows.
+    """
+    index = index_windows(frames, windows)
+    train, test, meta = _split(index, seed, test_fraction, balanced, metadata)
+    regions, ego = frame_features(frames, features, progress)
+    return IntentionDataset(train.materialize(regions, ego), test.materialize(regions, ego), meta)
 
 
 # ---------------------------------------------------------------------------- the env
@@ -830,16 +943,21 @@ def build_dataset(
     """
     cfg = config or DatasetConfig()
     frames = record_env(cfg, progress)
-    windows = windows_from_frames(frames, cfg.windows, cfg.features, progress)
+    steps = len(np.unique(np.stack([frames.scene, frames.step], 1), axis=0))
     meta = {
         "source": "socialrow-env:highway",
         "config": config_to_dict(cfg),
         "layout": layout_metadata(cfg.windows, cfg.features),
-        "simulated_s": float(
-            len(np.unique(np.stack([frames.scene, frames.step], 1), axis=0)) * cfg.windows.dt_s
-        ),
+        "simulated_s": float(steps * cfg.windows.dt_s),
         "vehicle_steps": len(frames),
     }
-    return make_dataset(
-        windows, seed=cfg.seed, test_fraction=cfg.test_fraction, balanced=cfg.balance, metadata=meta
+    return dataset_from_frames(
+        frames,
+        cfg.windows,
+        cfg.features,
+        seed=cfg.seed,
+        test_fraction=cfg.test_fraction,
+        balanced=cfg.balance,
+        metadata=meta,
+        progress=progress,
     )

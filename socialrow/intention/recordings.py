@@ -47,9 +47,8 @@ from socialrow.intention.dataset import (
     ProgressCallback,
     WindowConfig,
     config_to_dict,
+    dataset_from_frames,
     layout_metadata,
-    make_dataset,
-    windows_from_frames,
 )
 from socialrow.intention.features import FeatureConfig
 
@@ -218,7 +217,6 @@ def build_recorded_dataset(
     frames = read_ngsim_us101(
         path, lane_hysteresis_m=lane_hysteresis_m, max_vehicles=max_vehicles, progress=progress
     )
-    cut = windows_from_frames(frames, wcfg, fcfg, progress)
     meta = {
         "source": "ngsim-us101",
         "source_file": Path(path).name,
@@ -230,10 +228,18 @@ def build_recorded_dataset(
             "balance": balanced,
             "lane_hysteresis_m": lane_hysteresis_m,
             "lane_edges_m": list(US101_LANE_EDGES_M),
+            "max_vehicles": max_vehicles,
         },
         "layout": layout_metadata(wcfg, fcfg),
         "vehicle_steps": len(frames),
     }
-    return make_dataset(
-        cut, seed=seed, test_fraction=test_fraction, balanced=balanced, metadata=meta
+    return dataset_from_frames(
+        frames,
+        wcfg,
+        fcfg,
+        seed=seed,
+        test_fraction=test_fraction,
+        balanced=balanced,
+        metadata=meta,
+        progress=progress,
     )

@@ -56,8 +56,9 @@ class STAConfig:
     """LSTM hidden size H (paper Table II: 64)."""
     attention_dim: int = 32
     """Width of the spatial attention's tanh layer."""
-    encoder_dim: int = 32
-    """Width of the encoded region vectors ``v_t^i`` (0: the raw standardised vectors)."""
+    encoder_dim: int = 64
+    """Width of the encoded region vectors ``v_t^i`` (0: the raw standardised vectors). 64 had
+    the lowest mean validation loss of 32/64/128 on the 3000 s env dataset (docs/intention.md)."""
     n_classes: int = 3
     """Output classes (left, keep, right)."""
 

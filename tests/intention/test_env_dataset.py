@@ -12,8 +12,12 @@ from socialrow.intention.dataset import (
     Frames,
     WindowConfig,
     build_dataset,
+    dataset_from_frames,
+    make_dataset,
     record_env,
+    windows_from_frames,
 )
+from socialrow.intention.features import FeatureConfig
 
 SHORT = DatasetConfig(
     total_s=12, episode_s=12, densities=("medium",), windows=WindowConfig(stride_s=0.5)
@@ -63,3 +67,17 @@ def test_build_dataset_over_densities() -> None:
     present = train_counts[train_counts > 0]
     assert (present == present[0]).all()  # balanced
     assert set(np.unique(ds.train.density_veh_km)) <= {60.0, 100.0, 150.0}
+
+
+def test_index_path_equals_materialising_everything(frames: Frames) -> None:
+    """Balancing on the light index keeps exactly the windows the direct path keeps."""
+    cfg = WindowConfig(lookback_s=1.0, horizon_s=1.0, stride_s=0.2)
+    frames = dataclasses.replace(frames, episode=frames.track % 5)  # 5 split units
+    direct = make_dataset(windows_from_frames(frames, cfg), seed=3)
+    light = dataset_from_frames(frames, cfg, FeatureConfig(), seed=3)
+    for split in ("train", "test"):
+        a, b = getattr(direct, split), getattr(light, split)
+        assert len(a) > 0
+        for name in ("regions", "ego", "label", "episode", "track", "end_step"):
+            np.testing.assert_array_equal(getattr(a, name), getattr(b, name), name)
+    assert direct.metadata == light.metadata
