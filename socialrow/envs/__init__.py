@@ -5,11 +5,13 @@
 >>> observations, infos = env.reset(seed=0)
 
 ``parallel_env`` gives the parallel form, ``env`` the AEC form (PettingZoo's convention).
+``engine="vectorized"`` runs the same scenario on socialrow's array engine
+(:mod:`socialrow.envs.vectorized`); ``vector_env`` steps many such worlds at once.
 """
 
 from __future__ import annotations
 
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from pettingzoo.utils.conversions import parallel_to_aec
 from pettingzoo.utils.env import AECEnv
@@ -18,6 +20,12 @@ from socialrow.envs.config import SCENARIOS, EnvConfig
 from socialrow.envs.densities import DENSITY_PRESETS, density_label, parse_density
 from socialrow.envs.highway import HighwayParallelEnv
 
+if TYPE_CHECKING:
+    from socialrow.envs.vectorized import VectorEnv
+
+ENGINES: tuple[str, ...] = ("highway-env", "vectorized")
+"""World engines: highway-env's Python objects (the reference, default) or socialrow's arrays."""
+
 
 def parallel_env(
     scenario: str = "highway",
@@ -25,6 +33,7 @@ def parallel_env(
     n_agents: int = 1,
     render_mode: str | None = None,
     seed: int | None = None,
+    engine: str = "highway-env",
     **config: Any,
 ) -> HighwayParallelEnv:
     """A PettingZoo ``ParallelEnv`` of ``n_agents`` controlled vehicles among NPC traffic.
@@ -36,11 +45,46 @@ def parallel_env(
         n_agents: controlled vehicles ``vehicle_0 …``.
         render_mode: ``None`` or ``"rgb_array"``.
         seed: default seed of the first ``reset()`` without one.
+        engine: ``"highway-env"`` (highway-env's ``Road`` and vehicle objects) or
+            ``"vectorized"`` (:class:`~socialrow.envs.vectorized.VectorizedHighwayEnv`: the
+            same models on NumPy arrays, same API, spaces and infos).
         **config: any other :class:`EnvConfig` field (``lanes_count``, ``duration_s``, …);
             an unknown name raises ``TypeError``.
     """
+    if engine not in ENGINES:
+        raise ValueError(f"unknown engine {engine!r}: use one of {ENGINES}")
     cfg = EnvConfig.build(scenario=scenario, density=density, n_agents=n_agents, **config)
+    if engine == "vectorized":
+        from socialrow.envs.vectorized import VectorizedHighwayEnv
+
+        return VectorizedHighwayEnv(cfg, render_mode=render_mode, seed=seed)
     return HighwayParallelEnv(cfg, render_mode=render_mode, seed=seed)
+
+
+def vector_env(
+    num_worlds: int,
+    n_agents: int = 1,
+    density: str | float = "medium",
+    seed: int | None = None,
+    scenario: str = "highway",
+    **config: Any,
+) -> VectorEnv:
+    """``num_worlds`` highway worlds stepped at once, with per-agent arrays and auto-reset.
+
+    See :mod:`socialrow.envs.vectorized.vector` for the shapes and units of the arrays.
+
+    Args:
+        num_worlds: B, the number of worlds.
+        n_agents: controlled vehicles per world.
+        density: ``low``/``medium``/``high`` or vehicles per km (all lanes).
+        seed: world b is seeded with ``seed + b`` (None: fresh entropy).
+        scenario: road layout (the vectorized engine runs ``highway``).
+        **config: any other :class:`EnvConfig` field.
+    """
+    from socialrow.envs.vectorized import VectorEnv
+
+    cfg = EnvConfig.build(scenario=scenario, density=density, n_agents=n_agents, **config)
+    return VectorEnv(cfg, num_worlds, seed=seed)
 
 
 def env(**kwargs: Any) -> AECEnv:
@@ -50,6 +94,7 @@ def env(**kwargs: Any) -> AECEnv:
 
 __all__ = [
     "DENSITY_PRESETS",
+    "ENGINES",
     "SCENARIOS",
     "EnvConfig",
     "HighwayParallelEnv",
@@ -57,4 +102,5 @@ __all__ = [
     "env",
     "parallel_env",
     "parse_density",
+    "vector_env",
 ]

@@ -1,0 +1,144 @@
+"""highway-env's collision test (``RoadObject.handle_collisions``) on arrays of vehicle pairs.
+
+highway-env checks every pair ``(i, j)``, ``i`` before ``j`` in ``road.vehicles``, with
+
+1. a circle pre-check: no collision if ``|p_j − p_i| > (diag_i + diag_j)/2 + v_i·dt``;
+2. the separating-axis test of ``utils.are_polygons_intersecting`` on the two oriented
+   rectangles, also swept by their displacements ``v·dt``: ``intersecting`` (the boxes overlap
+   now), ``will_intersect`` (they overlap once displaced) and the minimum translation.
+
+A ``will_intersect`` pair gets impacts ``±translation/2`` (applied at the next step, which
+marks both crashed); an ``intersecting`` pair is crashed at once. Pairs are processed in list
+order, so a later pair overwrites an earlier impact of the same vehicle.
+
+Here the O(N²) pair loop becomes a sort-and-sweep broad phase along x per world (only pairs
+closer in x than the largest pre-check radius survive), then the exact pre-check and a
+vectorized separating-axis test on the survivors. The SAT is written out because it must
+reproduce highway-env's swept test and translation exactly; socialrow's metrics overlap code
+answers a different question (intersection areas).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from socialrow.envs.vectorized.state import BoolArray, FloatArray, IntArray
+
+
+def rectangle_polygons(
+    x: FloatArray, y: FloatArray, heading: FloatArray, length_m: float, width_m: float
+) -> FloatArray:
+    """``RoadObject.polygon()`` without the closing point: ``(K, 4, 2)`` corners [m]."""
+    local = np.array(
+        [
+            [-length_m / 2, -width_m / 2],
+            [-length_m / 2, +width_m / 2],
+            [+length_m / 2, +width_m / 2],
+            [+length_m / 2, -width_m / 2],
+        ]
+    )
+    c, s = np.cos(heading)[:, None], np.sin(heading)[:, None]
+    px = c * local[:, 0] + (-s) * local[:, 1] + x[:, None]
+    py = s * local[:, 0] + c * local[:, 1] + y[:, None]
+    return np.stack([px, py], axis=-1)
+
+
+def polygons_intersecting(
+    a: FloatArray, b: FloatArray, displacement_a: FloatArray, displacement_b: FloatArray
+) -> tuple[BoolArray, BoolArray, FloatArray]:
+    """``utils.are_polygons_intersecting`` for K pairs of quadrilaterals at once.
+
+    Args:
+        a: ``(K, 4, 2)`` corners of the first polygons [m].
+        b: ``(K, 4, 2)`` corners of the second polygons [m].
+        displacement_a: ``(K, 2)`` displacement of ``a`` over the step [m].
+        displacement_b: ``(K, 2)`` displacement of ``b`` [m].
+
+    Returns:
+        ``(intersecting, will_intersect, translation)``: ``(K,)``, ``(K,)`` and ``(K, 2)``
+        (the translation is 0 where ``will_intersect`` is False).
+    """
+    k = a.shape[0]
+    edges = []
+    for poly in (a, b):
+        p1 = poly
+        p2 = np.roll(poly, -1, axis=1)
+        edges.append(np.stack([-p2[..., 1] + p1[..., 1], p2[..., 0] - p1[..., 0]], axis=-1))
+    normals = np.concatenate(edges, axis=1)  # (K, 8, 2): a's edges, then b's, in order
+    normals = normals / np.linalg.norm(normals, axis=-1, keepdims=True)
+    proj_a = np.einsum("kpd,kad->kap", a, normals)  # (K, 8, 4)
+    proj_b = np.einsum("kpd,kad->kap", b, normals)
+    min_a, max_a = proj_a.min(axis=2), proj_a.max(axis=2)
+    min_b, max_b = proj_b.min(axis=2), proj_b.max(axis=2)
+
+    def interval_distance(
+        lo_a: FloatArray, hi_a: FloatArray, lo_b: FloatArray, hi_b: FloatArray
+    ) -> FloatArray:
+        out: FloatArray = np.where(lo_a < lo_b, lo_b - hi_a, lo_a - hi_b)
+        return out
+
+    intersecting = np.asarray(~(interval_distance(min_a, max_a, min_b, max_b) > 0).any(axis=1))
+    rel = displacement_a - displacement_b
+    vp = np.einsum("kad,kd->ka", normals, rel)
+    min_a = np.where(vp < 0, min_a + vp, min_a)
+    max_a = np.where(vp < 0, max_a, max_a + vp)
+    distance = interval_distance(min_a, max_a, min_b, max_b)
+    will_intersect = np.asarray(~(distance > 0).any(axis=1))
+    best = np.argmin(np.abs(distance), axis=1)  # first smallest, as the strict '<' loop
+    axis = normals[np.arange(k), best]
+    centre = a.mean(axis=1) - b.mean(axis=1)
+    sign = np.where(np.einsum("kd,kd->k", centre, axis) > 0, 1.0, -1.0)
+    translation = np.abs(distance[np.arange(k), best])[:, None] * sign[:, None] * axis
+    translation = np.where(will_intersect[:, None], translation, 0.0)
+    return intersecting, will_intersect, translation
+
+
+def candidate_pairs(
+    x: FloatArray,
+    y: FloatArray,
+    speed: FloatArray,
+    alive: BoolArray,
+    diagonal_m: float,
+    dt_s: float,
+) -> tuple[IntArray, IntArray, IntArray]:
+    """Pairs that pass highway-env's circle pre-check, ``i < j`` in slot order.
+
+    Args:
+        x, y: ``(B, N)`` centres [m].
+        speed: ``(B, N)`` speeds [m/s].
+        alive: ``(B, N)`` vehicles on the road.
+        diagonal_m: vehicle diagonal [m] (all vehicles alike).
+        dt_s: step [s].
+
+    Returns:
+        ``(world, i, j)`` int64 arrays of the surviving pairs, sorted by (world, i, j).
+    """
+    n = x.shape[1]
+    if n < 2:
+        empty = np.zeros(0, dtype=np.int64)
+        return empty, empty, empty
+    reach = diagonal_m + np.abs(np.where(alive, speed, 0.0)).max(initial=0.0) * dt_s
+    order = np.argsort(np.where(alive, x, np.inf), axis=1, kind="stable")
+    xs = np.take_along_axis(np.where(alive, x, np.inf), order, axis=1)
+    worlds, first, second = [], [], []
+    for offset in range(1, n):
+        with np.errstate(invalid="ignore"):  # dead slots: inf - inf = nan, never close
+            close = (xs[:, offset:] - xs[:, :-offset]) <= reach
+        if not close.any():
+            break
+        bw, p = np.nonzero(close)
+        worlds.append(bw)
+        first.append(order[bw, p])
+        second.append(order[bw, p + offset])
+    if not worlds:
+        empty = np.zeros(0, dtype=np.int64)
+        return empty, empty, empty
+    w = np.concatenate(worlds)
+    a = np.concatenate(first)
+    b = np.concatenate(second)
+    i, j = np.minimum(a, b), np.maximum(a, b)
+    dist = np.hypot(x[w, j] - x[w, i], y[w, j] - y[w, i])
+    keep = ~(dist > diagonal_m + speed[w, i] * dt_s)
+    w, i, j = w[keep], i[keep], j[keep]
+    order_pairs = np.lexsort((j, i, w))
+    return w[order_pairs], i[order_pairs], j[order_pairs]

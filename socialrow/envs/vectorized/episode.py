@@ -1,0 +1,247 @@
+"""One world's episode bookkeeping: observation, SCE reward, metrics and infos of its agents.
+
+:class:`WorldEpisode` reads world ``b`` of a :class:`~.world.BatchedWorld` after each step and
+produces exactly what ``HighwayParallelEnv`` produces from its highway-env road: one
+:class:`~socialrow.metrics.snapshot.Snapshot` of the vehicles on the road (list order, metrics
+ids), the metrics layer on it (``ViolationTracker`` A_ROW boxes and violation events,
+``EpisodeRecorder``, THW/TTC to the same-lane leader), the Table I observation
+(:func:`socialrow.envs.observation.build_observations`), the SCE reward (eq. 9–13) and the
+``infos`` keys of :data:`socialrow.envs.highway.INFO_KEYS`. Terminations (collision, off-road,
+arrival after ``route_length_m``) and truncation (``duration_s``) follow the same rules;
+finished agents are taken off the road (their slot is marked dead).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+
+from socialrow.envs.observation import build_observations
+from socialrow.envs.vectorized.kinematics import LENGTH_M, WIDTH_M, on_road
+from socialrow.envs.vectorized.world import LANE_LENGTH_M, LANE_WIDTH_M, BatchedWorld
+from socialrow.metrics.headway import lane_leaders, time_headway, time_to_collision
+from socialrow.metrics.recorder import EpisodeMetrics, EpisodeRecorder
+from socialrow.metrics.rewards import SpeedTerm, sce_reward
+from socialrow.metrics.snapshot import Snapshot
+from socialrow.metrics.violations import ViolationTracker
+
+TERM_NAMES = {"speed": "r_v", "comfort": "r_c", "safety": "r_s", "row": "r_d", "terminal": "r_t"}
+"""Info keys of the SCE reward terms (as ``socialrow.envs.highway.TERM_NAMES``)."""
+
+IntentionModel = Callable[[Snapshot], np.ndarray]
+"""Maps a snapshot of N vehicles to (N, 3) probabilities of (left, keep, right)."""
+
+
+class WorldEpisode:
+    """Episode state of world ``b`` of ``world`` (see the module docstring).
+
+    Args:
+        world: the batched world.
+        b: the world's index.
+        agent_names: ``vehicle_0 …`` in agent order.
+    """
+
+    def __init__(self, world: BatchedWorld, b: int, agent_names: list[str]) -> None:
+        self.world = world
+        self.b = b
+        self.possible_agents = list(agent_names)
+        self.agents: list[str] = []
+        self.intention: IntentionModel | None = None
+        self.episode_metrics: dict[str, EpisodeMetrics] = {}
+        self.last: dict[str, Any] = {}
+
+    # ------------------------------------------------------------------ reset / step
+    def reset(self) -> tuple[dict[str, np.ndarray], dict[str, dict[str, Any]]]:
+        """Start the episode on the freshly spawned world ``b``; first observations and infos."""
+        cfg = self.world.config
+        s, b = self.world.state, self.b
+        slots = self.world.agent_slots[b]
+        self.agents = list(self.possible_agents)
+        self._slot = dict(zip(self.agents, slots.tolist(), strict=True))
+        self._start_x = {a: float(s.x[b, k]) for a, k in self._slot.items()}
+        self._agent_id = {a: int(s.ids[b, k]) for a, k in self._slot.items()}
+        self.steps = 0
+        self._tracker = ViolationTracker(cfg.arow)
+        self._recorder = EpisodeRecorder(cfg.dt_s)
+        self._speed_terms = {a: SpeedTerm(cfg.reward) for a in self.agents}
+        self._prev_accel = dict.fromkeys(self.agents, 0.0)
+        self._prev_ids = np.full(s.shape[1], -1, dtype=np.int64)
+        self._prev_velocity = np.zeros((s.shape[1], 2))
+        self.episode_metrics = {}
+        state = self._observe()
+        zero = dict.fromkeys(("r_v", "r_c", "r_s", "r_d", "r_t"), 0.0)
+        return self._observations(state), {
+            a: self._info(a, state, zero, arrived=False) for a in self.agents
+        }
+
+    def after_step(
+        self,
+    ) -> tuple[
+        dict[str, np.ndarray],
+        dict[str, float],
+        dict[str, bool],
+        dict[str, bool],
+        dict[str, dict[str, Any]],
+    ]:
+        """Outputs of the step the world has just made (``HighwayParallelEnv.step``'s)."""
+        cfg = self.world.config
+        s, b = self.world.state, self.b
+        self.steps += 1
+        state = self._observe()
+        rewards: dict[str, float] = {}
+        terminations: dict[str, bool] = {}
+        truncations: dict[str, bool] = {}
+        infos: dict[str, dict[str, Any]] = {}
+        row = state["row_of"]
+        for agent in self.agents:
+            k = row[self._agent_id[agent]]
+            slot = self._slot[agent]
+            crashed = bool(s.crashed[b, slot])
+            offroad = not bool(state["on_road"][k])
+            arrived = self._progress(agent) >= cfg.route_length_m and not crashed and not offroad
+            mask = state["violations"].responsible_mask(self._agent_id[agent])
+            accel = float(state["accel_long"][k])
+            total, parts = sce_reward(
+                r_v=float(self._speed_terms[agent].update(float(state["snapshot"].speed[k]))),
+                accel_mps2=accel,
+                prev_accel_mps2=self._prev_accel[agent],
+                dt_s=cfg.dt_s,
+                ttc_s=float(state["ttc"][k]),
+                row_delta_area_m2=state["violations"].delta_area_m2[mask],
+                row_age_s=state["violations"].age_s[mask],
+                arrived=arrived,
+                collided=crashed,
+                offroad=offroad,
+                w=cfg.reward,
+            )
+            self._prev_accel[agent] = accel
+            terms = {TERM_NAMES[key]: value for key, value in parts.items()}
+            rewards[agent] = float(total)
+            terminations[agent] = crashed or offroad or arrived
+            truncations[agent] = self.steps >= cfg.max_steps and not terminations[agent]
+            infos[agent] = self._info(agent, state, terms, arrived=arrived)
+        observations = self._observations(state)
+        finished = [a for a in self.agents if terminations[a] or truncations[a]]
+        if finished:
+            metrics = self._recorder.finish(
+                arrived={self._agent_id[a]: bool(infos[a]["arrived"]) for a in finished}
+            )
+            for agent in finished:
+                self.episode_metrics[agent] = metrics[self._agent_id[agent]]
+                s.alive[b, self._slot[agent]] = False  # off the road, as road.vehicles.remove
+            self.agents = [a for a in self.agents if a not in finished]
+        return observations, rewards, terminations, truncations, infos
+
+    # ------------------------------------------------------------------ internals
+    def _progress(self, agent: str) -> float:
+        return float(self.world.state.x[self.b, self._slot[agent]] - self._start_x[agent])
+
+    def _observe(self) -> dict[str, Any]:
+        """Snapshot, metrics and per-vehicle arrays of the vehicles on the road."""
+        cfg = self.world.config
+        s, b = self.world.state, self.b
+        rows = np.nonzero(s.alive[b])[0]
+        n = rows.size
+        ids = s.ids[b, rows]
+        x, y = s.x[b, rows], s.y[b, rows]
+        heading, speed = s.heading[b, rows], s.speed[b, rows]
+        lane = s.lane[b, rows]
+        length = np.full(n, LENGTH_M)
+        snapshot = Snapshot(
+            t_s=self.steps * cfg.dt_s,
+            ids=ids,
+            x=x,
+            y=y,
+            heading=heading,
+            speed=speed,
+            length=length,
+            width=np.full(n, WIDTH_M),
+            lane=lane,
+            s=x.copy(),
+        )
+        position = np.stack([x, y], axis=1)
+        direction = np.stack([np.cos(heading), np.sin(heading)], axis=1)
+        velocity = speed[:, None] * direction
+        acceleration = np.zeros_like(velocity)
+        same = self._prev_ids[rows] == ids
+        acceleration[same] = (velocity[same] - self._prev_velocity[rows[same]]) / cfg.dt_s
+        self._prev_ids = np.full_like(self._prev_ids, -1)
+        self._prev_ids[rows] = ids
+        self._prev_velocity[rows] = velocity
+        accel_long = np.einsum("ij,ij->i", acceleration, direction)
+
+        density = n / (cfg.stretch_m / 1000.0)
+        violations = self._tracker.update_snapshot(snapshot, density)
+        row_of = {int(vid): k for k, vid in enumerate(ids.tolist())}
+        road_ok = on_road(x, y, lane, LANE_WIDTH_M, LANE_LENGTH_M)
+        agent_ids = [self._agent_id[a] for a in self.agents]
+        crashed = {self._agent_id[a]: bool(s.crashed[b, self._slot[a]]) for a in self.agents}
+        offroad = {
+            self._agent_id[a]: not bool(road_ok[row_of[self._agent_id[a]]]) for a in self.agents
+        }
+        self._recorder.update(snapshot, violations, agent_ids, crashed=crashed, offroad=offroad)
+
+        leader, gap = lane_leaders(lane, snapshot.s, length)
+        thw = time_headway(gap, speed)
+        lead_speed = np.where(leader >= 0, speed[np.maximum(leader, 0)], 0.0)
+        ttc = np.where(leader >= 0, time_to_collision(gap, speed, lead_speed), np.inf)
+        self.last = {
+            "snapshot": snapshot,
+            "rows": rows,
+            "position": position,
+            "velocity": velocity,
+            "acceleration": acceleration,
+            "accel_long": accel_long,
+            "row_of": row_of,
+            "thw": thw,
+            "ttc": ttc,
+            "boxes": self._tracker.boxes,
+            "violations": violations,
+            "on_road": road_ok,
+        }
+        return self.last
+
+    def _observations(self, state: dict[str, Any]) -> dict[str, np.ndarray]:
+        rows = np.array([state["row_of"][self._agent_id[a]] for a in self.agents], dtype=np.int64)
+        intention = self.intention(state["snapshot"]) if self.intention is not None else None
+        cfg = self.world.config
+        obs = build_observations(
+            rows,
+            state["position"],
+            state["velocity"],
+            state["acceleration"],
+            np.array([self._progress(a) for a in self.agents]),
+            intention,
+            cfg.observed_vehicles,
+            cfg.observation_range_m,
+        )
+        return {a: obs[i] for i, a in enumerate(self.agents)}
+
+    def _info(
+        self, agent: str, state: dict[str, Any], terms: dict[str, float], arrived: bool
+    ) -> dict[str, Any]:
+        s, b = self.world.state, self.b
+        vid = self._agent_id[agent]
+        k = state["row_of"][vid]
+        slot = self._slot[agent]
+        counts = self._tracker.counts(vid)
+        return {
+            "arow_box": state["boxes"].corners[k].astype(np.float32),
+            "arow_length_m": float(state["boxes"].length_m[k]),
+            "row_violations": int(counts["committed"]),
+            "row_violations_suffered": int(counts["suffered"]),
+            "headway_intrusions": int(counts["headway_intrusions"]),
+            "thw_s": float(state["thw"][k]),
+            "ttc_s": float(state["ttc"][k]),
+            "lane_index": int(s.lane[b, slot]),
+            "target_lane_index": int(s.target_lane[b, slot]),
+            "lanes_count": int(self.world.config.lanes_count),
+            "speed_mps": float(s.speed[b, slot]),
+            "progress_m": self._progress(agent),
+            "crashed": bool(s.crashed[b, slot]),
+            "offroad": not bool(state["on_road"][k]),
+            "arrived": bool(arrived),
+            **{key: float(terms[key]) for key in ("r_v", "r_c", "r_s", "r_d", "r_t")},
+        }

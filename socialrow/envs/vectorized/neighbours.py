@@ -1,0 +1,113 @@
+"""Preceding and following vehicles in every lane, for all vehicles of B worlds at once.
+
+highway-env's ``Road.neighbour_vehicles(vehicle, lane_index)`` scans every vehicle of the road
+(O(N) per query, O(N²) per step): with ``s`` the vehicle's longitudinal coordinate on the lane,
+the front vehicle is the one on the lane (``lane.on_lane(position, margin=1)``: ``|lateral| ≤
+width/2 + 1`` and ``−5 ≤ s_v < length + 5``) with the smallest ``s_v ≥ s``, the rear one the
+one with the largest ``s_v < s``; the querying vehicle itself is skipped.
+
+On the straight road every query is made at a vehicle's own x, so one stable sort by x per
+world answers all of them: the front vehicle of slot ``i`` in lane ``l`` is the next member of
+lane ``l`` after ``i`` in x order, the rear one the previous member — a running minimum /
+maximum over the sorted members, O(N log N) per world and vectorized over worlds. (Exact ties
+of x between distinct vehicles, a measure-zero event, may resolve differently than
+highway-env's list-order rule.)
+
+No library offers this query on batched arrays, hence the hand-written scan.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from highway_env.road.lane import AbstractLane
+
+from socialrow.envs.vectorized.state import BoolArray, FloatArray, IntArray
+
+ON_LANE_MARGIN_M = 1.0
+"""``margin`` of highway-env's ``on_lane`` test inside ``neighbour_vehicles`` [m]."""
+
+
+def lane_members(
+    x: FloatArray,
+    y: FloatArray,
+    alive: BoolArray,
+    lanes_count: int,
+    lane_width_m: float,
+    lane_length_m: float,
+) -> BoolArray:
+    """Whether each vehicle counts as being on each lane for neighbour queries.
+
+    Args:
+        x: ``(B, N)`` centre x [m].
+        y: ``(B, N)`` centre y [m].
+        alive: ``(B, N)`` vehicles on the road.
+        lanes_count: number of lanes L.
+        lane_width_m: lane width [m].
+        lane_length_m: lane length [m] (lanes start at x = 0).
+
+    Returns:
+        ``(L, B, N)`` bool: highway-env's ``lane.on_lane(position, margin=1)``.
+    """
+    centres = np.arange(lanes_count, dtype=np.float64)[:, None, None] * lane_width_m
+    lateral = y[None] - centres
+    longitudinal_ok = (-AbstractLane.VEHICLE_LENGTH <= x) & (
+        x < lane_length_m + AbstractLane.VEHICLE_LENGTH
+    )
+    on: BoolArray = (np.abs(lateral) <= lane_width_m / 2 + ON_LANE_MARGIN_M) & (
+        longitudinal_ok & alive
+    )[None]
+    return on
+
+
+def neighbour_table(
+    x: FloatArray, alive: BoolArray, members: BoolArray
+) -> tuple[IntArray, IntArray]:
+    """Front and rear vehicle of every vehicle in every lane.
+
+    Args:
+        x: ``(B, N)`` centre x [m].
+        alive: ``(B, N)`` vehicles on the road (dead slots sort last).
+        members: ``(L, B, N)`` lane membership from :func:`lane_members`.
+
+    Returns:
+        ``(front, rear)``: ``(B, N, L)`` int64 slot of the vehicle ahead / behind in each
+        lane, -1 for none.
+    """
+    n_lanes, n_worlds, n = members.shape
+    order = np.argsort(np.where(alive, x, np.inf), axis=1, kind="stable")  # (B, N)
+    rank = np.empty_like(order)
+    np.put_along_axis(rank, order, np.arange(n)[None, :].repeat(n_worlds, axis=0), axis=1)
+    member_sorted = np.take_along_axis(members, order[None].repeat(n_lanes, axis=0), axis=2)
+    pos = np.arange(n)
+    # next member strictly after each sorted position: reversed running minimum
+    nxt = np.where(member_sorted, pos, n)
+    nxt = np.minimum.accumulate(nxt[..., ::-1], axis=2)[..., ::-1]
+    nxt = np.concatenate([nxt[..., 1:], np.full((n_lanes, n_worlds, 1), n)], axis=2)
+    # previous member strictly before: running maximum
+    prv = np.where(member_sorted, pos, -1)
+    prv = np.maximum.accumulate(prv, axis=2)
+    prv = np.concatenate([np.full((n_lanes, n_worlds, 1), -1), prv[..., :-1]], axis=2)
+    padded = np.concatenate([order, np.full((n_worlds, 1), -1)], axis=1)  # index n -> -1
+    front_sorted = np.take_along_axis(padded[None].repeat(n_lanes, axis=0), nxt, axis=2)
+    rear_sorted = np.take_along_axis(
+        padded[None].repeat(n_lanes, axis=0), np.where(prv < 0, n, prv), axis=2
+    )
+    # back from sorted positions to slots: vehicle i sits at sorted position rank[i]
+    idx = rank[None].repeat(n_lanes, axis=0)
+    front = np.take_along_axis(front_sorted, idx, axis=2)
+    rear = np.take_along_axis(rear_sorted, idx, axis=2)
+    return np.moveaxis(front, 0, 2), np.moveaxis(rear, 0, 2)
+
+
+def pick_lane(table: IntArray, lane: IntArray) -> IntArray:
+    """``table[b, i, lane[b, i]]`` (lanes outside the road give -1).
+
+    Args:
+        table: ``(B, N, L)`` from :func:`neighbour_table`.
+        lane: ``(B, N)`` lane per vehicle.
+    """
+    n_lanes = table.shape[2]
+    valid = (lane >= 0) & (lane < n_lanes)
+    picked = np.take_along_axis(table, np.clip(lane, 0, n_lanes - 1)[..., None], axis=2)[..., 0]
+    out: IntArray = np.where(valid, picked, -1)
+    return out

@@ -1,0 +1,213 @@
+"""B highway worlds behind one batched API, auto-resetting, returning per-agent arrays.
+
+>>> from socialrow.envs import vector_env
+>>> venv = vector_env(num_worlds=64, n_agents=1, density="medium", seed=0)
+>>> obs, info = venv.reset()                      # obs: (64, 1, 1 + K, 10) float32
+>>> actions = {"maneuver": np.ones((64, 1), int), "control": np.zeros((64, 1, 2))}
+>>> obs, reward, terminated, truncated, info = venv.step(actions)
+
+Shapes (B worlds, A agents per world, K observed vehicles):
+
+=====================  =========================  ==============================================
+name                   shape, dtype               meaning
+=====================  =========================  ==============================================
+``obs``                (B, A, 1 + K, 10) float32  the Table I observation of every agent
+                                                  (:mod:`socialrow.envs.observation`); zeros for
+                                                  an agent that is not active
+``reward``             (B, A) float64             the SCE reward (eq. 9–13); 0 when inactive
+``terminated``         (B, A) bool                collision, off-road or arrival at this step
+``truncated``          (B, A) bool                ``duration_s`` elapsed at this step
+``info["active"]``     (B, A) bool                the agent was on the road during this step
+                                                  (each agent reports ``terminated`` or
+                                                  ``truncated`` once, then is inactive until its
+                                                  world resets)
+``info[key]``          (B, A) (``arow_box``:      the ``infos`` keys of the highway engine
+                       (B, A, 4, 2))              (:data:`socialrow.envs.highway.INFO_KEYS`):
+                                                  THW [s], TTC [s], speed [m/s], progress [m],
+                                                  violation counts, reward terms …
+``info["reset"]``      (B,) bool                  the world finished and was reset at this step:
+                                                  its ``obs`` are the new episode's first ones
+``info["final_obs"]``  (B, A, 1 + K, 10) float32  the last observations of the worlds that were
+                                                  reset (zeros elsewhere)
+``info["episodes"]``   list of dicts              one per agent episode that ended at this step:
+                                                  ``world``, ``agent``, ``metrics``
+                                                  (:class:`~socialrow.metrics.EpisodeMetrics`)
+=====================  =========================  ==============================================
+
+Actions: ``{"maneuver": (B, A) int in {0, 1, 2}, "control": (B, A, 2) [steering offset rad,
+acceleration m/s²]}`` or a flat ``(B, A, 3)`` array ``[maneuver, steering, acceleration]``;
+the semantics are :mod:`socialrow.envs.vehicles`'s. Actions of inactive agents are ignored.
+
+A world resets when all its agents have finished (same-step auto-reset). World ``b`` is seeded
+with ``seed + b`` at :meth:`VectorEnv.reset` and then draws its later episodes from its own
+generator — world ``b``'s episodes are those of ``parallel_env(..., engine="vectorized")``
+reset first with ``seed + b`` and then without a seed.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium
+import numpy as np
+from gymnasium import spaces
+
+from socialrow.envs.config import EnvConfig
+from socialrow.envs.highway import INFO_KEYS
+from socialrow.envs.observation import N_FEATURES
+from socialrow.envs.vectorized.episode import IntentionModel, WorldEpisode
+from socialrow.envs.vectorized.world import BatchedWorld
+from socialrow.envs.vehicles import ACCELERATION_BOUND_MPS2, STEERING_BOUND_RAD
+
+_FLOAT_KEYS = tuple(k for k in INFO_KEYS if k != "arow_box")
+
+
+class VectorEnv:
+    """B highway worlds of one configuration, stepped at once (see the module docstring).
+
+    Args:
+        config: the environment configuration (``n_agents`` agents in every world).
+        num_worlds: B.
+        seed: seed of world 0 (world b gets ``seed + b``); None draws fresh entropy.
+    """
+
+    def __init__(self, config: EnvConfig, num_worlds: int, seed: int | None = None) -> None:
+        self.config = config
+        self.num_worlds = num_worlds
+        self.n_agents = config.n_agents
+        self.agent_names = [f"vehicle_{i}" for i in range(config.n_agents)]
+        self.world = BatchedWorld(config, num_worlds)
+        self.episodes = [WorldEpisode(self.world, b, self.agent_names) for b in range(num_worlds)]
+        self._seed = seed
+        self._rngs: list[np.random.Generator] = []
+        bound = np.array([STEERING_BOUND_RAD, ACCELERATION_BOUND_MPS2], dtype=np.float32)
+        self.single_observation_space = spaces.Box(
+            -np.inf, np.inf, (1 + config.observed_vehicles, N_FEATURES), np.float32
+        )
+        """The space of one agent's observation."""
+        self.single_action_space = spaces.Dict(
+            {"maneuver": spaces.Discrete(3), "control": spaces.Box(-bound, bound, dtype=np.float32)}
+        )
+        """The space of one agent's action."""
+
+    # ------------------------------------------------------------------ API
+    def set_intention_model(self, model: IntentionModel | None) -> None:
+        """Attach a model filling the intention slots SI_i in every world (None detaches)."""
+        for episode in self.episodes:
+            episode.intention = model
+
+    def reset(self, seed: int | None = None) -> tuple[np.ndarray, dict[str, Any]]:
+        """Spawn every world afresh; world b from ``seed + b`` (default: the constructor's).
+
+        Returns:
+            ``(obs, info)`` as in the module docstring (``info["active"]`` all True).
+        """
+        base = seed if seed is not None else self._seed
+        self._rngs = []
+        for b in range(self.num_worlds):
+            rng, _ = gymnasium.utils.seeding.np_random(None if base is None else base + b)
+            self._rngs.append(rng)
+        obs = self._zeros_obs()
+        info = self._empty_info()
+        for b in range(self.num_worlds):
+            self._reset_world(b, obs, info)
+        info["active"][:] = True
+        return obs, info
+
+    def step(
+        self, actions: dict[str, Any] | np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
+        """Advance every world by one step, resetting the worlds that finish.
+
+        Args:
+            actions: see the module docstring.
+
+        Returns:
+            ``(obs, reward, terminated, truncated, info)`` as in the module docstring.
+        """
+        if not self._rngs:
+            raise RuntimeError("call reset() before step()")
+        maneuver, steering, acceleration = self._parse(actions)
+        world = self.world
+        active = world.state.alive[np.arange(self.num_worlds)[:, None], world.agent_slots]
+        world.command(
+            np.where(active, maneuver, world.maneuver),
+            np.where(active, steering, world.steering_offset_rad),
+            np.where(active, acceleration, world.acceleration_mps2),
+        )
+        world.step()
+        b_count, a_count = self.num_worlds, self.n_agents
+        obs = self._zeros_obs()
+        reward = np.zeros((b_count, a_count))
+        terminated = np.zeros((b_count, a_count), dtype=bool)
+        truncated = np.zeros((b_count, a_count), dtype=bool)
+        info = self._empty_info()
+        info["active"] = active
+        for b, episode in enumerate(self.episodes):
+            if not active[b].any():  # pragma: no cover - worlds reset as soon as they finish
+                continue
+            o, r, te, tr, inf = episode.after_step()
+            for agent, value in r.items():
+                i = self.agent_names.index(agent)
+                obs[b, i] = o[agent]
+                reward[b, i] = value
+                terminated[b, i] = te[agent]
+                truncated[b, i] = tr[agent]
+                self._fill_info(info, b, i, inf[agent])
+                if te[agent] or tr[agent]:
+                    info["episodes"].append(
+                        {"world": b, "agent": agent, "metrics": episode.episode_metrics[agent]}
+                    )
+            if not episode.agents:
+                info["final_obs"][b] = obs[b]
+                info["reset"][b] = True
+                self._reset_world(b, obs, None)
+        return obs, reward, terminated, truncated, info
+
+    # ------------------------------------------------------------------ internals
+    def _reset_world(self, b: int, obs: np.ndarray, info: dict[str, Any] | None) -> None:
+        self.world.reset_world(b, self._rngs[b])
+        o, inf = self.episodes[b].reset()
+        for i, agent in enumerate(self.agent_names):
+            obs[b, i] = o[agent]
+            if info is not None:
+                self._fill_info(info, b, i, inf[agent])
+
+    def _zeros_obs(self) -> np.ndarray:
+        return np.zeros(
+            (self.num_worlds, self.n_agents, *self.single_observation_space.shape), np.float32
+        )
+
+    def _empty_info(self) -> dict[str, Any]:
+        shape = (self.num_worlds, self.n_agents)
+        info: dict[str, Any] = {key: np.zeros(shape) for key in _FLOAT_KEYS}
+        info["arow_box"] = np.zeros((*shape, 4, 2), np.float32)
+        info["active"] = np.zeros(shape, dtype=bool)
+        info["reset"] = np.zeros(self.num_worlds, dtype=bool)
+        info["final_obs"] = self._zeros_obs()
+        info["episodes"] = []
+        return info
+
+    @staticmethod
+    def _fill_info(info: dict[str, Any], b: int, i: int, values: dict[str, Any]) -> None:
+        for key in _FLOAT_KEYS:
+            info[key][b, i] = values[key]
+        info["arow_box"][b, i] = values["arow_box"]
+
+    def _parse(self, actions: dict[str, Any] | np.ndarray) -> tuple[np.ndarray, ...]:
+        shape = (self.num_worlds, self.n_agents)
+        if isinstance(actions, dict):
+            maneuver = np.asarray(actions["maneuver"]).reshape(shape)
+            control = np.asarray(actions["control"], dtype=np.float64).reshape((*shape, 2))
+        else:
+            flat = np.asarray(actions, dtype=np.float64).reshape((*shape, 3))
+            maneuver, control = np.rint(flat[..., 0]), flat[..., 1:]
+        maneuver = maneuver.astype(np.int64)
+        if not np.isin(maneuver, (0, 1, 2)).all():
+            raise ValueError("maneuver must be 0 (left), 1 (keep) or 2 (right) everywhere")
+        if not np.isfinite(control).all():
+            raise ValueError("control must be finite")
+        return maneuver, control[..., 0], control[..., 1]
+
+
+__all__ = ["VectorEnv"]

@@ -1,0 +1,214 @@
+"""The vectorized engine against highway-env's own objects on random states (to 1e-9).
+
+Each case draws a random road — vehicles in random lanes with lateral offsets, headings, speeds
+(some near 0, some above the speed limit), target lanes (lane changes in progress), target
+speeds, IDM exponents, MOBIL timers, a few crashed vehicles and socialrow agents with random
+commands — and builds it twice: as highway-env ``IDMVehicle`` / ``AgentVehicle`` objects on a
+``Road`` and as a one-world :class:`WorldState`. The IDM accelerations, MOBIL verdicts, the
+neighbour search, one ``Road.act()`` and one ``Road.step(dt)`` (controller, bicycle model,
+timers, collisions, lanes) must agree to 1e-9.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from highway_env.road.road import Road
+from highway_env.vehicle.behavior import IDMVehicle
+
+from socialrow.envs.config import EnvConfig
+from socialrow.envs.vectorized import idm, kinematics
+from socialrow.envs.vectorized.world import LANE_WIDTH_M, BatchedWorld, make_network
+from socialrow.envs.vehicles import AgentVehicle
+
+TOL = 1e-9
+SEEDS = range(25)
+
+
+def random_road(seed: int, n: int = 40, n_agents: int = 3) -> tuple[Road, BatchedWorld]:
+    """A random road as highway-env objects and as a one-world BatchedWorld."""
+    rng = np.random.default_rng(seed)
+    config = EnvConfig(n_agents=n_agents, density_veh_km=1000.0 * n / 400.0)
+    lanes = config.lanes_count
+    road = Road(network=make_network(config), np_random=np.random.RandomState(seed))
+    world = BatchedWorld(config, 1)
+    s = world.state
+    agent_slots = rng.choice(n, n_agents, replace=False)
+    span = rng.uniform(120.0, 400.0)  # dense or sparse
+    for k in range(n):
+        lane = int(rng.integers(lanes))
+        x = float(rng.uniform(200.0, 200.0 + span))
+        y = lane * LANE_WIDTH_M + float(rng.normal(0.0, 0.7))
+        heading = float(rng.normal(0.0, 0.08))
+        speed = float(rng.choice([rng.uniform(0.0, 1.5), rng.uniform(5.0, 25.0), 41.0]))
+        target = int(np.clip(lane + rng.choice([0, 0, 0, -1, 1]), 0, lanes - 1))
+        if k in agent_slots:
+            v = AgentVehicle(road, [x, y], heading, speed)
+            v.target_lane_index = ("0", "1", target)
+            v.command(int(rng.integers(3)), rng.uniform(-0.5, 0.5), rng.uniform(-5, 5))
+            s.target_speed[0, k] = v.target_speed
+        else:
+            v = IDMVehicle(
+                road,
+                [x, y],
+                heading,
+                speed,
+                target_lane_index=("0", "1", target),
+                target_speed=float(rng.uniform(5.0, 30.0)),
+            )
+            v.DELTA = float(rng.uniform(*IDMVehicle.DELTA_RANGE))
+            v.timer = float(rng.uniform(0.0, 1.5))
+            s.target_speed[0, k] = v.target_speed
+            s.delta[0, k], s.timer[0, k] = v.DELTA, v.timer
+        if rng.uniform() < 0.05:
+            v.crashed = True
+        road.vehicles.append(v)
+        s.x[0, k], s.y[0, k], s.heading[0, k], s.speed[0, k] = x, y, heading, speed
+        s.lane[0, k], s.target_lane[0, k] = v.lane_index[2], target
+        s.crashed[0, k], s.is_agent[0, k] = v.crashed, k in agent_slots
+    s.alive[0] = True
+    world.agent_slots[0] = sorted(agent_slots)
+    for i, k in enumerate(world.agent_slots[0].tolist()):
+        v = road.vehicles[k]
+        world.maneuver[0, i] = v.maneuver
+        world.steering_offset_rad[0, i] = v.steering_offset_rad
+        world.acceleration_mps2[0, i] = v.acceleration_mps2
+    return road, world
+
+
+def world_arrays(road: Road) -> np.ndarray:
+    """x, y, heading, speed, lane, target lane, crashed of every vehicle: (N, 7)."""
+    return np.array(
+        [
+            (*v.position, v.heading, v.speed, v.lane_index[2], v.target_lane_index[2], v.crashed)
+            for v in road.vehicles
+        ],
+        dtype=np.float64,
+    )
+
+
+def state_arrays(world: BatchedWorld) -> np.ndarray:
+    s = world.state
+    columns = (s.x, s.y, s.heading, s.speed, s.lane, s.target_lane, s.crashed)
+    return np.stack([np.asarray(c[0], dtype=np.float64) for c in columns], axis=1)
+
+
+@pytest.mark.parametrize("seed", SEEDS)
+def test_neighbours_match_road_neighbour_vehicles(seed: int) -> None:
+    road, world = random_road(seed)
+    front, rear = world.neighbours()
+    index = {id(v): k for k, v in enumerate(road.vehicles)}
+    for k, v in enumerate(road.vehicles):
+        for lane in range(world.lanes_count):
+            f, r = road.neighbour_vehicles(v, ("0", "1", lane))
+            assert front[0, k, lane] == (index[id(f)] if f is not None else -1)
+            assert rear[0, k, lane] == (index[id(r)] if r is not None else -1)
+
+
+@pytest.mark.parametrize("seed", SEEDS)
+def test_idm_acceleration_matches_idm_vehicle(seed: int) -> None:
+    road, world = random_road(seed)
+    mine = world.idm()[0]
+    for k, v in enumerate(road.vehicles):
+        if not isinstance(v, IDMVehicle):
+            continue
+        front, rear = road.neighbour_vehicles(v, v.lane_index)
+        expected = v.acceleration(ego_vehicle=v, front_vehicle=front, rear_vehicle=rear)
+        assert abs(mine[k] - expected) <= TOL * max(1.0, abs(expected))
+
+
+@pytest.mark.parametrize("seed", SEEDS)
+def test_mobil_verdicts_match_idm_vehicle(seed: int) -> None:
+    road, world = random_road(seed)
+    decisions = 0
+    for side in (-1, 1):
+        mine = world.mobil(side)[0]
+        for k, v in enumerate(road.vehicles):
+            lane = v.lane_index[2] + side
+            if not isinstance(v, IDMVehicle) or not 0 <= lane < world.lanes_count:
+                continue
+            expected = v.mobil(("0", "1", lane))
+            assert bool(mine[k]) == expected, (side, k)
+            decisions += expected
+    assert decisions > 0  # the cases exercise accepted lane changes too
+
+
+def test_idm_formula_against_a_hand_value() -> None:
+    # free road at half the target speed: a = a_c (1 - 0.5^δ)
+    a = idm.idm_acceleration(np.array(10.0), np.array(20.0), np.array(0.0), np.array(4.0), 30.0)
+    assert a == pytest.approx(idm.COMFORT_ACC_MAX * (1 - 0.5**4), abs=1e-12)
+    assert idm.DISTANCE_WANTED == IDMVehicle.DISTANCE_WANTED == 10.0
+    assert idm.TIME_WANTED == 1.5 and idm.POLITENESS == 0.0 and idm.LANE_CHANGE_DELAY == 1.0
+
+
+@pytest.mark.parametrize("seed", SEEDS)
+def test_one_act_and_step_match_road(seed: int) -> None:
+    road, world = random_road(seed)
+    dt = world.config.dt_s
+    for _ in range(3):  # three consecutive steps: decisions, impacts, timers carry over
+        road.act()
+        road.step(dt)
+        world.act()
+        world.physics_step()
+        expected, got = world_arrays(road), state_arrays(world)
+        np.testing.assert_allclose(got, expected, rtol=0, atol=TOL)
+        timers = [v.timer for v in road.vehicles if isinstance(v, IDMVehicle)]
+        np.testing.assert_allclose(world.state.timer[0, ~world.state.is_agent[0]], timers, atol=TOL)
+        impacts = np.array([np.zeros(2) if v.impact is None else v.impact for v in road.vehicles])
+        np.testing.assert_allclose(
+            world.state.impact[0] * world.state.has_impact[0][:, None], impacts, atol=TOL
+        )
+
+
+def test_random_steps_exercise_lane_changes_and_collisions() -> None:
+    changes = crashes = 0
+    for seed in SEEDS:
+        _, world = random_road(seed)
+        before = world.state.target_lane.copy()
+        crashed_before = world.state.crashed.sum()
+        world.act()
+        world.physics_step()
+        changes += int((world.state.target_lane != before).sum())
+        crashes += int(world.state.crashed.sum() - crashed_before)
+    assert changes > 0 and crashes > 0
+
+
+@pytest.mark.parametrize("seed", range(10))
+def test_controller_and_bicycle_model_match_vehicle(seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    config = EnvConfig()
+    road = Road(network=make_network(config), np_random=np.random.RandomState(0))
+    for _ in range(50):
+        lane = int(rng.integers(4))
+        v = IDMVehicle(
+            road,
+            [rng.uniform(0, 500), lane * 4 + rng.normal(0, 1)],
+            rng.normal(0, 0.3),
+            rng.uniform(-1, 45),
+        )
+        target = int(rng.integers(4))
+        steering = kinematics.steering_control(
+            np.array(v.position[1]), np.array(v.heading), np.array(v.speed), np.array(target), 4.0
+        )
+        assert abs(steering - v.steering_control(("0", "1", target))) <= TOL
+        command = {"steering": rng.uniform(-1, 1), "acceleration": rng.uniform(-6, 6)}
+        v.act(command)  # IDMVehicle.act ignores it; store it as Vehicle.act would
+        v.action = dict(command)
+        crashed = bool(rng.uniform() < 0.2)
+        v.crashed = crashed
+        x, y, h, sp, _ = kinematics.bicycle_step(
+            np.array(v.position[0]),
+            np.array(v.position[1]),
+            np.array(v.heading),
+            np.array(v.speed),
+            np.array(command["steering"]),
+            np.array(command["acceleration"]),
+            np.array(crashed),
+            np.zeros(2),
+            np.array(False),
+            0.1,
+        )
+        v.step(0.1)
+        np.testing.assert_allclose([x, y, h, sp], [*v.position, v.heading, v.speed], atol=TOL)
+        lane_index = kinematics.closest_lane(np.array(x), np.array(y), np.array(h), 4, 4.0, 1e5)
+        assert lane_index == v.lane_index[2]
