@@ -185,6 +185,74 @@ def _kinematic_step(vehicle: Vehicle, dt: float) -> None:
     vehicle.on_state_update()
 
 
+def _kinematic_steps(vehicles: Sequence[Vehicle], dt: float) -> None:
+    """:func:`_kinematic_step` of several vehicles, each ufunc called once on all of them.
+
+    A vehicle's step reads and writes only its own state, so the order does not matter; the
+    per-element arithmetic is that of :func:`_kinematic_step` (see :func:`_batched_ufuncs_exact`).
+    """
+    n = len(vehicles)
+    steering = np.empty(n)
+    heading = np.empty(n)
+    for k, vehicle in enumerate(vehicles):
+        vehicle.clip_actions()
+        steering[k] = vehicle.action["steering"]
+        heading[k] = vehicle.heading
+    beta = np.arctan(1 / 2 * np.tan(steering))
+    cos_course = np.cos(heading + beta)
+    sin_course = np.sin(heading + beta)
+    sin_beta = np.sin(beta)
+    for k, vehicle in enumerate(vehicles):
+        speed = vehicle.speed
+        position = vehicle.position
+        x = position[0] + speed * cos_course[k] * dt
+        y = position[1] + speed * sin_course[k] * dt
+        position[0] = x
+        position[1] = y
+        if vehicle.impact is not None:
+            vehicle.position += vehicle.impact
+            vehicle.crashed = True
+            vehicle.impact = None
+        vehicle.heading += speed * sin_beta[k] / (vehicle.LENGTH / 2) * dt
+        vehicle.speed += vehicle.action["acceleration"] * dt
+    # Vehicle.on_state_update, with the nearest lanes of the road's vehicles in one batch.
+    lanes: list[LaneIndex | None] = [None] * n
+    road = vehicles[0].road
+    if road is not None and isinstance(road.network, FastRoadNetwork):
+        mine = [k for k, v in enumerate(vehicles) if v.road is road]
+        found = road.network.closest_lane_indices(
+            np.array([vehicles[k].position for k in mine], dtype=np.float64).reshape(-1, 2),
+            np.array([vehicles[k].heading for k in mine], dtype=np.float64),
+        )
+        for k, lane_index in zip(mine, found, strict=True):
+            lanes[k] = lane_index
+    for vehicle, lane_index in zip(vehicles, lanes, strict=True):
+        if lane_index is None or not vehicle.road:
+            vehicle.on_state_update()
+            continue
+        vehicle.lane_index = lane_index
+        vehicle.lane = vehicle.road.network.get_lane(lane_index)
+        if vehicle.road.record_history:
+            vehicle.history.appendleft(vehicle.create_from(vehicle))
+
+
+_PLAIN_KINEMATICS: dict[type, bool] = {}
+
+
+def _plain_kinematics(cls: type) -> bool:
+    """Whether ``cls`` moves with the stock ``Vehicle.step`` (``IDMVehicle``'s timer aside)."""
+    known = _PLAIN_KINEMATICS.get(cls)
+    if known is None:
+        known = cls in (IDMVehicle, MDPVehicle, ControlledVehicle, Vehicle) or (
+            issubclass(cls, Vehicle)
+            and getattr(cls, "step", None) is Vehicle.step
+            and getattr(cls, "clip_actions", None) is Vehicle.clip_actions
+            and getattr(cls, "on_state_update", None) is Vehicle.on_state_update
+        )
+        _PLAIN_KINEMATICS[cls] = known
+    return known
+
+
 def _is_plain_straight(lane: AbstractLane) -> bool:
     """Whether ``lane`` uses ``StraightLane``'s own coordinate, width and distance formulas."""
     cls = type(lane)
@@ -198,6 +266,21 @@ def _is_plain_straight(lane: AbstractLane) -> bool:
         and cls.distance is AbstractLane.distance
         and cls.local_angle is AbstractLane.local_angle
     )
+
+
+_STOCK_MOTION_CLASSES: dict[type, bool] = {}
+
+
+def _stock_motion(cls: type) -> bool:
+    """Whether ``cls`` has the stock ``direction`` and ``velocity`` properties."""
+    known = _STOCK_MOTION_CLASSES.get(cls)
+    if known is None:
+        velocity = getattr(cls, "velocity", None)
+        known = getattr(cls, "direction", None) is RoadObject.direction and (
+            velocity is RoadObject.velocity or velocity is Vehicle.velocity
+        )
+        _STOCK_MOTION_CLASSES[cls] = known
+    return known
 
 
 _STOCK_COLLISION_CLASSES: dict[type, bool] = {}
@@ -234,6 +317,41 @@ def _stock_shape(obj: RoadObject) -> bool:
 
 
 _VECDOT_EXACT: bool | None = None
+
+
+_BATCHED_EXACT: bool | None = None
+
+
+def _batched_ufuncs_exact() -> bool:
+    """Whether the ufuncs of the IDM/steering/kinematics formulas give, on an array, exactly
+    what they give on each element alone (as the stock code calls them), on this install.
+
+    NumPy's SIMD kernels (e.g. AVX-512 ``power``/``arcsin``, which differ from libm by an ulp)
+    run the same per-element code for one element and for many; checked once on random
+    inputs, and the batched paths are used only when it holds.
+    """
+    global _BATCHED_EXACT
+    if _BATCHED_EXACT is None:
+        rng = np.random.default_rng(2024)
+        x = rng.uniform(-1.0, 1.0, 257)
+        base = rng.uniform(0.0, 3.0, 257)
+        angle = rng.uniform(-4.0, 4.0, 257)
+        checks = (
+            (np.arcsin, (x,)),
+            (np.arctan, (angle,)),
+            (np.tan, (x,)),
+            (np.cos, (angle,)),
+            (np.sin, (angle,)),
+            (np.power, (base, 4.0)),
+            (np.power, (x, 2)),
+        )
+        exact = True
+        for func, args in checks:
+            batched = func(*args)
+            single = [func(float(v), *args[1:]) for v in args[0].tolist()]
+            exact &= bool(np.array_equal(batched, np.array(single), equal_nan=True))
+        _BATCHED_EXACT = exact
+    return _BATCHED_EXACT
 
 
 def _vecdot_exact() -> bool:
@@ -343,6 +461,49 @@ class FastRoadNetwork(RoadNetwork):
         table = _NetworkTable(indexes, straight if not others else None, extent)
         self._lane_table = table
         return table
+
+    def closest_lane_indices(
+        self, positions: np.ndarray, headings: np.ndarray
+    ) -> list[LaneIndex | None]:
+        """:meth:`get_closest_lane_index` of many ``(position, heading)`` at once.
+
+        The per-element arithmetic and certification of the scalar method on ``(K, L)``
+        arrays; ``None`` where the scalar method would ask the stock code (near ties, NaN,
+        non-straight networks): the caller asks :meth:`get_closest_lane_index` for those.
+
+        Args:
+            positions: ``(K, 2)`` world positions [m].
+            headings: ``(K,)`` heading angles [rad].
+        """
+        table = self._lane_table if self._lane_table is not None else self._build_lane_table()
+        k = positions.shape[0]
+        if not table.straight or len(table.straight) < 2 or k == 0:
+            return [None] * k
+        lanes = np.array(table.straight, dtype=np.float64)  # (L, 8)
+        sx, sy, dx, dy, lx, ly, length, lane_heading = (lanes[:, c] for c in range(8))
+        x, y = positions[:, 0:1], positions[:, 1:2]
+        ex = x - sx
+        ey = y - sy
+        along = ex * dx + ey * dy
+        d = (
+            np.abs(ex * lx + ey * ly)
+            + np.maximum(along - length, 0.0)
+            + np.maximum(0.0 - along, 0.0)
+        )
+        pi, tau = np.pi, 2 * np.pi
+        d = d + np.abs(((headings[:, None] - lane_heading + pi) % tau) - pi)
+        best = np.argmin(d, axis=1)
+        two = np.sort(d, axis=1)[:, :2]
+        d_best, d_second = two[:, 0], two[:, 1]
+        b0 = 4 * _REL_TOL * (1.0 + np.abs(positions[:, 0]) + np.abs(positions[:, 1]) + table.extent)
+        certified = (d_second - d_best > 2 * b0 + 4 * _REL_TOL * (d_best + d_second)) & ~np.isnan(
+            d
+        ).any(axis=1)
+        indexes = table.indexes
+        return [
+            indexes[b] if ok else None
+            for b, ok in zip(best.tolist(), certified.tolist(), strict=True)
+        ]
 
     def get_closest_lane_index(
         self, position: np.ndarray, heading: float | None = None
@@ -498,6 +659,7 @@ class FastRoad(Road):
         self._tables: dict[tuple[Any, bool], _LaneTable] = {}
         self._coords_of: dict[int, _LaneCoords] = {}
         self._motion: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+        self._motion_rows: tuple[np.ndarray, np.ndarray] | None = None
         self._controlled: list[ControlledVehicle] | None = None
 
     @classmethod
@@ -562,6 +724,7 @@ class FastRoad(Road):
         self._tables = {}
         self._coords_of = {}
         self._motion = {}
+        self._motion_rows = None
         self._controlled = None
         self._snap_key = self._key()
 
@@ -809,14 +972,21 @@ class FastRoad(Road):
         """
         self.invalidate()
         self._snapshot()
+        batched = _batched_ufuncs_exact()
+        pending: list[tuple[IDMVehicle, Any, Any, bool]] = []
         for vehicle in self.vehicles:
             cls = type(vehicle)
             if cls is IDMVehicle and vehicle.road is self:
-                self._idm_act(vehicle)
+                if batched:
+                    self._idm_decide(vehicle, pending)
+                else:
+                    self._idm_act(vehicle)
             elif (cls is MDPVehicle or cls is ControlledVehicle) and vehicle.road is self:
                 self._controlled_act(vehicle)
             else:
                 vehicle.act()
+        if pending:
+            self._idm_controls(pending)
 
     def _controlled_act(self, v: ControlledVehicle) -> None:
         """``MDPVehicle.act()`` / ``ControlledVehicle.act()`` without a new high-level action."""
@@ -849,6 +1019,122 @@ class FastRoad(Road):
             action["acceleration"] = min(action["acceleration"], target_idm_acceleration)
         action["acceleration"] = _clip(action["acceleration"], -v.ACC_MAX, v.ACC_MAX)
         v.action = action  # Vehicle.act(self, action)
+
+    def _idm_decide(self, v: IDMVehicle, pending: list[tuple[IDMVehicle, Any, Any, bool]]) -> None:
+        """The decisions of ``IDMVehicle.act()`` (road following, lane change, front vehicles).
+
+        They run in list order, as the stock loop (a lane change reads the targets other
+        vehicles chose before it); the steering and acceleration *values*, which depend only
+        on the snapshot and on the vehicle's own decision, follow in :meth:`_idm_controls`.
+        """
+        if v.crashed:
+            return
+        self._follow_road(v)
+        if v.enable_lane_change:
+            self._change_lane_policy(v)
+        front_vehicle, _ = self.neighbour_vehicles(v, v.lane_index)
+        target_front = None
+        changing = v.lane_index != v.target_lane_index
+        if changing:
+            target_front, _ = self.neighbour_vehicles(v, v.target_lane_index)
+        pending.append((v, front_vehicle, target_front, changing))
+
+    def _idm_controls(self, pending: Sequence[tuple[IDMVehicle, Any, Any, bool]]) -> None:
+        """``IDMVehicle.act()``'s steering and acceleration for every decided vehicle at once.
+
+        The stock formulas element by element (``steering_control``; ``acceleration`` for the
+        front vehicle of the current lane and, during a lane change, of the target lane), with
+        each NumPy ufunc called once on the arrays of all vehicles instead of once per
+        vehicle: ~6 scalar ufunc dispatches of ≈1 µs per vehicle become ~12 per road.
+        """
+        n = len(pending)
+        # Steering: the scalar part of steering_control, then its ufuncs on arrays.
+        future_heading = np.empty(n)
+        asin_arg = np.empty(n)
+        speed = np.empty(n)
+        heading = np.empty(n)
+        half_length = np.empty(n)
+        kp_heading = np.empty(n)
+        max_steering = np.empty(n)
+        for k, (v, _, _, _) in enumerate(pending):
+            target_lane = self.network.get_lane(v.target_lane_index)
+            lane_s, lane_lat = self._coords(target_lane, v)
+            future_heading[k] = target_lane.heading_at(lane_s + v.speed * v.TAU_PURSUIT)
+            asin_arg[k] = _clip(-v.KP_LATERAL * lane_lat / utils.not_zero(v.speed), -1, 1)
+            speed[k] = utils.not_zero(v.speed)
+            heading[k] = v.heading
+            half_length[k] = v.LENGTH / 2
+            kp_heading[k] = v.KP_HEADING
+            max_steering[k] = v.MAX_STEERING_ANGLE
+        quarter = np.pi / 4
+        heading_ref = future_heading + np.minimum(
+            np.maximum(np.arcsin(asin_arg), -quarter), quarter
+        )
+        heading_rate = kp_heading * utils.wrap_to_pi(heading_ref - heading)
+        slip = np.arcsin(np.minimum(np.maximum(half_length / speed * heading_rate, -1), 1))
+        steering = np.minimum(np.maximum(np.arctan(2 * np.tan(slip)), -max_steering), max_steering)
+
+        # Acceleration: one row per (vehicle, front vehicle) pair, current lane then target.
+        pairs: list[tuple[IDMVehicle, Any]] = [(v, front) for v, front, _, _ in pending]
+        pairs += [(v, front) for v, _, front, changing in pending if changing]
+        m = len(pairs)
+        free_base = np.empty(m)
+        delta = np.empty(m)
+        comfort = np.empty(m)
+        gap_ratio = np.zeros(m)
+        has_front = np.zeros(m, dtype=bool)
+        # desired_gap on arrays for the pairs whose rows are in the snapshot: (k, ego, front)
+        gap_rows: list[tuple[int, int, int]] = []
+        gap_terms = np.empty((m, 4))  # d0, speed, tau, sqrt(ab) per pair
+        distance = np.empty(m)
+        exact_dot = _vecdot_exact()
+        for k, (v, front) in enumerate(pairs):
+            target_speed = getattr(v, "target_speed", 0)
+            if v.lane and v.lane.speed_limit is not None:
+                target_speed = _clip(target_speed, 0, v.lane.speed_limit)
+            free_base[k] = max(v.speed, 0) / abs(utils.not_zero(target_speed))
+            delta[k] = v.DELTA
+            comfort[k] = v.COMFORT_ACC_MAX
+            if front:
+                has_front[k] = True
+                d = self._lane_distance(v, front)
+                ego_row = self._row_of.get(id(v))
+                front_row = self._row_of.get(id(front))
+                if (
+                    exact_dot
+                    and ego_row is not None
+                    and front_row is not None
+                    and _stock_motion(type(front))
+                ):
+                    gap_rows.append((k, ego_row, front_row))
+                    distance[k] = d
+                    gap_terms[k] = (v.DISTANCE_WANTED, v.speed, v.TIME_WANTED, self._root(v))
+                else:
+                    gap_ratio[k] = self._desired_gap(v, v, front) / utils.not_zero(d)
+        if gap_rows:
+            rows = np.array(gap_rows, dtype=np.int64)
+            k_rows, ego_rows, front_rows = rows[:, 0], rows[:, 1], rows[:, 2]
+            directions, velocities = self._all_motion()
+            dv = np.vecdot(velocities[ego_rows] - velocities[front_rows], directions[ego_rows])
+            d0, ego_speed, tau, root = gap_terms[k_rows].T
+            gap = d0 + ego_speed * tau + ego_speed * dv / (2 * root)
+            dist = distance[k_rows]  # utils.not_zero, element by element:
+            safe = np.where(np.abs(dist) > 1e-2, dist, np.where(dist >= 0, 1e-2, -1e-2))
+            gap_ratio[k_rows] = gap / safe
+        acceleration = comfort * (1 - np.power(free_base, delta))
+        interaction = comfort * np.power(gap_ratio, 2)
+        acceleration = np.where(has_front, acceleration - interaction, acceleration)
+
+        target_row = n
+        for k, (v, _, _, changing) in enumerate(pending):
+            value = acceleration[k]
+            if changing:
+                value = min(value, acceleration[target_row])
+                target_row += 1
+            v.action = {  # Vehicle.act(self, action)
+                "steering": _clip(float(steering[k]), -v.MAX_STEERING_ANGLE, v.MAX_STEERING_ANGLE),
+                "acceleration": _clip(value, -v.ACC_MAX, v.ACC_MAX),
+            }
 
     def _follow_road(self, v: ControlledVehicle) -> None:
         """``ControlledVehicle.follow_road()``."""
@@ -914,10 +1200,34 @@ class FastRoad(Road):
         key = id(obj)
         motion = self._motion.get(key)
         if motion is None:
-            motion = (obj.direction, obj.velocity)
-            if key in self._row_of:  # alive in the snapshot: its id cannot be reused
+            row = self._row_of.get(key)
+            if row is not None and _stock_motion(type(obj)) and _batched_ufuncs_exact():
+                directions, velocities = self._all_motion()
+                motion = (directions[row], velocities[row])
+            else:
+                motion = (obj.direction, obj.velocity)
+            if row is not None:  # alive in the snapshot: its id cannot be reused
                 self._motion[key] = motion
         return motion
+
+    def _all_motion(self) -> tuple[np.ndarray, np.ndarray]:
+        """Stock ``direction`` and ``velocity`` of every snapshot row, (K, 2) each, computed
+        with one ``cos``/``sin`` call (rows of classes overriding them are not to be used)."""
+        if self._motion_rows is None:
+            heading = np.array([o.heading for o in self._objs], dtype=np.float64)
+            speed = np.array([o.speed for o in self._objs], dtype=np.float64)
+            directions = np.stack([np.cos(heading), np.sin(heading)], axis=1)
+            self._motion_rows = (directions, speed[:, None] * directions)
+        return self._motion_rows
+
+    @staticmethod
+    def _root(v: IDMVehicle) -> np.float64:
+        """``np.sqrt(-COMFORT_ACC_MAX · COMFORT_ACC_MIN)`` of ``v`` (cached per value)."""
+        ab = -v.COMFORT_ACC_MAX * v.COMFORT_ACC_MIN
+        root = _SQRT.get(ab)
+        if root is None:
+            root = _SQRT[ab] = np.sqrt(ab)
+        return root
 
     def _desired_gap(self, v: IDMVehicle, ego: Any, front_vehicle: Any) -> float:
         """``v.desired_gap(ego, front_vehicle)`` (projected) [m]."""
@@ -1010,15 +1320,21 @@ class FastRoad(Road):
             dt: time step [s].
         """
         vehicles = self.vehicles
+        batched = _batched_ufuncs_exact()
+        plain: list[Vehicle] = []
         for vehicle in vehicles:
             cls = type(vehicle)
             if cls is IDMVehicle:
                 vehicle.timer += dt  # IDMVehicle.step
-                _kinematic_step(vehicle, dt)
-            elif cls is MDPVehicle or cls is ControlledVehicle or cls is Vehicle:
-                _kinematic_step(vehicle, dt)
-            else:
+            elif not _plain_kinematics(cls):
                 vehicle.step(dt)
+                continue
+            if batched:
+                plain.append(vehicle)
+            else:
+                _kinematic_step(vehicle, dt)
+        if plain:
+            _kinematic_steps(plain, dt)
         self.invalidate()
         self._collisions(vehicles, self.objects, dt)
 

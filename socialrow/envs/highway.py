@@ -179,7 +179,11 @@ class HighwayParallelEnv(ParallelEnv[str, np.ndarray, dict[str, Any]]):
         self._recorder = EpisodeRecorder(cfg.dt_s)
         self._speed_terms = {a: SpeedTerm(cfg.reward) for a in self.agents}
         self._prev_accel = dict.fromkeys(self.agents, 0.0)
-        self._prev_velocity: dict[int, np.ndarray] = {}
+        # (sorted ids, their velocities (K, 2) [m/s]) of the previous step
+        self._prev_velocity: tuple[np.ndarray, np.ndarray] = (
+            np.zeros(0, np.int64),
+            np.zeros((0, 2)),
+        )
         self.episode_metrics = {}
         state = self._observe_world()
         zero_terms = dict.fromkeys(("r_v", "r_c", "r_s", "r_d", "r_t"), 0.0)
@@ -281,34 +285,51 @@ class HighwayParallelEnv(ParallelEnv[str, np.ndarray, dict[str, Any]]):
         road = self.road
         vehicles = road.vehicles
         n = len(vehicles)
-        ids = np.fromiter((v.metrics_id for v in vehicles), dtype=np.int64, count=n)
-        position = np.array([v.position for v in vehicles], dtype=np.float64).reshape(n, 2)
-        heading = np.fromiter((v.heading for v in vehicles), dtype=np.float64, count=n)
-        speed = np.fromiter((v.speed for v in vehicles), dtype=np.float64, count=n)
-        length = np.fromiter((v.LENGTH for v in vehicles), dtype=np.float64, count=n)
-        width = np.fromiter((v.WIDTH for v in vehicles), dtype=np.float64, count=n)
-        lane = np.fromiter((v.lane_index[2] for v in vehicles), dtype=np.int64, count=n)
-        t_s = self.time_s
-        snapshot = Snapshot(
-            t_s=t_s,
+        # One pass over the vehicle objects; the arrays below are views of this table.
+        table = np.array(
+            [
+                (
+                    v.metrics_id,
+                    v.position[0],
+                    v.position[1],
+                    v.heading,
+                    v.speed,
+                    v.LENGTH,
+                    v.WIDTH,
+                    v.lane_index[2],
+                )
+                for v in vehicles
+            ],
+            dtype=np.float64,
+        ).reshape(n, 8)
+        ids = table[:, 0].astype(np.int64)
+        position = table[:, 1:3]
+        heading, speed = table[:, 3], table[:, 4]
+        length, width = table[:, 5], table[:, 6]
+        lane = table[:, 7].astype(np.int64)
+        snapshot = Snapshot.trusted(
+            self.time_s,
             ids=ids,
-            x=position[:, 0],
-            y=position[:, 1],
+            x=table[:, 1],
+            y=table[:, 2],
             heading=heading,
             speed=speed,
             length=length,
             width=width,
             lane=lane,
-            s=position[:, 0].copy(),
+            s=table[:, 1].copy(),
         )
         direction = np.stack([np.cos(heading), np.sin(heading)], axis=1)
         velocity = speed[:, None] * direction
-        prev = self._prev_velocity
+        # Acceleration from the previous step's velocity of the same id (0 for new ids).
+        prev_ids, prev_velocity = self._prev_velocity
         acceleration = np.zeros_like(velocity)
-        for k, vid in enumerate(ids.tolist()):
-            if vid in prev:
-                acceleration[k] = (velocity[k] - prev[vid]) / cfg.dt_s
-        self._prev_velocity = {int(vid): velocity[k] for k, vid in enumerate(ids.tolist())}
+        if prev_ids.size and n:
+            at = np.minimum(np.searchsorted(prev_ids, ids), prev_ids.size - 1)
+            seen = prev_ids[at] == ids
+            acceleration[seen] = (velocity[seen] - prev_velocity[at[seen]]) / cfg.dt_s
+        by_id = np.argsort(ids)
+        self._prev_velocity = (ids[by_id], velocity[by_id])
         accel_long = np.einsum("ij,ij->i", acceleration, direction)
 
         density = n / (cfg.stretch_m / 1000.0)
@@ -317,9 +338,11 @@ class HighwayParallelEnv(ParallelEnv[str, np.ndarray, dict[str, Any]]):
         agent_ids = [self._agent_id[a] for a in self.agents]
         crashed = {self._agent_id[a]: bool(self._agent_vehicle[a].crashed) for a in self.agents}
         offroad = {self._agent_id[a]: not self._agent_vehicle[a].on_road for a in self.agents}
-        self._recorder.update(snapshot, violations, agent_ids, crashed=crashed, offroad=offroad)
-
         leader, gap = lane_leaders(lane, snapshot.s, length)
+        self._recorder.update(
+            snapshot, violations, agent_ids, crashed=crashed, offroad=offroad, leaders=(leader, gap)
+        )
+
         thw = time_headway(gap, speed)
         lead_speed = np.where(leader >= 0, speed[np.maximum(leader, 0)], 0.0)
         ttc = np.where(leader >= 0, time_to_collision(gap, speed, lead_speed), np.inf)

@@ -226,6 +226,10 @@ def _bounds(q: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray, FloatArr
     )
 
 
+_DENSE_PAIRS = 1024
+"""Up to this many ``a × b`` pairs the broad phase compares every pair (no sort)."""
+
+
 def _candidate_pairs(a: FloatArray, b: FloatArray, exclude_self: bool) -> tuple[IntArray, IntArray]:
     """:func:`candidate_pairs` on validated arrays, unsorted (ordered by ``ia``)."""
     n, m = a.shape[0], b.shape[0]
@@ -234,6 +238,14 @@ def _candidate_pairs(a: FloatArray, b: FloatArray, exclude_self: bool) -> tuple[
         return empty, empty.copy()
     alx, ahx, aly, ahy = _bounds(a)
     blx, bhx, bly, bhy = _bounds(b)
+    if n * m <= _DENSE_PAIRS:
+        # Few boxes (a quiet road): one dense comparison beats sorting, in the same order.
+        hit = (alx[:, None] <= bhx[None, :]) & (blx[None, :] <= ahx[:, None])
+        hit &= (aly[:, None] <= bhy[None, :]) & (bly[None, :] <= ahy[:, None])
+        if exclude_self:
+            np.fill_diagonal(hit, False)
+        ia, ib = np.nonzero(hit)
+        return ia.astype(np.int64, copy=False), ib.astype(np.int64, copy=False)
     if bhx.max() - blx.min() >= bhy.max() - bly.min():
         a_lo, a_hi, b_lo, b_hi = alx, ahx, blx, bhx
     else:

@@ -205,6 +205,7 @@ class EpisodeRecorder:
         track_ids: Sequence[int] | ArrayLike,
         crashed: Mapping[int, bool] | None = None,
         offroad: Mapping[int, bool] | None = None,
+        leaders: tuple[IntArray, FloatArray] | None = None,
     ) -> None:
         """Accumulates one step.
 
@@ -216,6 +217,8 @@ class EpisodeRecorder:
             track_ids: ids to summarise; ids absent from the snapshot are skipped this step.
             crashed: ``{id: True}`` for vehicles that crashed at this step (sticky).
             offroad: ``{id: True}`` for vehicles off the road / in a wrong lane (sticky).
+            leaders: ``lane_leaders(snapshot.lane, snapshot.s, snapshot.length)`` when the
+                caller has it already (it is computed here otherwise).
 
         Raises:
             ValueError: on a non-increasing time or a ``violations`` of another step.
@@ -227,13 +230,15 @@ class EpisodeRecorder:
             raise ValueError(f"violations are for t={violations.t_s}, snapshot for t={t}")
         self._t_s = t
         tids = np.unique(_as_int_vector("track_ids", np.asarray(track_ids).reshape(-1)))
-        self._accumulate(snapshot, tids)
+        self._accumulate(snapshot, tids, leaders)
         if violations is not None:
             self._count_events(violations)
         self._flag("collided", crashed)
         self._flag("offroad", offroad)
 
-    def _accumulate(self, snap: Snapshot, tids: IntArray) -> None:
+    def _accumulate(
+        self, snap: Snapshot, tids: IntArray, leaders: tuple[IntArray, FloatArray] | None = None
+    ) -> None:
         """Kinematics, headways and lanes of the tracked vehicles present in ``snap``."""
         if snap.n == 0 or tids.size == 0:
             return
@@ -247,7 +252,7 @@ class EpisodeRecorder:
         slots = self._slots(tids[present])
         st = self._state
 
-        leader, gap = _lane_leaders(snap.lane, snap.s, snap.length)
+        leader, gap = leaders or _lane_leaders(snap.lane, snap.s, snap.length)
         lead, g, v = leader[rows], gap[rows], snap.speed[rows]
         v_lead = np.where(lead >= 0, snap.speed[lead], 0.0)
         st["min_thw"][slots] = np.minimum(st["min_thw"][slots], _time_headway(g, v))

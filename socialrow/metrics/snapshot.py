@@ -62,6 +62,20 @@ class Snapshot:
         for name, value in fields.items():
             object.__setattr__(self, name, value)
 
+    @classmethod
+    def trusted(cls, t_s: float, **arrays: np.ndarray) -> Snapshot:
+        """A snapshot from arrays the caller guarantees valid, without re-validating them.
+
+        For producers that build the arrays themselves every step (socialrow's env): float64
+        / int64 arrays of one shape ``(N,)``, finite, unique ids, positive sizes. Costs no
+        per-field checks (the validating constructor is ~10× slower on a small road).
+        """
+        snap = object.__new__(cls)
+        object.__setattr__(snap, "t_s", float(t_s))
+        for name in ("ids", "x", "y", "heading", "speed", "length", "width", "lane", "s"):
+            object.__setattr__(snap, name, arrays[name])
+        return snap
+
     @property
     def n(self) -> int:
         """Number of vehicles."""

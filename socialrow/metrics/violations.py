@@ -140,6 +140,30 @@ class StepViolations:
         return self.responsible_id == vehicle_id
 
 
+_EMPTY_INT = np.zeros(0, dtype=np.int64)
+_EMPTY_FLOAT = np.zeros(0, dtype=np.float64)
+_EMPTY_KIND = np.zeros(0, dtype="<U17")
+for _array in (_EMPTY_INT, _EMPTY_FLOAT, _EMPTY_KIND):
+    _array.flags.writeable = False
+
+
+def _no_violations(t_s: float) -> StepViolations:
+    """A step without any overlap and without events (read-only empty arrays)."""
+    return StepViolations(
+        t_s=t_s,
+        owner_id=_EMPTY_INT,
+        intruder_id=_EMPTY_INT,
+        kind=_EMPTY_KIND,
+        responsible_id=_EMPTY_INT,
+        area_m2=_EMPTY_FLOAT,
+        depth_m=_EMPTY_FLOAT,
+        delta_area_m2=_EMPTY_FLOAT,
+        age_s=_EMPTY_FLOAT,
+        started=(),
+        ended=(),
+    )
+
+
 def _box_rows(boxes: ArowBoxes, rows: IntArray) -> ArowBoxes:
     """The boxes of the given rows."""
     return ArowBoxes(*(field[rows] for field in boxes))
@@ -447,6 +471,8 @@ class ViolationTracker:
         depth: FloatArray,
     ) -> StepViolations:
         """Matches this step's overlaps with the active events; starts and ends events."""
+        if ia.shape[0] == 0 and self._act_key.shape[0] == 0:
+            return _no_violations(t)  # nothing active, nothing new: the common quiet step
         owner, intruder = frame.ids[ia], frame.ids[ib]
         order = np.lexsort((intruder, owner))
         ia, ib, owner, intruder = ia[order], ib[order], owner[order], intruder[order]

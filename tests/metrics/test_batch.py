@@ -136,7 +136,8 @@ def recordings(draw: st.DrawFn) -> dict[str, np.ndarray]:
         heads += (heading if heading_mode == "given" else 0.0 * heading).tolist()
         lanes += lane.tolist()
     out = {k: np.asarray(v) for k, v in cols.items()}
-    if draw(st.booleans()):  # whole frames missing from the recording
+    # whole frames missing from the recording (unless that empties it: a reader error)
+    if draw(st.booleans()) and (out["frame"] != n_frames // 2).any():
         out = {k: v[out["frame"] != n_frames // 2] for k, v in out.items()}
         heads = [h for h, f in zip(heads, cols["frame"], strict=True) if f != n_frames // 2]
         lanes = [ln for ln, f in zip(lanes, cols["frame"], strict=True) if f != n_frames // 2]

@@ -135,10 +135,10 @@ def _brute_pairs(a: np.ndarray, b: np.ndarray, exclude_self: bool) -> set[tuple[
     return out
 
 
+@pytest.mark.parametrize("n", [12, 60])  # the dense path (n² ≤ 1024) and the sweep
 @pytest.mark.parametrize("exclude_self", [False, True])
-def test_candidate_pairs_match_brute_force(exclude_self: bool) -> None:
+def test_candidate_pairs_match_brute_force(exclude_self: bool, n: int) -> None:
     rng = np.random.default_rng(3)
-    n = 60
     a = rectangle_corners(
         rng.uniform(0, 80, n),
         rng.uniform(0, 30, n),
