@@ -82,8 +82,15 @@ class TD3Config:
     rewards become ±10)."""
     loss_function: Literal["l2", "smooth_l1", "l1"] = "l2"
     """Critic regression loss (``l2`` as in the TD3 paper)."""
+    saturation_weight: float = 1.0
+    """Weight of the actor's pre-tanh saturation penalty (added to ``−Q``, see
+    :func:`~socialrow.agents.sfhldm.networks.saturation_penalty`); 0 = plain TD3."""
+    saturation_bound: float = 2.0
+    """Pre-tanh ``|z|`` beyond which the penalty charges (tanh(2) = 0.96 of the range)."""
 
     def __post_init__(self) -> None:
+        if self.saturation_weight < 0 or self.saturation_bound <= 0:
+            raise ValueError("saturation_weight must be >= 0 and saturation_bound > 0")
         if self.steps < 0 or self.learning_starts < 0:
             raise ValueError("steps and learning_starts must be >= 0")
         for name in ("buffer_size", "batch_size", "policy_delay"):
@@ -151,7 +158,12 @@ class GAConfig:
     mutation_probability: float = 0.05
     """Probability that a gene (one weight) is mutated."""
     mutation_stdev: float = 0.1
-    """Std of the Gaussian mutation N(0, σ)."""
+    """Std of the Gaussian mutation N(0, σ), in genome units (see ``mutation_scaling``)."""
+    mutation_scaling: Literal["layer", "absolute"] = "layer"
+    """``layer``: the genome is each weight divided by its layer's initialisation bound
+    (``1/√fan_in`` for linear layers, ``1/√hidden`` for the LSTM, PyTorch's defaults), so
+    N(0, σ) moves every layer by σ of its own scale; ``absolute``: raw weights (σ = 0.1 is then
+    ≈ 1.1× a 128-wide layer's whole init bound: a mutation replaces a weight)."""
     fitness_episodes: int = 2
     """Episodes per fitness evaluation, on fixed seeds."""
     fitness_duration_s: float = 20.0
@@ -180,6 +192,10 @@ class GAConfig:
             raise ValueError("mutation_stdev >= 0, fitness_episodes >= 1, fitness_duration_s > 0")
         if self.num_actors < 0 or self.erl_period_steps < 0:
             raise ValueError("num_actors and erl_period_steps must be >= 0")
+        if self.mutation_scaling not in ("layer", "absolute"):
+            raise ValueError(
+                f"mutation_scaling must be layer or absolute, not {self.mutation_scaling!r}"
+            )
 
 
 @dataclass(frozen=True)

@@ -1,13 +1,23 @@
 """The genetic algorithm (DERL) over the actor's weights, with evotorch.
 
-The genome is the actor's flattened weights (``torch.nn.utils.parameters_to_vector``). The
-population starts as independently initialised actors (PyTorch's default initialisation, one
-seed each), not as uniform noise. Each generation, evotorch's ``GeneticAlgorithm`` applies
-``OnePointCrossOver(tournament_size=…, cross_over_rate=…)`` and ``GaussianMutation(stdev=…,
-mutation_probability=…)`` (Table II) to make as many children as the population holds, and
-keeps the best ``population`` of parents and children (elitism). The fitness is deterministic
-(fixed seeds, deterministic policy), so parents are not re-evaluated and the best fitness never
-decreases.
+The genome is the actor's flattened weights (``torch.nn.utils.parameters_to_vector``), each
+divided by its layer's initialisation bound (:func:`genome_scale`: ``1/√fan_in`` for a linear
+layer, ``1/√hidden`` for the LSTM — PyTorch's default ``U(−bound, bound)``), so that
+``GaussianMutation``'s N(0, σ) moves every layer by σ of its own scale
+(``GAConfig.mutation_scaling = "layer"``). On raw weights (``"absolute"``) σ = 0.1 is ≈ 1.1× a
+128-wide layer's init bound, so a mutation replaces a weight rather than perturbing it; without
+selection, 20 generations of it triple the actor's mean pre-tanh |z| (0.05 → 0.17, measured
+on the full actor), while scaled mutation leaves it at 0.05. (The shipped actors' saturation
+came from selection — full braking scored as safe while the env let cars reverse — and from
+TD3's vanishing tanh gradient, which the actor loss's saturation penalty now counters.)
+
+The population starts as independently initialised
+actors (PyTorch's default initialisation, one seed each), not as uniform noise. Each
+generation, evotorch's ``GeneticAlgorithm`` applies ``OnePointCrossOver(tournament_size=…,
+cross_over_rate=…)`` and ``GaussianMutation(stdev=…, mutation_probability=…)`` (Table II) to
+make as many children as the population holds, and keeps the best ``population`` of parents
+and children (elitism). The fitness is deterministic (fixed seeds, deterministic policy), so
+parents are not re-evaluated and the best fitness never decreases.
 
 :class:`EnvFitness` measures an actor in the env (:mod:`socialrow.agents.sfhldm.fitness`);
 any callable ``actor -> Fitness | float`` works (tests use a quadratic). With
@@ -94,14 +104,44 @@ class EnvFitness:
         return state
 
 
+def genome_scale(module: nn.Module) -> torch.Tensor:
+    """Per-gene scale of a module's flattened weights: its layer's default init bound.
+
+    ``nn.Linear`` weights and bias: ``1/√in_features``; ``nn.LSTM`` parameters:
+    ``1/√hidden_size`` (PyTorch initialises both uniformly within ±that); any other
+    parameter: 1.
+
+    Returns:
+        ``(n,)`` float32, in ``module.parameters()`` order (as ``parameters_to_vector``).
+    """
+    bound: dict[int, float] = {}
+    for layer in module.modules():
+        if isinstance(layer, nn.Linear):
+            scale = 1.0 / math.sqrt(layer.in_features)
+        elif isinstance(layer, nn.LSTM):
+            scale = 1.0 / math.sqrt(layer.hidden_size)
+        else:
+            continue
+        for parameter in layer.parameters(recurse=False):
+            bound[id(parameter)] = scale
+    return torch.cat(
+        [
+            torch.full((p.numel(),), bound.get(id(p), 1.0), dtype=torch.float32)
+            for p in module.parameters()
+        ]
+    )
+
+
 class ActorProblem(Problem):
-    """An evotorch ``Problem`` whose solutions are an actor's flattened weights (maximised).
+    """An evotorch ``Problem`` whose solutions are an actor's scaled flattened weights (maximised).
 
     Args:
         make_actor: builds a fresh actor (its shape defines the genome).
         fitness_fn: scores an actor.
         seed: seed of the initial population and of evotorch's generator.
         num_actors: Ray actors for parallel evaluation (0 = in-process).
+        scaling: ``layer`` — genome = weights / :func:`genome_scale`, so mutations are relative
+            to each layer's scale; ``absolute`` — genome = weights.
     """
 
     def __init__(
@@ -110,9 +150,12 @@ class ActorProblem(Problem):
         fitness_fn: FitnessFunction,
         seed: int = 0,
         num_actors: int = 0,
+        scaling: str = "layer",
     ) -> None:
         if num_actors > 0 and importlib.util.find_spec("ray") is None:
             raise RuntimeError("GA num_actors > 0 needs ray (pip install 'socialrow[ray]')")
+        if scaling not in ("layer", "absolute"):
+            raise ValueError(f"scaling must be layer or absolute, not {scaling!r}")
         self._make_actor = make_actor
         self._fitness_fn = fitness_fn
         self._init_seed = seed
@@ -120,6 +163,12 @@ class ActorProblem(Problem):
         with torch.random.fork_rng():
             torch.manual_seed(seed)
             self._template = make_actor()
+        self.scale = (
+            genome_scale(self._template)
+            if scaling == "layer"
+            else torch.ones(actor_vector(self._template).numel())
+        )
+        """Weight = genome × scale, per gene."""
         super().__init__(
             "max",
             solution_length=actor_vector(self._template).numel(),
@@ -134,10 +183,18 @@ class ActorProblem(Problem):
             for row in range(values.shape[0]):
                 torch.manual_seed(self._init_seed * 1_000_003 + self._filled)
                 self._filled += 1
-                values[row] = actor_vector(self._make_actor())
+                values[row] = self.genome(self._make_actor())
+
+    def genome(self, actor: nn.Module) -> torch.Tensor:
+        """An actor's genome: its flattened weights divided by :attr:`scale`."""
+        return actor_vector(actor) / self.scale
+
+    def load_genome(self, actor: nn.Module, genome: torch.Tensor) -> None:
+        """Write a genome into an actor's weights (in place)."""
+        load_actor_vector(actor, torch.as_tensor(genome) * self.scale)
 
     def _evaluate(self, solution: Solution) -> None:
-        load_actor_vector(self._template, torch.as_tensor(solution.values))
+        self.load_genome(self._template, torch.as_tensor(solution.values))
         result = self._fitness_fn(self._template)
         if isinstance(result, Fitness):
             solution.set_evals(result.value, list(result.terms()))
@@ -212,7 +269,7 @@ class Evolution:
         """Load the best genome into ``actor`` and return its state dict."""
         if self.best_vector is None:
             raise RuntimeError("no generation has been evolved yet")
-        load_actor_vector(actor, self.best_vector)
+        self.problem.load_genome(actor, self.best_vector)
         return {k: v.detach().clone() for k, v in actor.state_dict().items()}
 
     def inject(self, actor: nn.Module) -> float:
@@ -224,7 +281,7 @@ class Evolution:
         if self.generation == 0:
             self.step()  # the population must exist and be evaluated first
         batch = self.problem.generate_batch(1)
-        batch.access_values()[0] = actor_vector(actor)
+        batch.access_values()[0] = self.problem.genome(actor)
         self.problem.evaluate(batch)
         evals = self.population.access_evals()
         worst = int(torch.argmin(evals[:, 0]))
@@ -265,6 +322,10 @@ def make_evolution(
 ) -> Evolution:
     """An :class:`Evolution` of actors of ``network`` scored by ``fitness_fn``."""
     problem = ActorProblem(
-        functools.partial(Actor, network), fitness_fn, seed=seed, num_actors=config.num_actors
+        functools.partial(Actor, network),
+        fitness_fn,
+        seed=seed,
+        num_actors=config.num_actors,
+        scaling=config.mutation_scaling,
     )
     return Evolution(problem, config)

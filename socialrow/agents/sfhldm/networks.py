@@ -78,14 +78,14 @@ class Actor(nn.Module):
             features = dim * config.history_length
         self.head = _mlp(features, config.hidden, ACTION_DIM)
 
-    def forward(self, history: Tensor) -> Tensor:
-        """Actions of a batch of histories.
+    def preactivation(self, history: Tensor) -> Tensor:
+        """The head's outputs before the tanh, ``z`` with ``action = tanh(z)``.
 
         Args:
             history: ``(B, H, D)`` scaled observations, oldest first (``(H, D)`` for one).
 
         Returns:
-            ``(B, 5)`` (or ``(5,)``) action vectors in [-1, 1].
+            ``(B, 5)`` (or ``(5,)``) unbounded pre-activations.
         """
         single = history.dim() == 2
         if single:
@@ -95,8 +95,19 @@ class Actor(nn.Module):
             features = h[-1]
         else:
             features = history.flatten(-2)
-        action = torch.tanh(self.head(features))
-        return action.squeeze(0) if single else action
+        z = self.head(features)
+        return z.squeeze(0) if single else z
+
+    def forward(self, history: Tensor) -> Tensor:
+        """Actions of a batch of histories.
+
+        Args:
+            history: ``(B, H, D)`` scaled observations, oldest first (``(H, D)`` for one).
+
+        Returns:
+            ``(B, 5)`` (or ``(5,)``) action vectors in [-1, 1].
+        """
+        return torch.tanh(self.preactivation(history))
 
 
 class Critic(nn.Module):
@@ -140,6 +151,25 @@ class Critic(nn.Module):
             if i < len(layers) - 1:
                 x = torch.relu(x)
         return x.squeeze(-1)
+
+
+def saturation_penalty(preactivation: Tensor, bound: float) -> Tensor:
+    """Mean over the batch of ``Σ_i max(0, |z_i| − bound)²``: zero inside tanh's working range.
+
+    tanh's gradient vanishes at large ``|z|`` (``1 − tanh²(3) ≈ 0.01``), so once an output has
+    been pushed there (by the GA's mutations or by TD3 itself) the critic's gradient can no
+    longer pull it back; this penalty's gradient grows with ``|z|`` instead. With ``bound = 2``
+    (``tanh(2) = 0.96``) actions up to 96 % of their range cost nothing.
+
+    Args:
+        preactivation: ``(B, 5)`` pre-tanh outputs.
+        bound: ``|z|`` below which nothing is charged.
+
+    Returns:
+        A scalar.
+    """
+    excess = (preactivation.abs() - bound).clamp(min=0.0)
+    return excess.square().sum(-1).mean()
 
 
 def decode_action(action: Tensor) -> tuple[Tensor, Tensor]:

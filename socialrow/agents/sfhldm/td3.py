@@ -9,7 +9,9 @@ iteration (Fujimoto et al. 2018):
    with clipped Gaussian smoothing noise ε (``TD3Loss.value_loss``);
 2. regress both critics on ``y`` (one Adam step);
 3. every ``policy_delay``-th update: one Adam step of the actor on ``−Q_1(s, π(s))``
-   (``TD3Loss.actor_loss``), then move every target weight by ``tau`` toward its online
+   (``TD3Loss.actor_loss``) plus ``saturation_weight · mean Σ_i max(0, |z_i| − bound)²`` on
+   the pre-tanh outputs z (TD3 alone cannot pull a saturated tanh back: its gradient
+   vanishes there), then move every target weight by ``tau`` toward its online
    weight (``SoftUpdate``: ``θ' ← (1 − τ) θ' + τ θ``).
 
 Learning rates anneal linearly from their initial values to ``final_lr`` over ``total_updates``
@@ -32,7 +34,7 @@ from torchrl.objectives import SoftUpdate, TD3Loss, ValueEstimators
 from torchrl.objectives.utils import distance_loss
 
 from socialrow.agents.sfhldm.config import NetworkConfig, TD3Config
-from socialrow.agents.sfhldm.networks import ACTION_DIM, Actor, Critic
+from socialrow.agents.sfhldm.networks import ACTION_DIM, Actor, Critic, saturation_penalty
 
 
 class TwinCriticTD3Loss(TD3Loss):
@@ -47,13 +49,20 @@ class TwinCriticTD3Loss(TD3Loss):
       layer on ``TD3Loss``'s stacked critic parameters), instead of cloning, ``step_mdp``-ing,
       selecting and expanding TensorDicts and swapping parameters in around each call;
     * :meth:`actor_loss` evaluates only ``Q_1``, the critic whose value it uses
-      (``TD3Loss.actor_loss`` evaluates both and keeps the first).
+      (``TD3Loss.actor_loss`` evaluates both and keeps the first), and adds
+      ``saturation_weight`` × :func:`~socialrow.agents.sfhldm.networks.saturation_penalty` of
+      the actor's pre-tanh outputs (0 by default, so the stock losses; :class:`TD3` sets it
+      from ``TD3Config.saturation_weight``).
 
     Both give ``TD3Loss``'s values and gradients (tested against it); the update is ~1.5×
     faster on CPU for the 128 × 128 networks (``bench/train_speed.py``). No prioritised
     weights (the buffer samples uniformly) and the ``mean`` reduction, as :class:`TD3` uses.
     """
 
+    saturation_weight: float = 0.0
+    """Weight of :func:`saturation_penalty` in the actor loss (:class:`TD3` sets it)."""
+    saturation_bound: float = 2.0
+    """Pre-tanh ``|z|`` beyond which the penalty charges."""
     _first_critic: Any = None
     _cached_params: tuple[Any, Any, Any, Any] | None = None
     _target_actor_flat: dict[str, Tensor] | None = None
@@ -102,12 +111,18 @@ class TwinCriticTD3Loss(TD3Loss):
         return loss.mean(), {"pred_value": current.detach(), "target_value": target}
 
     def actor_loss(self, tensordict: TensorDict) -> tuple[Tensor, dict[str, Tensor]]:
+        """``−mean Q₁(s, π(s))`` plus ``saturation_weight`` × the pre-tanh saturation penalty."""
         if self._first_critic is None:  # views of the detached critic weights, updated in place
             self._first_critic = self._cached_detach_qvalue_network_params[0:1]
         # the online actor parameters are the actor module's own (no swap needed)
-        action = self.actor_network.module(tensordict.get("observation"))
+        z = self.actor_network.module.preactivation(tensordict.get("observation"))
+        action = torch.tanh(z)
         q = self._critics(self._first_critic, tensordict.get("observation"), action)[0]
-        return -q.mean(), {"state_action_value_actor": q.detach()}
+        loss = -q.mean()
+        penalty = saturation_penalty(z, self.saturation_bound)
+        if self.saturation_weight > 0:
+            loss = loss + self.saturation_weight * penalty
+        return loss, {"state_action_value_actor": q.detach(), "saturation": penalty.detach()}
 
 
 def _adam(params: Any, lr: float) -> torch.optim.Adam:
@@ -159,6 +174,9 @@ class TD3:
             loss_function=config.loss_function,
         )
         self.loss.make_value_estimator(ValueEstimators.TD0, gamma=config.gamma)
+        if isinstance(self.loss, TwinCriticTD3Loss):
+            self.loss.saturation_weight = config.saturation_weight
+            self.loss.saturation_bound = config.saturation_bound
         self.target_updater = SoftUpdate(self.loss, tau=config.tau)
         self.actor_optimizer = _adam(
             self.loss.actor_network_params.values(True, True), config.actor_lr
@@ -277,6 +295,10 @@ class TD3:
         out = {"loss_qvalue": float(loss_qvalue.detach())}
         if self.updates % self.config.policy_delay == 0:
             loss_actor, _ = self.loss.actor_loss(batch)
+            if not self.lean and self.config.saturation_weight > 0:  # stock TD3Loss lacks it
+                z = self.actor.preactivation(batch.get("observation"))
+                penalty = saturation_penalty(z, self.config.saturation_bound)
+                loss_actor = loss_actor + self.config.saturation_weight * penalty
             self.actor_optimizer.zero_grad(set_to_none=True)
             loss_actor.backward()
             self.actor_optimizer.step()
