@@ -21,7 +21,6 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 from dataclasses import asdict, dataclass, fields
-from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -108,6 +107,12 @@ _STATE: dict[str, tuple[type, float]] = {
 }
 
 
+_COLUMN: dict[str, int] = {name: c for c, name in enumerate(_STATE)}
+"""Column of each accumulator in :class:`EpisodeRecorder`'s matrix."""
+_INITIAL = np.array([float(init) for _, init in _STATE.values()])
+"""Initial accumulator row."""
+
+
 def _increments(
     dt: FloatArray,
     dx: FloatArray,
@@ -167,9 +172,9 @@ class EpisodeRecorder:
             raise ValueError(f"dt_s must be finite and > 0, got {dt_s}")
         self.dt_s = float(dt_s)
         self._index = IdIndex()  # vehicle id -> slot of the accumulators
-        self._state: dict[str, NDArray[Any]] = {
-            k: np.full(0, v, dtype=d) for k, (d, v) in _STATE.items()
-        }
+        # One row of accumulators per slot, columns _COLUMN (counts and flags stored as exact
+        # floats): a step gathers and scatters the tracked rows once instead of per column.
+        self._acc = np.zeros((0, len(_STATE)))
         self._committed: dict[int, int] = {}
         self._suffered: dict[int, int] = {}
         self._headway: dict[int, int] = {}
@@ -179,13 +184,10 @@ class EpisodeRecorder:
     def _slots(self, ids: IntArray) -> IntArray:
         """Slots of ids, creating (and growing the accumulators for) unseen ids."""
         slots = self._index.add(ids)
-        capacity = self._state["n"].size
+        capacity = self._acc.shape[0]
         if len(self._index) > capacity:
             grow = max(len(self._index), 2 * capacity) - capacity
-            for key, (dtype, init) in _STATE.items():
-                self._state[key] = np.concatenate(
-                    [self._state[key], np.full(grow, init, dtype=dtype)]
-                )
+            self._acc = np.concatenate([self._acc, np.tile(_INITIAL, (grow, 1))])
         return slots
 
     def _flag(self, key: str, flags: Mapping[int, bool] | None) -> None:
@@ -195,7 +197,7 @@ class EpisodeRecorder:
         ids = np.fromiter((int(k) for k, v in flags.items() if v), dtype=np.int64)
         if ids.size:
             slots, found = self._index.find(ids)
-            self._state[key][slots[found]] = True
+            self._acc[slots[found], _COLUMN[key]] = 1.0
 
     # ------------------------------------------------------------------ update
     def update(
@@ -250,41 +252,43 @@ class EpisodeRecorder:
             return
         rows = order[pos[present]]
         slots = self._slots(tids[present])
-        st = self._state
+        cur = self._acc[slots]  # (K, F) rows of the tracked vehicles; slots are unique
+        c = _COLUMN
 
         leader, gap = leaders or _lane_leaders(snap.lane, snap.s, snap.length)
         lead, g, v = leader[rows], gap[rows], snap.speed[rows]
         v_lead = np.where(lead >= 0, snap.speed[lead], 0.0)
-        st["min_thw"][slots] = np.minimum(st["min_thw"][slots], _time_headway(g, v))
-        st["min_ttc"][slots] = np.minimum(st["min_ttc"][slots], _time_to_collision(g, v, v_lead))
+        cur[:, c["min_thw"]] = np.minimum(cur[:, c["min_thw"]], _time_headway(g, v))
+        cur[:, c["min_ttc"]] = np.minimum(cur[:, c["min_ttc"]], _time_to_collision(g, v, v_lead))
 
         t = snap.t_s
         x, y, heading = snap.x[rows], snap.y[rows], snap.heading[rows]
         step, accel, yaw, diff = _increments(
-            t - st["last_t"][slots],
-            x - st["last_x"][slots],
-            y - st["last_y"][slots],
-            v - st["last_speed"][slots],
-            heading - st["last_heading"][slots],
+            t - cur[:, c["last_t"]],
+            x - cur[:, c["last_x"]],
+            y - cur[:, c["last_y"]],
+            v - cur[:, c["last_speed"]],
+            heading - cur[:, c["last_heading"]],
             _MAX_GAP_STEPS * self.dt_s,
         )
-        st["distance"][slots] += step
-        st["sum_abs_accel"][slots] += accel
-        st["sum_abs_yaw"][slots] += yaw
-        st["n_diff"][slots] += diff
+        cur[:, c["distance"]] += step
+        cur[:, c["sum_abs_accel"]] += accel
+        cur[:, c["sum_abs_yaw"]] += yaw
+        cur[:, c["n_diff"]] += diff
 
         lane = snap.lane[rows]
-        last_lane = st["last_lane"][slots]
-        st["lane_changes"][slots] += _lane_changed(lane, last_lane)
-        st["last_lane"][slots] = np.where(lane >= 0, lane, last_lane)
+        last_lane = cur[:, c["last_lane"]].astype(np.int64)
+        cur[:, c["lane_changes"]] += _lane_changed(lane, last_lane)
+        cur[:, c["last_lane"]] = np.where(lane >= 0, lane, last_lane)
 
-        st["n"][slots] += 1
-        st["sum_speed"][slots] += v
-        st["last_t"][slots] = t
-        st["last_speed"][slots] = v
-        st["last_heading"][slots] = heading
-        st["last_x"][slots] = x
-        st["last_y"][slots] = y
+        cur[:, c["n"]] += 1
+        cur[:, c["sum_speed"]] += v
+        cur[:, c["last_t"]] = t
+        cur[:, c["last_speed"]] = v
+        cur[:, c["last_heading"]] = heading
+        cur[:, c["last_x"]] = x
+        cur[:, c["last_y"]] = y
+        self._acc[slots] = cur
 
     def _count_events(self, step: StepViolations) -> None:
         """Counts started events and keeps committed violations' peak areas."""
@@ -309,7 +313,7 @@ class EpisodeRecorder:
         Returns:
             ``{vehicle_id: EpisodeMetrics}``.
         """
-        st = self._state
+        st = {name: self._acc[:, col] for name, col in _COLUMN.items()}
         arrived = arrived or {}
         out: dict[int, EpisodeMetrics] = {}
         for slot, vid in enumerate(self._index.ids.tolist()):
