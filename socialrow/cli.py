@@ -11,6 +11,7 @@ from typing import Annotated
 
 import typer
 from rich.console import Console
+from rich.markup import escape
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 from rich.table import Table
 
@@ -56,7 +57,7 @@ _mount_intention()
 
 def fail(message: str) -> typer.Exit:
     """Print a one-line error and return the exit (code 2) to raise."""
-    err_console.print(f"[bold red]error:[/] {message}", highlight=False, soft_wrap=True)
+    err_console.print(f"[bold red]error:[/] {escape(message)}", highlight=False, soft_wrap=True)
     return typer.Exit(code=2)
 
 
@@ -99,7 +100,7 @@ def evaluate(
             "--each", help="Run every agent spec in its own world on identical traffic seeds."
         ),
     ] = False,
-    duration: Annotated[float, typer.Option(help="Episode duration [s].")] = 40.0,
+    duration: Annotated[float, typer.Option(help="Episode duration (s).")] = 40.0,
     out: Annotated[
         Path | None,
         typer.Option(help="Output directory: episodes.jsonl (resumable) and summary.csv/json/md."),
@@ -208,7 +209,7 @@ def score(
     density: Annotated[
         str,
         typer.Option(
-            help="A_ROW density ρ [veh/km, all lanes]: a number, or auto (measured per frame)."
+            help="A_ROW density ρ (veh/km, all lanes): a number, or auto (measured per frame)."
         ),
     ] = "auto",
     out: Annotated[
@@ -262,7 +263,9 @@ def score(
             format_number(summary.get("median_min_thw_s"), 2),
         )
         for warning in result.info.warnings:
-            err_console.print(f"[yellow]warning:[/] {path}: {warning}", highlight=False)
+            err_console.print(
+                f"[yellow]warning:[/] {escape(f'{path}: {warning}')}", highlight=False
+            )
     console.print(table)
     for written in (out, events):
         if written is not None:

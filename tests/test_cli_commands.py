@@ -19,6 +19,8 @@ from socialrow.cli import main
         (["evaluate", "--episodes", "many"], "--episodes"),
         (["evaluate", "--workers", "0"], "--workers must be at least 1"),
         (["evaluate", "--no-such-flag"], "no-such-flag"),
+        # square brackets in the user's input are printed, not taken for rich markup
+        (["evaluate", "--agent", "no_mod_xyz[s]:Agent"], "no_mod_xyz[s]"),
     ],
 )
 def test_bad_input_exits_2_with_one_line(
@@ -99,3 +101,10 @@ def test_score_bad_input_exits_2(
     err = capsys.readouterr().err
     assert message in err and "Traceback" not in err
     assert out.read_text() == "previous results\n"  # nothing already written is lost
+
+
+def test_help_keeps_units_in_brackets(capsys: pytest.CaptureFixture) -> None:
+    """Units in option help survive rich's markup (``[s]`` would be swallowed as a tag)."""
+    assert main(["evaluate", "--help"]) == 0
+    out = capsys.readouterr().out
+    assert "Episode duration (s)" in out

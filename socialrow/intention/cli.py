@@ -18,6 +18,7 @@ from typing import TYPE_CHECKING, Annotated
 
 import typer
 from rich.console import Console
+from rich.markup import escape
 from rich.progress import (
     BarColumn,
     MofNCompleteColumn,
@@ -45,7 +46,7 @@ err_console = Console(stderr=True)
 
 
 def _fail(message: str) -> typer.Exit:
-    err_console.print(f"[bold red]error:[/] {message}", highlight=False, soft_wrap=True)
+    err_console.print(f"[bold red]error:[/] {escape(message)}", highlight=False, soft_wrap=True)
     return typer.Exit(code=2)
 
 
@@ -200,16 +201,16 @@ def dataset(
         typer.Option(help="The NGSIM US-101 tar.gz (or folder) for --source ngsim-us101."),
     ] = None,
     total_s: Annotated[
-        float, typer.Option(help="Simulated time over all episodes [s].")
+        float, typer.Option(help="Simulated time over all episodes (s).")
     ] = 10_000.0,
-    episode_s: Annotated[float, typer.Option(help="Length of one episode [s].")] = 100.0,
+    episode_s: Annotated[float, typer.Option(help="Length of one episode (s).")] = 100.0,
     density: Annotated[
         str, typer.Option(help="Comma-separated densities, cycled over episodes.")
     ] = "low,medium,high",
     seed: Annotated[int, typer.Option(help="Env seeds start here; split and balancing too.")] = 0,
-    lookback_s: Annotated[float, typer.Option(help="Window length [s].")] = 4.0,
-    horizon_s: Annotated[float, typer.Option(help="Label horizon after the window [s].")] = 2.0,
-    stride_s: Annotated[float, typer.Option(help="Spacing of window ends [s].")] = 0.2,
+    lookback_s: Annotated[float, typer.Option(help="Window length (s).")] = 4.0,
+    horizon_s: Annotated[float, typer.Option(help="Label horizon after the window (s).")] = 2.0,
+    stride_s: Annotated[float, typer.Option(help="Spacing of window ends (s).")] = 0.2,
     test_fraction: Annotated[float, typer.Option(help="Share of episodes held out.")] = 0.2,
 ) -> None:
     """Record traffic, cut labelled windows, split 8:2 by episode, balance, write Parquet."""
@@ -427,7 +428,7 @@ def evaluate(
 def sweep(
     data: Annotated[Path, typer.Argument(help="Dataset cut with the longest look-back.")],
     out: Annotated[Path, typer.Option(help="Output folder (lookback.csv, lookback.png).")],
-    lookbacks: Annotated[str, typer.Option(help="Comma-separated look-backs [s].")] = "1,2,3,4,5,6",
+    lookbacks: Annotated[str, typer.Option(help="Comma-separated look-backs (s).")] = "1,2,3,4,5,6",
     model: Annotated[str, typer.Option(help="Model to sweep.")] = "sta",
     seeds: Annotated[str, typer.Option(help="Comma-separated training seeds.")] = "0,1,2",
     max_epochs: Annotated[int, typer.Option(help="Upper bound on epochs.")] = 40,
@@ -490,7 +491,7 @@ def main(argv: list[str] | None = None) -> int:
         return 1
     except typer.TyperException as exc:  # usage errors (typer's own click): one line, exit 2
         message = exc.format_message() if hasattr(exc, "format_message") else str(exc)
-        err_console.print(f"[bold red]error:[/] {message}", highlight=False)
+        err_console.print(f"[bold red]error:[/] {escape(message)}", highlight=False)
         return 2
     return int(code or 0)
 
