@@ -58,18 +58,24 @@ def polygons_intersecting(
         ``(intersecting, will_intersect, translation)``: ``(K,)``, ``(K,)`` and ``(K, 2)``
         (the translation is 0 where ``will_intersect`` is False).
     """
+    # Layout (axis, point, pair): every reduction runs over a short leading axis, elementwise
+    # across the K pairs (NumPy reduces a short trailing axis slowly).
     k = a.shape[0]
-    edges = []
-    for poly in (a, b):
-        p1 = poly
-        p2 = np.roll(poly, -1, axis=1)
-        edges.append(np.stack([-p2[..., 1] + p1[..., 1], p2[..., 0] - p1[..., 0]], axis=-1))
-    normals = np.concatenate(edges, axis=1)  # (K, 8, 2): a's edges, then b's, in order
-    normals = normals / np.linalg.norm(normals, axis=-1, keepdims=True)
-    proj_a = np.einsum("kpd,kad->kap", a, normals)  # (K, 8, 4)
-    proj_b = np.einsum("kpd,kad->kap", b, normals)
-    min_a, max_a = proj_a.min(axis=2), proj_a.max(axis=2)
-    min_b, max_b = proj_b.min(axis=2), proj_b.max(axis=2)
+    pa = np.ascontiguousarray(np.moveaxis(a, 0, -1))  # (4, 2, K)
+    pb = np.ascontiguousarray(np.moveaxis(b, 0, -1))
+    normals = []
+    for poly in (pa, pb):  # a's edges, then b's, in polygon order, as highway-env loops
+        for e in range(4):
+            p1, p2 = poly[e], poly[(e + 1) % 4]
+            normals.append((-p2[1] + p1[1], p2[0] - p1[0]))
+    nx = np.array([n[0] for n in normals])  # (8, K)
+    ny = np.array([n[1] for n in normals])
+    norm = np.sqrt(nx**2 + ny**2)
+    nx, ny = nx / norm, ny / norm
+    proj_a = pa[None, :, 0] * nx[:, None] + pa[None, :, 1] * ny[:, None]  # (8, 4, K)
+    proj_b = pb[None, :, 0] * nx[:, None] + pb[None, :, 1] * ny[:, None]
+    min_a, max_a = proj_a.min(axis=1), proj_a.max(axis=1)  # (8, K)
+    min_b, max_b = proj_b.min(axis=1), proj_b.max(axis=1)
 
     def interval_distance(
         lo_a: FloatArray, hi_a: FloatArray, lo_b: FloatArray, hi_b: FloatArray
@@ -77,18 +83,21 @@ def polygons_intersecting(
         out: FloatArray = np.where(lo_a < lo_b, lo_b - hi_a, lo_a - hi_b)
         return out
 
-    intersecting = np.asarray(~(interval_distance(min_a, max_a, min_b, max_b) > 0).any(axis=1))
-    rel = displacement_a - displacement_b
-    vp = np.einsum("kad,kd->ka", normals, rel)
+    intersecting = np.asarray(~(interval_distance(min_a, max_a, min_b, max_b) > 0).any(axis=0))
+    rel = (displacement_a - displacement_b).T  # (2, K)
+    vp = nx * rel[0] + ny * rel[1]
     min_a = np.where(vp < 0, min_a + vp, min_a)
     max_a = np.where(vp < 0, max_a, max_a + vp)
     distance = interval_distance(min_a, max_a, min_b, max_b)
-    will_intersect = np.asarray(~(distance > 0).any(axis=1))
-    best = np.argmin(np.abs(distance), axis=1)  # first smallest, as the strict '<' loop
-    axis = normals[np.arange(k), best]
-    centre = a.mean(axis=1) - b.mean(axis=1)
-    sign = np.where(np.einsum("kd,kd->k", centre, axis) > 0, 1.0, -1.0)
-    translation = np.abs(distance[np.arange(k), best])[:, None] * sign[:, None] * axis
+    will_intersect = np.asarray(~(distance > 0).any(axis=0))
+    best = np.argmin(np.abs(distance), axis=0)  # first smallest, as the strict '<' loop
+    cols = np.arange(k)
+    axis = np.stack([nx[best, cols], ny[best, cols]], axis=1)  # (K, 2)
+    centre = (a[:, 0] + a[:, 1] + a[:, 2] + a[:, 3]) / 4 - (
+        b[:, 0] + b[:, 1] + b[:, 2] + b[:, 3]
+    ) / 4
+    sign = np.where(centre[:, 0] * axis[:, 0] + centre[:, 1] * axis[:, 1] > 0, 1.0, -1.0)
+    translation = np.abs(distance[best, cols])[:, None] * sign[:, None] * axis
     translation = np.where(will_intersect[:, None], translation, 0.0)
     return intersecting, will_intersect, translation
 

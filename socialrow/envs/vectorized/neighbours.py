@@ -74,28 +74,24 @@ def neighbour_table(
         lane, -1 for none.
     """
     n_lanes, n_worlds, n = members.shape
+    bw = np.arange(n_worlds)[:, None]
     order = np.argsort(np.where(alive, x, np.inf), axis=1, kind="stable")  # (B, N)
-    rank = np.empty_like(order)
-    np.put_along_axis(rank, order, np.arange(n)[None, :].repeat(n_worlds, axis=0), axis=1)
-    member_sorted = np.take_along_axis(members, order[None].repeat(n_lanes, axis=0), axis=2)
+    member_sorted = members[:, bw, order]  # (L, B, N)
     pos = np.arange(n)
     # next member strictly after each sorted position: reversed running minimum
-    nxt = np.where(member_sorted, pos, n)
-    nxt = np.minimum.accumulate(nxt[..., ::-1], axis=2)[..., ::-1]
-    nxt = np.concatenate([nxt[..., 1:], np.full((n_lanes, n_worlds, 1), n)], axis=2)
-    # previous member strictly before: running maximum
-    prv = np.where(member_sorted, pos, -1)
-    prv = np.maximum.accumulate(prv, axis=2)
-    prv = np.concatenate([np.full((n_lanes, n_worlds, 1), -1), prv[..., :-1]], axis=2)
-    padded = np.concatenate([order, np.full((n_worlds, 1), -1)], axis=1)  # index n -> -1
-    front_sorted = np.take_along_axis(padded[None].repeat(n_lanes, axis=0), nxt, axis=2)
-    rear_sorted = np.take_along_axis(
-        padded[None].repeat(n_lanes, axis=0), np.where(prv < 0, n, prv), axis=2
-    )
-    # back from sorted positions to slots: vehicle i sits at sorted position rank[i]
-    idx = rank[None].repeat(n_lanes, axis=0)
-    front = np.take_along_axis(front_sorted, idx, axis=2)
-    rear = np.take_along_axis(rear_sorted, idx, axis=2)
+    nxt = np.full((n_lanes, n_worlds, n + 1), n)
+    nxt[..., :n] = np.where(member_sorted, pos, n)
+    nxt = np.minimum.accumulate(nxt[..., ::-1], axis=2)[..., ::-1][..., 1:]
+    # previous member strictly before: running maximum, shifted by one (n stands for none)
+    running = np.maximum.accumulate(np.where(member_sorted, pos, -1), axis=2)
+    prv = np.full((n_lanes, n_worlds, n), n)
+    prv[..., 1:] = np.where(running[..., :-1] >= 0, running[..., :-1], n)
+    padded = np.concatenate([order, np.full((n_worlds, 1), -1)], axis=1)  # sorted pos n -> -1
+    front = np.empty((n_lanes, n_worlds, n), dtype=np.int64)
+    rear = np.empty((n_lanes, n_worlds, n), dtype=np.int64)
+    # back from sorted positions to slots: the vehicle at sorted position p is order[b, p]
+    front[:, bw, order] = padded[bw, nxt]
+    rear[:, bw, order] = padded[bw, prv]
     return np.moveaxis(front, 0, 2), np.moveaxis(rear, 0, 2)
 
 

@@ -26,6 +26,8 @@ Worlds are spawned with socialrow's own :func:`socialrow.envs.traffic.spawn` on 
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 from highway_env.road.lane import AbstractLane, StraightLane
 from highway_env.road.road import Road, RoadNetwork
@@ -48,7 +50,7 @@ from socialrow.envs.vectorized.kinematics import (
     closest_lane,
     steering_control,
 )
-from socialrow.envs.vectorized.neighbours import lane_members, neighbour_table, pick_lane
+from socialrow.envs.vectorized.neighbours import lane_members, neighbour_table
 from socialrow.envs.vectorized.state import BoolArray, FloatArray, IntArray, WorldState
 from socialrow.envs.vehicles import (
     ACCELERATION_BOUND_MPS2,
@@ -108,6 +110,25 @@ def spawn_world(config: EnvConfig, rng: np.random.Generator) -> tuple[WorldState
     state.ids[0] = np.arange(n)
     index = {id(v): k for k, v in enumerate(vehicles)}
     return state, np.array([index[id(a)] for a in agents], dtype=np.int64)
+
+
+_TWO_SQRT_AB = 2 * np.sqrt(-idm.COMFORT_ACC_MAX * idm.COMFORT_ACC_MIN)
+"""``2·√(a_c·b_c)`` of IDM's desired gap [m/s²]."""
+
+
+@dataclass(frozen=True)
+class _Kinematics:
+    """Flat ``(B·N,)`` views and per-step products of the state used by IDM/MOBIL."""
+
+    x: FloatArray
+    heading: FloatArray
+    speed: FloatArray
+    target_speed: FloatArray
+    delta: FloatArray
+    cos: FloatArray
+    sin: FloatArray
+    vx: FloatArray
+    vy: FloatArray
 
 
 class BatchedWorld:
@@ -191,73 +212,103 @@ class BatchedWorld:
     def act(self) -> None:
         """``Road.act()`` of every world: the NPCs' IDM/MOBIL and the agents' commands."""
         s = self.state
+        n_worlds, n = s.shape
         lanes = self.lanes_count
         alive = s.alive
-        npc = alive & ~s.is_agent & ~s.crashed
-        front_tab, rear_tab = self.neighbours()
-        target_pre = s.target_lane.copy()
-        target = s.target_lane.copy()
+        npc = (alive & ~s.is_agent & ~s.crashed).ravel()
+        front, rear = self._flat_neighbours()
+        kin = self._kinematics()
+        lane = s.lane.ravel()
+        target_pre = s.target_lane.ravel().copy()
+        target = target_pre.copy()
 
         # ---- agents: AgentVehicle.act; a lane change in progress is committed
-        bw = np.arange(self.num_worlds)[:, None]
-        slots = self.agent_slots
-        agent_alive = alive[bw, slots]
-        agent_ok = agent_alive & ~s.crashed[bw, slots]
-        lane_a = s.lane[bw, slots]
-        target_now = target[bw, slots]
-        lateral = s.y[bw, slots] - target_now * LANE_WIDTH_M
-        lateral_speed = s.speed[bw, slots] * np.sin(s.heading[bw, slots] - LANE_HEADING)
+        bw = np.arange(n_worlds)[:, None]
+        agent_flat = (self.agent_slots + bw * n).ravel()
+        agent_alive = alive.ravel()[agent_flat]
+        agent_ok = agent_alive & ~s.crashed.ravel()[agent_flat]
+        lane_a = lane[agent_flat]
+        target_now = target[agent_flat]
+        y_a = s.y.ravel()[agent_flat]
+        lateral = y_a - target_now * LANE_WIDTH_M
+        lateral_speed = kin.speed[agent_flat] * np.sin(kin.heading[agent_flat] - LANE_HEADING)
         approach = np.where(lateral > 0, -lateral_speed, lateral_speed)
         in_progress = (target_now != lane_a) | (approach > LANE_CHANGE_APPROACH_MPS)
-        change = agent_ok & (self.maneuver != MANEUVER_KEEP) & ~in_progress
-        wanted = lane_a + np.where(self.maneuver == MANEUVER_LEFT, -1, 1)
+        maneuver = self.maneuver.ravel()
+        wanted = lane_a + np.where(maneuver == MANEUVER_LEFT, -1, 1)
+        change = agent_ok & (maneuver != MANEUVER_KEEP) & ~in_progress
         change &= (wanted >= 0) & (wanted < lanes)
-        change &= self._reachable(s.x[bw, slots], s.y[bw, slots], wanted)
-        target_a = np.where(change, wanted, target[bw, slots])
-        target[bw, slots] = np.where(agent_alive, target_a, target[bw, slots])
+        change &= self._reachable(kin.x[agent_flat], y_a, wanted)
+        target[agent_flat] = np.where(change, wanted, target_now)
 
         # ---- NPCs: IDMVehicle.change_lane_policy, MOBIL branch
-        in_change = npc & (s.lane != target_pre)
-        decide = npc & ~in_change & (idm.LANE_CHANGE_DELAY < s.timer)
-        s.timer = np.where(decide, 0.0, s.timer)
-        own_front = pick_lane(front_tab, s.lane)
-        for side in (-1, 1):  # highway-env's side_lanes order; the later accepted lane wins
-            lane_c = s.lane + side
-            ok = decide & (lane_c >= 0) & (lane_c < lanes) & ~(np.abs(s.speed) < 1)
-            ok &= self._reachable(s.x, s.y, lane_c)
-            if ok.any():
-                accepted = self.mobil(side, (front_tab, rear_tab))
-                target = np.where(ok & accepted, lane_c, target)
+        in_change = npc & (lane != target_pre)
+        decide = npc & ~in_change & (idm.LANE_CHANGE_DELAY < s.timer.ravel())
+        rows = np.arange(n_worlds * n)
+        own_front = front[rows, lane]
+        if decide.any():
+            s.timer[decide.reshape(n_worlds, n)] = 0.0
+            own_rear = rear[rows, lane]
+            y = s.y.ravel()
+            speed_ok = ~(np.abs(kin.speed) < 1)
+            picks, lanes_c = [], []
+            for side in (-1, 1):  # highway-env's side_lanes order
+                lane_c = lane + side
+                ok = decide & (lane_c >= 0) & (lane_c < lanes) & speed_ok
+                ok &= self._reachable(kin.x, y, lane_c)
+                picks.append(np.nonzero(ok)[0])
+                lanes_c.append(lane_c[picks[-1]])
+            d = np.concatenate(picks)
+            if d.size:
+                lc = np.concatenate(lanes_c)
+                accepted = self._mobil_flat(kin, d, lc, front, rear, own_front[d], own_rear[d])
+                # left candidates come first: an accepted right lane overwrites (last wins)
+                target[d[accepted]] = lc[accepted]
 
         # ---- NPCs: abort a lane change when someone else is already changing into that lane
         if in_change.any():
-            target = self._abort_rule(in_change, target_pre, target)
-        s.target_lane = target
+            target = self._abort_rule(
+                in_change.reshape(n_worlds, n),
+                target_pre.reshape(n_worlds, n),
+                target.reshape(n_worlds, n),
+            ).ravel()
+        s.target_lane = target.reshape(n_worlds, n)
 
         # ---- controls
-        steer_npc = steering_control(s.y, s.heading, s.speed, target, LANE_WIDTH_M)
-        accel_npc = self._accel(s.delta, ego=None, front=own_front)
-        changing = s.lane != target
-        if changing.any():
-            target_front = pick_lane(front_tab, target)
-            accel_npc = np.where(
-                changing,
-                np.minimum(accel_npc, self._accel(s.delta, ego=None, front=target_front)),
-                accel_npc,
+        steering = s.steering.ravel().copy()
+        acceleration = s.acceleration.ravel().copy()
+        m = np.nonzero(npc)[0]
+        if m.size:
+            steering[m] = steering_control(
+                s.y.ravel()[m], kin.heading[m], kin.speed[m], target[m], LANE_WIDTH_M
             )
-        accel_npc = np.clip(accel_npc, -idm.ACC_MAX, idm.ACC_MAX)
-        s.steering = np.where(npc, steer_npc, s.steering)
-        s.acceleration = np.where(npc, accel_npc, s.acceleration)
-
-        ya, ha, va = s.y[bw, slots], s.heading[bw, slots], s.speed[bw, slots]
+            changing = lane[m] != target[m]
+            c = m[changing]
+            both = self._accel_flat(
+                kin,
+                kin.delta[np.concatenate([m, c])],
+                np.concatenate([m, c]),
+                np.concatenate([own_front[m], front[c, target[c]]]),
+            )
+            accel = both[: m.size]
+            accel[changing] = np.minimum(accel[changing], both[m.size :])
+            acceleration[m] = np.minimum(np.maximum(accel, -idm.ACC_MAX), idm.ACC_MAX)
         steer_a = steering_control(
-            ya, ha, va, target[bw, slots], LANE_WIDTH_M, self.steering_offset_rad
+            y_a,
+            kin.heading[agent_flat],
+            kin.speed[agent_flat],
+            target[agent_flat],
+            LANE_WIDTH_M,
+            self.steering_offset_rad.ravel(),
         )
-        crashed_a = s.crashed[bw, slots]
+        crashed_a = s.crashed.ravel()[agent_flat]
         steer_a = np.where(crashed_a, 0.0, steer_a)
-        accel_a = np.where(crashed_a, 0.0, self.acceleration_mps2)
-        s.steering[bw, slots] = np.where(agent_alive, steer_a, s.steering[bw, slots])
-        s.acceleration[bw, slots] = np.where(agent_alive, accel_a, s.acceleration[bw, slots])
+        accel_a = np.where(crashed_a, 0.0, self.acceleration_mps2.ravel())
+        live = agent_flat[agent_alive]
+        steering[live] = steer_a[agent_alive]
+        acceleration[live] = accel_a[agent_alive]
+        s.steering = steering.reshape(n_worlds, n)
+        s.acceleration = acceleration.reshape(n_worlds, n)
 
     def physics_step(self) -> None:
         """``Road.step(dt)``: timers, the bicycle model and the collision test."""
@@ -346,38 +397,39 @@ class BatchedWorld:
         members = lane_members(s.x, s.y, s.alive, self.lanes_count, LANE_WIDTH_M, LANE_LENGTH_M)
         return neighbour_table(s.x, s.alive, members)
 
-    def mobil(self, side: int, tables: tuple[IntArray, IntArray] | None = None) -> BoolArray:
+    def mobil(self, side: int) -> BoolArray:
         """``IDMVehicle.mobil(lane + side)`` of every vehicle as the deciding one, ``(B, N)``.
 
         Only the model's verdict: the lane's existence, reachability, the timer and the speed
-        condition of ``change_lane_policy`` are checked by :meth:`act`.
+        condition of ``change_lane_policy`` are checked by :meth:`act` (False here for a lane
+        outside the road).
 
         Args:
             side: -1 (lane to the left, id − 1) or +1.
-            tables: :meth:`neighbours` if already computed.
         """
         s = self.state
-        front_tab, rear_tab = tables if tables is not None else self.neighbours()
-        lane_c = s.lane + side
-        own_front, own_rear = pick_lane(front_tab, s.lane), pick_lane(rear_tab, s.lane)
-        new_front, new_rear = pick_lane(front_tab, lane_c), pick_lane(rear_tab, lane_c)
-        return idm.mobil_accepts(
-            self_new=self._accel(s.delta, ego=None, front=new_front),
-            self_old=self._accel(s.delta, ego=None, front=own_front),
-            new_follower_old=self._accel(s.delta, ego=new_rear, front=new_front),
-            new_follower_new=self._accel(s.delta, ego=new_rear, front=None),
-            old_follower_old=self._accel(s.delta, ego=own_rear, front=None),
-            old_follower_new=self._accel(s.delta, ego=own_rear, front=own_front),
-        )
+        front, rear = self._flat_neighbours()
+        kin = self._kinematics()
+        rows = np.arange(s.x.size)
+        lane = s.lane.ravel()
+        lane_c = np.clip(lane + side, 0, self.lanes_count - 1)
+        out = self._mobil_flat(kin, rows, lane_c, front, rear, front[rows, lane], rear[rows, lane])
+        valid = (lane + side >= 0) & (lane + side < self.lanes_count)
+        result: BoolArray = (out & valid).reshape(s.shape)
+        return result
 
     def idm(self, lane: IntArray | None = None) -> FloatArray:
         """``IDMVehicle.acceleration(self, *road.neighbour_vehicles(self, lane))`` of every
         vehicle behind its leader in ``lane`` (default: its own lane), unclipped, ``(B, N)``
         [m/s²]."""
         s = self.state
-        front_tab, _ = self.neighbours()
-        front = pick_lane(front_tab, s.lane if lane is None else lane)
-        return self._accel(s.delta, ego=None, front=front)
+        front, _ = self._flat_neighbours()
+        kin = self._kinematics()
+        rows = np.arange(s.x.size)
+        lanes = (s.lane if lane is None else lane).ravel()
+        accel = self._accel_flat(kin, kin.delta, rows, front[rows, lanes])
+        out: FloatArray = accel.reshape(s.shape)
+        return out
 
     # ------------------------------------------------------------------ internals
     def _reachable(self, x: FloatArray, y: FloatArray, lane: IntArray) -> BoolArray:
@@ -388,35 +440,76 @@ class BatchedWorld:
         )
         return out
 
-    def _accel(
-        self, delta: FloatArray, *, ego: IntArray | None, front: IntArray | None
-    ) -> FloatArray:
-        """IDM acceleration, with the deciding vehicle's δ, of ``ego`` behind ``front``.
+    def _flat_neighbours(self) -> tuple[IntArray, IntArray]:
+        """:meth:`neighbours` as flat indices ``b·N + slot`` (-1 for none), ``(B·N, L)``."""
+        front, rear = self.neighbours()
+        n_worlds, n, lanes = front.shape
+        offset = (np.arange(n_worlds) * n)[:, None, None]
+        front_flat = np.where(front >= 0, front + offset, -1).reshape(n_worlds * n, lanes)
+        rear_flat = np.where(rear >= 0, rear + offset, -1).reshape(n_worlds * n, lanes)
+        return front_flat, rear_flat
 
-        ``ego=None`` is the deciding vehicle itself, ``front=None`` the deciding vehicle as the
-        leader; otherwise slots (``-1`` = none) per deciding vehicle, ``(B, N)``.
-        """
+    def _kinematics(self) -> _Kinematics:
         s = self.state
-        bw = np.arange(self.num_worlds)[:, None]
+        heading = s.heading.ravel()
+        speed = s.speed.ravel()
+        cos, sin = np.cos(heading), np.sin(heading)
+        return _Kinematics(
+            x=s.x.ravel(),
+            heading=heading,
+            speed=speed,
+            target_speed=s.target_speed.ravel(),
+            delta=s.delta.ravel(),
+            cos=cos,
+            sin=sin,
+            vx=speed * cos,
+            vy=speed * sin,
+        )
 
-        def take(values: FloatArray, who: IntArray | None) -> FloatArray:
-            if who is None:
-                return values
-            out: FloatArray = values[bw, np.maximum(who, 0)]
-            return out
+    def _accel_flat(
+        self, kin: _Kinematics, delta: FloatArray, ego: IntArray, front: IntArray
+    ) -> FloatArray:
+        """``IDMVehicle.acceleration(ego, front)`` with exponents ``delta`` (the deciding
+        vehicles'), for flat vehicle indices ``ego`` and ``front`` (-1 = none), ``(M,)``.
 
-        ego_x, front_x = take(s.x, ego), take(s.x, front)
-        return idm.idm_acceleration(
-            take(s.speed, ego),
-            take(s.target_speed, ego),
-            take(s.heading, ego),
-            delta,
-            self.config.speed_limit_mps,
-            ego_present=True if ego is None else ego >= 0,
-            front_present=True if front is None else front >= 0,
-            front_gap_m=front_x - ego_x,
-            front_speed=take(s.speed, front),
-            front_heading=take(s.heading, front),
+        The same formula as :func:`.idm.idm_acceleration`, on precomputed velocities.
+        """
+        e, f = np.maximum(ego, 0), np.maximum(front, 0)
+        v = kin.speed[e]
+        v0 = np.minimum(np.maximum(kin.target_speed[e], 0), self.config.speed_limit_mps)
+        free = idm.COMFORT_ACC_MAX * (
+            1 - np.power(np.maximum(v, 0) / np.abs(idm.not_zero(v0)), delta)
+        )
+        dv = (kin.vx[e] - kin.vx[f]) * kin.cos[e] + (kin.vy[e] - kin.vy[f]) * kin.sin[e]
+        d_star = idm.DISTANCE_WANTED + v * idm.TIME_WANTED + v * dv / _TWO_SQRT_AB
+        gap = kin.x[f] - kin.x[e]
+        interaction = idm.COMFORT_ACC_MAX * np.power(d_star / idm.not_zero(gap), 2)
+        out: FloatArray = np.where(ego >= 0, np.where(front >= 0, free - interaction, free), 0.0)
+        return out
+
+    def _mobil_flat(
+        self,
+        kin: _Kinematics,
+        d: IntArray,
+        lane_c: IntArray,
+        front: IntArray,
+        rear: IntArray,
+        own_front: IntArray,
+        own_rear: IntArray,
+    ) -> BoolArray:
+        """MOBIL verdicts of the deciding vehicles ``d`` (flat indices) for lanes ``lane_c``."""
+        new_front, new_rear = front[d, lane_c], rear[d, lane_c]
+        # the six IDM accelerations of IDMVehicle.mobil in one vectorized call
+        egos = np.concatenate([d, d, new_rear, new_rear, own_rear, own_rear])
+        fronts = np.concatenate([new_front, own_front, new_front, d, d, own_front])
+        a = self._accel_flat(kin, np.tile(kin.delta[d], 6), egos, fronts).reshape(6, d.size)
+        return idm.mobil_accepts(
+            self_new=a[0],
+            self_old=a[1],
+            new_follower_old=a[2],
+            new_follower_new=a[3],
+            old_follower_old=a[4],
+            old_follower_new=a[5],
         )
 
     def _abort_rule(self, in_change: BoolArray, target_pre: IntArray, target: IntArray) -> IntArray:
