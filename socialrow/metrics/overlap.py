@@ -216,14 +216,9 @@ def candidate_pairs(
 
 def _bounds(q: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
     """``(x_min, x_max, y_min, y_max)`` of ``(N, 4, 2)`` quads, each ``(N,)``."""
-    x0, x1, x2, x3 = q[:, 0, 0], q[:, 1, 0], q[:, 2, 0], q[:, 3, 0]
-    y0, y1, y2, y3 = q[:, 0, 1], q[:, 1, 1], q[:, 2, 1], q[:, 3, 1]
-    return (
-        np.minimum(np.minimum(x0, x1), np.minimum(x2, x3)),
-        np.maximum(np.maximum(x0, x1), np.maximum(x2, x3)),
-        np.minimum(np.minimum(y0, y1), np.minimum(y2, y3)),
-        np.maximum(np.maximum(y0, y1), np.maximum(y2, y3)),
-    )
+    lo = np.minimum.reduce(q, axis=1)  # the ufunc's reduce: half the cost of q.min(axis=1)
+    hi = np.maximum.reduce(q, axis=1)
+    return lo[:, 0], hi[:, 0], lo[:, 1], hi[:, 1]
 
 
 _DENSE_PAIRS = 1024
