@@ -150,15 +150,18 @@ def closest_lane(
     The distance of lane l is ``|lateral| + max(s − length, 0) + max(−s, 0) + |wrap(ψ − 0)|``;
     the first lane with the smallest distance wins (``np.argmin``).
     """
-    lanes = np.arange(lanes_count, dtype=np.float64) * lane_width_m
-    lateral = y[..., None] - lanes
-    s = x[..., None]
-    angle = np.abs(wrap_to_pi(heading - LANE_HEADING))[..., None]
-    distance = (
-        np.abs(lateral) + np.maximum(s - lane_length_m, 0) + np.maximum(0 - s, 0) + 1.0 * angle
-    )
-    out: IntArray = np.argmin(distance, axis=-1).astype(np.int64)
-    return out
+    # the terms shared by all lanes, then lane by lane (a strict '<' keeps the first minimum,
+    # as np.argmin; NumPy's argmin over a short trailing axis is slow)
+    past_end, before_start = np.maximum(x - lane_length_m, 0), np.maximum(0 - x, 0)
+    angle = 1.0 * np.abs(wrap_to_pi(heading - LANE_HEADING))
+    best = np.zeros(np.shape(x), dtype=np.int64)
+    best_distance = np.abs(y - 0 * lane_width_m) + past_end + before_start + angle
+    for lane in range(1, lanes_count):
+        distance = np.abs(y - lane * lane_width_m) + past_end + before_start + angle
+        closer = distance < best_distance
+        best = np.where(closer, lane, best)
+        best_distance = np.where(closer, distance, best_distance)
+    return best
 
 
 def on_road(

@@ -75,24 +75,27 @@ def neighbour_table(
     """
     n_lanes, n_worlds, n = members.shape
     bw = np.arange(n_worlds)[:, None]
+    bw3 = bw[..., None]
     order = np.argsort(np.where(alive, x, np.inf), axis=1, kind="stable")  # (B, N)
-    member_sorted = members[:, bw, order]  # (L, B, N)
-    pos = np.arange(n)
-    # next member strictly after each sorted position: reversed running minimum
-    nxt = np.full((n_lanes, n_worlds, n + 1), n)
-    nxt[..., :n] = np.where(member_sorted, pos, n)
-    nxt = np.minimum.accumulate(nxt[..., ::-1], axis=2)[..., ::-1][..., 1:]
-    # previous member strictly before: running maximum, shifted by one (n stands for none)
-    running = np.maximum.accumulate(np.where(member_sorted, pos, -1), axis=2)
-    prv = np.full((n_lanes, n_worlds, n), n)
-    prv[..., 1:] = np.where(running[..., :-1] >= 0, running[..., :-1], n)
-    padded = np.concatenate([order, np.full((n_worlds, 1), -1)], axis=1)  # sorted pos n -> -1
-    front = np.empty((n_lanes, n_worlds, n), dtype=np.int64)
-    rear = np.empty((n_lanes, n_worlds, n), dtype=np.int64)
+    # lanes last, in x order: the running min / max run over axis 1 for every lane at once
+    member_sorted = np.moveaxis(members, 0, 2)[bw, order]  # (B, N, L)
+    pos = np.arange(n)[None, :, None]
+    # nearest member at or after each sorted position (reversed running minimum; n = none)
+    after = np.minimum.accumulate(np.where(member_sorted, pos, n)[:, ::-1], axis=1)[:, ::-1]
+    # nearest member at or before (running maximum; -1 = none)
+    before = np.maximum.accumulate(np.where(member_sorted, pos, -1), axis=1)
+    padded = np.concatenate([order, np.full((n_worlds, 1), -1)], axis=1)  # position n -> -1
+    front_sorted = np.full((n_worlds, n, n_lanes), -1)
+    front_sorted[:, :-1] = padded[bw3, after[:, 1:]]  # strictly after
+    rear_sorted = np.full((n_worlds, n, n_lanes), -1)
+    prev = before[:, :-1]  # strictly before
+    rear_sorted[:, 1:] = np.where(prev >= 0, order[bw3, np.maximum(prev, 0)], -1)
     # back from sorted positions to slots: the vehicle at sorted position p is order[b, p]
-    front[:, bw, order] = padded[bw, nxt]
-    rear[:, bw, order] = padded[bw, prv]
-    return np.moveaxis(front, 0, 2), np.moveaxis(rear, 0, 2)
+    front = np.empty_like(front_sorted)
+    rear = np.empty_like(rear_sorted)
+    front[bw, order] = front_sorted
+    rear[bw, order] = rear_sorted
+    return front, rear
 
 
 def pick_lane(table: IntArray, lane: IntArray) -> IntArray:

@@ -1,0 +1,254 @@
+"""Steps per second of stock highway-env against socialrow's vectorized engine, in one run.
+
+For every vehicle count (50 / 100 / 150 NPCs, 4 controlled vehicles), measured in alternating
+blocks of a few steps so that load changes on the machine hit both sides alike (the helpers of
+``bench/env_speed.py``):
+
+* ``stock full``: highway-env's ``highway-v0`` ``env.step`` (Kinematics observation, 10 Hz;
+  ``env_speed.highway_config``), IDLE for every controlled vehicle;
+* ``stock world``: its ``road.act(); road.step(dt)`` only;
+* ``vec B=1 full``: ``socialrow.envs.parallel_env(engine="vectorized")``'s ``env.step`` with
+  its observation, SCE reward and the whole metrics layer (A_ROW boxes and violation events of
+  every vehicle, THW/TTC, episode recorder), agents driven by the ``idm`` rule agent (not timed);
+* ``vec B=1 world``: :meth:`BatchedWorld.step` of one world (IDM/MOBIL, controller, bicycle
+  model, collisions, recycling), agents holding their lane at the IDM acceleration of their
+  lane (computed outside the timed region);
+* ``vec B=64 world`` / ``vec B=64 full``: 64 worlds per step, as ``BatchedWorld.step`` and as
+  :class:`socialrow.envs.vectorized.VectorEnv` ``step`` (the full per-world metrics layer);
+  reported as vehicle-steps/s (worlds × vehicles × steps / s).
+
+The vectorized worlds hold the same number of vehicles as the stock road: socialrow's density
+preset ``medium`` (100 veh/km over all lanes) on a stretch of ``1000 · vehicles / 100`` m.
+
+Usage::
+
+    python bench/vector_speed.py                 # 50/100/150 vehicles, 60 timed steps
+    python bench/vector_speed.py --quick         # 50 vehicles, 15 steps: a smoke run
+    python bench/vector_speed.py --json bench/results/vector_speed.json
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import sys
+import time
+from collections.abc import Callable, Sequence
+from importlib.metadata import version
+from pathlib import Path
+from typing import Any
+
+import gymnasium
+import numpy as np
+from highway_env.envs.highway_env import HighwayEnv
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))  # env_speed's helpers
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # run from a checkout
+
+from env_speed import IDLE, WARMUP, _interleaved, highway_config
+
+from socialrow.agents import load
+from socialrow.envs import parallel_env
+from socialrow.envs.config import EnvConfig
+from socialrow.envs.vectorized import BatchedWorld, VectorEnv
+
+VEHICLES: tuple[int, ...] = (50, 100, 150)
+AGENTS = 4
+DENSITY_VEH_KM = 100.0
+"""Density of the vectorized worlds [veh/km, all lanes]; the stretch is sized to the count."""
+WORLDS = 64
+LONG = {"duration_s": 1e4, "route_length_m": 1e9}  # never truncated, never arriving
+
+
+def vector_config(n_vehicles: int) -> dict[str, Any]:
+    """EnvConfig options of a world holding ``n_vehicles`` NPCs plus the agents."""
+    total = n_vehicles + AGENTS
+    return {
+        "density": DENSITY_VEH_KM,
+        "n_agents": AGENTS,
+        "stretch_m": 1000.0 * total / DENSITY_VEH_KM,
+        **LONG,
+    }
+
+
+def stock_env(n_vehicles: int) -> HighwayEnv:
+    env = HighwayEnv(config=highway_config(n_vehicles, AGENTS))
+    env.reset(seed=0)
+    return env
+
+
+def vec_env_stepper(n_vehicles: int) -> Callable[[], None]:
+    """``env.step`` of the vectorized PettingZoo env; only ``env.step`` is timed."""
+    env = parallel_env(engine="vectorized", seed=0, **vector_config(n_vehicles))
+    drivers = {a: load("idm") for a in env.possible_agents}
+    state: dict[str, Any] = {}
+
+    def reset() -> None:
+        for k, driver in enumerate(drivers.values()):
+            driver.reset(seed=k)
+        state["obs"], state["infos"] = env.reset()
+
+    reset()
+    timer = {"t": 0.0}
+
+    def step() -> None:
+        if not env.agents:
+            reset()
+        actions = {a: drivers[a].act(state["obs"][a], state["infos"][a]) for a in env.agents}
+        start = time.perf_counter()
+        state["obs"], _, _, _, state["infos"] = env.step(actions)
+        timer["t"] += time.perf_counter() - start
+
+    step.timer = timer  # type: ignore[attr-defined]
+    return step
+
+
+def world_stepper(n_vehicles: int, num_worlds: int) -> Callable[[], None]:
+    """``BatchedWorld.step`` of ``num_worlds`` worlds; the agents' IDM command is not timed."""
+    config = EnvConfig.build(**vector_config(n_vehicles))
+    world = BatchedWorld(config, num_worlds)
+    for b in range(num_worlds):
+        world.reset_world(b, gymnasium.utils.seeding.np_random(b)[0])
+    bw = np.arange(num_worlds)[:, None]
+    keep = np.ones((num_worlds, AGENTS), dtype=np.int64)
+    zero = np.zeros((num_worlds, AGENTS))
+    timer = {"t": 0.0}
+
+    def step() -> None:
+        accel = np.clip(world.idm()[bw, world.agent_slots], -5.0, 5.0)
+        world.command(keep, zero, accel)
+        start = time.perf_counter()
+        world.step()
+        timer["t"] += time.perf_counter() - start
+
+    step.timer = timer  # type: ignore[attr-defined]
+    return step
+
+
+def vector_env_stepper(n_vehicles: int, num_worlds: int) -> Callable[[], None]:
+    """``VectorEnv.step`` of ``num_worlds`` worlds (keep lane, IDM acceleration not timed)."""
+    venv = VectorEnv(EnvConfig.build(**vector_config(n_vehicles)), num_worlds, seed=0)
+    venv.reset()
+    world = venv.world
+    bw = np.arange(num_worlds)[:, None]
+    maneuver = np.ones((num_worlds, AGENTS), dtype=np.int64)
+    timer = {"t": 0.0}
+
+    def step() -> None:
+        accel = np.clip(world.idm()[bw, world.agent_slots], -5.0, 5.0)
+        control = np.stack([np.zeros_like(accel), accel], axis=-1)
+        start = time.perf_counter()
+        venv.step({"maneuver": maneuver, "control": control})
+        timer["t"] += time.perf_counter() - start
+
+    step.timer = timer  # type: ignore[attr-defined]
+    return step
+
+
+def timed_rate(
+    stock_step: Callable[[], object], stepper: Callable[[], None], steps: int
+) -> tuple[float, float]:
+    """Interleave ``stock_step`` and ``stepper``; return (stock steps/s, stepper steps/s), the
+    latter from the time spent inside its own timed region."""
+    rate_stock, _ = _interleaved(stock_step, stepper, steps)
+    timer = stepper.timer  # type: ignore[attr-defined]
+    # _interleaved runs WARMUP untimed steps first: their time is in the timer too
+    return rate_stock, (steps + WARMUP) / timer["t"]
+
+
+def run_cell(n_vehicles: int, steps: int, steps_b64: int) -> dict[str, Any]:
+    total = n_vehicles + AGENTS
+    stock = stock_env(n_vehicles)
+    action = (IDLE,) * AGENTS
+    dt = 1 / stock.config["simulation_frequency"]
+
+    def stock_full() -> None:
+        stock.step(action)
+
+    def stock_world() -> None:
+        stock.road.act()
+        stock.road.step(dt)
+
+    full_stock, vec1_full = timed_rate(stock_full, vec_env_stepper(n_vehicles), steps)
+    world_stock, vec1_world = timed_rate(stock_world, world_stepper(n_vehicles, 1), steps)
+    world_stock_b, vec64_world = timed_rate(
+        stock_world, world_stepper(n_vehicles, WORLDS), steps_b64
+    )
+    _, vec64_full = timed_rate(stock_world, vector_env_stepper(n_vehicles, WORLDS), steps_b64)
+    return {
+        "vehicles": total,
+        "agents": AGENTS,
+        "stock_full_steps_s": full_stock,
+        "vec_b1_full_steps_s": vec1_full,
+        "b1_full_ratio": vec1_full / full_stock,
+        "stock_world_steps_s": world_stock,
+        "vec_b1_world_steps_s": vec1_world,
+        "b1_world_ratio": vec1_world / world_stock,
+        "stock_world_vehicle_steps_s": world_stock_b * total,
+        "vec_b64_world_vehicle_steps_s": vec64_world * WORLDS * total,
+        "b64_world_ratio": vec64_world * WORLDS / world_stock_b,
+        "vec_b64_full_vehicle_steps_s": vec64_full * WORLDS * total,
+    }
+
+
+HEADER = (
+    f"{'veh':>4} | {'stock full':>10} {'vec B=1':>8} {'ratio':>7} | {'stock world':>11} "
+    f"{'vec B=1':>8} {'ratio':>7} | {'B=64 world veh-st/s':>19} {'vs stock':>8} | "
+    f"{'B=64 full veh-st/s':>18}"
+)
+
+
+def format_row(row: dict[str, Any]) -> str:
+    return (
+        f"{row['vehicles']:4d} | {row['stock_full_steps_s']:10.1f} "
+        f"{row['vec_b1_full_steps_s']:8.1f} "
+        f"{row['b1_full_ratio']:6.1f}x | {row['stock_world_steps_s']:11.1f} "
+        f"{row['vec_b1_world_steps_s']:8.1f} {row['b1_world_ratio']:6.1f}x | "
+        f"{row['vec_b64_world_vehicle_steps_s']:19,.0f} {row['b64_world_ratio']:7.0f}x | "
+        f"{row['vec_b64_full_vehicle_steps_s']:18,.0f}"
+    )
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the benchmark; print the table and optionally write JSON. Returns the exit status."""
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--quick", action="store_true", help="50 vehicles, 15 steps")
+    parser.add_argument("--steps", type=int, default=None, help="timed steps per measurement")
+    parser.add_argument("--json", type=Path, default=None, help="write the results here")
+    args = parser.parse_args(argv)
+    steps = args.steps or (15 if args.quick else 60)
+    vehicles = (50,) if args.quick else VEHICLES
+    print(
+        f"{AGENTS} controlled vehicles, 10 Hz, one process; steps/s unless marked; "
+        f"{steps} timed steps (B=64: {max(steps // 3, 5)})"
+    )
+    print(HEADER)
+    rows = []
+    for n_vehicles in vehicles:
+        row = run_cell(n_vehicles, steps, max(steps // 3, 5))
+        rows.append(row)
+        print(format_row(row), flush=True)
+    if args.json is not None:
+        payload = {
+            "meta": {
+                "steps": steps,
+                "worlds": WORLDS,
+                "density_veh_km": DENSITY_VEH_KM,
+                "python": platform.python_version(),
+                "highway_env": version("highway-env"),
+                "numpy": np.__version__,
+                "machine": platform.machine(),
+                "cpu_count": os.cpu_count(),
+                "load_average": os.getloadavg(),
+            },
+            "rows": rows,
+        }
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        args.json.write_text(json.dumps(payload, indent=2) + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
