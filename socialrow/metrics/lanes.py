@@ -88,13 +88,20 @@ def _direction_centres(
     from scipy.ndimage import gaussian_filter1d
     from scipy.signal import find_peaks
 
-    z2 = np.sum(weight * np.exp(2j * heading))
+    # Real arithmetic throughout (complex exponentials of every row cost 4× as much), and
+    # cos 2θ = 2cos²θ − 1, sin 2θ = 2 sinθ cosθ from the one cos/sin pass.
+    cos_h, sin_h = np.cos(heading), np.sin(heading)
+    wc, ws = weight * cos_h, weight * sin_h
+    z2 = complex(2.0 * np.dot(wc, cos_h) - float(weight.sum()), 2.0 * np.dot(ws, cos_h))
+    del cos_h, sin_h
     ref = float(np.angle(z2) / 2.0) if abs(z2) > 1e-9 * max(float(weight.sum()), 1.0) else 0.0
     nbins = _DIRECTION_BINS
     width = 2 * np.pi / nbins
     rel = np.mod(heading - ref, 2 * np.pi)
     idx = np.minimum((rel / width).astype(np.int64), nbins - 1)
+    del rel
     hist = np.bincount(idx, weights=weight, minlength=nbins)
+    del idx
     dens = gaussian_filter1d(hist, sigma=_DIRECTION_SIGMA_RAD / width, mode="wrap")
     tiled = np.concatenate([dens, dens, dens])
     peaks, _ = find_peaks(
@@ -104,15 +111,15 @@ def _direction_centres(
     )
     peaks = peaks[(peaks >= nbins) & (peaks < 2 * nbins)] - nbins
     if peaks.size == 0:
-        return np.array([float(np.angle(np.sum(weight * np.exp(1j * heading))))])
+        return np.array([float(np.arctan2(ws.sum(), wc.sum()))])
     centres = ref + (peaks + 0.5) * width
     # refine each centre: circular mean of the headings within half a separation of it
     out = []
     for c in centres:
-        d = np.abs(np.angle(np.exp(1j * (heading - c))))
+        d = np.abs(np.mod(heading - c + np.pi, 2 * np.pi) - np.pi)
         near = d <= 0.5 * min_separation_rad
-        z = np.sum(weight[near] * np.exp(1j * heading[near]))
-        out.append(float(np.angle(z)) if abs(z) > 0 else float(c))
+        zc, zs = float(wc[near].sum()), float(ws[near].sum())
+        out.append(float(np.arctan2(zs, zc)) if (zc, zs) != (0.0, 0.0) else float(c))
     return np.asarray(out)
 
 
@@ -157,15 +164,18 @@ def road_frames(
             group[closer] = g
             best = np.where(closer, dist, best)
         del best
-    c, s = np.cos(directions[group]), np.sin(directions[group])
+    g = directions.size
+    if g == 1:  # one direction: scalar cos/sin, no per-row gathers
+        c, s = float(np.cos(directions[0])), float(np.sin(directions[0]))
+    else:
+        c, s = np.cos(directions[group]), np.sin(directions[group])
     s_m = x * c + y * s
     lat = -x * s + y * c
-    g = directions.size
-    lo = np.full(g, np.inf)
-    hi = np.full(g, -np.inf)
-    np.minimum.at(lo, group, s_m)
-    np.maximum.at(hi, group, s_m)
-    stretch = np.where(np.isfinite(lo), hi - lo, 0.0)
+    stretch = np.zeros(g)
+    for k in range(g):  # a few groups: masked min/max beat np.minimum.at's per-row loop
+        s_k = s_m if g == 1 else s_m[group == k]
+        if s_k.size:
+            stretch[k] = float(s_k.max()) - float(s_k.min())
     return RoadFrames(directions, group, s_m, lat, stretch)
 
 
@@ -200,35 +210,38 @@ def _split_offsets(offsets: FloatArray, lane_width_m: float) -> FloatArray:
 
 
 def _smooth_visits(lane: IntArray, vehicle_id: IntArray, min_dwell_rows: int) -> IntArray:
-    """Replaces visits shorter than ``min_dwell_rows`` rows by the lane before (or after)."""
+    """Replaces visits shorter than ``min_dwell_rows`` rows by the lane before (or after).
+
+    Works on runs (maximal stretches of one vehicle in one lane), not rows: the runs are few,
+    so after two gathers and one comparison over the rows everything is per run.
+    """
     if min_dwell_rows <= 1 or lane.size == 0:
         return lane
-    order, _code, _starts = _vehicle_order(vehicle_id)
+    order = np.argsort(vehicle_id, kind="stable")
     lv = lane[order]
     vv = vehicle_id[order]
     n = lv.size
-    new_run = np.ones(n, dtype=bool)
-    new_run[1:] = (lv[1:] != lv[:-1]) | (vv[1:] != vv[:-1])
+    new_vehicle = np.empty(n, dtype=bool)
+    new_vehicle[0] = True
+    np.not_equal(vv[1:], vv[:-1], out=new_vehicle[1:])
+    new_run = new_vehicle.copy()
+    new_run[1:] |= lv[1:] != lv[:-1]
     run_start = np.flatnonzero(new_run)
     run_len = np.diff(np.append(run_start, n))
-    run_id = np.cumsum(new_run) - 1
-    seg_new = np.ones(n, dtype=bool)
-    seg_new[1:] = vv[1:] != vv[:-1]
-    seg_start_idx = np.flatnonzero(seg_new)
-    seg_len = np.diff(np.append(seg_start_idx, n))
-    seg_start = np.repeat(seg_start_idx, seg_len)
-    seg_end = seg_start + np.repeat(seg_len, seg_len)
-    valid = run_len[run_id] >= min_dwell_rows
-    ar = np.arange(n)
-    fwd = np.where(valid, ar, -1)
-    np.maximum.accumulate(fwd, out=fwd)
-    ok_f = fwd >= seg_start
-    bwd = np.where(valid, ar, n)
-    bwd = np.minimum.accumulate(bwd[::-1])[::-1]
-    ok_b = bwd < seg_end
-    src = np.where(ok_f, fwd, np.where(ok_b, bwd, ar))
+    valid = run_len >= min_dwell_rows
+    if valid.all():
+        return lane
+    runs = np.arange(run_start.size)
+    first_run = new_vehicle[run_start]  # the run opens its vehicle's rows
+    seg_first = np.maximum.accumulate(np.where(first_run, runs, 0))
+    last_run = np.append(first_run[1:], True)
+    seg_last = np.minimum.accumulate(np.where(last_run, runs, runs.size)[::-1])[::-1]
+    fwd = np.maximum.accumulate(np.where(valid, runs, -1))  # last valid run at or before
+    bwd = np.minimum.accumulate(np.where(valid, runs, runs.size)[::-1])[::-1]  # first after
+    src = np.where(fwd >= seg_first, fwd, np.where(bwd <= seg_last, bwd, runs))
+    run_lane = lv[run_start]
     out = np.empty_like(lane)
-    out[order] = lv[src]
+    out[order] = np.repeat(run_lane[src], run_len)
     return out
 
 
