@@ -54,6 +54,9 @@ BLOCK = 5
 """Steps run on one env before switching to the other [steps]."""
 WARMUP = 3
 """Untimed steps before each measurement [steps]."""
+CLOCK: Callable[[], float] = time.process_time
+"""The timer: this process's CPU time by default (steady on a machine shared with other
+jobs, which stretch wall time but not the work done); ``--clock wall`` for wall time."""
 
 
 @dataclass
@@ -72,8 +75,10 @@ class Cell:
     identical: bool
     socialrow: float | None = None
     """socialrow's env, steps/s (idm agents, env.step only)."""
+    socialrow_stock: float | None = None
+    """Stock highway-env's full step, steps/s, measured interleaved with socialrow's env."""
     socialrow_ratio: float | None = None
-    """socialrow's env against stock highway-env's full step."""
+    """socialrow's env against stock highway-env's full step (same interleaved run)."""
     metrics_share: float | None = None
     """Share of socialrow's step spent in the metrics layer."""
 
@@ -117,23 +122,29 @@ def world_state(env: HighwayEnv) -> list[tuple[Any, ...]]:
 
 
 def _interleaved(
-    step_a: Callable[[], object], step_b: Callable[[], object], steps: int
+    step_a: Callable[[], object],
+    step_b: Callable[[], object],
+    steps: int,
+    on_start: Callable[[], None] | None = None,
 ) -> tuple[float, float]:
-    """Run both step functions ``steps`` times in alternating blocks; steps/s of each."""
+    """Run both step functions ``steps`` times in alternating blocks; steps/s of each.
+    ``on_start`` is called after the untimed warm-up steps."""
     for _ in range(WARMUP):
         step_a()
         step_b()
+    if on_start is not None:
+        on_start()
     time_a = time_b = 0.0
     done = 0
     while done < steps:
         block = min(BLOCK, steps - done)
-        start = time.perf_counter()
+        start = CLOCK()
         for _ in range(block):
             step_a()
-        middle = time.perf_counter()
+        middle = CLOCK()
         for _ in range(block):
             step_b()
-        time_b += time.perf_counter() - middle
+        time_b += CLOCK() - middle
         time_a += middle - start
         done += block
     return steps / time_a, steps / time_b
@@ -166,20 +177,20 @@ def bench_full(n_vehicles: int, n_agents: int, steps: int, seed: int = 0) -> tup
 
 
 # ------------------------------------------------------------------------------------------------
-# Hook: socialrow's own PettingZoo env. Skipped (None) while socialrow.envs.parallel_env does not
-# import or cannot build the cell.
+# socialrow's own PettingZoo env, stepped in alternating blocks with stock highway-env.
 # ------------------------------------------------------------------------------------------------
-def bench_socialrow_env(
-    n_vehicles: int, n_agents: int, steps: int, density: str | float | None = None
-) -> tuple[float, float] | None:
-    """Steps/s of ``socialrow.envs.parallel_env`` and the metrics layer's share of a step.
+def socialrow_stepper(
+    n_vehicles: int, n_agents: int, density: str | float | None = None
+) -> tuple[Callable[[], None], list[float]] | None:
+    """A step function of ``socialrow.envs.parallel_env`` driven by ``idm`` agents.
 
     The density is chosen so that the env's simulated stretch holds ``n_vehicles`` vehicles
     (agents included): ``density = 1000 · n_vehicles / stretch_m`` [vehicles/km], unless a
-    preset is given. Agents are driven by the ``idm`` rule agent; only ``env.step`` is timed.
-    The metrics share is the time spent in ``ViolationTracker.update_snapshot`` (A_ROW boxes
-    and violation events of every vehicle) and ``EpisodeRecorder.update`` (THW, TTC, lanes)
-    over the whole step time. ``None`` when the cell is outside the env's valid configurations.
+    preset is given. The returned list accumulates ``[env.step time, metrics time]`` [s] of
+    the calls (``CLOCK``): the metrics are ``ViolationTracker.update_snapshot`` (A_ROW boxes and
+    violation events of every vehicle) and ``EpisodeRecorder.update`` (THW, TTC, lanes). The
+    agents' own decisions and resets are not timed. ``None`` when the cell is outside the
+    env's valid configurations.
     """
     from socialrow.agents import load
     from socialrow.envs import parallel_env
@@ -197,39 +208,63 @@ def bench_socialrow_env(
     except (ValueError, TypeError):
         return None
     drivers = {a: load("idm") for a in env.possible_agents}
-    metrics_time = [0.0]
+    times = [0.0, 0.0]
 
     def timed(method: Callable[..., Any]) -> Callable[..., Any]:
         def wrapper(*args: Any, **kwargs: Any) -> Any:
-            start = time.perf_counter()
+            start = CLOCK()
             try:
                 return method(*args, **kwargs)
             finally:
-                metrics_time[0] += time.perf_counter() - start
+                times[1] += CLOCK() - start
 
         return wrapper
+
+    episode = [0]
 
     def reset() -> tuple[dict, dict]:
         for k, driver in enumerate(drivers.values()):
             driver.reset(seed=k)
-        out = env.reset(seed=0)
+        out = env.reset(seed=episode[0])
+        episode[0] += 1
         env._tracker.update_snapshot = timed(env._tracker.update_snapshot)  # type: ignore[method-assign]
         env._recorder.update = timed(env._recorder.update)  # type: ignore[method-assign]
         return out
 
-    obs, infos = reset()
-    step_time = 0.0
-    for k in range(WARMUP + steps):
+    state = list(reset())
+
+    def step() -> None:
         if not env.agents:
-            obs, infos = reset()
+            state[:] = reset()
+        obs, infos = state
         actions = {a: drivers[a].act(obs[a], infos[a]) for a in env.agents}
-        if k == WARMUP:
-            step_time, metrics_time[0] = 0.0, 0.0
-        start = time.perf_counter()
-        obs, _, _, _, infos = env.step(actions)
-        step_time += time.perf_counter() - start
-    env.close()
-    return steps / step_time, metrics_time[0] / step_time
+        start = CLOCK()
+        out = env.step(actions)
+        times[0] += CLOCK() - start
+        state[:] = [out[0], out[4]]
+
+    return step, times
+
+
+def bench_socialrow_env(
+    n_vehicles: int, n_agents: int, steps: int, density: str | float | None = None
+) -> tuple[float, float, float] | None:
+    """``(stock, socialrow, metrics share)``: steps/s of stock ``highway-v0`` (its full step)
+    with as many vehicles and of socialrow's env, in alternating blocks of ``BLOCK`` steps, and
+    the metrics layer's share of socialrow's step. ``None`` outside the env's configurations."""
+    made = socialrow_stepper(n_vehicles, n_agents, density)
+    if made is None:
+        return None
+    step, times = made
+    stock = HighwayEnv(config=highway_config(n_vehicles - n_agents, n_agents))
+    stock.reset(seed=0)
+    action: int | tuple[int, ...] = IDLE if n_agents == 1 else (IDLE,) * n_agents
+
+    def restart() -> None:  # the warm-up steps do not count
+        times[0] = times[1] = 0.0
+
+    rate_stock, _ = _interleaved(lambda: stock.step(action), step, steps, on_start=restart)
+    return rate_stock, steps / times[0], times[1] / times[0]
 
 
 def run(
@@ -255,8 +290,8 @@ def run(
             )
             measured = bench_socialrow_env(n_vehicles + n_agents, n_agents, steps)
             if measured is not None:
-                cell.socialrow, cell.metrics_share = measured
-                cell.socialrow_ratio = cell.socialrow / full_stock
+                cell.socialrow_stock, cell.socialrow, cell.metrics_share = measured
+                cell.socialrow_ratio = cell.socialrow / cell.socialrow_stock
             cells.append(cell)
             if progress:
                 print(format_row(cell), flush=True)
@@ -301,11 +336,10 @@ def run_presets(agents: Sequence[int], steps: int) -> list[dict[str, Any]]:
     for name, density in DENSITY_PRESETS.items():
         total = EnvConfig(density_veh_km=density).total_vehicles
         for n_agents in agents:
-            stock, _, _ = bench_full(total - n_agents, n_agents, steps)
             measured = bench_socialrow_env(total, n_agents, steps, density=name)
             if measured is None:
                 continue
-            rate, share = measured
+            stock, rate, share = measured
             rows.append(
                 {
                     "density": name,
@@ -331,10 +365,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--quick", action="store_true", help="2 x 2 cells, 20 steps each")
     parser.add_argument("--steps", type=int, default=None, help="timed steps per measurement")
     parser.add_argument("--json", type=Path, default=None, help="write the results here")
+    parser.add_argument(
+        "--clock", choices=("cpu", "wall"), default="cpu", help="process CPU time or wall time"
+    )
     args = parser.parse_args(argv)
+    global CLOCK
+    CLOCK = time.process_time if args.clock == "cpu" else time.perf_counter
     steps = args.steps or (20 if args.quick else 100)
     vehicles, agents = (QUICK_VEHICLES, QUICK_AGENTS) if args.quick else (VEHICLES, AGENTS)
-    print(f"steps/s, {steps} timed steps per measurement, 10 Hz, one process")
+    print(f"steps/s ({args.clock} time), {steps} timed steps per measurement, 10 Hz, one process")
     print(HEADER)
     cells = run(vehicles, agents, steps)
     presets = run_presets(agents, steps)
@@ -342,6 +381,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         payload = {
             "meta": {
                 "steps": steps,
+                "clock": args.clock,
                 "python": platform.python_version(),
                 "highway_env": version("highway-env"),
                 "numpy": np.__version__,
