@@ -21,6 +21,7 @@ answers a different question (intersection areas).
 from __future__ import annotations
 
 import numpy as np
+from numpy.typing import NDArray
 
 from socialrow.envs.vectorized.state import BoolArray, FloatArray, IntArray
 
@@ -102,6 +103,22 @@ def polygons_intersecting(
     return intersecting, will_intersect, translation
 
 
+DENSE_PAIRS = 20_000
+"""Up to this many (world, i, j) entries the pre-check is one dense comparison."""
+
+
+class _UpperMasks(dict[int, NDArray[np.bool_]]):
+    """``i < j`` masks ``(N, N)`` by N, built once."""
+
+    def __missing__(self, n: int) -> NDArray[np.bool_]:
+        mask = np.triu(np.ones((n, n), dtype=bool), k=1)
+        self[n] = mask
+        return mask
+
+
+_UPPER = _UpperMasks()
+
+
 def candidate_pairs(
     x: FloatArray,
     y: FloatArray,
@@ -122,10 +139,18 @@ def candidate_pairs(
     Returns:
         ``(world, i, j)`` int64 arrays of the surviving pairs, sorted by (world, i, j).
     """
-    n = x.shape[1]
+    n_worlds, n = x.shape
     if n < 2:
         empty = np.zeros(0, dtype=np.int64)
         return empty, empty, empty
+    if n_worlds * n * n <= DENSE_PAIRS:
+        # few vehicles: one dense (B, N, N) comparison costs fewer NumPy calls than the sweep
+        dx = x[:, None, :] - x[:, :, None]  # [b, i, j] = x_j - x_i
+        dy = y[:, None, :] - y[:, :, None]
+        near = ~(np.sqrt(dx * dx + dy * dy) > diagonal_m + speed[:, :, None] * dt_s)
+        near &= _UPPER[n] & alive[:, :, None] & alive[:, None, :]
+        w, i, j = np.nonzero(near)  # sorted by (world, i, j)
+        return w.astype(np.int64), i.astype(np.int64), j.astype(np.int64)
     reach = diagonal_m + np.abs(np.where(alive, speed, 0.0)).max(initial=0.0) * dt_s
     order = np.argsort(np.where(alive, x, np.inf), axis=1, kind="stable")
     xs = np.take_along_axis(np.where(alive, x, np.inf), order, axis=1)
@@ -146,7 +171,8 @@ def candidate_pairs(
     a = np.concatenate(first)
     b = np.concatenate(second)
     i, j = np.minimum(a, b), np.maximum(a, b)
-    dist = np.hypot(x[w, j] - x[w, i], y[w, j] - y[w, i])
+    dx, dy = x[w, j] - x[w, i], y[w, j] - y[w, i]
+    dist = np.sqrt(dx * dx + dy * dy)  # np.linalg.norm's formula
     keep = ~(dist > diagonal_m + speed[w, i] * dt_s)
     w, i, j = w[keep], i[keep], j[keep]
     order_pairs = np.lexsort((j, i, w))

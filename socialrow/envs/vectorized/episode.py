@@ -23,7 +23,7 @@ from socialrow.envs.vectorized.kinematics import LENGTH_M, WIDTH_M, on_road
 from socialrow.envs.vectorized.world import LANE_LENGTH_M, LANE_WIDTH_M, BatchedWorld
 from socialrow.metrics.headway import lane_leaders, time_headway, time_to_collision
 from socialrow.metrics.recorder import EpisodeMetrics, EpisodeRecorder
-from socialrow.metrics.rewards import SpeedTerm, sce_reward
+from socialrow.metrics.rewards import comfort_reward, row_reward, safety_reward
 from socialrow.metrics.snapshot import Snapshot
 from socialrow.metrics.violations import ViolationTracker
 
@@ -65,7 +65,9 @@ class WorldEpisode:
         self.steps = 0
         self._tracker = ViolationTracker(cfg.arow)
         self._recorder = EpisodeRecorder(cfg.dt_s)
-        self._speed_terms = {a: SpeedTerm(cfg.reward) for a in self.agents}
+        # SpeedTerm (eq. 9) of every agent: the time-weighted sum of |v - v_ref| per slot
+        self._speed_weighted = np.zeros(s.shape[1])
+        self._start_x_slots = s.x[b].copy()
         self._prev_accel = dict.fromkeys(self.agents, 0.0)
         self._prev_ids = np.full(s.shape[1], -1, dtype=np.int64)
         self._prev_velocity = np.zeros((s.shape[1], 2))
@@ -94,34 +96,50 @@ class WorldEpisode:
         terminations: dict[str, bool] = {}
         truncations: dict[str, bool] = {}
         infos: dict[str, dict[str, Any]] = {}
-        row = state["row_of"]
-        for agent in self.agents:
-            k = row[self._agent_id[agent]]
-            slot = self._slot[agent]
-            crashed = bool(s.crashed[b, slot])
-            offroad = not bool(state["on_road"][k])
-            arrived = self._progress(agent) >= cfg.route_length_m and not crashed and not offroad
-            mask = state["violations"].responsible_mask(self._agent_id[agent])
-            accel = float(state["accel_long"][k])
-            total, parts = sce_reward(
-                r_v=float(self._speed_terms[agent].update(float(state["snapshot"].speed[k]))),
-                accel_mps2=accel,
-                prev_accel_mps2=self._prev_accel[agent],
-                dt_s=cfg.dt_s,
-                ttc_s=float(state["ttc"][k]),
-                row_delta_area_m2=state["violations"].delta_area_m2[mask],
-                row_age_s=state["violations"].age_s[mask],
-                arrived=arrived,
-                collided=crashed,
-                offroad=offroad,
-                w=cfg.reward,
-            )
-            self._prev_accel[agent] = accel
-            terms = {TERM_NAMES[key]: value for key, value in parts.items()}
-            rewards[agent] = float(total)
-            terminations[agent] = crashed or offroad or arrived
+        w = cfg.reward
+        slots = np.array([self._slot[a] for a in self.agents], dtype=np.int64)
+        k = state["row_of_slot"][slots]
+        crashed = s.crashed[b, slots]
+        offroad = ~state["on_road"][k]
+        progress = s.x[b, slots] - self._start_x_array(slots)
+        arrived = (progress >= cfg.route_length_m) & ~crashed & ~offroad
+        accel = state["accel_long"][k]
+        # the SCE terms (socialrow.metrics.rewards, eq. 9-13) of all agents at once, with the
+        # very operations of SpeedTerm.update / sce_reward
+        r_v = self._speed_reward(state["snapshot"].speed[k], slots)
+        prev = np.array([self._prev_accel[a] for a in self.agents])
+        r_c = comfort_reward(accel, prev, cfg.dt_s, w)
+        r_s = safety_reward(state["ttc"][k], w)
+        violations = state["violations"]
+        r_d = np.zeros(len(self.agents))
+        if len(violations):
+            for i, agent in enumerate(self.agents):
+                mask = violations.responsible_mask(self._agent_id[agent])
+                r_d[i] = row_reward(violations.delta_area_m2[mask], violations.age_s[mask], w)
+        r_t = np.where(
+            crashed,
+            w.terminal * w.collision,
+            np.where(
+                offroad, w.terminal * w.offroad, np.where(arrived, w.terminal * w.arrived, 0.0)
+            ),
+        )
+        total = 0 + r_v + r_c + r_s + r_d + r_t  # sum(parts.values()), in sce_reward's order
+        counts = self._tracker.count_arrays(np.array([self._agent_id[a] for a in self.agents]))
+        for i, agent in enumerate(self.agents):
+            self._prev_accel[agent] = float(accel[i])
+            terms = {
+                "r_v": float(r_v[i]),
+                "r_c": float(r_c[i]),
+                "r_s": float(r_s[i]),
+                "r_d": float(r_d[i]),
+                "r_t": float(r_t[i]),
+            }
+            rewards[agent] = float(total[i])
+            terminations[agent] = bool(crashed[i] or offroad[i] or arrived[i])
             truncations[agent] = self.steps >= cfg.max_steps and not terminations[agent]
-            infos[agent] = self._info(agent, state, terms, arrived=arrived)
+            infos[agent] = self._info(
+                agent, state, terms, arrived=bool(arrived[i]), counts=tuple(c[i] for c in counts)
+            )
         observations = self._observations(state)
         finished = [a for a in self.agents if terminations[a] or truncations[a]]
         if finished:
@@ -135,6 +153,23 @@ class WorldEpisode:
         return observations, rewards, terminations, truncations, infos
 
     # ------------------------------------------------------------------ internals
+    def _start_x_array(self, slots: np.ndarray) -> np.ndarray:
+        out: np.ndarray = self._start_x_slots[slots]
+        return out
+
+    def _speed_reward(self, speed: np.ndarray, slots: np.ndarray) -> np.ndarray:
+        """``SpeedTerm.update`` of the live agents (all started at step 0)."""
+        w = self.world.config.reward
+        dev = np.abs(speed - w.v_ref_mps)
+        k = self.steps - 1
+        if k == 0:
+            out: np.ndarray = -w.speed * dev
+            self._speed_weighted[slots] = 0.0
+        else:
+            self._speed_weighted[slots] = self._speed_weighted[slots] + k * dev
+            out = -w.speed * self._speed_weighted[slots] / (k * (k + 1) / 2.0)
+        return out
+
     def _progress(self, agent: str) -> float:
         return float(self.world.state.x[self.b, self._slot[agent]] - self._start_x[agent])
 
@@ -174,12 +209,13 @@ class WorldEpisode:
 
         density = n / (cfg.stretch_m / 1000.0)
         violations = self._tracker.update_snapshot(snapshot, density)
-        row_of = {int(vid): k for k, vid in enumerate(ids.tolist())}
+        row_of_slot = np.full(s.shape[1], -1, dtype=np.int64)
+        row_of_slot[rows] = np.arange(n)
         road_ok = on_road(x, y, lane, LANE_WIDTH_M, LANE_LENGTH_M)
         agent_ids = [self._agent_id[a] for a in self.agents]
         crashed = {self._agent_id[a]: bool(s.crashed[b, self._slot[a]]) for a in self.agents}
         offroad = {
-            self._agent_id[a]: not bool(road_ok[row_of[self._agent_id[a]]]) for a in self.agents
+            self._agent_id[a]: not bool(road_ok[row_of_slot[self._slot[a]]]) for a in self.agents
         }
         self._recorder.update(snapshot, violations, agent_ids, crashed=crashed, offroad=offroad)
 
@@ -194,7 +230,7 @@ class WorldEpisode:
             "velocity": velocity,
             "acceleration": acceleration,
             "accel_long": accel_long,
-            "row_of": row_of,
+            "row_of_slot": row_of_slot,
             "thw": thw,
             "ttc": ttc,
             "boxes": self._tracker.boxes,
@@ -204,7 +240,7 @@ class WorldEpisode:
         return self.last
 
     def _observations(self, state: dict[str, Any]) -> dict[str, np.ndarray]:
-        rows = np.array([state["row_of"][self._agent_id[a]] for a in self.agents], dtype=np.int64)
+        rows = state["row_of_slot"][[self._slot[a] for a in self.agents]]
         intention = self.intention(state["snapshot"]) if self.intention is not None else None
         cfg = self.world.config
         obs = build_observations(
@@ -220,19 +256,25 @@ class WorldEpisode:
         return {a: obs[i] for i, a in enumerate(self.agents)}
 
     def _info(
-        self, agent: str, state: dict[str, Any], terms: dict[str, float], arrived: bool
+        self,
+        agent: str,
+        state: dict[str, Any],
+        terms: dict[str, float],
+        arrived: bool,
+        counts: tuple[int, int, int] | None = None,
     ) -> dict[str, Any]:
         s, b = self.world.state, self.b
-        vid = self._agent_id[agent]
-        k = state["row_of"][vid]
         slot = self._slot[agent]
-        counts = self._tracker.counts(vid)
+        k = state["row_of_slot"][slot]
+        if counts is None:
+            c = self._tracker.counts(self._agent_id[agent])
+            counts = (c["committed"], c["suffered"], c["headway_intrusions"])
         return {
             "arow_box": state["boxes"].corners[k].astype(np.float32),
             "arow_length_m": float(state["boxes"].length_m[k]),
-            "row_violations": int(counts["committed"]),
-            "row_violations_suffered": int(counts["suffered"]),
-            "headway_intrusions": int(counts["headway_intrusions"]),
+            "row_violations": int(counts[0]),
+            "row_violations_suffered": int(counts[1]),
+            "headway_intrusions": int(counts[2]),
             "thw_s": float(state["thw"][k]),
             "ttc_s": float(state["ttc"][k]),
             "lane_index": int(s.lane[b, slot]),
