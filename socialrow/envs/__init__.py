@@ -67,6 +67,7 @@ def vector_env(
     density: str | float = "medium",
     seed: int | None = None,
     scenario: str = "highway",
+    metrics: bool = True,
     **config: Any,
 ) -> VectorEnv:
     """``num_worlds`` highway worlds stepped at once, with per-agent arrays and auto-reset.
@@ -79,12 +80,14 @@ def vector_env(
         density: ``low``/``medium``/``high`` or vehicles per km (all lanes).
         seed: world b is seeded with ``seed + b`` (None: fresh entropy).
         scenario: road layout (the vectorized engine runs ``highway``).
+        metrics: True: the whole metrics layer per world, exactly as ``parallel_env``; False:
+            no A_ROW tracking (r_d = 0, no violation counts), everything batched.
         **config: any other :class:`EnvConfig` field.
     """
     from socialrow.envs.vectorized import VectorEnv
 
     cfg = EnvConfig.build(scenario=scenario, density=density, n_agents=n_agents, **config)
-    return VectorEnv(cfg, num_worlds, seed=seed)
+    return VectorEnv(cfg, num_worlds, seed=seed, metrics=metrics)
 
 
 def env(**kwargs: Any) -> AECEnv:

@@ -56,6 +56,7 @@ from socialrow.envs.config import EnvConfig
 from socialrow.envs.highway import INFO_KEYS
 from socialrow.envs.observation import N_FEATURES
 from socialrow.envs.vectorized.episode import IntentionModel, WorldEpisode
+from socialrow.envs.vectorized.lean import LeanOutputs
 from socialrow.envs.vectorized.world import BatchedWorld
 from socialrow.envs.vehicles import ACCELERATION_BOUND_MPS2, STEERING_BOUND_RAD
 
@@ -69,15 +70,24 @@ class VectorEnv:
         config: the environment configuration (``n_agents`` agents in every world).
         num_worlds: B.
         seed: seed of world 0 (world b gets ``seed + b``); None draws fresh entropy.
+        metrics: True runs the whole metrics layer per world (A_ROW boxes, violation events,
+            r_d, violation counts, ``info["episodes"]`` metrics), exactly as
+            ``parallel_env``; False computes everything else for all worlds at once
+            (:class:`~.lean.LeanOutputs`: r_d = 0, no violation counts, no A_ROW boxes, no
+            intention slots, episode metrics ``None``) — many times faster for large B.
     """
 
-    def __init__(self, config: EnvConfig, num_worlds: int, seed: int | None = None) -> None:
+    def __init__(
+        self, config: EnvConfig, num_worlds: int, seed: int | None = None, metrics: bool = True
+    ) -> None:
         self.config = config
+        self.metrics = metrics
         self.num_worlds = num_worlds
         self.n_agents = config.n_agents
         self.agent_names = [f"vehicle_{i}" for i in range(config.n_agents)]
         self.world = BatchedWorld(config, num_worlds)
         self.episodes = [WorldEpisode(self.world, b, self.agent_names) for b in range(num_worlds)]
+        self.lean = LeanOutputs(self.world)
         self._seed = seed
         self._rngs: list[np.random.Generator] = []
         bound = np.array([STEERING_BOUND_RAD, ACCELERATION_BOUND_MPS2], dtype=np.float32)
@@ -109,8 +119,16 @@ class VectorEnv:
             self._rngs.append(rng)
         obs = self._zeros_obs()
         info = self._empty_info()
-        for b in range(self.num_worlds):
-            self._reset_world(b, obs, info)
+        if self.metrics:
+            for b in range(self.num_worlds):
+                self._reset_world(b, obs, info)
+        else:
+            for b in range(self.num_worlds):
+                self.world.reset_world(b, self._rngs[b])
+                self.lean.reset_world(b)
+            arrays = self.lean.observe(np.ones(self.num_worlds, dtype=bool))
+            obs[:] = arrays["obs"]
+            info.update(self.lean.state_infos(arrays))
         info["active"][:] = True
         return obs, info
 
@@ -136,6 +154,8 @@ class VectorEnv:
             np.where(active, acceleration, world.acceleration_mps2),
         )
         world.step()
+        if not self.metrics:
+            return self._lean_step(active)
         b_count, a_count = self.num_worlds, self.n_agents
         obs = self._zeros_obs()
         reward = np.zeros((b_count, a_count))
@@ -165,6 +185,37 @@ class VectorEnv:
         return obs, reward, terminated, truncated, info
 
     # ------------------------------------------------------------------ internals
+    def _lean_step(
+        self, active: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
+        """:meth:`step`'s outputs from :class:`LeanOutputs` (``metrics=False``)."""
+        world, lean = self.world, self.lean
+        arrays = lean.observe(np.ones(self.num_worlds, dtype=bool))
+        out = lean.rewards(arrays, active)
+        obs = np.where(active[..., None, None], arrays["obs"], np.float32(0.0))
+        info = self._empty_info()
+        info["active"] = active
+        for key in _FLOAT_KEYS:
+            if key in out:
+                info[key] = np.where(active, out[key], 0.0)
+        finished = out["terminated"] | out["truncated"]
+        bw = np.arange(self.num_worlds)[:, None]
+        world.state.alive[bw, world.agent_slots] &= ~finished
+        for b, i in zip(*np.nonzero(finished), strict=True):
+            info["episodes"].append(
+                {"world": int(b), "agent": self.agent_names[i], "metrics": None}
+            )
+        done = np.asarray(~world.state.alive[bw, world.agent_slots].any(axis=1))
+        if done.any():
+            info["final_obs"][done] = obs[done]
+            info["reset"] = done
+            for b in np.nonzero(done)[0].tolist():
+                world.reset_world(b, self._rngs[b])
+                lean.reset_world(b)
+            fresh = lean.observe(done)
+            obs[done] = fresh["obs"][done]
+        return obs, out["reward"], out["terminated"], out["truncated"], info
+
     def _reset_world(self, b: int, obs: np.ndarray, info: dict[str, Any] | None) -> None:
         self.world.reset_world(b, self._rngs[b])
         o, inf = self.episodes[b].reset()

@@ -184,3 +184,49 @@ def test_vector_env_worlds_are_parallel_envs_with_shifted_seeds() -> None:
                     np.testing.assert_array_equal(obs[b, i], o[agent])
         assert len(info["episodes"]) == int((terminated | truncated).sum())
     assert resets >= 3
+
+
+def test_vector_env_without_metrics_equals_the_full_path_minus_row_terms() -> None:
+    """metrics=False: same observations, terminations, resets and SCE terms but r_d = 0."""
+    kw = {"num_worlds": 4, "n_agents": 3, "density": "high", "seed": 3, "duration_s": 3.0}
+    full, lean = vector_env(metrics=True, **kw), vector_env(metrics=False, **kw)
+    obs_full, info_full = full.reset()
+    obs_lean, info_lean = lean.reset()
+    np.testing.assert_array_equal(obs_lean, obs_full)
+    for key in ("thw_s", "ttc_s", "speed_mps", "lane_index", "progress_m"):
+        np.testing.assert_array_equal(info_lean[key], info_full[key], err_msg=key)
+    rng = np.random.default_rng(0)
+    resets = 0
+    for step in range(70):
+        actions = {
+            "maneuver": rng.integers(0, 3, (4, 3)),
+            "control": rng.uniform(-1, 1, (4, 3, 2)) * [0.1, 3.0],
+        }
+        o_f, r_f, te_f, tr_f, i_f = full.step(actions)
+        o_l, r_l, te_l, tr_l, i_l = lean.step(actions)
+        np.testing.assert_array_equal(o_l, o_f, err_msg=f"obs at {step}")
+        np.testing.assert_allclose(r_l, r_f - i_f["r_d"], atol=1e-12, err_msg=f"reward at {step}")
+        assert np.array_equal(te_l, te_f) and np.array_equal(tr_l, tr_f), step
+        assert np.array_equal(i_l["reset"], i_f["reset"]) and np.array_equal(
+            i_l["active"], i_f["active"]
+        )
+        np.testing.assert_array_equal(i_l["final_obs"], i_f["final_obs"])
+        for key in (
+            "thw_s",
+            "ttc_s",
+            "speed_mps",
+            "lane_index",
+            "target_lane_index",
+            "progress_m",
+            "crashed",
+            "offroad",
+            "arrived",
+            "r_v",
+            "r_c",
+            "r_s",
+            "r_t",
+        ):
+            np.testing.assert_allclose(i_l[key], i_f[key], atol=1e-12, err_msg=f"{key} at {step}")
+        assert not i_l["r_d"].any() and not i_l["row_violations"].any()
+        resets += int(i_f["reset"].sum())
+    assert resets >= 4  # 3 s episodes: every world went through auto-resets
