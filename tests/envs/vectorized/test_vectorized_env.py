@@ -230,3 +230,33 @@ def test_vector_env_without_metrics_equals_the_full_path_minus_row_terms() -> No
         assert not i_l["r_d"].any() and not i_l["row_violations"].any()
         resets += int(i_f["reset"].sum())
     assert resets >= 4  # 3 s episodes: every world went through auto-resets
+
+
+@pytest.mark.parametrize("n_agents", [1, 3])
+def test_torchrl_wrapper_check_env_specs_vectorized(n_agents: int) -> None:
+    from torchrl.envs.libs.pettingzoo import PettingZooWrapper
+    from torchrl.envs.utils import check_env_specs
+
+    wrapped = PettingZooWrapper(
+        parallel_env(density="medium", n_agents=n_agents, seed=0, engine="vectorized", **SHORT),
+        done_on_any=False,
+        use_mask=True,
+        seed=0,
+    )
+    check_env_specs(wrapped, seed=0)
+    assert wrapped.rollout(40, break_when_any_done=False).batch_size[0] == 40
+
+
+def test_pickle_roundtrip_continues_identically_vectorized() -> None:
+    import pickle
+
+    a = parallel_env(density="medium", n_agents=2, seed=3, engine="vectorized", **SHORT)
+    a.reset(seed=3)
+    b = pickle.loads(pickle.dumps(a))
+    action = {"maneuver": 1, "control": np.zeros(2, np.float32)}
+    for _ in range(5):
+        oa, ra, *_ = a.step(dict.fromkeys(a.agents, action))
+        ob, rb, *_ = b.step(dict.fromkeys(b.agents, action))
+        assert ra == rb
+        for agent in oa:
+            np.testing.assert_array_equal(oa[agent], ob[agent])
