@@ -184,8 +184,8 @@ class WorldEpisode:
         heading, speed = s.heading[b, rows], s.speed[b, rows]
         lane = s.lane[b, rows]
         length = np.full(n, LENGTH_M)
-        snapshot = Snapshot(
-            t_s=self.steps * cfg.dt_s,
+        snapshot = Snapshot.trusted(  # arrays built here: float64/int64, finite, unique ids
+            self.steps * cfg.dt_s,
             ids=ids,
             x=x,
             y=y,
@@ -217,9 +217,10 @@ class WorldEpisode:
         offroad = {
             self._agent_id[a]: not bool(road_ok[row_of_slot[self._slot[a]]]) for a in self.agents
         }
-        self._recorder.update(snapshot, violations, agent_ids, crashed=crashed, offroad=offroad)
-
         leader, gap = lane_leaders(lane, snapshot.s, length)
+        self._recorder.update(
+            snapshot, violations, agent_ids, crashed=crashed, offroad=offroad, leaders=(leader, gap)
+        )
         thw = time_headway(gap, speed)
         lead_speed = np.where(leader >= 0, speed[np.maximum(leader, 0)], 0.0)
         ttc = np.where(leader >= 0, time_to_collision(gap, speed, lead_speed), np.inf)
