@@ -49,6 +49,11 @@ def polygons_intersecting(
 ) -> tuple[BoolArray, BoolArray, FloatArray]:
     """``utils.are_polygons_intersecting`` for K pairs of quadrilaterals at once.
 
+    Pairs already separated along one of ``a``'s first two edge normals once ``a`` is swept by
+    the relative displacement are answered (False, False, 0) without the other six axes: a
+    separating swept axis separates the unswept polygons too, so highway-env's loop returns
+    the same; only the others go through the full test.
+
     Args:
         a: ``(K, 4, 2)`` corners of the first polygons [m].
         b: ``(K, 4, 2)`` corners of the second polygons [m].
@@ -59,6 +64,47 @@ def polygons_intersecting(
         ``(intersecting, will_intersect, translation)``: ``(K,)``, ``(K,)`` and ``(K, 2)``
         (the translation is 0 where ``will_intersect`` is False).
     """
+    k = a.shape[0]
+    intersecting = np.zeros(k, dtype=bool)
+    will_intersect = np.zeros(k, dtype=bool)
+    translation = np.zeros((k, 2))
+    rel = displacement_a - displacement_b
+    separated = np.zeros(k, dtype=bool)
+    for e in (0, 1):  # the same normals and projections as the full test's axes 0 and 1
+        p1, p2 = a[:, e], a[:, e + 1]
+        nx, ny = -p2[:, 1] + p1[:, 1], p2[:, 0] - p1[:, 0]
+        norm = np.sqrt(nx**2 + ny**2)
+        nx, ny = (nx / norm)[:, None], (ny / norm)[:, None]
+        proj_a, proj_b = a[..., 0] * nx + a[..., 1] * ny, b[..., 0] * nx + b[..., 1] * ny
+        min_a, max_a = _min4(proj_a), _max4(proj_a)
+        min_b, max_b = _min4(proj_b), _max4(proj_b)
+        vp = nx[:, 0] * rel[:, 0] + ny[:, 0] * rel[:, 1]
+        min_a = np.where(vp < 0, min_a + vp, min_a)
+        max_a = np.where(vp < 0, max_a, max_a + vp)
+        separated |= np.where(min_a < min_b, min_b - max_a, min_a - max_b) > 0
+    rest = np.nonzero(~separated)[0]
+    if rest.size:
+        hit, will, shift = _full_sat(a[rest], b[rest], displacement_a[rest], displacement_b[rest])
+        intersecting[rest], will_intersect[rest], translation[rest] = hit, will, shift
+    return intersecting, will_intersect, translation
+
+
+def _min4(p: FloatArray) -> FloatArray:
+    """Row minimum of a ``(K, 4)`` array (NumPy reduces a length-4 trailing axis slowly)."""
+    out: FloatArray = np.minimum(np.minimum(p[:, 0], p[:, 1]), np.minimum(p[:, 2], p[:, 3]))
+    return out
+
+
+def _max4(p: FloatArray) -> FloatArray:
+    """Row maximum of a ``(K, 4)`` array."""
+    out: FloatArray = np.maximum(np.maximum(p[:, 0], p[:, 1]), np.maximum(p[:, 2], p[:, 3]))
+    return out
+
+
+def _full_sat(
+    a: FloatArray, b: FloatArray, displacement_a: FloatArray, displacement_b: FloatArray
+) -> tuple[BoolArray, BoolArray, FloatArray]:
+    """:func:`polygons_intersecting` over all eight axes."""
     # Layout (axis, point, pair): every reduction runs over a short leading axis, elementwise
     # across the K pairs (NumPy reduces a short trailing axis slowly).
     k = a.shape[0]
