@@ -2,9 +2,14 @@
 
 The observation (see :mod:`socialrow.envs.observation`) is ``(1 + K, 10)``: presence, x, y,
 vx, vy, ax, ay and three intention probabilities per row. Networks get it scaled to O(1):
-positions by 50 m, velocities by 20 m/s, accelerations by 5 m/s²; the ego's progress column
-is dropped (it grows without bound and says nothing about the traffic) and its lateral position
-is given relative to the road's centre line.
+longitudinal positions by 50 m, **lateral positions by the 4 m lane width** and lateral
+velocities by 5 m/s, so that "one lane to the left" is −1. (Divided by 50 m, the inputs that
+tell a free adjacent lane from an occupied one differed by 0.08, and DDQN mostly crashed by
+changing lanes into a car beside it: 9 of 10 greedy episodes after 30,000 steps, against 7 of
+10 after 20,000 steps with lateral positions in lanes.) Longitudinal velocities are divided
+by 20 m/s, accelerations by 5 m/s²; the ego's progress column is dropped (it grows without bound
+and says nothing about the traffic) and its lateral position is given relative to the road's
+centre line.
 """
 
 from __future__ import annotations
@@ -13,18 +18,23 @@ import numpy as np
 import torch
 
 POSITION_SCALE_M = 50.0
-"""Positions are divided by this [m]."""
+"""Longitudinal positions are divided by this [m]."""
+LATERAL_SCALE_M = 4.0
+"""Lateral positions are divided by this [m] (highway-env's lane width)."""
 VELOCITY_SCALE_MPS = 20.0
-"""Velocities are divided by this [m/s]."""
+"""Longitudinal velocities are divided by this [m/s]."""
+LATERAL_VELOCITY_SCALE_MPS = 5.0
+"""Lateral velocities are divided by this [m/s] (≈ the peak of a lane change at 15 m/s)."""
 ACCELERATION_SCALE_MPS2 = 5.0
 """Accelerations are divided by this [m/s²]."""
+
 _SCALE = np.array(
     [
         1.0,
         POSITION_SCALE_M,
-        POSITION_SCALE_M,
+        LATERAL_SCALE_M,
         VELOCITY_SCALE_MPS,
-        VELOCITY_SCALE_MPS,
+        LATERAL_VELOCITY_SCALE_MPS,
         ACCELERATION_SCALE_MPS2,
         ACCELERATION_SCALE_MPS2,
         1.0,

@@ -58,10 +58,16 @@ class DQNConfig:
     """Gradient norm clip per update."""
     epsilon_start: float = 1.0
     """Initial ε of the ε-greedy exploration."""
-    epsilon_end: float = 0.05
-    """Final ε, reached after ``exploration_steps``."""
-    exploration_steps: int = 10_000
-    """Agent steps over which ε anneals linearly."""
+    epsilon_end: float = 0.01
+    """Final ε, reached after ``exploration_steps``. Decisions come at 10 Hz and 10 of the 15
+    discrete actions are lane changes, so ε = 0.05 (the usual Atari value) would still throw
+    in an unchecked random lane change every ≈ 3 s of "greedy" driving — the main cause of
+    training crashes once the policy drives; 0.01 makes it one per ≈ 15 s."""
+    exploration_steps: int = 4_000
+    """Agent steps over which ε anneals linearly (20 % of the budget, as stable-baselines3's
+    ``exploration_fraction`` defaults to 10 %): uniform random actions change lanes two steps
+    in three, so a long fully random phase fills the buffer with crashes seconds into every
+    episode and leaves few steps to learn ordinary driving from."""
     eval_every: int = 2_000
     """Agent steps between greedy evaluation episodes (logged to TensorBoard)."""
     eval_episodes: int = 2
@@ -175,8 +181,8 @@ class DQfDConfig(DQNConfig):
     """Share of every post-pre-training batch drawn from the demonstrations [0, 1]."""
     epsilon_start: float = 0.2
     """Initial ε (the pre-trained network already drives)."""
-    exploration_steps: int = 5_000
-    """Agent steps over which ε anneals linearly."""
+    exploration_steps: int = 2_000
+    """Agent steps over which ε anneals linearly (short: the pre-trained network drives)."""
 
     algorithms: ClassVar[tuple[str, ...]] = ("dqfd",)
     _quick: ClassVar[dict[str, Any]] = {"demo_steps": 60, "pretrain_updates": 10, "n_step": 3}
@@ -204,8 +210,8 @@ class BCD3QNConfig(DQNConfig):
     """Behaviour-cloning updates (cross-entropy of softmax(Q) against a_E)."""
     epsilon_start: float = 0.2
     """Initial ε (the cloned network already drives)."""
-    exploration_steps: int = 5_000
-    """Agent steps over which ε anneals linearly."""
+    exploration_steps: int = 2_000
+    """Agent steps over which ε anneals linearly (short: the cloned network drives)."""
 
     algorithms: ClassVar[tuple[str, ...]] = ("bc-d3qn",)
     _quick: ClassVar[dict[str, Any]] = {"demo_steps": 60, "pretrain_updates": 10}
