@@ -19,6 +19,7 @@ the steadier one (a busy machine stretches wall time, not the work done).
 
     python bench/score_speed.py            # 10k, 100k, 1M, 10M rows
     python bench/score_speed.py --quick    # stops at 1M
+    python bench/score_speed.py --default-malloc   # without socialrow score's malloc setting
 """
 
 from __future__ import annotations
@@ -96,11 +97,17 @@ def warm_up(path: str) -> None:
         small.unlink()
 
 
-def measure(path: str) -> dict[str, float]:
-    """Times reading and scoring one file (run in a fresh process, after :func:`warm_up`)."""
+def measure(path: str, keep_freed: bool = True) -> dict[str, float]:
+    """Times reading and scoring one file (run in a fresh process, after :func:`warm_up`).
+
+    With ``keep_freed`` the process first calls ``keep_freed_memory()`` as ``socialrow score``
+    does (pyarrow allocates from its own memory pool, so its read is unaffected)."""
+    from socialrow.allocator import keep_freed_memory
     from socialrow.metrics.readers import read_trajectories
     from socialrow.metrics.scoring import score_trajectories
 
+    if keep_freed:
+        keep_freed_memory()
     warm_up(path)
     t0, c0 = time.perf_counter(), time.process_time()
     table = pacsv.read_csv(path)
@@ -137,10 +144,15 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--per-frame", type=int, default=50, help="vehicles per frame")
     parser.add_argument("--sizes", type=str, default=None, help="comma-separated row counts")
     parser.add_argument("--json", type=Path, default=None, help="also write the results here")
+    parser.add_argument(
+        "--default-malloc",
+        action="store_true",
+        help="leave glibc malloc's defaults (no keep_freed_memory, unlike socialrow score)",
+    )
     parser.add_argument("--_measure", type=str, default=None, help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
     if args._measure:
-        print(json.dumps(measure(args._measure)))
+        print(json.dumps(measure(args._measure, keep_freed=not args.default_malloc)))
         return 0
     if args.sizes:
         sizes = [int(s) for s in args.sizes.split(",")]
@@ -152,7 +164,13 @@ def main(argv: list[str] | None = None) -> int:
             path = Path(tmp) / f"traffic_{n}.csv"
             pacsv.write_csv(generate(n, args.per_frame), path)
             out = subprocess.run(
-                [sys.executable, __file__, "--_measure", str(path)],
+                [
+                    sys.executable,
+                    __file__,
+                    "--_measure",
+                    str(path),
+                    *(["--default-malloc"] if args.default_malloc else []),
+                ],
                 check=True,
                 capture_output=True,
                 text=True,

@@ -15,6 +15,8 @@ from rich.markup import escape
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 from rich.table import Table
 
+from socialrow.allocator import keep_freed_memory
+
 app = typer.Typer(
     name="socialrow",
     help="Measure and train socially compliant driving: A_ROW right-of-way metrics on highway-env.",
@@ -292,7 +294,13 @@ def agents_command() -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Run the CLI; returns the exit code (0 success, 2 bad input)."""
+    """Run the CLI; returns the exit code (0 success, 2 bad input).
+
+    Run as a program (``argv`` None) it first lets malloc keep freed memory
+    (:func:`socialrow.allocator.keep_freed_memory`: large recordings score ~2× faster).
+    """
+    if argv is None:
+        keep_freed_memory()
     try:
         rc = app(args=argv, prog_name="socialrow", standalone_mode=False)
         if isinstance(rc, int):

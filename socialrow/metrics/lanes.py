@@ -97,8 +97,9 @@ def _direction_centres(
     ref = float(np.angle(z2) / 2.0) if abs(z2) > 1e-9 * max(float(weight.sum()), 1.0) else 0.0
     nbins = _DIRECTION_BINS
     width = 2 * np.pi / nbins
-    rel = np.mod(heading - ref, 2 * np.pi)
-    idx = np.minimum((rel / width).astype(np.int64), nbins - 1)
+    rel = heading - ref
+    rel -= 2 * np.pi * np.floor(rel / (2 * np.pi))  # np.mod's result, without its slow fmod
+    idx = np.clip((rel / width).astype(np.int64), 0, nbins - 1)
     del rel
     hist = np.bincount(idx, weights=weight, minlength=nbins)
     del idx
@@ -116,7 +117,8 @@ def _direction_centres(
     # refine each centre: circular mean of the headings within half a separation of it
     out = []
     for c in centres:
-        d = np.abs(np.mod(heading - c + np.pi, 2 * np.pi) - np.pi)
+        d = heading - c
+        d = np.abs(d - 2 * np.pi * np.round(d / (2 * np.pi)))  # |wrapped difference|
         near = d <= 0.5 * min_separation_rad
         zc, zs = float(wc[near].sum()), float(ws[near].sum())
         out.append(float(np.arctan2(zs, zc)) if (zc, zs) != (0.0, 0.0) else float(c))
@@ -165,6 +167,8 @@ def road_frames(
             best = np.where(closer, dist, best)
         del best
     g = directions.size
+    c: float | FloatArray
+    s: float | FloatArray
     if g == 1:  # one direction: scalar cos/sin, no per-row gathers
         c, s = float(np.cos(directions[0])), float(np.sin(directions[0]))
     else:
