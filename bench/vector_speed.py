@@ -13,9 +13,11 @@ blocks of a few steps so that load changes on the machine hit both sides alike (
 * ``vec B=1 world``: :meth:`BatchedWorld.step` of one world (IDM/MOBIL, controller, bicycle
   model, collisions, recycling), agents holding their lane at the IDM acceleration of their
   lane (computed outside the timed region);
-* ``vec B=64 world`` / ``vec B=64 full``: 64 worlds per step, as ``BatchedWorld.step`` and as
-  :class:`socialrow.envs.vectorized.VectorEnv` ``step`` (the full per-world metrics layer);
-  reported as vehicle-steps/s (worlds × vehicles × steps / s).
+* ``vec B=64 world`` / ``full`` / ``metrics=False``: 64 worlds per step, as
+  ``BatchedWorld.step``, as :class:`socialrow.envs.vectorized.VectorEnv` ``step`` with the
+  full per-world metrics layer, and as ``VectorEnv(metrics=False)`` (observations, THW/TTC and
+  SCE terms batched, no A_ROW tracking); reported as vehicle-steps/s (worlds × vehicles ×
+  steps / s) next to stock highway-env's world step in vehicle-steps/s.
 
 The vectorized worlds hold the same number of vehicles as the stock road: socialrow's density
 preset ``medium`` (100 veh/km over all lanes) on a stretch of ``1000 · vehicles / 100`` m.
@@ -127,9 +129,12 @@ def world_stepper(n_vehicles: int, num_worlds: int) -> Callable[[], None]:
     return step
 
 
-def vector_env_stepper(n_vehicles: int, num_worlds: int) -> Callable[[], None]:
+def vector_env_stepper(
+    n_vehicles: int, num_worlds: int, metrics: bool = True
+) -> Callable[[], None]:
     """``VectorEnv.step`` of ``num_worlds`` worlds (keep lane, IDM acceleration not timed)."""
-    venv = VectorEnv(EnvConfig.build(**vector_config(n_vehicles)), num_worlds, seed=0)
+    config = EnvConfig.build(**vector_config(n_vehicles))
+    venv = VectorEnv(config, num_worlds, seed=0, metrics=metrics)
     venv.reset()
     world = venv.world
     bw = np.arange(num_worlds)[:, None]
@@ -177,6 +182,9 @@ def run_cell(n_vehicles: int, steps: int, steps_b64: int) -> dict[str, Any]:
         stock_world, world_stepper(n_vehicles, WORLDS), steps_b64
     )
     _, vec64_full = timed_rate(stock_world, vector_env_stepper(n_vehicles, WORLDS), steps_b64)
+    _, vec64_lean = timed_rate(
+        stock_world, vector_env_stepper(n_vehicles, WORLDS, metrics=False), steps_b64
+    )
     return {
         "vehicles": total,
         "agents": AGENTS,
@@ -190,13 +198,14 @@ def run_cell(n_vehicles: int, steps: int, steps_b64: int) -> dict[str, Any]:
         "vec_b64_world_vehicle_steps_s": vec64_world * WORLDS * total,
         "b64_world_ratio": vec64_world * WORLDS / world_stock_b,
         "vec_b64_full_vehicle_steps_s": vec64_full * WORLDS * total,
+        "vec_b64_lean_vehicle_steps_s": vec64_lean * WORLDS * total,
     }
 
 
 HEADER = (
     f"{'veh':>4} | {'stock full':>10} {'vec B=1':>8} {'ratio':>7} | {'stock world':>11} "
     f"{'vec B=1':>8} {'ratio':>7} | {'B=64 world veh-st/s':>19} {'vs stock':>8} | "
-    f"{'B=64 full veh-st/s':>18}"
+    f"{'B=64 full veh-st/s':>18} {'metrics=False':>13}"
 )
 
 
@@ -207,7 +216,7 @@ def format_row(row: dict[str, Any]) -> str:
         f"{row['b1_full_ratio']:6.1f}x | {row['stock_world_steps_s']:11.1f} "
         f"{row['vec_b1_world_steps_s']:8.1f} {row['b1_world_ratio']:6.1f}x | "
         f"{row['vec_b64_world_vehicle_steps_s']:19,.0f} {row['b64_world_ratio']:7.0f}x | "
-        f"{row['vec_b64_full_vehicle_steps_s']:18,.0f}"
+        f"{row['vec_b64_full_vehicle_steps_s']:18,.0f} {row['vec_b64_lean_vehicle_steps_s']:13,.0f}"
     )
 
 

@@ -102,7 +102,13 @@ class VectorEnv:
 
     # ------------------------------------------------------------------ API
     def set_intention_model(self, model: IntentionModel | None) -> None:
-        """Attach a model filling the intention slots SI_i in every world (None detaches)."""
+        """Attach a model filling the intention slots SI_i in every world (None detaches).
+
+        Raises:
+            ValueError: with ``metrics=False``, which has no per-world snapshots to feed it.
+        """
+        if model is not None and not self.metrics:
+            raise ValueError("intention models need the per-world snapshots of metrics=True")
         for episode in self.episodes:
             episode.intention = model
 
