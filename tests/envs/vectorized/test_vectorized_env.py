@@ -260,3 +260,23 @@ def test_pickle_roundtrip_continues_identically_vectorized() -> None:
         assert ra == rb
         for agent in oa:
             np.testing.assert_array_equal(oa[agent], ob[agent])
+
+
+def test_vector_env_accepts_flat_actions_and_refuses_bad_ones() -> None:
+    kw = {"num_worlds": 2, "n_agents": 2, "density": "low", "seed": 0, "duration_s": 1.0}
+    a, b = vector_env(**kw), vector_env(**kw)
+    a.reset()
+    b.reset()
+    control = np.array([[[0.1, 1.0], [0.0, -2.0]], [[-0.2, 0.5], [0.0, 0.0]]])
+    maneuver = np.array([[0, 1], [2, 1]])
+    flat = np.concatenate([maneuver[..., None].astype(float), control], axis=-1)
+    out_a = a.step({"maneuver": maneuver, "control": control})
+    out_b = b.step(flat)
+    np.testing.assert_array_equal(out_a[0], out_b[0])
+    np.testing.assert_array_equal(out_a[1], out_b[1])
+    with pytest.raises(ValueError, match="maneuver"):
+        a.step({"maneuver": np.full((2, 2), 3), "control": control})
+    with pytest.raises(ValueError, match="finite"):
+        a.step({"maneuver": maneuver, "control": np.full((2, 2, 2), np.nan)})
+    with pytest.raises(ValueError, match="intention"):
+        vector_env(metrics=False, **kw).set_intention_model(lambda snapshot: None)
