@@ -547,15 +547,17 @@ class BatchedWorld:
         w, i, j = candidate_pairs(s.x, s.y, s.speed, s.alive, DIAGONAL_M, dt)
         if w.size == 0:
             return
-        poly_i = rectangle_polygons(s.x[w, i], s.y[w, i], s.heading[w, i], LENGTH_M, WIDTH_M)
-        poly_j = rectangle_polygons(s.x[w, j], s.y[w, j], s.heading[w, j], LENGTH_M, WIDTH_M)
-
-        def displacement(k: IntArray) -> FloatArray:
-            v = s.speed[w, k]
-            return np.stack([v * np.cos(s.heading[w, k]), v * np.sin(s.heading[w, k])], axis=1) * dt
-
+        n = s.shape[1]
+        k = w.size
+        ends = np.concatenate([w * n + i, w * n + j])  # both vehicles of every pair, one gather
+        heading, speed = s.heading.ravel()[ends], s.speed.ravel()[ends]
+        polygons = rectangle_polygons(
+            s.x.ravel()[ends], s.y.ravel()[ends], heading, LENGTH_M, WIDTH_M
+        )
+        # RoadObject.velocity * dt: speed · (cos ψ, sin ψ), then · dt
+        displacement = np.stack([speed * np.cos(heading), speed * np.sin(heading)], axis=1) * dt
         intersecting, will, translation = polygons_intersecting(
-            poly_i, poly_j, displacement(i), displacement(j)
+            polygons[:k], polygons[k:], displacement[:k], displacement[k:]
         )
         for p in np.nonzero(will)[0].tolist():  # list order: later pairs overwrite
             s.impact[w[p], i[p]] = translation[p] / 2
