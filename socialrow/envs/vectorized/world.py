@@ -335,17 +335,18 @@ class BatchedWorld:
             min_speed,
         )
         speed = np.where(agent & (speed < 0.0), 0.0, speed)
-        s.x = np.where(alive, x, s.x)
-        s.y = np.where(alive, y, s.y)
-        s.heading = np.where(alive, heading, s.heading)
-        s.speed = np.where(alive, speed, s.speed)
-        s.crashed = np.where(alive, crashed, s.crashed)
-        s.has_impact = s.has_impact & ~alive
-        s.lane = np.where(
-            alive,
-            closest_lane(s.x, s.y, s.heading, self.lanes_count, LANE_WIDTH_M, LANE_LENGTH_M),
-            s.lane,
-        )
+        lane = closest_lane(x, y, heading, self.lanes_count, LANE_WIDTH_M, LANE_LENGTH_M)
+        if alive.all():
+            s.x, s.y, s.heading, s.speed, s.crashed, s.lane = x, y, heading, speed, crashed, lane
+            s.has_impact = np.zeros_like(s.has_impact)
+        else:  # dead slots keep their last state
+            s.x = np.where(alive, x, s.x)
+            s.y = np.where(alive, y, s.y)
+            s.heading = np.where(alive, heading, s.heading)
+            s.speed = np.where(alive, speed, s.speed)
+            s.crashed = np.where(alive, crashed, s.crashed)
+            s.has_impact = s.has_impact & ~alive
+            s.lane = np.where(alive, lane, s.lane)
         self._collide()
 
     def recycle(self) -> BoolArray:
@@ -361,7 +362,19 @@ class BatchedWorld:
         agent_alive = s.alive[bw, self.agent_slots]
         n_live = agent_alive.sum(axis=1)
         ax = np.where(agent_alive, s.x[bw, self.agent_slots], 0.0)
-        centre = np.divide(ax.sum(axis=1), n_live, out=np.zeros(self.num_worlds), where=n_live > 0)
+        if self.agent_slots.shape[1] < 8:
+            # np.mean of the live agents' x: under 8 terms NumPy sums in order, so the zeros of
+            # finished agents change nothing
+            centre = np.divide(
+                ax.sum(axis=1), n_live, out=np.zeros(self.num_worlds), where=n_live > 0
+            )
+        else:  # pairwise summation: take the mean of exactly the live agents
+            centre = np.array(
+                [
+                    np.mean(row[live]) if live.any() else 0.0
+                    for row, live in zip(ax, agent_alive, strict=True)
+                ]
+            )
         candidates = s.alive & ~s.is_agent & ~s.crashed & (n_live > 0)[:, None]
         below = s.x < (centre - half)[:, None]
         above = s.x > (centre + half)[:, None]
