@@ -55,7 +55,10 @@ NOT_ZERO_EPS = 1e-2
 
 def not_zero(x: FloatArray, eps: float = NOT_ZERO_EPS) -> FloatArray:
     """``highway_env.utils.not_zero`` elementwise: values within ±eps are pushed to ±eps."""
-    out: FloatArray = np.where(np.abs(x) > eps, x, np.where(x >= 0, eps, -eps))
+    small = ~(np.abs(x) > eps)
+    if not small.any():  # the common case: nothing to push
+        return x
+    out: FloatArray = np.where(small, np.where(x >= 0, eps, -eps), x)
     return out
 
 

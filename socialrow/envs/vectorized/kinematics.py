@@ -44,6 +44,12 @@ LANE_HEADING = 0.0
 """Heading of every lane of the straight road [rad]."""
 
 
+def _clip(x: FloatArray, low: float, high: float) -> FloatArray:
+    """``np.clip`` without its Python-level dispatch (the same values)."""
+    out: FloatArray = np.minimum(np.maximum(x, low), high)
+    return out
+
+
 def wrap_to_pi(angle: FloatArray) -> FloatArray:
     """``highway_env.utils.wrap_to_pi``: angle into [−π, π)."""
     out: FloatArray = ((angle + np.pi) % (2 * np.pi)) - np.pi
@@ -74,13 +80,13 @@ def steering_control(
     """
     lateral = y - target_lane * lane_width_m
     lateral_speed_command = -KP_LATERAL * lateral
-    heading_command = np.arcsin(np.clip(lateral_speed_command / not_zero(speed), -1, 1))
-    heading_ref = LANE_HEADING + np.clip(heading_command, -np.pi / 4, np.pi / 4)
+    heading_command = np.arcsin(_clip(lateral_speed_command / not_zero(speed), -1, 1))
+    heading_ref = LANE_HEADING + _clip(heading_command, -np.pi / 4, np.pi / 4)
     heading_ref = heading_ref + heading_offset_rad
     heading_rate_command = KP_HEADING * wrap_to_pi(heading_ref - heading)
-    slip_angle = np.arcsin(np.clip(LENGTH_M / 2 / not_zero(speed) * heading_rate_command, -1, 1))
+    slip_angle = np.arcsin(_clip(LENGTH_M / 2 / not_zero(speed) * heading_rate_command, -1, 1))
     steering_angle = np.arctan(2 * np.tan(slip_angle))
-    out: FloatArray = np.clip(steering_angle, -MAX_STEERING_ANGLE, MAX_STEERING_ANGLE)
+    out: FloatArray = _clip(steering_angle, -MAX_STEERING_ANGLE, MAX_STEERING_ANGLE)
     return out
 
 
