@@ -17,7 +17,9 @@ blocks of a few steps so that load changes on the machine hit both sides alike (
   ``BatchedWorld.step``, as :class:`socialrow.envs.vectorized.VectorEnv` ``step`` with the
   full per-world metrics layer, and as ``VectorEnv(metrics=False)`` (observations, THW/TTC and
   SCE terms batched, no A_ROW tracking); reported as vehicle-steps/s (worlds × vehicles ×
-  steps / s) next to stock highway-env's world step in vehicle-steps/s.
+  steps / s) next to stock highway-env's world step in vehicle-steps/s;
+* ``best of 7``: the fastest of 7 blocks of 10 ``BatchedWorld.step`` (B = 1 and B = 64), not
+  interleaved — the uncontended speed when other jobs load the machine unevenly.
 
 The vectorized worlds hold the same number of vehicles as the stock road: socialrow's density
 preset ``medium`` (100 veh/km over all lanes) on a stretch of ``1000 · vehicles / 100`` m.
@@ -163,6 +165,21 @@ def timed_rate(
     return rate_stock, (steps + WARMUP) / timer["t"]
 
 
+def best_rate(stepper: Callable[[], None], repeats: int = 7, block: int = 10) -> float:
+    """Steps/s of the fastest of ``repeats`` blocks of ``block`` steps (not interleaved): an
+    estimate of the uncontended speed on a machine that other jobs load unevenly."""
+    timer = stepper.timer  # type: ignore[attr-defined]
+    for _ in range(WARMUP):
+        stepper()
+    best = float("inf")
+    for _ in range(repeats):
+        timer["t"] = 0.0
+        for _ in range(block):
+            stepper()
+        best = min(best, timer["t"] / block)
+    return 1.0 / best
+
+
 def run_cell(n_vehicles: int, steps: int, steps_b64: int) -> dict[str, Any]:
     total = n_vehicles + AGENTS
     stock = stock_env(n_vehicles)
@@ -182,6 +199,8 @@ def run_cell(n_vehicles: int, steps: int, steps_b64: int) -> dict[str, Any]:
         stock_world, world_stepper(n_vehicles, WORLDS), steps_b64
     )
     _, vec64_full = timed_rate(stock_world, vector_env_stepper(n_vehicles, WORLDS), steps_b64)
+    vec64_world_best = best_rate(world_stepper(n_vehicles, WORLDS))
+    vec1_world_best = best_rate(world_stepper(n_vehicles, 1))
     _, vec64_lean = timed_rate(
         stock_world, vector_env_stepper(n_vehicles, WORLDS, metrics=False), steps_b64
     )
@@ -199,13 +218,16 @@ def run_cell(n_vehicles: int, steps: int, steps_b64: int) -> dict[str, Any]:
         "b64_world_ratio": vec64_world * WORLDS / world_stock_b,
         "vec_b64_full_vehicle_steps_s": vec64_full * WORLDS * total,
         "vec_b64_lean_vehicle_steps_s": vec64_lean * WORLDS * total,
+        "vec_b1_world_best_steps_s": vec1_world_best,
+        "vec_b64_world_best_vehicle_steps_s": vec64_world_best * WORLDS * total,
     }
 
 
 HEADER = (
     f"{'veh':>4} | {'stock full':>10} {'vec B=1':>8} {'ratio':>7} | {'stock world':>11} "
     f"{'vec B=1':>8} {'ratio':>7} | {'B=64 world veh-st/s':>19} {'vs stock':>8} | "
-    f"{'B=64 full veh-st/s':>18} {'metrics=False':>13}"
+    f"{'B=64 full veh-st/s':>18} {'metrics=False':>13} | best of 7: {'B=1 world':>9} "
+    f"{'B=64 world veh-st/s':>19}"
 )
 
 
@@ -217,6 +239,8 @@ def format_row(row: dict[str, Any]) -> str:
         f"{row['vec_b1_world_steps_s']:8.1f} {row['b1_world_ratio']:6.1f}x | "
         f"{row['vec_b64_world_vehicle_steps_s']:19,.0f} {row['b64_world_ratio']:7.0f}x | "
         f"{row['vec_b64_full_vehicle_steps_s']:18,.0f} {row['vec_b64_lean_vehicle_steps_s']:13,.0f}"
+        f" | {'':>10} {row['vec_b1_world_best_steps_s']:9.0f} "
+        f"{row['vec_b64_world_best_vehicle_steps_s']:19,.0f}"
     )
 
 
