@@ -198,7 +198,17 @@ class BatchedWorld:
         Returns:
             ``(B, N)`` mask of the vehicles recycled at this step (their metrics ids are
             renewed here).
+
+        Raises:
+            RuntimeError: when a vehicle reaches the end of the 100 km road, where
+                highway-env's ``follow_road`` would switch lanes (not modelled here).
         """
+        s = self.state
+        if np.where(s.alive, s.x, -np.inf).max() > LANE_LENGTH_M - AbstractLane.VEHICLE_LENGTH / 2:
+            raise RuntimeError(
+                f"a vehicle reached the end of the {LANE_LENGTH_M / 1000:g} km road; "
+                "reset the world (shorter duration_s)"
+            )
         self.act()
         self.physics_step()
         moved = self.recycle()
