@@ -41,7 +41,7 @@ from socialrow.envs.config import EnvConfig
 from socialrow.envs.observation import N_FEATURES, build_observations
 from socialrow.envs.traffic import recycle, spawn
 from socialrow.envs.vehicles import ACCELERATION_BOUND_MPS2, STEERING_BOUND_RAD, AgentVehicle
-from socialrow.metrics.headway import lane_leaders, time_headway, time_to_collision
+from socialrow.metrics.headway import _lane_leaders, _time_headway, _time_to_collision
 from socialrow.metrics.recorder import EpisodeMetrics, EpisodeRecorder
 from socialrow.metrics.rewards import SpeedTerm, sce_reward
 from socialrow.metrics.snapshot import Snapshot
@@ -213,7 +213,7 @@ class HighwayParallelEnv(ParallelEnv[str, np.ndarray, dict[str, Any]]):
         self._road.step(cfg.dt_s)
         self._steps += 1
         live = [self._agent_vehicle[a] for a in self.agents]
-        centre = float(np.mean([v.position[0] for v in live]))
+        centre = sum(float(v.position[0]) for v in live) / len(live)
         for vehicle in recycle(self._road, cfg, centre):
             if vehicle.crashed:  # a recycled wreck re-enters as a moving vehicle
                 vehicle.crashed, vehicle.impact = False, None
@@ -230,7 +230,7 @@ class HighwayParallelEnv(ParallelEnv[str, np.ndarray, dict[str, Any]]):
             vehicle = self._agent_vehicle[agent]
             k = row[self._agent_id[agent]]
             crashed = bool(vehicle.crashed)
-            offroad = not vehicle.on_road
+            offroad = state["offroad"][self._agent_id[agent]]
             arrived = self._progress(agent) >= cfg.route_length_m and not crashed and not offroad
             mask = state["violations"].responsible_mask(self._agent_id[agent])
             accel = float(state["accel_long"][k])
@@ -338,14 +338,14 @@ class HighwayParallelEnv(ParallelEnv[str, np.ndarray, dict[str, Any]]):
         agent_ids = [self._agent_id[a] for a in self.agents]
         crashed = {self._agent_id[a]: bool(self._agent_vehicle[a].crashed) for a in self.agents}
         offroad = {self._agent_id[a]: not self._agent_vehicle[a].on_road for a in self.agents}
-        leader, gap = lane_leaders(lane, snapshot.s, length)
+        leader, gap = _lane_leaders(lane, snapshot.s, length)  # arrays built here: no checks
         self._recorder.update(
             snapshot, violations, agent_ids, crashed=crashed, offroad=offroad, leaders=(leader, gap)
         )
 
-        thw = time_headway(gap, speed)
+        thw = _time_headway(gap, speed)
         lead_speed = np.where(leader >= 0, speed[np.maximum(leader, 0)], 0.0)
-        ttc = np.where(leader >= 0, time_to_collision(gap, speed, lead_speed), np.inf)
+        ttc = np.where(leader >= 0, _time_to_collision(gap, speed, lead_speed), np.inf)
         boxes = self._tracker.boxes  # the A_ROW boxes of this step, snapshot order
         self._last_state = {
             "snapshot": snapshot,
@@ -358,6 +358,7 @@ class HighwayParallelEnv(ParallelEnv[str, np.ndarray, dict[str, Any]]):
             "ttc": ttc,
             "boxes": boxes,
             "violations": violations,
+            "offroad": offroad,  # metrics id -> off the road (agents)
         }
         return self._last_state
 
@@ -397,7 +398,7 @@ class HighwayParallelEnv(ParallelEnv[str, np.ndarray, dict[str, Any]]):
             "speed_mps": float(vehicle.speed),
             "progress_m": self._progress(agent),
             "crashed": bool(vehicle.crashed),
-            "offroad": not vehicle.on_road,
+            "offroad": state["offroad"][vid],
             "arrived": bool(arrived),
             **{key: float(terms[key]) for key in ("r_v", "r_c", "r_s", "r_d", "r_t")},
         }
