@@ -212,3 +212,10 @@ def test_controller_and_bicycle_model_match_vehicle(seed: int) -> None:
         np.testing.assert_allclose([x, y, h, sp], [*v.position, v.heading, v.speed], atol=TOL)
         lane_index = kinematics.closest_lane(np.array(x), np.array(y), np.array(h), 4, 4.0, 1e5)
         assert lane_index == v.lane_index[2]
+
+
+def test_world_refuses_to_drive_past_the_end_of_the_road() -> None:
+    _, world = random_road(0)
+    world.state.x[0, 0] = 1e5 - 1.0  # within the last half vehicle length of the lane
+    with pytest.raises(RuntimeError, match="end of the"):
+        world.step()
