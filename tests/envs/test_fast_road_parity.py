@@ -19,6 +19,7 @@ from highway_env.road.road import Road, RoadNetwork
 from highway_env.vehicle.kinematics import Vehicle
 from highway_env.vehicle.objects import Landmark, Obstacle
 
+from socialrow.envs import fast_road
 from socialrow.envs.fast_road import (
     FastHighwayEnv,
     FastRoad,
@@ -107,6 +108,21 @@ def test_trajectories_identical(n_vehicles: int, n_agents: int, seed: int, conne
         fast._simulate(action)
         assert_same_world(stock.road, fast.road, step)
     assert any(v.crashed for v in stock.road.vehicles) or n_vehicles < 50  # collisions exercised
+
+
+@pytest.mark.parametrize("batched", [True, False])
+def test_scalar_and_batched_paths_identical(batched: bool, monkeypatch: pytest.MonkeyPatch) -> None:
+    """The per-vehicle fallback (used where NumPy's batched ufuncs would round differently
+    from its scalar calls) and the batched path both reproduce stock highway-env."""
+    monkeypatch.setattr(fast_road, "_BATCHED_EXACT", batched)
+    config = highway_config(40, 2, False)
+    stock, fast = HighwayEnv(config=config), FastHighwayEnv(config=config)
+    stock.reset(seed=11)
+    fast.reset(seed=11)
+    for step, action in enumerate(random_actions(2, 150, 11), start=1):
+        stock._simulate(action)
+        fast._simulate(action)
+        assert_same_world(stock.road, fast.road, step)
 
 
 @pytest.mark.parametrize("n_agents", [1, 4])
