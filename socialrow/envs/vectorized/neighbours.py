@@ -60,7 +60,7 @@ def lane_members(
 
 
 def neighbour_table(
-    x: FloatArray, alive: BoolArray, members: BoolArray
+    x: FloatArray, alive: BoolArray, members: BoolArray, flat: bool = False
 ) -> tuple[IntArray, IntArray]:
     """Front and rear vehicle of every vehicle in every lane.
 
@@ -68,10 +68,11 @@ def neighbour_table(
         x: ``(B, N)`` centre x [m].
         alive: ``(B, N)`` vehicles on the road (dead slots sort last).
         members: ``(L, B, N)`` lane membership from :func:`lane_members`.
+        flat: return flat indices ``b·N + slot`` instead of slots.
 
     Returns:
-        ``(front, rear)``: ``(B, N, L)`` int64 slot of the vehicle ahead / behind in each
-        lane, -1 for none.
+        ``(front, rear)``: ``(B, N, L)`` int64 slot (or flat index) of the vehicle ahead /
+        behind in each lane, -1 for none.
     """
     n_lanes, n_worlds, n = members.shape
     bw = np.arange(n_worlds)[:, None]
@@ -84,12 +85,13 @@ def neighbour_table(
     after = np.minimum.accumulate(np.where(member_sorted, pos, n)[:, ::-1], axis=1)[:, ::-1]
     # nearest member at or before (running maximum; -1 = none)
     before = np.maximum.accumulate(np.where(member_sorted, pos, -1), axis=1)
-    padded = np.concatenate([order, np.full((n_worlds, 1), -1)], axis=1)  # position n -> -1
+    who = order + bw * n if flat else order
+    padded = np.concatenate([who, np.full((n_worlds, 1), -1)], axis=1)  # position n -> -1
     front_sorted = np.full((n_worlds, n, n_lanes), -1)
     front_sorted[:, :-1] = padded[bw3, after[:, 1:]]  # strictly after
     rear_sorted = np.full((n_worlds, n, n_lanes), -1)
     prev = before[:, :-1]  # strictly before
-    rear_sorted[:, 1:] = np.where(prev >= 0, order[bw3, np.maximum(prev, 0)], -1)
+    rear_sorted[:, 1:] = np.where(prev >= 0, who[bw3, np.maximum(prev, 0)], -1)
     # back from sorted positions to slots: the vehicle at sorted position p is order[b, p]
     front = np.empty_like(front_sorted)
     rear = np.empty_like(rear_sorted)

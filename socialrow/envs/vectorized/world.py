@@ -465,12 +465,11 @@ class BatchedWorld:
 
     def _flat_neighbours(self) -> tuple[IntArray, IntArray]:
         """:meth:`neighbours` as flat indices ``b·N + slot`` (-1 for none), ``(B·N, L)``."""
-        front, rear = self.neighbours()
+        s = self.state
+        members = lane_members(s.x, s.y, s.alive, self.lanes_count, LANE_WIDTH_M, LANE_LENGTH_M)
+        front, rear = neighbour_table(s.x, s.alive, members, flat=True)
         n_worlds, n, lanes = front.shape
-        offset = (np.arange(n_worlds) * n)[:, None, None]
-        front_flat = np.where(front >= 0, front + offset, -1).reshape(n_worlds * n, lanes)
-        rear_flat = np.where(rear >= 0, rear + offset, -1).reshape(n_worlds * n, lanes)
-        return front_flat, rear_flat
+        return front.reshape(n_worlds * n, lanes), rear.reshape(n_worlds * n, lanes)
 
     def _kinematics(self) -> _Kinematics:
         s = self.state
