@@ -118,6 +118,9 @@ SUPPORTED_HIGHWAY_ENV = (">=1.10", "<1.13")
 _REL_TOL = 1e-12
 """Relative rounding bound of the vectorised coordinates [m per m of |Δx| + |Δy|]."""
 
+_SMALL_TABLE = 24
+"""Up to this many snapshot rows a lane's neighbour table is built with Python floats."""
+
 _COLLISION_TOL = 1e-9
 """Slack of the collision broad phase [m]; rounding of ``np.linalg.norm`` is ≲ 1e-11 m."""
 
@@ -790,6 +793,10 @@ class FastRoad(Road):
         search = self._search_lanes(lane, lane_index, connected)
         positions = self._positions
         n = positions.shape[0]
+        if n <= _SMALL_TABLE:
+            table = self._build_small_table(search)
+            if table is not None:
+                return table
         status = np.zeros((len(search), n), dtype=np.int8)  # 0 off, 1 on, 2 undecided
         values = np.zeros((len(search), n))
         delta = 0.0
@@ -840,6 +847,74 @@ class FastRoad(Road):
             members=[self._objs[r] for r in sorted_rows],
             rows=sorted_rows,
             lanes=[lanes[k] for k in order],
+            search=search,
+            tol=2.0 * delta,
+        )
+
+    def _build_small_table(self, search: list[tuple[AbstractLane, float]]) -> _LaneTable | None:
+        """:meth:`_build_table` with Python floats, for a few vehicles (≈40 NumPy dispatches
+        of ≈1 µs each cost more than the per-row work). Same comparisons on the same values,
+        so the same table; ``None`` (use the array path) on NaN coordinates."""
+        positions = self._positions
+        n = positions.shape[0]
+        status = [[0] * n for _ in search]  # 0 off, 1 on, 2 undecided
+        values: list[list[float]] = []
+        delta = 0.0
+        query_s: list[float] = []
+        for k, (search_lane, offset) in enumerate(search):
+            coords = self._lane_arrays(search_lane)
+            s_list, r_list = coords.s_list, coords.r_list
+            if k == 0:
+                query_s = s_list
+            row_status = status[k]
+            if _is_plain_straight(search_lane):
+                d = coords.delta + _REL_TOL * abs(offset)
+                half = search_lane.width / 2 + 1  # on_lane(margin=1)
+                lo = -search_lane.VEHICLE_LENGTH
+                hi = search_lane.length + search_lane.VEHICLE_LENGTH
+                on_lat, off_lat = half - d, half + d
+                on_lo, on_hi, off_lo, off_hi = lo + d, hi - d, lo - d, hi + d
+                for row in range(n):
+                    s_v, lat = s_list[row], abs(r_list[row])
+                    if lat <= on_lat and s_v >= on_lo and s_v < on_hi:
+                        row_status[row] = 1
+                    elif not (lat > off_lat or s_v < off_lo or s_v >= off_hi):
+                        row_status[row] = 2
+                delta = max(delta, d)
+            else:
+                for row in range(n):
+                    on = search_lane.on_lane(positions[row], s_list[row], r_list[row], margin=1)
+                    row_status[row] = int(bool(on))
+            values.append([s_v + offset for s_v in s_list])
+        member_s: list[float] = []
+        rows: list[int] = []
+        lanes: list[int] = []
+        n_search = len(search)
+        for row in range(n):
+            for k in range(n_search):
+                first_status = status[k][row]
+                if first_status == 1:
+                    member_s.append(values[k][row])
+                    rows.append(row)
+                    lanes.append(k)
+                elif first_status == 2:  # the stock loop decides this one
+                    match = self._exact_match(positions[row], search)
+                    if match is not None:
+                        member_s.append(float(match[0]))
+                        rows.append(row)
+                        lanes.append(match[1])
+                if first_status:
+                    break
+        if any(v != v for v in member_s):
+            return None
+        order = sorted(range(len(rows)), key=lambda i: (member_s[i], rows[i]))
+        sorted_rows = [rows[i] for i in order]
+        return _LaneTable(
+            query_s=query_s,
+            values=[member_s[i] for i in order],
+            members=[self._objs[r] for r in sorted_rows],
+            rows=sorted_rows,
+            lanes=[lanes[i] for i in order],
             search=search,
             tol=2.0 * delta,
         )

@@ -107,6 +107,15 @@ _STATE: dict[str, tuple[type, float]] = {
 }
 
 
+_SAMPLE: dict[str, int] = {
+    name: k
+    for k, name in enumerate(
+        ("slot", "t", "x", "y", "speed", "heading", "lane", "gap", "lead_speed")
+    )
+}
+"""Columns of a buffered sample of :class:`EpisodeRecorder`."""
+_FLUSH_SAMPLES = 4096
+"""Buffered samples that trigger accumulation."""
 _COLUMN: dict[str, int] = {name: c for c, name in enumerate(_STATE)}
 """Column of each accumulator in :class:`EpisodeRecorder`'s matrix."""
 _INITIAL = np.array([float(init) for _, init in _STATE.values()])
@@ -175,6 +184,8 @@ class EpisodeRecorder:
         # One row of accumulators per slot, columns _COLUMN (counts and flags stored as exact
         # floats): a step gathers and scatters the tracked rows once instead of per column.
         self._acc = np.zeros((0, len(_STATE)))
+        self._pending: list[FloatArray] = []  # (K, len(_SAMPLE)) samples per step, not yet added
+        self._pending_samples = 0
         self._committed: dict[int, int] = {}
         self._suffered: dict[int, int] = {}
         self._headway: dict[int, int] = {}
@@ -241,7 +252,7 @@ class EpisodeRecorder:
     def _accumulate(
         self, snap: Snapshot, tids: IntArray, leaders: tuple[IntArray, FloatArray] | None = None
     ) -> None:
-        """Kinematics, headways and lanes of the tracked vehicles present in ``snap``."""
+        """Buffers the samples of the tracked vehicles present in ``snap`` (see :meth:`_flush`)."""
         if snap.n == 0 or tids.size == 0:
             return
         order = np.argsort(snap.ids)
@@ -252,43 +263,102 @@ class EpisodeRecorder:
             return
         rows = order[pos[present]]
         slots = self._slots(tids[present])
-        cur = self._acc[slots]  # (K, F) rows of the tracked vehicles; slots are unique
-        c = _COLUMN
-
         leader, gap = leaders or _lane_leaders(snap.lane, snap.s, snap.length)
-        lead, g, v = leader[rows], gap[rows], snap.speed[rows]
-        v_lead = np.where(lead >= 0, snap.speed[lead], 0.0)
-        cur[:, c["min_thw"]] = np.minimum(cur[:, c["min_thw"]], _time_headway(g, v))
-        cur[:, c["min_ttc"]] = np.minimum(cur[:, c["min_ttc"]], _time_to_collision(g, v, v_lead))
+        lead = leader[rows]
+        sample = np.empty((rows.size, len(_SAMPLE)))
+        sample[:, _SAMPLE["slot"]] = slots
+        sample[:, _SAMPLE["t"]] = snap.t_s
+        sample[:, _SAMPLE["x"]] = snap.x[rows]
+        sample[:, _SAMPLE["y"]] = snap.y[rows]
+        sample[:, _SAMPLE["speed"]] = snap.speed[rows]
+        sample[:, _SAMPLE["heading"]] = snap.heading[rows]
+        sample[:, _SAMPLE["lane"]] = snap.lane[rows]
+        sample[:, _SAMPLE["gap"]] = gap[rows]
+        sample[:, _SAMPLE["lead_speed"]] = np.where(lead >= 0, snap.speed[lead], 0.0)
+        self._pending.append(sample)
+        self._pending_samples += rows.size
+        if self._pending_samples >= _FLUSH_SAMPLES:
+            self._flush()
 
-        t = snap.t_s
-        x, y, heading = snap.x[rows], snap.y[rows], snap.heading[rows]
+    def _flush(self) -> None:
+        """Accumulates the buffered samples: kinematics, headways and lanes.
+
+        Samples are buffered as they come (one small gather per step) and accumulated here
+        for many steps at once. Every per-sample value is the one a step-by-step update would
+        compute, and sums run per vehicle in time order (``np.add.at`` is unbuffered), so the
+        totals are the same floats as adding one step at a time.
+        """
+        if not self._pending:
+            return
+        data = np.concatenate(self._pending) if len(self._pending) > 1 else self._pending[0]
+        self._pending, self._pending_samples = [], 0
+        col = _SAMPLE
+        by_slot = np.argsort(data[:, col["slot"]], kind="stable")  # per vehicle, time order
+        data = data[by_slot]
+        slot = data[:, col["slot"]].astype(np.int64)
+        n = slot.size
+        first = np.ones(n, dtype=bool)
+        first[1:] = slot[1:] != slot[:-1]
+        acc, c = self._acc, _COLUMN
+        state = acc[slot[first]]  # (V, F) before this flush, one row per vehicle present
+
+        def previous(name: str, column: str) -> FloatArray:
+            out = np.empty(n)
+            out[1:] = data[:-1, col[name]]
+            out[first] = state[:, c[column]]
+            return out
+
+        t, x, y = data[:, col["t"]], data[:, col["x"]], data[:, col["y"]]
+        v, heading = data[:, col["speed"]], data[:, col["heading"]]
+        g, v_lead = data[:, col["gap"]], data[:, col["lead_speed"]]
         step, accel, yaw, diff = _increments(
-            t - cur[:, c["last_t"]],
-            x - cur[:, c["last_x"]],
-            y - cur[:, c["last_y"]],
-            v - cur[:, c["last_speed"]],
-            heading - cur[:, c["last_heading"]],
+            t - previous("t", "last_t"),
+            x - previous("x", "last_x"),
+            y - previous("y", "last_y"),
+            v - previous("speed", "last_speed"),
+            heading - previous("heading", "last_heading"),
             _MAX_GAP_STEPS * self.dt_s,
         )
-        cur[:, c["distance"]] += step
-        cur[:, c["sum_abs_accel"]] += accel
-        cur[:, c["sum_abs_yaw"]] += yaw
-        cur[:, c["n_diff"]] += diff
+        # last known lane before each sample: the latest lane >= 0 earlier in the vehicle's
+        # samples, else the one kept from before this flush
+        lane = data[:, col["lane"]].astype(np.int64)
+        known = np.where(lane >= 0, np.arange(n), -1)
+        start = np.maximum.accumulate(np.where(first, np.arange(n), 0))
+        seen = np.maximum.accumulate(known)
+        before = np.empty(n, dtype=np.int64)
+        before[0] = -1
+        before[1:] = seen[:-1]
+        state_lane = np.repeat(
+            state[:, c["last_lane"]].astype(np.int64), np.diff(np.append(np.flatnonzero(first), n))
+        )
+        last_lane = np.where(before >= start, lane[np.maximum(before, 0)], state_lane)
 
-        lane = snap.lane[rows]
-        last_lane = cur[:, c["last_lane"]].astype(np.int64)
-        cur[:, c["lane_changes"]] += _lane_changed(lane, last_lane)
-        cur[:, c["last_lane"]] = np.where(lane >= 0, lane, last_lane)
-
-        cur[:, c["n"]] += 1
-        cur[:, c["sum_speed"]] += v
-        cur[:, c["last_t"]] = t
-        cur[:, c["last_speed"]] = v
-        cur[:, c["last_heading"]] = heading
-        cur[:, c["last_x"]] = x
-        cur[:, c["last_y"]] = y
-        self._acc[slots] = cur
+        np.minimum.at(acc[:, c["min_thw"]], slot, _time_headway(g, v))
+        np.minimum.at(acc[:, c["min_ttc"]], slot, _time_to_collision(g, v, v_lead))
+        for column, values in (
+            ("distance", step),
+            ("sum_abs_accel", accel),
+            ("sum_abs_yaw", yaw),
+            ("n_diff", diff),
+            ("lane_changes", _lane_changed(lane, last_lane)),
+            ("n", np.ones(n)),
+            ("sum_speed", v),
+        ):
+            np.add.at(acc[:, c[column]], slot, values)
+        last = np.append(first[1:], True)  # each vehicle's latest sample
+        end_slot = slot[last]
+        for column, name in (
+            ("last_t", "t"),
+            ("last_speed", "speed"),
+            ("last_heading", "heading"),
+            ("last_x", "x"),
+            ("last_y", "y"),
+        ):
+            acc[end_slot, c[column]] = data[last, col[name]]
+        final_known = seen[last]
+        acc[end_slot, c["last_lane"]] = np.where(
+            final_known >= start[last], lane[np.maximum(final_known, 0)], state_lane[last]
+        )
 
     def _count_events(self, step: StepViolations) -> None:
         """Counts started events and keeps committed violations' peak areas."""
@@ -313,6 +383,7 @@ class EpisodeRecorder:
         Returns:
             ``{vehicle_id: EpisodeMetrics}``.
         """
+        self._flush()
         st = {name: self._acc[:, col] for name, col in _COLUMN.items()}
         arrived = arrived or {}
         out: dict[int, EpisodeMetrics] = {}

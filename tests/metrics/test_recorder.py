@@ -140,3 +140,44 @@ def test_update_checks_time_and_step() -> None:
         rec.update(snap, None, [1])
     with pytest.raises(ValueError, match="dt_s"):
         EpisodeRecorder(0.0)
+
+
+@pytest.mark.parametrize("flush_every", [1, 2, 7])
+def test_buffered_accumulation_equals_step_by_step(
+    flush_every: int, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Samples are buffered and accumulated in blocks; any block size gives the same floats
+    (vehicles appearing, leaving, coming back after a gap, unknown lanes, lane changes)."""
+    from socialrow.metrics import recorder as recorder_module
+
+    rng = np.random.default_rng(5)
+    snaps = []
+    for k in range(60):
+        ids = [i for i in range(6) if (k + 3 * i) % 17 != 0]  # each id misses some steps
+        n = len(ids)
+        x = 10.0 * np.arange(n) + 0.9 * k + rng.normal(0, 0.3, n)
+        snaps.append(
+            Snapshot(
+                t_s=k * DT,
+                ids=ids,
+                x=x,
+                y=rng.normal(0, 1.5, n),
+                heading=rng.normal(0, 0.05, n),
+                speed=rng.uniform(5, 25, n),
+                length=4.5,
+                width=1.8,
+                lane=rng.choice([-1, 0, 1, 2], n, p=[0.1, 0.5, 0.3, 0.1]),
+                s=x,
+            )
+        )
+
+    def run(block: int) -> dict[int, dict[str, float | int]]:
+        monkeypatch.setattr(recorder_module, "_FLUSH_SAMPLES", block)
+        rec = EpisodeRecorder(DT)
+        for snap in snaps:
+            rec.update(snap, None, [0, 2, 3, 5])
+        return {vid: m.as_dict() for vid, m in rec.finish().items()}
+
+    reference = run(10**9)  # everything in one block at finish()
+    assert reference == run(flush_every)
+    assert reference[0]["lane_changes"] > 0 and reference[0]["duration_s"] < 6.0
