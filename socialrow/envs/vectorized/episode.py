@@ -21,7 +21,7 @@ import numpy as np
 from socialrow.envs.observation import build_observations
 from socialrow.envs.vectorized.kinematics import LENGTH_M, WIDTH_M, on_road
 from socialrow.envs.vectorized.world import LANE_LENGTH_M, LANE_WIDTH_M, BatchedWorld
-from socialrow.metrics.headway import lane_leaders, time_headway, time_to_collision
+from socialrow.metrics.headway import _lane_leaders, _time_headway, _time_to_collision
 from socialrow.metrics.recorder import EpisodeMetrics, EpisodeRecorder
 from socialrow.metrics.rewards import comfort_reward, row_reward, safety_reward
 from socialrow.metrics.snapshot import Snapshot
@@ -217,13 +217,13 @@ class WorldEpisode:
         offroad = {
             self._agent_id[a]: not bool(road_ok[row_of_slot[self._slot[a]]]) for a in self.agents
         }
-        leader, gap = lane_leaders(lane, snapshot.s, length)
+        leader, gap = _lane_leaders(lane, snapshot.s, length)  # arrays built here: no checks
         self._recorder.update(
             snapshot, violations, agent_ids, crashed=crashed, offroad=offroad, leaders=(leader, gap)
         )
-        thw = time_headway(gap, speed)
+        thw = _time_headway(gap, speed)
         lead_speed = np.where(leader >= 0, speed[np.maximum(leader, 0)], 0.0)
-        ttc = np.where(leader >= 0, time_to_collision(gap, speed, lead_speed), np.inf)
+        ttc = np.where(leader >= 0, _time_to_collision(gap, speed, lead_speed), np.inf)
         self.last = {
             "snapshot": snapshot,
             "rows": rows,

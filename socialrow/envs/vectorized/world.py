@@ -373,15 +373,15 @@ class BatchedWorld:
         n_live = agent_alive.sum(axis=1)
         ax = np.where(agent_alive, s.x[bw, self.agent_slots], 0.0)
         if self.agent_slots.shape[1] < 8:
-            # np.mean of the live agents' x: under 8 terms NumPy sums in order, so the zeros of
-            # finished agents change nothing
+            # the highway engine's sum(x of live agents) / count: under 8 terms NumPy also sums
+            # in order, and the zeros of finished agents change nothing
             centre = np.divide(
                 ax.sum(axis=1), n_live, out=np.zeros(self.num_worlds), where=n_live > 0
             )
-        else:  # pairwise summation: take the mean of exactly the live agents
+        else:  # NumPy would sum pairwise: Python's left-to-right sum of the live agents
             centre = np.array(
                 [
-                    np.mean(row[live]) if live.any() else 0.0
+                    sum(float(v) for v in row[live]) / int(live.sum()) if live.any() else 0.0
                     for row, live in zip(ax, agent_alive, strict=True)
                 ]
             )

@@ -36,9 +36,13 @@ def test_unknown_engine_is_refused() -> None:
         parallel_env(engine="warp")
 
 
-def _drive(engine: str, seed: int, density: str, n_agents: int, noise: bool) -> dict:
+def _drive(
+    engine: str, seed: int, density: str, n_agents: int, noise: bool, duration_s: float = 40.0
+) -> dict:
     """One whole episode with idm agents (plus random maneuvers when ``noise``)."""
-    env = parallel_env(density=density, n_agents=n_agents, seed=seed, engine=engine)
+    env = parallel_env(
+        density=density, n_agents=n_agents, seed=seed, engine=engine, duration_s=duration_s
+    )
     drivers = {a: load("idm") for a in env.possible_agents}
     for k, driver in enumerate(drivers.values()):
         driver.reset(seed=k)
@@ -62,15 +66,20 @@ def _drive(engine: str, seed: int, density: str, n_agents: int, noise: bool) -> 
 
 
 @pytest.mark.parametrize(
-    ("seed", "density", "n_agents", "noise"),
-    [(0, "medium", 2, False), (1, "high", 4, True), (2, "low", 1, True)],
+    ("seed", "density", "n_agents", "noise", "duration_s"),
+    [
+        (0, "medium", 2, False, 40.0),
+        (1, "high", 4, True, 40.0),
+        (2, "low", 1, True, 40.0),
+        (4, "high", 9, False, 12.0),  # 8+ agents: the stretch centre is a longer sum
+    ],
 )
 def test_whole_episode_matches_highway_env_engine(
-    seed: int, density: str, n_agents: int, noise: bool
+    seed: int, density: str, n_agents: int, noise: bool, duration_s: float
 ) -> None:
     """Same seed, same actions: observations, rewards, infos and episode metrics agree."""
-    ref = _drive("highway-env", seed, density, n_agents, noise)
-    vec = _drive("vectorized", seed, density, n_agents, noise)
+    ref = _drive("highway-env", seed, density, n_agents, noise, duration_s)
+    vec = _drive("vectorized", seed, density, n_agents, noise, duration_s)
     assert len(ref["obs"]) == len(vec["obs"])
     for step, (a, b) in enumerate(zip(ref["obs"], vec["obs"], strict=True)):
         assert a.keys() == b.keys(), step
