@@ -370,7 +370,9 @@ class ViolationTracker:
             snapshot.speed,
             snapshot.length,
             snapshot.width,
-            _as_vector("density_veh_km", density_veh_km, snapshot.n, min_value=0.0),
+            np.full(snapshot.n, float(density_veh_km))
+            if isinstance(density_veh_km, float) and 0.0 <= density_veh_km < np.inf
+            else _as_vector("density_veh_km", density_veh_km, snapshot.n, min_value=0.0),
         )
 
     def update(
