@@ -87,10 +87,18 @@ class TD3Config:
     :func:`~socialrow.agents.sfhldm.networks.saturation_penalty`); 0 = plain TD3."""
     saturation_bound: float = 2.0
     """Pre-tanh ``|z|`` beyond which the penalty charges (tanh(2) = 0.96 of the range)."""
+    control_l2_weight: float = 0.1
+    """Weight of ``mean Σ z²`` over the pre-tanh heading offset and acceleration in the actor
+    loss: a zero-mean prior on the continuous parameters, so that offsets the critic cannot
+    justify decay toward 0 (the lane controller's own steering, constant speed) instead of
+    drifting to the bound (a first retraining without it held −0.47 rad, 3.8 m beside the
+    lane, and crashed); 0 = none."""
 
     def __post_init__(self) -> None:
-        if self.saturation_weight < 0 or self.saturation_bound <= 0:
-            raise ValueError("saturation_weight must be >= 0 and saturation_bound > 0")
+        if self.saturation_weight < 0 or self.saturation_bound <= 0 or self.control_l2_weight < 0:
+            raise ValueError(
+                "saturation_weight, control_l2_weight must be >= 0 and saturation_bound > 0"
+            )
         if self.steps < 0 or self.learning_starts < 0:
             raise ValueError("steps and learning_starts must be >= 0")
         for name in ("buffer_size", "batch_size", "policy_delay"):

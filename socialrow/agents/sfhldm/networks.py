@@ -172,6 +172,18 @@ def saturation_penalty(preactivation: Tensor, bound: float) -> Tensor:
     return excess.square().sum(-1).mean()
 
 
+def control_l2(preactivation: Tensor) -> Tensor:
+    """Mean over the batch of ``z₃² + z₄²``, the pre-tanh heading offset and acceleration.
+
+    Args:
+        preactivation: ``(B, 5)`` pre-tanh outputs.
+
+    Returns:
+        A scalar.
+    """
+    return preactivation[..., MANEUVER_DIM:].square().sum(-1).mean()
+
+
 def decode_action(action: Tensor) -> tuple[Tensor, Tensor]:
     """Split action vectors into the env's hierarchical action.
 

@@ -11,7 +11,8 @@ iteration (Fujimoto et al. 2018):
 3. every ``policy_delay``-th update: one Adam step of the actor on ``−Q_1(s, π(s))``
    (``TD3Loss.actor_loss``) plus ``saturation_weight · mean Σ_i max(0, |z_i| − bound)²`` on
    the pre-tanh outputs z (TD3 alone cannot pull a saturated tanh back: its gradient
-   vanishes there), then move every target weight by ``tau`` toward its online
+   vanishes there) and ``control_l2_weight · mean (z₃² + z₄²)`` (a zero-mean prior on the
+   heading offset and the acceleration), then move every target weight by ``tau`` toward its online
    weight (``SoftUpdate``: ``θ' ← (1 − τ) θ' + τ θ``).
 
 Learning rates anneal linearly from their initial values to ``final_lr`` over ``total_updates``
@@ -34,7 +35,13 @@ from torchrl.objectives import SoftUpdate, TD3Loss, ValueEstimators
 from torchrl.objectives.utils import distance_loss
 
 from socialrow.agents.sfhldm.config import NetworkConfig, TD3Config
-from socialrow.agents.sfhldm.networks import ACTION_DIM, Actor, Critic, saturation_penalty
+from socialrow.agents.sfhldm.networks import (
+    ACTION_DIM,
+    Actor,
+    Critic,
+    control_l2,
+    saturation_penalty,
+)
 
 
 class TwinCriticTD3Loss(TD3Loss):
@@ -63,6 +70,8 @@ class TwinCriticTD3Loss(TD3Loss):
     """Weight of :func:`saturation_penalty` in the actor loss (:class:`TD3` sets it)."""
     saturation_bound: float = 2.0
     """Pre-tanh ``|z|`` beyond which the penalty charges."""
+    control_l2_weight: float = 0.0
+    """Weight of :func:`control_l2` (the continuous parameters' prior) in the actor loss."""
     _first_critic: Any = None
     _cached_params: tuple[Any, Any, Any, Any] | None = None
     _target_actor_flat: dict[str, Tensor] | None = None
@@ -122,6 +131,8 @@ class TwinCriticTD3Loss(TD3Loss):
         penalty = saturation_penalty(z, self.saturation_bound)
         if self.saturation_weight > 0:
             loss = loss + self.saturation_weight * penalty
+        if self.control_l2_weight > 0:
+            loss = loss + self.control_l2_weight * control_l2(z)
         return loss, {"state_action_value_actor": q.detach(), "saturation": penalty.detach()}
 
 
@@ -177,6 +188,7 @@ class TD3:
         if isinstance(self.loss, TwinCriticTD3Loss):
             self.loss.saturation_weight = config.saturation_weight
             self.loss.saturation_bound = config.saturation_bound
+            self.loss.control_l2_weight = config.control_l2_weight
         self.target_updater = SoftUpdate(self.loss, tau=config.tau)
         self.actor_optimizer = _adam(
             self.loss.actor_network_params.values(True, True), config.actor_lr
@@ -295,10 +307,11 @@ class TD3:
         out = {"loss_qvalue": float(loss_qvalue.detach())}
         if self.updates % self.config.policy_delay == 0:
             loss_actor, _ = self.loss.actor_loss(batch)
-            if not self.lean and self.config.saturation_weight > 0:  # stock TD3Loss lacks it
+            if not self.lean:  # stock TD3Loss has neither term
                 z = self.actor.preactivation(batch.get("observation"))
                 penalty = saturation_penalty(z, self.config.saturation_bound)
                 loss_actor = loss_actor + self.config.saturation_weight * penalty
+                loss_actor = loss_actor + self.config.control_l2_weight * control_l2(z)
             self.actor_optimizer.zero_grad(set_to_none=True)
             loss_actor.backward()
             self.actor_optimizer.step()

@@ -19,7 +19,12 @@ def _saturated_td3(weight: float, lean: bool = True) -> TD3:
     """A TD3 whose actor outputs sit deep in tanh's flat tails (|z| ≈ 6), buffer filled."""
     torch.manual_seed(0)
     config = TD3Config(
-        steps=1000, batch_size=32, policy_delay=1, actor_lr=3e-3, saturation_weight=weight
+        steps=1000,
+        batch_size=32,
+        policy_delay=1,
+        actor_lr=3e-3,
+        saturation_weight=weight,
+        control_l2_weight=0.0,
     )
     td3 = TD3(NET, config, lean=lean)
     with torch.no_grad():  # what the GA handed over: a huge output bias of alternating sign
@@ -118,3 +123,28 @@ def test_layer_scaled_mutation_perturbs_the_output_layer_relative_to_its_scale()
     assert 0.02 < scaled["fraction"] < 0.08 and 0.02 < raw["fraction"] < 0.08
     assert scaled["relative_change"] == pytest.approx(0.1 * (2 / np.pi) ** 0.5, rel=0.25)
     assert raw["relative_change"] > 0.7  # a raw mutation is as big as the init range
+
+
+def test_control_prior_pulls_offset_and_acceleration_toward_zero() -> None:
+    """The L2 prior moves only the continuous components' pre-activations toward 0."""
+    from socialrow.agents.sfhldm.networks import control_l2
+
+    z = torch.tensor([[3.0, 1.0, -2.0, 0.5, -1.5]])
+    assert float(control_l2(z)) == pytest.approx(0.25 + 2.25)
+    torch.manual_seed(0)
+    config = TD3Config(
+        steps=1000, batch_size=32, policy_delay=1, actor_lr=3e-3, control_l2_weight=1.0
+    )
+    td3 = TD3(NET, config)
+    with torch.no_grad():
+        td3.actor.head[-1].bias.copy_(torch.tensor([0.0, 0.0, 0.0, 1.5, -1.5]))
+    td3_filled = _saturated_td3(0.0)
+    td3.buffer = td3_filled.buffer
+    obs = td3.buffer[:256]["observation"]
+    with torch.no_grad():
+        before = td3.actor.preactivation(obs)[:, 3:].abs().mean()
+    for _ in range(100):
+        td3.update()
+    with torch.no_grad():
+        after = td3.actor.preactivation(obs)[:, 3:].abs().mean()
+    assert before > 1.0 and after < 0.5 * before

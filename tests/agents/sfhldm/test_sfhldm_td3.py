@@ -107,6 +107,7 @@ def test_state_dict_round_trip_reproduces_updates() -> None:
 
 def test_single_critic_actor_loss_matches_torchrl_stock_loss_and_gradients() -> None:
     lean = _filled(policy_delay=1)
+    lean.loss.control_l2_weight = 0.0  # the priors are extra terms (test_sfhldm_saturation.py)
     stock = TD3(NET, lean.config, lean=False)
     stock.load_state_dict(lean.state_dict())
     batch = lean.sample()
