@@ -87,6 +87,7 @@ Usage:
 from __future__ import annotations
 
 import inspect
+import math
 import types
 import warnings
 from bisect import bisect_left, bisect_right
@@ -120,6 +121,9 @@ _REL_TOL = 1e-12
 
 _SMALL_TABLE = 24
 """Up to this many snapshot rows a lane's neighbour table is built with Python floats."""
+
+_SMALL_COLLISIONS = 24
+"""Up to this many vehicles and objects the collision phases run on Python floats."""
 
 _COLLISION_TOL = 1e-9
 """Slack of the collision broad phase [m]; rounding of ``np.linalg.norm`` is ≲ 1e-11 m."""
@@ -1429,6 +1433,9 @@ class FastRoad(Road):
         if n == 0:
             return
         everything = vehicles + objects
+        if len(everything) <= _SMALL_COLLISIONS:
+            FastRoad._collisions_small(vehicles, everything, dt)
+            return
         pos = np.array([o.position for o in everything], dtype=np.float64).reshape(-1, 2)
         diag = np.array([o.diagonal for o in everything], dtype=np.float64)
         speed_all = np.array([o.speed for o in everything], dtype=np.float64)
@@ -1478,6 +1485,82 @@ class FastRoad(Road):
             first, second = first[~skip], second[~skip]
         for i, j in zip(first.tolist(), second.tolist(), strict=True):
             everything[i].handle_collisions(everything[j], dt)
+
+    @staticmethod
+    def _collisions_small(vehicles: list[Any], everything: list[Any], dt: float) -> None:
+        """:meth:`_collisions` with Python floats for a few objects (its ≈70 NumPy calls cost
+        more than the pairs): the same broad and narrow phase with the same slack, so the same
+        pairs reach the stock ``handle_collisions``, in the same order."""
+        n, m = len(vehicles), len(everything)
+        px = [float(o.position[0]) for o in everything]
+        py = [float(o.position[1]) for o in everything]
+        diag = [float(o.diagonal) for o in everything]
+        speed = [float(o.speed) for o in everything]
+        heading = [float(o.heading) for o in everything]
+        shaped = [_stock_shape(o) for o in everything]
+        cos_h = [math.cos(h) for h in heading]
+        sin_h = [math.sin(h) for h in heading]
+        pairs: list[tuple[int, int]] = []
+        for i in range(n):
+            if not _stock_collisions(vehicles[i]):  # every pair, as the stock road
+                pairs += [(i, j) for j in range(i + 1, m)]
+                continue
+            reach = diag[i] / 2 + speed[i] * dt + _COLLISION_TOL
+            for j in range(i + 1, m):
+                dist = math.hypot(px[j] - px[i], py[j] - py[i]) * (1 - 1e-12)
+                if dist > reach + diag[j] / 2:  # NaN stays near
+                    continue
+                if (
+                    shaped[i]
+                    and shaped[j]
+                    and _separated(
+                        everything[i], everything[j], px, py, speed, cos_h, sin_h, i, j, dt
+                    )
+                ):
+                    continue
+                pairs.append((i, j))
+        for i, j in pairs:
+            everything[i].handle_collisions(everything[j], dt)
+
+
+def _separated(
+    a_obj: Any,
+    b_obj: Any,
+    px: list[float],
+    py: list[float],
+    speed: list[float],
+    cos_h: list[float],
+    sin_h: list[float],
+    a: int,
+    b: int,
+    dt: float,
+) -> bool:
+    """The narrow phase of :meth:`FastRoad._collisions` for one pair, with Python floats:
+    rectangle ``a`` swept by its displacement relative to ``b`` is separated from ``b`` by
+    more than ``_SAT_TOL`` along one of the four axes."""
+    len_a, wid_a, len_b, wid_b = a_obj.LENGTH, a_obj.WIDTH, b_obj.LENGTH, b_obj.WIDTH
+    rel_x = speed[a] * dt * cos_h[a] - speed[b] * dt * cos_h[b]
+    rel_y = speed[a] * dt * sin_h[a] - speed[b] * dt * sin_h[b]
+    cx, cy = px[b] - px[a], py[b] - py[a]
+    for owner in (a, b):
+        for ex, ey in ((cos_h[owner], sin_h[owner]), (-sin_h[owner], cos_h[owner])):
+            half_a = 0.5 * (
+                len_a * abs(cos_h[a] * ex + sin_h[a] * ey)
+                + wid_a * abs(-sin_h[a] * ex + cos_h[a] * ey)
+            )
+            half_b = 0.5 * (
+                len_b * abs(cos_h[b] * ex + sin_h[b] * ey)
+                + wid_b * abs(-sin_h[b] * ex + cos_h[b] * ey)
+            )
+            c = cx * ex + cy * ey
+            v = rel_x * ex + rel_y * ey
+            gap = max(
+                (c - half_b) - (half_a + max(v, 0.0)),
+                (-half_a + min(v, 0.0)) - (c + half_b),
+            )
+            if gap > _SAT_TOL:
+                return True
+    return False
 
 
 # -------------------------------------------------------------------------------------- envs

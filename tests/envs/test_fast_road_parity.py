@@ -265,15 +265,15 @@ class CountingVehicle(Vehicle):
         super().handle_collisions(other, dt)
 
 
-def crowded_world(road_cls: type[Road], seed: int) -> Road:
+def crowded_world(road_cls: type[Road], seed: int, count: int = 60) -> Road:
     """Vehicles packed on a rotated 3-lane road: overlaps, near misses, any heading."""
     rng = np.random.default_rng(seed)
     net = RoadNetwork.straight_road_network(3, length=200.0, angle=float(rng.uniform(-1, 1)))
     road = road_cls(network=net, np_random=np.random.RandomState(seed))
     lanes = net.lanes_list()
-    for k in range(60):
+    for k in range(count):
         lane = lanes[rng.integers(len(lanes))]
-        s = float(rng.uniform(0.0, 120.0))
+        s = float(rng.uniform(0.0, 2.0 * count))
         cls = CountingVehicle if k % 15 == 0 else Vehicle
         vehicle = cls(
             road,
@@ -288,9 +288,10 @@ def crowded_world(road_cls: type[Road], seed: int) -> Road:
     return road
 
 
+@pytest.mark.parametrize("count", [60, 20])  # the array path and the small-road path
 @pytest.mark.parametrize("seed", range(5))
-def test_collisions_match_stock(seed: int) -> None:
-    stock, fast = crowded_world(Road, seed), crowded_world(FastRoad, seed)
+def test_collisions_match_stock(seed: int, count: int) -> None:
+    stock, fast = crowded_world(Road, seed, count), crowded_world(FastRoad, seed, count)
     for step in range(10):
         stock.step(0.1)
         fast.step(0.1)
