@@ -175,12 +175,14 @@ def _arow_boxes(
     width: FloatArray,
     density: FloatArray,
     config: ArowConfig,
+    cos_sin: tuple[FloatArray, FloatArray] | None = None,
 ) -> ArowBoxes:
-    """:func:`arow_boxes` on validated arrays."""
+    """:func:`arow_boxes` on validated arrays; ``cos_sin``: ``(cos, sin)`` of ``heading`` when
+    the caller has them."""
     stop = _arow_length(speed, density, config.a_max_mps2, config.k_rho_km)
     if config.min_length_m > 0.0:
         stop = np.maximum(stop, config.min_length_m)
-    c, s = np.cos(heading), np.sin(heading)
+    c, s = cos_sin if cos_sin is not None else (np.cos(heading), np.sin(heading))
     if config.form == "oriented":
         origin = np.stack([x + 0.5 * length * c, y + 0.5 * length * s], axis=1)
         axis = heading
@@ -193,5 +195,7 @@ def _arow_boxes(
         extent = stop * np.abs(c)
         centre_x = x + 0.5 * stop * c
         centre_y = y
-    corners = _corners(centre_x, centre_y, axis, extent, width)
+    corners = _corners(
+        centre_x, centre_y, axis, extent, width, (c, s) if config.form == "oriented" else None
+    )
     return ArowBoxes(corners, origin, axis, extent, width, stop)

@@ -146,10 +146,16 @@ def rectangle_corners(
 
 
 def _corners(
-    cx: FloatArray, cy: FloatArray, heading: FloatArray, length: FloatArray, width: FloatArray
+    cx: FloatArray,
+    cy: FloatArray,
+    heading: FloatArray,
+    length: FloatArray,
+    width: FloatArray,
+    cos_sin: tuple[FloatArray, FloatArray] | None = None,
 ) -> FloatArray:
-    """:func:`rectangle_corners` without validation (inputs already checked)."""
-    c, s = np.cos(heading), np.sin(heading)
+    """:func:`rectangle_corners` without validation (inputs already checked); ``cos_sin``:
+    ``(cos(heading), sin(heading))`` when the caller has them."""
+    c, s = cos_sin if cos_sin is not None else (np.cos(heading), np.sin(heading))
     lx = _UNIT_CORNERS[None, :, 0] * length[:, None]  # (N, 4) along heading
     ly = _UNIT_CORNERS[None, :, 1] * width[:, None]  # (N, 4) to the left
     out = np.empty((cx.shape[0], 4, 2))

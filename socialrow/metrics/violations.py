@@ -444,8 +444,9 @@ class ViolationTracker:
             grown = np.zeros((max(len(self._index), 2 * self._counts.shape[0]), 3), np.int64)
             grown[: self._counts.shape[0]] = self._counts
             self._counts = grown
-        boxes = _arow_boxes(xs, ys, th, sp, ln, wd, rho, self.config)
-        fps = _corners(xs, ys, th, ln, wd)
+        cos_sin = (np.cos(th), np.sin(th))  # shared by the boxes and the footprints
+        boxes = _arow_boxes(xs, ys, th, sp, ln, wd, rho, self.config, cos_sin)
+        fps = _corners(xs, ys, th, ln, wd, cos_sin)
         frame = _Frame(vid, codes, boxes, fps)
         ia, ib, area, depth = self._overlaps(boxes, fps)
         step = self._advance(t, frame, ia, ib, area, depth)
