@@ -844,6 +844,19 @@ class FastRoad(Road):
         order = np.lexsort(
             (np.asarray(rows, dtype=np.int64), np.asarray(member_s, dtype=np.float64))
         ).tolist()
+        return self._sorted_table(query_s, member_s, rows, lanes, order, search, delta)
+
+    def _sorted_table(
+        self,
+        query_s: list[float],
+        member_s: list[float],
+        rows: list[int],
+        lanes: list[int],
+        order: list[int],
+        search: list[tuple[AbstractLane, float]],
+        delta: float,
+    ) -> _LaneTable:
+        """The lane table of the members in ``order`` (by ``s``, then snapshot row)."""
         sorted_rows = [rows[k] for k in order]
         return _LaneTable(
             query_s=query_s,
@@ -912,16 +925,7 @@ class FastRoad(Road):
         if any(v != v for v in member_s):
             return None
         order = sorted(range(len(rows)), key=lambda i: (member_s[i], rows[i]))
-        sorted_rows = [rows[i] for i in order]
-        return _LaneTable(
-            query_s=query_s,
-            values=[member_s[i] for i in order],
-            members=[self._objs[r] for r in sorted_rows],
-            rows=sorted_rows,
-            lanes=[lanes[i] for i in order],
-            search=search,
-            tol=2.0 * delta,
-        )
+        return self._sorted_table(query_s, member_s, rows, lanes, order, search, delta)
 
     # -------------------------------------------------------------------------- neighbours
     def neighbour_vehicles(
