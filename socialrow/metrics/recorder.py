@@ -203,7 +203,7 @@ class EpisodeRecorder:
 
     def _flag(self, key: str, flags: Mapping[int, bool] | None) -> None:
         """Sets a sticky boolean for the ids flagged True that have a slot."""
-        if not flags:
+        if not flags or not any(flags.values()):
             return
         ids = np.fromiter((int(k) for k, v in flags.items() if v), dtype=np.int64)
         if ids.size:
@@ -362,6 +362,8 @@ class EpisodeRecorder:
 
     def _count_events(self, step: StepViolations) -> None:
         """Counts started events and keeps committed violations' peak areas."""
+        if not step.started and len(step) == 0:
+            return
         for ev in step.started:
             if ev.kind == "violation":
                 self._committed[ev.intruder_id] = self._committed.get(ev.intruder_id, 0) + 1

@@ -106,6 +106,7 @@ class IdIndex:
         self._ids = np.zeros(0, dtype=np.int64)  # index -> id
         self._sorted_ids = self._ids
         self._sorted_index = self._ids
+        self._last: tuple[IntArray, IntArray] | None = None  # (ids, index) of the last add
 
     def __len__(self) -> int:
         return int(self._ids.shape[0])
@@ -132,8 +133,12 @@ class IdIndex:
         Args:
             ids: ``(K,)`` int64 ids, unique.
         """
+        last = self._last
+        if last is not None and last[0].shape == ids.shape and bool((last[0] == ids).all()):
+            return last[1].copy()  # the same vehicles as the previous step (the usual case)
         index, found = self.find(ids)
         if found.all():
+            self._last = (ids.copy(), index.copy())
             return index
         new = ids[~found]
         first = self._ids.size
@@ -141,4 +146,5 @@ class IdIndex:
         order = np.argsort(self._ids, kind="stable")
         self._sorted_ids, self._sorted_index = self._ids[order], order.astype(np.int64)
         index[~found] = np.arange(first, self._ids.size)
+        self._last = (ids.copy(), index.copy())
         return index
