@@ -16,6 +16,7 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, T
 from rich.table import Table
 
 from socialrow.allocator import keep_freed_memory
+from socialrow.cli_support import err_console, fail, run_app
 
 app = typer.Typer(
     name="socialrow",
@@ -26,7 +27,6 @@ app = typer.Typer(
 )
 # Pipes and files get a wide console so tables are not squeezed to 80 columns.
 console = Console(width=None if sys.stdout.isatty() else 160)
-err_console = Console(stderr=True)
 
 train_app = typer.Typer(
     help="Train SF-HLDM and the DQN-family baselines (weights-only checkpoints, --resume).",
@@ -55,12 +55,6 @@ def _mount_intention() -> None:
 
 
 _mount_intention()
-
-
-def fail(message: str) -> typer.Exit:
-    """Print a one-line error and return the exit (code 2) to raise."""
-    err_console.print(f"[bold red]error:[/] {escape(message)}", highlight=False, soft_wrap=True)
-    return typer.Exit(code=2)
 
 
 def _progress() -> Progress:
@@ -301,20 +295,7 @@ def main(argv: list[str] | None = None) -> int:
     """
     if argv is None:
         keep_freed_memory()
-    try:
-        rc = app(args=argv, prog_name="socialrow", standalone_mode=False)
-        if isinstance(rc, int):
-            return rc
-    except typer.Exit as exc:
-        return int(exc.exit_code)
-    except typer.Abort:
-        err_console.print("aborted")
-        return 1
-    except typer.TyperException as exc:  # usage errors: unknown flag, bad value, …
-        message = exc.format_message() if hasattr(exc, "format_message") else str(exc)
-        fail(" ".join(str(message).split()))
-        return int(getattr(exc, "exit_code", 2))
-    return 0
+    return run_app(app, argv, "socialrow")
 
 
 if __name__ == "__main__":

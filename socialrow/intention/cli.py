@@ -18,7 +18,6 @@ from typing import TYPE_CHECKING, Annotated
 
 import typer
 from rich.console import Console
-from rich.markup import escape
 from rich.progress import (
     BarColumn,
     MofNCompleteColumn,
@@ -28,6 +27,8 @@ from rich.progress import (
     TimeElapsedColumn,
 )
 from rich.table import Table
+
+from socialrow.cli_support import err_console, fail, run_app
 
 if TYPE_CHECKING:
     from socialrow.intention.dataset import IntentionDataset
@@ -42,12 +43,6 @@ app = typer.Typer(
     pretty_exceptions_enable=False,
 )
 console = Console()
-err_console = Console(stderr=True)
-
-
-def _fail(message: str) -> typer.Exit:
-    err_console.print(f"[bold red]error:[/] {escape(message)}", highlight=False, soft_wrap=True)
-    return typer.Exit(code=2)
 
 
 @contextmanager
@@ -86,16 +81,16 @@ def _floats(text: str, name: str) -> list[float]:
     try:
         values = [float(v) for v in text.split(",") if v.strip()]
     except ValueError:
-        raise _fail(f"{name} must be comma-separated numbers, got {text!r}") from None
+        raise fail(f"{name} must be comma-separated numbers, got {text!r}") from None
     if not values:
-        raise _fail(f"{name} is empty")
+        raise fail(f"{name} is empty")
     return values
 
 
 def _ints(text: str, name: str) -> list[int]:
     values = _floats(text, name)
     if any(v != int(v) for v in values):
-        raise _fail(f"{name} must be integers, got {text!r}")
+        raise fail(f"{name} must be integers, got {text!r}")
     return [int(v) for v in values]
 
 
@@ -105,7 +100,7 @@ def _load(path: Path) -> IntentionDataset:
     try:
         return IntentionDataset.load(path)
     except DatasetError as exc:
-        raise _fail(str(exc)) from None
+        raise fail(str(exc)) from None
 
 
 def _crop(ds: IntentionDataset, lookback_s: float | None) -> IntentionDataset:
@@ -115,7 +110,7 @@ def _crop(ds: IntentionDataset, lookback_s: float | None) -> IntentionDataset:
     dt = float(ds.metadata.get("layout", {}).get("dt_s", 0.1))
     steps = round(lookback_s / dt)
     if not 1 <= steps <= ds.lookback_steps or abs(steps * dt - lookback_s) > 1e-6:
-        raise _fail(
+        raise fail(
             f"--lookback-s must be a multiple of {dt:g} s up to the dataset's "
             f"{ds.lookback_steps * dt:g} s, got {lookback_s:g}"
         )
@@ -131,7 +126,7 @@ def _train_config(
     from socialrow.intention.train import TrainConfig
 
     if threads < 1:
-        raise _fail(f"--threads must be >= 1, got {threads}")
+        raise fail(f"--threads must be >= 1, got {threads}")
     torch.set_num_threads(threads)
 
     try:
@@ -139,7 +134,7 @@ def _train_config(
             max_epochs=max_epochs, batch_size=batch_size, max_train_windows=max_train_windows
         )
     except ValueError as exc:
-        raise _fail(str(exc)) from None
+        raise fail(str(exc)) from None
 
 
 def _journal(
@@ -243,7 +238,7 @@ def dataset(
                 result = build_dataset(cfg, bar)
         elif source == "ngsim-us101":
             if data is None:
-                raise _fail(
+                raise fail(
                     "--source ngsim-us101 needs --data PATH (the tar.gz of per-vehicle CSVs)"
                 )
             with _bars() as bar:
@@ -251,9 +246,9 @@ def dataset(
                     data, windows=windows, seed=seed, test_fraction=test_fraction, progress=bar
                 )
         else:
-            raise _fail(f"--source must be 'env' or 'ngsim-us101', got {source!r}")
+            raise fail(f"--source must be 'env' or 'ngsim-us101', got {source!r}")
     except (DatasetError, ValueError) as exc:
-        raise _fail(str(exc)) from None
+        raise fail(str(exc)) from None
     path = result.save(out)
     for split, classes in result.metadata.get("missing_classes", {}).items():
         err_console.print(f"[yellow]warning:[/] no {'/'.join(classes)} window in {split}")
@@ -291,9 +286,9 @@ def train(
     from socialrow.intention.train import train as fit
 
     if model not in NEURAL_KINDS:
-        raise _fail(f"--model must be one of {', '.join(NEURAL_KINDS)}, got {model!r}")
+        raise fail(f"--model must be one of {', '.join(NEURAL_KINDS)}, got {model!r}")
     if out.suffix != ".pt":
-        raise _fail(f"--out must end in .pt, got {out}")
+        raise fail(f"--out must end in .pt, got {out}")
     ds = _crop(_load(data), lookback_s)
     cfg = _train_config(max_epochs, batch_size, max_train_windows, threads)
     with _bars() as bar:
@@ -391,11 +386,11 @@ def evaluate(
     kinds = [m.strip() for m in models.split(",") if m.strip()]
     unknown = [m for m in kinds if m not in MODEL_KINDS]
     if unknown or not kinds:
-        raise _fail(f"--models must name some of {', '.join(MODEL_KINDS)}; got {models!r}")
+        raise fail(f"--models must name some of {', '.join(MODEL_KINDS)}; got {models!r}")
     seed_list = _ints(seeds, "--seeds")
     ds = _crop(_load(data), lookback_s)
     if len(ds.test) == 0:
-        raise _fail(f"{data}: the dataset has no test windows")
+        raise fail(f"{data}: the dataset has no test windows")
     cfg = _train_config(max_epochs, batch_size, max_train_windows, threads)
     done, append = _journal("evaluate", out, data, lookback_s, cfg)
     with _bars() as bar:
@@ -445,7 +440,7 @@ def sweep(
     from socialrow.intention.train import MODEL_KINDS
 
     if model not in MODEL_KINDS:
-        raise _fail(f"--model must be one of {', '.join(MODEL_KINDS)}, got {model!r}")
+        raise fail(f"--model must be one of {', '.join(MODEL_KINDS)}, got {model!r}")
     values = _floats(lookbacks, "--lookbacks")
     ds = _load(data)
     cfg = _train_config(max_epochs, batch_size, max_train_windows, threads)
@@ -457,7 +452,7 @@ def sweep(
                 ds, values, model, _ints(seeds, "--seeds"), cfg, bar, done=done, on_result=append
             )
     except ValueError as exc:
-        raise _fail(str(exc)) from None
+        raise fail(str(exc)) from None
     paths = write_sweep(results, out, dt)
     console.print("wrote " + ", ".join(str(p) for p in paths.values()))
 
@@ -473,7 +468,7 @@ def info(
         try:
             meta = read_checkpoint_config(path)
         except CheckpointError as exc:
-            raise _fail(str(exc)) from None
+            raise fail(str(exc)) from None
         console.print_json(json.dumps(meta))
         return
     ds = _load(path)
@@ -485,15 +480,7 @@ def info(
 
 def main(argv: list[str] | None = None) -> int:
     """Run the app in-process (``argv`` without the program name); returns the exit code."""
-    try:
-        code = app(args=argv, prog_name="socialrow intention", standalone_mode=False)
-    except typer.Abort:
-        return 1
-    except typer.TyperException as exc:  # usage errors (typer's own click): one line, exit 2
-        message = exc.format_message() if hasattr(exc, "format_message") else str(exc)
-        err_console.print(f"[bold red]error:[/] {escape(message)}", highlight=False)
-        return 2
-    return int(code or 0)
+    return run_app(app, argv, "socialrow intention")
 
 
 if __name__ == "__main__":  # pragma: no cover

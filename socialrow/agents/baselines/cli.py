@@ -27,9 +27,9 @@ from rich.progress import (
 )
 
 from socialrow.agents.baselines.config import ALGORITHMS, BCD3QNConfig, DQfDConfig, DQNConfig
+from socialrow.cli_support import err_console, fail, run_app
 
 console = Console()
-err_console = Console(stderr=True)
 
 Density = Annotated[
     str, typer.Option(help="Training density: low, medium, high (60/100/150 veh/km) or a number.")
@@ -72,11 +72,6 @@ PretrainUpdates = Annotated[
 ]
 
 
-def _fail(message: str) -> typer.Exit:
-    err_console.print(f"[bold red]error:[/] {message}", highlight=False, soft_wrap=True)
-    return typer.Exit(code=2)
-
-
 def _command_line(algo: str, options: dict[str, Any]) -> str:
     """The canonical ``socialrow train`` command reproducing a run."""
     parts = ["socialrow", "train", algo]
@@ -97,7 +92,7 @@ def _run(algo: str, *, quick: bool, threads: int, options: dict[str, Any]) -> No
     from socialrow.agents.baselines.training import TrainingError, train
 
     if threads < 1:
-        raise _fail(f"--threads must be at least 1, got {threads}")
+        raise fail(f"--threads must be at least 1, got {threads}")
     torch.set_num_threads(threads)
     logging.getLogger("torchrl").setLevel(logging.WARNING)
     config_cls = ALGORITHMS[algo].config
@@ -123,7 +118,7 @@ def _run(algo: str, *, quick: bool, threads: int, options: dict[str, Any]) -> No
         else:
             config = config_cls.quick(**given) if quick else config_cls.build(**given)
     except (TypeError, ValueError) as exc:
-        raise _fail(str(exc)) from None
+        raise fail(str(exc)) from None
     progress = Progress(
         TextColumn("[progress.description]{task.description}"),
         BarColumn(),
@@ -151,7 +146,7 @@ def _run(algo: str, *, quick: bool, threads: int, options: dict[str, Any]) -> No
                 tensorboard=tensorboard,
             )
     except (TrainingError, ValueError) as exc:
-        raise _fail(str(exc)) from None
+        raise fail(str(exc)) from None
     console.print(f"wrote {path} and {path.with_suffix('.json')}")
 
 
@@ -243,20 +238,7 @@ register(app)
 
 def main(argv: list[str] | None = None) -> int:
     """Run the standalone ``train`` app; returns the exit code (0 success, 2 bad input)."""
-    try:
-        rc = app(args=argv, prog_name="socialrow train", standalone_mode=False)
-        if isinstance(rc, int):
-            return rc
-    except typer.Exit as exc:
-        return int(exc.exit_code)
-    except typer.Abort:
-        err_console.print("aborted")
-        return 1
-    except typer.TyperException as exc:  # usage errors: unknown flag, bad value, …
-        message = exc.format_message() if hasattr(exc, "format_message") else str(exc)
-        _fail(" ".join(str(message).split()))
-        return int(getattr(exc, "exit_code", 2))
-    return 0
+    return run_app(app, argv, "socialrow train")
 
 
 if __name__ == "__main__":

@@ -17,8 +17,8 @@ from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
 from socialrow.agents.sfhldm.config import VARIANTS, TrainConfig, quick, table_ii, to_dict
+from socialrow.cli_support import err_console, fail, run_app
 
-err_console = Console(stderr=True)
 console = Console()
 
 HELP = {
@@ -29,11 +29,6 @@ HELP = {
     "sf-hldm-e": "Train the SF-HLDM-E ablation: no evolutionary optimisation (TD3 from a random "
     "initialisation).",
 }
-
-
-def _fail(message: str) -> typer.Exit:
-    err_console.print(f"[bold red]error:[/] {message}", highlight=False, soft_wrap=True)
-    return typer.Exit(code=2)
 
 
 def build_config(
@@ -146,12 +141,12 @@ def _command(variant: str) -> Any:
                 intention=None if intention in (None, "none") else intention,
             )
         except (ValueError, TypeError) as exc:
-            raise _fail(str(exc)) from None
+            raise fail(str(exc)) from None
         out_dir = out if out is not None else Path("runs") / variant
         if out_dir.exists() and not out_dir.is_dir():
-            raise _fail(f"--out {out_dir} exists and is not a directory")
+            raise fail(f"--out {out_dir} exists and is not a directory")
         if (out_dir / "last.pt").exists() and not resume:
-            raise _fail(f"{out_dir} holds a run already: pass --resume or another --out")
+            raise fail(f"{out_dir} holds a run already: pass --resume or another --out")
         torch.set_num_threads(threads)
         progress = Progress(
             TextColumn("[progress.description]{task.description}"),
@@ -172,7 +167,7 @@ def _command(variant: str) -> Any:
             with progress:
                 path = train(config, out_dir, progress=report, resume=resume)
         except (TrainingError, FileNotFoundError, RuntimeError) as exc:
-            raise _fail(str(exc)) from None
+            raise fail(str(exc)) from None
         console.print(f"wrote {path}  (TensorBoard: tensorboard --logdir {out_dir / 'tb'})")
 
     command.__doc__ = HELP[variant]
@@ -197,19 +192,7 @@ register(app)
 
 def main(argv: list[str] | None = None) -> int:
     """Run the commands stand-alone; returns the exit code (0 success, 2 bad input)."""
-    try:
-        rc = app(args=argv, prog_name="sfhldm-train", standalone_mode=False)
-        if isinstance(rc, int):
-            return rc
-    except typer.Exit as exc:
-        return int(exc.exit_code)
-    except typer.Abort:
-        return 1
-    except typer.TyperException as exc:
-        message = exc.format_message() if hasattr(exc, "format_message") else str(exc)
-        _fail(" ".join(str(message).split()))
-        return int(getattr(exc, "exit_code", 2))
-    return 0
+    return run_app(app, argv, "sfhldm-train")
 
 
 __all__ = ["app", "build_config", "main", "register", "to_dict"]
