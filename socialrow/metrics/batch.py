@@ -63,6 +63,7 @@ from socialrow.metrics.recorder import (
     _increments,
     _lane_changed,
 )
+from socialrow.metrics.recorder import _STATE as _RECORDER_STATE
 from socialrow.metrics.snapshot import IdIndex
 from socialrow.metrics.violations import (
     ViolationEvent,
@@ -460,24 +461,10 @@ class BatchViolationTracker:
         self._open_key, self._open_row = open_key[by_key], open_row[by_key]
 
 
-# Per-slot accumulators of the batched recorder: name -> (dtype, initial value), as
-# EpisodeRecorder's (socialrow.metrics.recorder._STATE) without the simulator-only flags.
+# Per-slot accumulators of the batched recorder: name -> (dtype, initial value): those of
+# EpisodeRecorder without its simulator-only flags, plus the recording rows each vehicle spans.
 _STATE: dict[str, tuple[type, float]] = {
-    "n": (np.int64, 0),
-    "sum_speed": (np.float64, 0.0),
-    "n_diff": (np.int64, 0),
-    "sum_abs_accel": (np.float64, 0.0),
-    "sum_abs_yaw": (np.float64, 0.0),
-    "min_thw": (np.float64, np.inf),
-    "min_ttc": (np.float64, np.inf),
-    "lane_changes": (np.int64, 0),
-    "last_lane": (np.int64, -1),
-    "distance": (np.float64, 0.0),
-    "last_t": (np.float64, np.nan),
-    "last_speed": (np.float64, 0.0),
-    "last_heading": (np.float64, 0.0),
-    "last_x": (np.float64, 0.0),
-    "last_y": (np.float64, 0.0),
+    **{k: v for k, v in _RECORDER_STATE.items() if k not in ("collided", "offroad")},
     "first_row": (np.int64, -1),
     "last_row": (np.int64, -1),
 }
