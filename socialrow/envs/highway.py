@@ -26,7 +26,6 @@ progress and the reward terms. The Table IV summary of a finished agent is in
 from __future__ import annotations
 
 import functools
-import os
 from collections.abc import Callable
 from typing import Any, ClassVar
 
@@ -406,14 +405,11 @@ class HighwayParallelEnv(ParallelEnv[str, np.ndarray, dict[str, Any]]):
     # ------------------------------------------------------------------ rendering
     def render(self) -> np.ndarray | None:
         """An RGB frame (H, W, 3) of the road around the agents, A_ROW boxes drawn in."""
-        if self.render_mode is None:
-            gymnasium.logger.warn("render() called without render_mode='rgb_array'")
-            return None
-        from socialrow.envs.rendering import RoadRenderer
+        from socialrow.envs.rendering import renderer_for
 
+        self._viewer = renderer_for(self.render_mode, self._viewer)
         if self._viewer is None:
-            os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
-            self._viewer = RoadRenderer()
+            return None
         state = self._last_state
         centre = (
             np.mean([self._agent_vehicle[a].position for a in self.agents], axis=0)

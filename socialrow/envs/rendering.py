@@ -6,6 +6,9 @@ adds the A_ROW polygons on top: agents' boxes in orange, NPCs' in translucent ye
 
 from __future__ import annotations
 
+import os
+
+import gymnasium
 import numpy as np
 from highway_env.road.road import Road
 
@@ -74,3 +77,15 @@ class RoadRenderer:
     def close(self) -> None:
         """Release the surfaces."""
         self.surface = None
+
+
+def renderer_for(render_mode: str | None, viewer: RoadRenderer | None) -> RoadRenderer | None:
+    """The renderer an env's ``render()`` draws with: ``viewer``, or a new off-screen one;
+    ``None`` (with gymnasium's warning) when the env was made without ``render_mode``."""
+    if render_mode is None:
+        gymnasium.logger.warn("render() called without render_mode='rgb_array'")
+        return None
+    if viewer is None:
+        os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
+        viewer = RoadRenderer()
+    return viewer

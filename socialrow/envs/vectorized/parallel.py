@@ -12,7 +12,6 @@ drawing and inspection; changing it does not change the world).
 
 from __future__ import annotations
 
-import os
 from typing import Any
 
 import gymnasium
@@ -129,14 +128,11 @@ class VectorizedHighwayEnv(HighwayParallelEnv):
 
     def render(self) -> np.ndarray | None:
         """An RGB frame (H, W, 3) of the road around the agents, A_ROW boxes drawn in."""
-        if self.render_mode is None:
-            gymnasium.logger.warn("render() called without render_mode='rgb_array'")
-            return None
-        from socialrow.envs.rendering import RoadRenderer
+        from socialrow.envs.rendering import renderer_for
 
+        self._viewer = renderer_for(self.render_mode, self._viewer)
         if self._viewer is None:
-            os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
-            self._viewer = RoadRenderer()
+            return None
         road = self.road
         last = self._episode.last
         live = [self._episode._slot[a] for a in self.agents]
