@@ -23,6 +23,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
+from socialrow.envs.vectorized.neighbours import argsort_rows
 from socialrow.envs.vectorized.state import BoolArray, FloatArray, IntArray
 
 
@@ -198,8 +199,10 @@ def candidate_pairs(
         w, i, j = np.nonzero(near)  # sorted by (world, i, j)
         return w.astype(np.int64), i.astype(np.int64), j.astype(np.int64)
     reach = diagonal_m + np.abs(np.where(alive, speed, 0.0)).max(initial=0.0) * dt_s
-    order = np.argsort(np.where(alive, x, np.inf), axis=1, kind="stable")
-    xs = np.take_along_axis(np.where(alive, x, np.inf), order, axis=1)
+    keys = np.where(alive, x, np.inf)
+    # the set of close pairs does not depend on how ties are ordered, and they are sorted below
+    order = argsort_rows(keys)
+    xs = np.take_along_axis(keys, order, axis=1)
     worlds, first, second = [], [], []
     for offset in range(1, n):
         with np.errstate(invalid="ignore"):  # dead slots: inf - inf = nan, never close

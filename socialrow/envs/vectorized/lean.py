@@ -17,6 +17,7 @@ import numpy as np
 
 from socialrow.envs.observation import N_FEATURES
 from socialrow.envs.vectorized.kinematics import LENGTH_M, on_road
+from socialrow.envs.vectorized.neighbours import argsort_rows
 from socialrow.envs.vectorized.world import LANE_LENGTH_M, LANE_WIDTH_M, BatchedWorld
 from socialrow.metrics.headway import time_headway, time_to_collision
 from socialrow.metrics.rewards import comfort_reward, safety_reward
@@ -91,7 +92,8 @@ class LeanOutputs:
         obs[:, :, 0, 3:5] = velocity[bw, slots]
         obs[:, :, 0, 5:7] = acceleration[bw, slots]
         if k > 0:
-            nearest = np.argsort(dist, axis=2, kind="stable")[..., :k]  # (B, A, k)
+            # out-of-range (infinite) distances are zeroed below, whatever their order
+            nearest = argsort_rows(dist)[..., :k]  # (B, A, k)
             present = np.isfinite(np.take_along_axis(dist, nearest, axis=2))
             b3 = bw[..., None]
             rows = obs[:, :, 1 : 1 + k]
@@ -105,10 +107,13 @@ class LeanOutputs:
         flat = np.nonzero(s.alive.ravel())[0]
         world_of, lane = flat // n, s.lane.ravel()[flat]
         x = s.x.ravel()[flat]
-        order = np.lexsort((x, lane, world_of))  # by world, lane, then s; stable
-        follows = (world_of[order][:-1] == world_of[order][1:]) & (
-            lane[order][:-1] == lane[order][1:]
-        )
+        # by world, lane, then s, ties in row order: np.lexsort((x, lane, world_of)), as one
+        # sort by x and a stable (radix) sort by the (world, lane) group, twice as fast
+        group = world_of * w.lanes_count + lane
+        order = argsort_rows(x)  # stable where x ties
+        order = order[np.argsort(group[order], kind="stable")]
+        grouped = group[order]
+        follows = grouped[:-1] == grouped[1:]
         follows &= lane[order][:-1] >= 0
         leader = np.full(n_worlds * n, -1, dtype=np.int64)
         gap = np.full(n_worlds * n, np.inf)

@@ -27,6 +27,28 @@ ON_LANE_MARGIN_M = 1.0
 """``margin`` of highway-env's ``on_lane`` test inside ``neighbour_vehicles`` [m]."""
 
 
+def argsort_rows(keys: FloatArray) -> IntArray:
+    """``np.argsort(keys, axis=-1, kind="stable")`` wherever the result can be told apart.
+
+    NumPy's default sort of float64 is several times faster than its stable sort (SIMD
+    quicksort against a merge sort), and without ties both give the one sorting permutation, so
+    the stable sort runs only when a row holds two equal finite keys. Infinite keys (absent
+    vehicles, out-of-range distances) may come out in any order among themselves: every caller
+    ignores those entries.
+
+    Args:
+        keys: ``(…, M)`` float keys (no NaN).
+
+    Returns:
+        ``(…, M)`` int64 indices that sort each row.
+    """
+    order: IntArray = np.argsort(keys, axis=-1)
+    ranked = np.take_along_axis(keys, order, axis=-1)
+    if ((ranked[..., 1:] == ranked[..., :-1]) & np.isfinite(ranked[..., 1:])).any():
+        order = np.argsort(keys, axis=-1, kind="stable")
+    return order
+
+
 def lane_members(
     x: FloatArray,
     y: FloatArray,
@@ -59,6 +81,49 @@ def lane_members(
     return on
 
 
+def flat_neighbour_table(
+    x: FloatArray, alive: BoolArray, members: BoolArray
+) -> tuple[IntArray, IntArray]:
+    """Front and rear vehicle of every vehicle in every lane, lanes first, as flat indices.
+
+    Each lane's members are ranked in x order: the vehicle ahead of sorted position ``p`` is
+    the member of rank ``c(p) + 1``, the one behind it that of rank ``c(p) − m(p)``, with
+    ``c(p)`` the number of members at or before ``p`` (one cumulative sum) and ``m(p)``
+    whether ``p`` itself is one; the ranked members of all (lane, world) rows are one
+    ``flatnonzero``, so every lookup is a single gather over flat indices (multi-dimensional
+    fancy indexing costs several times more on these shapes).
+
+    Args:
+        x: ``(B, N)`` centre x [m].
+        alive: ``(B, N)`` vehicles on the road (dead slots sort last).
+        members: ``(L, B, N)`` lane membership from :func:`lane_members`.
+
+    Returns:
+        ``(front, rear)``: ``(L, B·N)`` int64 flat index ``b·N + slot`` of the vehicle ahead /
+        behind each vehicle in each lane, -1 for none.
+    """
+    n_lanes, n_worlds, n = members.shape
+    total = n_worlds * n
+    order = argsort_rows(np.where(alive, x, np.inf))  # (B, N); dead slots never neighbours
+    flat_order = (order + (np.arange(n_worlds) * n)[:, None]).ravel()  # sorted pos -> flat
+    member_sorted = members.reshape(n_lanes, total)[:, flat_order].reshape(n_lanes, n_worlds, n)
+    count = np.cumsum(member_sorted, axis=2)  # members at or before each sorted position
+    ranked = np.flatnonzero(member_sorted)  # (l, b, p) of every member, rank order per row
+    totals = count[..., -1:]  # (L, B, 1)
+    first: IntArray = (np.cumsum(totals.ravel()) - totals.ravel()).reshape(n_lanes, n_worlds, 1)
+    who = np.append(flat_order[ranked % total], -1)  # rank -> flat index; last entry: none
+    none = ranked.size
+    ahead = np.where(count < totals, first + count, none)
+    behind = count - member_sorted
+    behind = np.where(behind > 0, first + behind - 1, none)
+    front = np.empty((n_lanes, total), dtype=np.int64)
+    rear = np.empty((n_lanes, total), dtype=np.int64)
+    # back from sorted positions to slots: sorted position p of world b is flat_order[b·N + p]
+    front[:, flat_order] = who[ahead].reshape(n_lanes, total)
+    rear[:, flat_order] = who[behind].reshape(n_lanes, total)
+    return front, rear
+
+
 def neighbour_table(
     x: FloatArray, alive: BoolArray, members: BoolArray, flat: bool = False
 ) -> tuple[IntArray, IntArray]:
@@ -75,29 +140,12 @@ def neighbour_table(
         behind in each lane, -1 for none.
     """
     n_lanes, n_worlds, n = members.shape
-    bw = np.arange(n_worlds)[:, None]
-    bw3 = bw[..., None]
-    order = np.argsort(np.where(alive, x, np.inf), axis=1, kind="stable")  # (B, N)
-    # lanes last, in x order: the running min / max run over axis 1 for every lane at once
-    member_sorted = np.moveaxis(members, 0, 2)[bw, order]  # (B, N, L)
-    pos = np.arange(n)[None, :, None]
-    # nearest member at or after each sorted position (reversed running minimum; n = none)
-    after = np.minimum.accumulate(np.where(member_sorted, pos, n)[:, ::-1], axis=1)[:, ::-1]
-    # nearest member at or before (running maximum; -1 = none)
-    before = np.maximum.accumulate(np.where(member_sorted, pos, -1), axis=1)
-    who = order + bw * n if flat else order
-    padded = np.concatenate([who, np.full((n_worlds, 1), -1)], axis=1)  # position n -> -1
-    front_sorted = np.full((n_worlds, n, n_lanes), -1)
-    front_sorted[:, :-1] = padded[bw3, after[:, 1:]]  # strictly after
-    rear_sorted = np.full((n_worlds, n, n_lanes), -1)
-    prev = before[:, :-1]  # strictly before
-    rear_sorted[:, 1:] = np.where(prev >= 0, who[bw3, np.maximum(prev, 0)], -1)
-    # back from sorted positions to slots: the vehicle at sorted position p is order[b, p]
-    front = np.empty_like(front_sorted)
-    rear = np.empty_like(rear_sorted)
-    front[bw, order] = front_sorted
-    rear[bw, order] = rear_sorted
-    return front, rear
+    out = []
+    for table in flat_neighbour_table(x, alive, members):
+        if not flat:
+            table = np.where(table >= 0, table % n, -1)
+        out.append(np.ascontiguousarray(table.T).reshape(n_worlds, n, n_lanes))
+    return out[0], out[1]
 
 
 def pick_lane(table: IntArray, lane: IntArray) -> IntArray:

@@ -50,7 +50,7 @@ from socialrow.envs.vectorized.kinematics import (
     closest_lane,
     steering_control,
 )
-from socialrow.envs.vectorized.neighbours import lane_members, neighbour_table
+from socialrow.envs.vectorized.neighbours import flat_neighbour_table, lane_members, neighbour_table
 from socialrow.envs.vectorized.state import BoolArray, FloatArray, IntArray, WorldState
 from socialrow.envs.vehicles import (
     ACCELERATION_BOUND_MPS2,
@@ -163,6 +163,11 @@ class BatchedWorld:
         self.steering_offset_rad = np.zeros((num_worlds, config.n_agents))
         self.acceleration_mps2 = np.zeros((num_worlds, config.n_agents))
         self.next_id = np.zeros(num_worlds, dtype=np.int64)
+        self._lane_preference = [
+            sorted(range(self.lanes_count), key=lambda i: (abs(i - p), i))
+            for p in range(self.lanes_count)
+        ]
+        """Recycling's lane order by preferred lane: nearest first, ties to the lower id."""
 
     # ------------------------------------------------------------------ reset
     def reset_world(self, b: int, rng: np.random.Generator) -> None:
@@ -255,10 +260,10 @@ class BatchedWorld:
         in_change = npc & (lane != target_pre)
         decide = npc & ~in_change & (idm.LANE_CHANGE_DELAY < s.timer.ravel())
         rows = np.arange(n_worlds * n)
-        own_front = front[rows, lane]
+        own_front = front[lane, rows]
         if decide.any():
             s.timer[decide.reshape(n_worlds, n)] = 0.0
-            own_rear = rear[rows, lane]
+            own_rear = rear[lane, rows]
             y = s.y.ravel()
             speed_ok = ~(np.abs(kin.speed) < 1)
             picks, lanes_c = [], []
@@ -298,7 +303,7 @@ class BatchedWorld:
                 kin,
                 kin.delta[np.concatenate([m, c])],
                 np.concatenate([m, c]),
-                np.concatenate([own_front[m], front[c, target[c]]]),
+                np.concatenate([own_front[m], front[target[c], c]]),
             )
             accel = both[: m.size]
             accel[changing] = np.minimum(accel[changing], both[m.size :])
@@ -400,11 +405,12 @@ class BatchedWorld:
                 x = xs[k]
                 new_x = x + cfg.stretch_m if x < centre[b] - half else x - cfg.stretch_m
                 preferred = int(lane_ids[k])
-                for lane_id in sorted(
-                    range(self.lanes_count), key=lambda i: (abs(i - preferred), i)
-                ):
-                    in_lane = present & (lane_ids == lane_id)
-                    if np.all(np.abs(xs[in_lane] - new_x) >= MIN_RECYCLE_GAP_M):
+                # the lanes holding a vehicle within the gap of new_x: one test for all lanes
+                # instead of traffic.recycle's one per lane (the same verdicts)
+                near = present & ~(np.abs(xs - new_x) >= MIN_RECYCLE_GAP_M)
+                blocked = set(lane_ids[near].tolist()) if near.any() else set()
+                for lane_id in self._lane_preference[preferred]:
+                    if lane_id not in blocked:
                         s.x[b, k], s.y[b, k] = new_x, lane_id * LANE_WIDTH_M
                         s.heading[b, k] = 0.0
                         s.lane[b, k] = s.target_lane[b, k] = lane_id
@@ -436,7 +442,7 @@ class BatchedWorld:
         rows = np.arange(s.x.size)
         lane = s.lane.ravel()
         lane_c = np.clip(lane + side, 0, self.lanes_count - 1)
-        out = self._mobil_flat(kin, rows, lane_c, front, rear, front[rows, lane], rear[rows, lane])
+        out = self._mobil_flat(kin, rows, lane_c, front, rear, front[lane, rows], rear[lane, rows])
         valid = (lane + side >= 0) & (lane + side < self.lanes_count)
         result: BoolArray = (out & valid).reshape(s.shape)
         return result
@@ -450,7 +456,7 @@ class BatchedWorld:
         kin = self._kinematics()
         rows = np.arange(s.x.size)
         lanes = (s.lane if lane is None else lane).ravel()
-        accel = self._accel_flat(kin, kin.delta, rows, front[rows, lanes])
+        accel = self._accel_flat(kin, kin.delta, rows, front[lanes, rows])
         out: FloatArray = accel.reshape(s.shape)
         return out
 
@@ -464,12 +470,11 @@ class BatchedWorld:
         return out
 
     def _flat_neighbours(self) -> tuple[IntArray, IntArray]:
-        """:meth:`neighbours` as flat indices ``b·N + slot`` (-1 for none), ``(B·N, L)``."""
+        """:meth:`neighbours` as flat indices ``b·N + slot`` (-1 for none), lanes first:
+        ``(L, B·N)``."""
         s = self.state
         members = lane_members(s.x, s.y, s.alive, self.lanes_count, LANE_WIDTH_M, LANE_LENGTH_M)
-        front, rear = neighbour_table(s.x, s.alive, members, flat=True)
-        n_worlds, n, lanes = front.shape
-        return front.reshape(n_worlds * n, lanes), rear.reshape(n_worlds * n, lanes)
+        return flat_neighbour_table(s.x, s.alive, members)
 
     def _kinematics(self) -> _Kinematics:
         s = self.state
@@ -520,7 +525,7 @@ class BatchedWorld:
         own_rear: IntArray,
     ) -> BoolArray:
         """MOBIL verdicts of the deciding vehicles ``d`` (flat indices) for lanes ``lane_c``."""
-        new_front, new_rear = front[d, lane_c], rear[d, lane_c]
+        new_front, new_rear = front[lane_c, d], rear[lane_c, d]
         # the six IDM accelerations of IDMVehicle.mobil in one vectorized call
         egos = np.concatenate([d, d, new_rear, new_rear, own_rear, own_rear])
         fronts = np.concatenate([new_front, own_front, new_front, d, d, own_front])

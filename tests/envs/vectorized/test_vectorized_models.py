@@ -219,3 +219,20 @@ def test_world_refuses_to_drive_past_the_end_of_the_road() -> None:
     world.state.x[0, 0] = 1e5 - 1.0  # within the last half vehicle length of the lane
     with pytest.raises(RuntimeError, match="end of the"):
         world.step()
+
+
+def test_argsort_rows_is_the_stable_sort_on_finite_keys() -> None:
+    """The fast sort keeps ties in index order and sorts the finite keys as the stable one."""
+    from socialrow.envs.vectorized.neighbours import argsort_rows
+
+    rng = np.random.default_rng(0)
+    for ties in (False, True):
+        keys = rng.uniform(0.0, 100.0, (6, 40))
+        if ties:
+            keys[:, 5:9] = keys[:, 20:24] = 7.0  # exact ties within rows
+        keys[rng.uniform(size=keys.shape) < 0.2] = np.inf
+        order = argsort_rows(keys)
+        stable = np.argsort(keys, axis=1, kind="stable")
+        finite = np.isfinite(np.take_along_axis(keys, stable, axis=1))
+        assert np.array_equal(order[finite], stable[finite])
+        assert np.array_equal(np.sort(order, axis=1), np.sort(stable, axis=1))
