@@ -411,3 +411,19 @@ def test_shared_non_trajectory_files_are_refused_cleanly() -> None:
         if path.exists():
             with pytest.raises(TrajectoryError, match="not a"):
                 read_trajectories(path)
+
+
+@pytest.mark.parametrize(
+    "text",
+    ["a,b\nc,d\n", "a,b\r\nc,d\r\n", "a,b\rc,d\r", "a,b", "\ufeffa;b\n1;2", "\na,b\n", "a\x0bb\nc"],
+)
+def test_first_line_is_the_first_of_all_lines(tmp_path: Path, text: str) -> None:
+    """The header is cut at the first newline before splitting: the same line as splitting
+    the whole 64 KiB read (any line break before that newline still ends it)."""
+    from socialrow.metrics.readers.sources import TableMember, _first_line
+
+    path = tmp_path / "h.csv"
+    path.write_bytes(text.encode())
+    expected = text.lstrip("\ufeff").splitlines()[0]
+    assert _first_line(TableMember(str(path), "csv", path=str(path))) == expected
+    assert _first_line(TableMember("m", "csv", data=text.encode())) == expected

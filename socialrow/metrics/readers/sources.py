@@ -292,7 +292,11 @@ def _first_line(member: TableMember) -> str:
         with pa.input_stream(member.path, compression="detect") as stream:
             raw = stream.read(1 << 16)
     text = raw.decode("utf-8", errors="replace").lstrip("\ufeff")
-    return text.splitlines()[0] if text else ""
+    # The first line ends at or before the first "\n": splitting only up to there gives the
+    # same line as splitting all 64 KiB (which cost ~0.1 ms a call, ~1 ms per 10k-row score).
+    cut = text.find("\n")
+    head = text if cut < 0 else text[: cut + 1]
+    return head.splitlines()[0] if head else ""
 
 
 def column_names(member: TableMember) -> list[str]:
