@@ -33,6 +33,8 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from socialrow.metrics.batch import stable_argsort
+
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
 
@@ -68,7 +70,7 @@ class RoadFrames:
 
 def _vehicle_order(vehicle_id: IntArray) -> tuple[IntArray, IntArray, IntArray]:
     """Stable order by vehicle, the dense vehicle code of each row, and segment starts."""
-    order = np.argsort(vehicle_id, kind="stable")
+    order = stable_argsort(vehicle_id)
     v = vehicle_id[order]
     cut = np.flatnonzero(np.diff(v)) + 1
     starts = np.concatenate([[0], cut]).astype(np.int64)
@@ -221,7 +223,7 @@ def _smooth_visits(lane: IntArray, vehicle_id: IntArray, min_dwell_rows: int) ->
     """
     if min_dwell_rows <= 1 or lane.size == 0:
         return lane
-    order = np.argsort(vehicle_id, kind="stable")
+    order = stable_argsort(vehicle_id)
     lv = lane[order]
     vv = vehicle_id[order]
     n = lv.size

@@ -388,3 +388,17 @@ def test_shared_commonroad_batched_equals_per_frame() -> None:
     pytest.importorskip("commonroad")
     for path in sorted(SHARED.glob("commonroad-ngsim/*.xml")):
         check_batched(read_trajectories(path), ScoreOptions(), [(1000, 65_536), (3, 10)])
+
+
+@pytest.mark.parametrize("span", [1, 7, 3000, (1 << 16) - 1, 1 << 16, 1 << 40])
+def test_stable_argsort_is_numpys_stable_argsort(span: int) -> None:
+    """The 16-bit radix path gives the very permutation of the 64-bit merge sort (ties
+    included), and so does the fallback for wide spans."""
+    from socialrow.metrics.batch import stable_argsort
+
+    rng = np.random.default_rng(span)
+    for n in (0, 1, 2, 50, 5000):
+        values = rng.integers(-5, span - 5, n, endpoint=True).astype(np.int64)
+        if n > 1:
+            values[: n // 2] = np.sort(values[: n // 2])  # runs and ties, like vehicle slots
+        np.testing.assert_array_equal(stable_argsort(values), np.argsort(values, kind="stable"))
