@@ -11,7 +11,11 @@ size, in a fresh process (so that peak memory is its own):
 each process first reading and scoring the file's first 2,000 rows untimed (one-time import
 and thread-pool costs would otherwise land on the first measurement),
 
-and prints rows/s, µs per row, the ratio score/read and the peak resident memory. Ratios are
+and prints rows/s, µs per row, the ratio score/read and the peak resident memory. Every size
+up to 1M rows is measured ``--repeat`` times (3; each time in a fresh process) and each time
+is the fastest of those runs: on a shared machine one cold pyarrow read of the same file
+varied 0.3-0.9 s of CPU at 1M rows, which alone moved a single run's ratio from 2x to 6x.
+Ratios are
 measured in one run on one machine; absolute numbers are for that machine only. Each step is
 timed in wall time and in the process's CPU time (all its threads: pyarrow reads with every
 core), and the ratio is given for both: on a machine shared with other jobs the CPU time is
@@ -20,6 +24,7 @@ the steadier one (a busy machine stretches wall time, not the work done).
     python bench/score_speed.py            # 10k, 100k, 1M, 10M rows
     python bench/score_speed.py --quick    # stops at 1M
     python bench/score_speed.py --default-malloc   # without socialrow score's malloc setting
+    python bench/score_speed.py --repeat 5         # best of 5 runs per size (10M: --repeat-large)
 """
 
 from __future__ import annotations
@@ -138,6 +143,34 @@ def measure(path: str, keep_freed: bool = True) -> dict[str, float]:
     }
 
 
+def _measure_in_fresh_process(path: Path, default_malloc: bool) -> dict[str, float]:
+    """:func:`measure` of ``path`` in a new interpreter (its own peak memory, cold caches)."""
+    out = subprocess.run(
+        [
+            sys.executable,
+            __file__,
+            "--_measure",
+            str(path),
+            *(["--default-malloc"] if default_malloc else []),
+        ],
+        check=True,
+        capture_output=True,
+        text=True,
+    )
+    result: dict[str, float] = json.loads(out.stdout.strip().splitlines()[-1])
+    return result
+
+
+def _fastest(runs: list[dict[str, float]]) -> dict[str, float]:
+    """Each time [s] and peak memory [MiB] the smallest over ``runs``; counts from the first."""
+    best = dict(runs[0])
+    for key in best:
+        if key.endswith(("_s", "_mib")):
+            best[key] = min(r[key] for r in runs)
+    best["runs"] = len(runs)
+    return best
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="stop at 1M rows")
@@ -148,6 +181,12 @@ def main(argv: list[str] | None = None) -> int:
         "--default-malloc",
         action="store_true",
         help="leave glibc malloc's defaults (no keep_freed_memory, unlike socialrow score)",
+    )
+    parser.add_argument(
+        "--repeat", type=int, default=3, help="runs per size up to 1M rows (fastest kept)"
+    )
+    parser.add_argument(
+        "--repeat-large", type=int, default=1, help="runs per size above 1M rows (fastest kept)"
     )
     parser.add_argument("--_measure", type=str, default=None, help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
@@ -163,19 +202,11 @@ def main(argv: list[str] | None = None) -> int:
         for n in sizes:
             path = Path(tmp) / f"traffic_{n}.csv"
             pacsv.write_csv(generate(n, args.per_frame), path)
-            out = subprocess.run(
-                [
-                    sys.executable,
-                    __file__,
-                    "--_measure",
-                    str(path),
-                    *(["--default-malloc"] if args.default_malloc else []),
-                ],
-                check=True,
-                capture_output=True,
-                text=True,
-            )
-            r = json.loads(out.stdout.strip().splitlines()[-1])
+            runs = [
+                _measure_in_fresh_process(path, args.default_malloc)
+                for _ in range(max(1, args.repeat if n <= 1_000_000 else args.repeat_large))
+            ]
+            r = _fastest(runs)
             r["file_mib"] = path.stat().st_size / 2**20
             path.unlink()
             results.append(r)
