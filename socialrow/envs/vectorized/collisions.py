@@ -70,36 +70,25 @@ def polygons_intersecting(
     will_intersect = np.zeros(k, dtype=bool)
     translation = np.zeros((k, 2))
     rel = displacement_a - displacement_b
-    separated = np.zeros(k, dtype=bool)
-    for e in (0, 1):  # the same normals and projections as the full test's axes 0 and 1
-        p1, p2 = a[:, e], a[:, e + 1]
-        nx, ny = -p2[:, 1] + p1[:, 1], p2[:, 0] - p1[:, 0]
-        norm = np.sqrt(nx**2 + ny**2)
-        nx, ny = (nx / norm)[:, None], (ny / norm)[:, None]
-        proj_a, proj_b = a[..., 0] * nx + a[..., 1] * ny, b[..., 0] * nx + b[..., 1] * ny
-        min_a, max_a = _min4(proj_a), _max4(proj_a)
-        min_b, max_b = _min4(proj_b), _max4(proj_b)
-        vp = nx[:, 0] * rel[:, 0] + ny[:, 0] * rel[:, 1]
-        min_a = np.where(vp < 0, min_a + vp, min_a)
-        max_a = np.where(vp < 0, max_a, max_a + vp)
-        separated |= np.where(min_a < min_b, min_b - max_a, min_a - max_b) > 0
+    # the full test's axes 0 and 1 (a's first two edge normals), both at once: (K, 2) arrays,
+    # the same operations on the same operands as the full test
+    p1, p2 = a[:, 0:2], a[:, 1:3]  # (K, 2 edges, 2)
+    nx, ny = -p2[..., 1] + p1[..., 1], p2[..., 0] - p1[..., 0]
+    norm = np.sqrt(nx**2 + ny**2)
+    nx, ny = nx / norm, ny / norm
+    proj_a = a[:, None, :, 0] * nx[..., None] + a[:, None, :, 1] * ny[..., None]  # (K, 2, 4)
+    proj_b = b[:, None, :, 0] * nx[..., None] + b[:, None, :, 1] * ny[..., None]
+    min_a, max_a = proj_a.min(axis=2), proj_a.max(axis=2)  # exact in any order
+    min_b, max_b = proj_b.min(axis=2), proj_b.max(axis=2)
+    vp = nx * rel[:, 0:1] + ny * rel[:, 1:2]
+    min_a = np.where(vp < 0, min_a + vp, min_a)
+    max_a = np.where(vp < 0, max_a, max_a + vp)
+    separated = (np.where(min_a < min_b, min_b - max_a, min_a - max_b) > 0).any(axis=1)
     rest = np.nonzero(~separated)[0]
     if rest.size:
         hit, will, shift = _full_sat(a[rest], b[rest], displacement_a[rest], displacement_b[rest])
         intersecting[rest], will_intersect[rest], translation[rest] = hit, will, shift
     return intersecting, will_intersect, translation
-
-
-def _min4(p: FloatArray) -> FloatArray:
-    """Row minimum of a ``(K, 4)`` array (NumPy reduces a length-4 trailing axis slowly)."""
-    out: FloatArray = np.minimum(np.minimum(p[:, 0], p[:, 1]), np.minimum(p[:, 2], p[:, 3]))
-    return out
-
-
-def _max4(p: FloatArray) -> FloatArray:
-    """Row maximum of a ``(K, 4)`` array."""
-    out: FloatArray = np.maximum(np.maximum(p[:, 0], p[:, 1]), np.maximum(p[:, 2], p[:, 3]))
-    return out
 
 
 def _full_sat(
@@ -111,13 +100,11 @@ def _full_sat(
     k = a.shape[0]
     pa = np.ascontiguousarray(np.moveaxis(a, 0, -1))  # (4, 2, K)
     pb = np.ascontiguousarray(np.moveaxis(b, 0, -1))
-    normals = []
-    for poly in (pa, pb):  # a's edges, then b's, in polygon order, as highway-env loops
-        for e in range(4):
-            p1, p2 = poly[e], poly[(e + 1) % 4]
-            normals.append((-p2[1] + p1[1], p2[0] - p1[0]))
-    nx = np.array([n[0] for n in normals])  # (8, K)
-    ny = np.array([n[1] for n in normals])
+    # a's edges, then b's, in polygon order, as highway-env loops: edge e runs p[e] -> p[e + 1]
+    both = np.concatenate([pa, pb])  # (8, 2, K)
+    ahead = np.concatenate([np.roll(pa, -1, axis=0), np.roll(pb, -1, axis=0)])
+    nx = -ahead[:, 1] + both[:, 1]  # (8, K)
+    ny = ahead[:, 0] - both[:, 0]
     norm = np.sqrt(nx**2 + ny**2)
     nx, ny = nx / norm, ny / norm
     proj_a = pa[None, :, 0] * nx[:, None] + pa[None, :, 1] * ny[:, None]  # (8, 4, K)

@@ -110,12 +110,7 @@ class WorldEpisode:
         prev = np.array([self._prev_accel[a] for a in self.agents])
         r_c = comfort_reward(accel, prev, cfg.dt_s, w)
         r_s = safety_reward(state["ttc"][k], w)
-        violations = state["violations"]
-        r_d = np.zeros(len(self.agents))
-        if len(violations):
-            for i, agent in enumerate(self.agents):
-                mask = violations.responsible_mask(self._agent_id[agent])
-                r_d[i] = row_reward(violations.delta_area_m2[mask], violations.age_s[mask], w)
+        r_d = self._row_rewards(state["violations"])
         r_t = np.where(
             crashed,
             w.terminal * w.collision,
@@ -141,21 +136,59 @@ class WorldEpisode:
                 agent, state, terms, arrived=bool(arrived[i]), counts=tuple(c[i] for c in counts)
             )
         observations = self._observations(state)
-        finished = [a for a in self.agents if terminations[a] or truncations[a]]
-        if finished:
-            metrics = self._recorder.finish(
-                arrived={self._agent_id[a]: bool(infos[a]["arrived"]) for a in finished}
-            )
-            for agent in finished:
-                self.episode_metrics[agent] = metrics[self._agent_id[agent]]
-                s.alive[b, self._slot[agent]] = False  # off the road, as road.vehicles.remove
-            self.agents = [a for a in self.agents if a not in finished]
+        self.finish(
+            {a: bool(infos[a]["arrived"]) for a in self.agents if terminations[a] or truncations[a]}
+        )
         return observations, rewards, terminations, truncations, infos
+
+    def track(self) -> dict[str, Any]:
+        """The metrics layer only, for the step the world has just made: the snapshot, the
+        A_ROW tracker and the episode recorder advance as in :meth:`after_step`, whose other
+        outputs :class:`~.vector.VectorEnv` takes from :class:`~.lean.LeanOutputs` for all
+        worlds at once (the same values, bit for bit).
+
+        Returns:
+            The agents' (``self.agents`` order) ``r_d`` ``(A,)``, violation ``counts``
+            (three ``(A,)``), ``arow_box`` ``(A, 4, 2)`` float32 and ``arow_length_m`` ``(A,)``.
+        """
+        self.steps += 1
+        state = self._track(self._snapshot())
+        ids = np.array([self._agent_id[a] for a in self.agents])
+        k = state["row_of_slot"][[self._slot[a] for a in self.agents]]
+        boxes = state["boxes"]
+        return {
+            "r_d": self._row_rewards(state["violations"]),
+            "counts": self._tracker.count_arrays(ids),
+            "arow_box": boxes.corners[k].astype(np.float32),
+            "arow_length_m": boxes.length_m[k],
+        }
+
+    def finish(self, arrived: dict[str, bool]) -> None:
+        """Close the episodes of the agents in ``arrived`` (agent -> whether it arrived):
+        their :class:`EpisodeMetrics`, and their vehicles leave the road."""
+        if not arrived:
+            return
+        metrics = self._recorder.finish(arrived={self._agent_id[a]: v for a, v in arrived.items()})
+        for agent in arrived:
+            self.episode_metrics[agent] = metrics[self._agent_id[agent]]
+            # off the road, as road.vehicles.remove
+            self.world.state.alive[self.b, self._slot[agent]] = False
+        self.agents = [a for a in self.agents if a not in arrived]
 
     # ------------------------------------------------------------------ internals
     def _start_x_array(self, slots: np.ndarray) -> np.ndarray:
         out: np.ndarray = self._start_x_slots[slots]
         return out
+
+    def _row_rewards(self, violations: Any) -> np.ndarray:
+        """r_d (eq. 12) of every live agent from this step's violations."""
+        w = self.world.config.reward
+        r_d = np.zeros(len(self.agents))
+        if len(violations):
+            for i, agent in enumerate(self.agents):
+                mask = violations.responsible_mask(self._agent_id[agent])
+                r_d[i] = row_reward(violations.delta_area_m2[mask], violations.age_s[mask], w)
+        return r_d
 
     def _speed_reward(self, speed: np.ndarray, slots: np.ndarray) -> np.ndarray:
         """``SpeedTerm.update`` of the live agents (all started at step 0)."""
@@ -173,8 +206,8 @@ class WorldEpisode:
     def _progress(self, agent: str) -> float:
         return float(self.world.state.x[self.b, self._slot[agent]] - self._start_x[agent])
 
-    def _observe(self) -> dict[str, Any]:
-        """Snapshot, metrics and per-vehicle arrays of the vehicles on the road."""
+    def _snapshot(self) -> dict[str, Any]:
+        """The snapshot of the vehicles on the road and its rows' slots."""
         cfg = self.world.config
         s, b = self.world.state, self.b
         rows = np.nonzero(s.alive[b])[0]
@@ -196,17 +229,16 @@ class WorldEpisode:
             lane=lane,
             s=x.copy(),
         )
-        position = np.stack([x, y], axis=1)
-        direction = np.stack([np.cos(heading), np.sin(heading)], axis=1)
-        velocity = speed[:, None] * direction
-        acceleration = np.zeros_like(velocity)
-        same = self._prev_ids[rows] == ids
-        acceleration[same] = (velocity[same] - self._prev_velocity[rows[same]]) / cfg.dt_s
-        self._prev_ids = np.full_like(self._prev_ids, -1)
-        self._prev_ids[rows] = ids
-        self._prev_velocity[rows] = velocity
-        accel_long = np.einsum("ij,ij->i", acceleration, direction)
+        return {"snapshot": snapshot, "rows": rows}
 
+    def _track(self, state: dict[str, Any]) -> dict[str, Any]:
+        """Advance the A_ROW tracker and the recorder on ``state`` (from :meth:`_snapshot`);
+        adds the violations, boxes, lane leaders and on-road flags to it."""
+        cfg = self.world.config
+        s, b = self.world.state, self.b
+        snapshot, rows = state["snapshot"], state["rows"]
+        n = rows.size
+        x, y, lane, length = snapshot.x, snapshot.y, snapshot.lane, snapshot.length
         density = n / (cfg.stretch_m / 1000.0)
         violations = self._tracker.update_snapshot(snapshot, density)
         row_of_slot = np.full(s.shape[1], -1, dtype=np.int64)
@@ -221,23 +253,47 @@ class WorldEpisode:
         self._recorder.update(
             snapshot, violations, agent_ids, crashed=crashed, offroad=offroad, leaders=(leader, gap)
         )
+        state.update(
+            violations=violations,
+            boxes=self._tracker.boxes,
+            row_of_slot=row_of_slot,
+            on_road=road_ok,
+            leader=leader,
+            gap=gap,
+        )
+        return state
+
+    def _observe(self) -> dict[str, Any]:
+        """Snapshot, metrics and per-vehicle arrays of the vehicles on the road."""
+        cfg = self.world.config
+        state = self._snapshot()
+        snapshot, rows = state["snapshot"], state["rows"]
+        ids, x, y = snapshot.ids, snapshot.x, snapshot.y
+        heading, speed = snapshot.heading, snapshot.speed
+        position = np.stack([x, y], axis=1)
+        direction = np.stack([np.cos(heading), np.sin(heading)], axis=1)
+        velocity = speed[:, None] * direction
+        acceleration = np.zeros_like(velocity)
+        same = self._prev_ids[rows] == ids
+        acceleration[same] = (velocity[same] - self._prev_velocity[rows[same]]) / cfg.dt_s
+        self._prev_ids = np.full_like(self._prev_ids, -1)
+        self._prev_ids[rows] = ids
+        self._prev_velocity[rows] = velocity
+        accel_long = np.einsum("ij,ij->i", acceleration, direction)
+        state = self._track(state)
+        leader, gap = state["leader"], state["gap"]
         thw = _time_headway(gap, speed)
         lead_speed = np.where(leader >= 0, speed[np.maximum(leader, 0)], 0.0)
         ttc = np.where(leader >= 0, _time_to_collision(gap, speed, lead_speed), np.inf)
-        self.last = {
-            "snapshot": snapshot,
-            "rows": rows,
-            "position": position,
-            "velocity": velocity,
-            "acceleration": acceleration,
-            "accel_long": accel_long,
-            "row_of_slot": row_of_slot,
-            "thw": thw,
-            "ttc": ttc,
-            "boxes": self._tracker.boxes,
-            "violations": violations,
-            "on_road": road_ok,
-        }
+        state.update(
+            position=position,
+            velocity=velocity,
+            acceleration=acceleration,
+            accel_long=accel_long,
+            thw=thw,
+            ttc=ttc,
+        )
+        self.last = state
         return self.last
 
     def _observations(self, state: dict[str, Any]) -> dict[str, np.ndarray]:

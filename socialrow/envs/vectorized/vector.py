@@ -61,6 +61,8 @@ from socialrow.envs.vectorized.world import BatchedWorld
 from socialrow.envs.vehicles import ACCELERATION_BOUND_MPS2, STEERING_BOUND_RAD
 
 _FLOAT_KEYS = tuple(k for k in INFO_KEYS if k != "arow_box")
+_COUNT_KEYS = ("row_violations", "row_violations_suffered", "headway_intrusions")
+"""The violation counts' info keys, in :meth:`ViolationTracker.count_arrays` order."""
 
 
 class VectorEnv:
@@ -70,9 +72,11 @@ class VectorEnv:
         config: the environment configuration (``n_agents`` agents in every world).
         num_worlds: B.
         seed: seed of world 0 (world b gets ``seed + b``); None draws fresh entropy.
-        metrics: True runs the whole metrics layer per world (A_ROW boxes, violation events,
-            r_d, violation counts, ``info["episodes"]`` metrics), exactly as
-            ``parallel_env``; False computes everything else for all worlds at once
+        metrics: True runs the whole metrics layer (A_ROW boxes, violation events, r_d,
+            violation counts, ``info["episodes"]`` metrics), exactly as ``parallel_env``: the
+            A_ROW tracker and recorder per world, everything else for all worlds at once
+            (with an intention model attached, all of it per world); False computes
+            everything else for all worlds at once
             (:class:`~.lean.LeanOutputs`: r_d = 0, no violation counts, no A_ROW boxes, no
             intention slots, episode metrics ``None``) — many times faster for large B.
     """
@@ -90,6 +94,8 @@ class VectorEnv:
         self.lean = LeanOutputs(self.world)
         self._seed = seed
         self._rngs: list[np.random.Generator] = []
+        self._lean_synced = False
+        """Whether :attr:`lean` follows every world (metrics=True without intention model)."""
         bound = np.array([STEERING_BOUND_RAD, ACCELERATION_BOUND_MPS2], dtype=np.float32)
         self.single_observation_space = spaces.Box(
             -np.inf, np.inf, (1 + config.observed_vehicles, N_FEATURES), np.float32
@@ -111,6 +117,8 @@ class VectorEnv:
             raise ValueError("intention models need the per-world snapshots of metrics=True")
         for episode in self.episodes:
             episode.intention = model
+        if model is not None:
+            self._lean_synced = False  # the observations need the per-world snapshots now
 
     def reset(self, seed: int | None = None) -> tuple[np.ndarray, dict[str, Any]]:
         """Spawn every world afresh; world b from ``seed + b`` (default: the constructor's).
@@ -128,6 +136,13 @@ class VectorEnv:
         if self.metrics:
             for b in range(self.num_worlds):
                 self._reset_world(b, obs, info)
+            # LeanOutputs follows the worlds too, unless an intention model needs WorldEpisode's
+            # observations: _tracked_step takes everything but the A_ROW layer from it
+            self._lean_synced = self.episodes[0].intention is None
+            if self._lean_synced:
+                for b in range(self.num_worlds):
+                    self.lean.reset_world(b)
+                self.lean.observe(np.ones(self.num_worlds, dtype=bool))
         else:
             for b in range(self.num_worlds):
                 self.world.reset_world(b, self._rngs[b])
@@ -162,6 +177,8 @@ class VectorEnv:
         world.step()
         if not self.metrics:
             return self._lean_step(active)
+        if self._lean_synced:
+            return self._tracked_step(active)
         b_count, a_count = self.num_worlds, self.n_agents
         obs = self._zeros_obs()
         reward = np.zeros((b_count, a_count))
@@ -191,6 +208,56 @@ class VectorEnv:
         return obs, reward, terminated, truncated, info
 
     # ------------------------------------------------------------------ internals
+    def _tracked_step(
+        self, active: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
+        """:meth:`step` with ``metrics=True`` and no intention model: the observations,
+        THW/TTC, r_v, r_c, r_s, r_t, terminations and state infos of all worlds at once
+        (:class:`LeanOutputs`, the same values as :meth:`WorldEpisode.after_step`), only the
+        A_ROW tracker, the recorder and r_d per world (:meth:`WorldEpisode.track`)."""
+        lean = self.lean
+        arrays = lean.observe(np.ones(self.num_worlds, dtype=bool))
+        out = lean.rewards(arrays, active)
+        r_d = np.zeros((self.num_worlds, self.n_agents))
+        info = self._empty_info()
+        info["active"] = active
+        finished = out["terminated"] | out["truncated"]
+        for b, episode in enumerate(self.episodes):
+            if not episode.agents:  # pragma: no cover - worlds reset as soon as they finish
+                continue
+            live = [self.agent_names.index(a) for a in episode.agents]
+            tracked = episode.track()
+            r_d[b, live] = tracked["r_d"]
+            for key, counts in zip(_COUNT_KEYS, tracked["counts"], strict=True):
+                info[key][b, live] = counts
+            info["arow_box"][b, live] = tracked["arow_box"]
+            info["arow_length_m"][b, live] = tracked["arow_length_m"]
+            done = [i for i in live if finished[b, i]]
+            episode.finish({self.agent_names[i]: bool(out["arrived"][b, i]) for i in done})
+            for i in done:
+                agent = self.agent_names[i]
+                info["episodes"].append(
+                    {"world": b, "agent": agent, "metrics": episode.episode_metrics[agent]}
+                )
+        # sce_reward's sum with the real r_d (LeanOutputs adds r_d = 0)
+        total = 0 + out["r_v"] + out["r_c"] + out["r_s"] + r_d + out["r_t"]
+        out["reward"] = np.where(active, total, 0.0)
+        out["r_d"] = r_d
+        obs = np.where(active[..., None, None], arrays["obs"], np.float32(0.0))
+        for key in _FLOAT_KEYS:
+            if key in out:
+                info[key] = np.where(active, out[key], 0.0)
+        info["lanes_count"] = np.where(active, float(self.config.lanes_count), 0.0)
+        done_worlds = np.array([not episode.agents for episode in self.episodes])
+        if done_worlds.any():
+            info["final_obs"][done_worlds] = obs[done_worlds]
+            info["reset"] = done_worlds
+            for b in np.nonzero(done_worlds)[0].tolist():
+                self._reset_world(b, obs, None)
+                lean.reset_world(b)
+            lean.observe(done_worlds)
+        return obs, out["reward"], out["terminated"], out["truncated"], info
+
     def _lean_step(
         self, active: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:

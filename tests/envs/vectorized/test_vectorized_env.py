@@ -289,3 +289,32 @@ def test_vector_env_accepts_flat_actions_and_refuses_bad_ones() -> None:
         a.step({"maneuver": maneuver, "control": np.full((2, 2, 2), np.nan)})
     with pytest.raises(ValueError, match="intention"):
         vector_env(metrics=False, **kw).set_intention_model(lambda snapshot: None)
+
+
+def test_vector_env_batched_outputs_equal_the_per_world_path_exactly() -> None:
+    """metrics=True takes all but the A_ROW layer from LeanOutputs: bit for bit the outputs of
+    one WorldEpisode.after_step per world (the path kept for intention models)."""
+    kw = {"num_worlds": 3, "n_agents": 2, "density": "high", "seed": 11, "duration_s": 3.0}
+    batched, per_world = vector_env(**kw), vector_env(**kw)
+    batched.reset()
+    per_world.reset()
+    per_world._lean_synced = False  # force WorldEpisode.after_step in every world
+    rng = np.random.default_rng(4)
+    finished = 0
+    for step in range(75):
+        actions = {
+            "maneuver": np.where(rng.uniform(size=(3, 2)) < 0.2, rng.integers(0, 3, (3, 2)), 1),
+            "control": rng.uniform(-1, 1, (3, 2, 2)) * [0.1, 3.0],
+        }
+        out_b, out_p = batched.step(actions), per_world.step(actions)
+        for a, b in zip(out_b[:4], out_p[:4], strict=True):
+            np.testing.assert_array_equal(a, b, err_msg=f"step {step}")
+        info_b, info_p = out_b[4], out_p[4]
+        assert info_b.keys() == info_p.keys()
+        for key in info_b:
+            if key == "episodes":
+                assert info_b[key] == info_p[key], step
+                finished += len(info_b[key])
+            else:
+                np.testing.assert_array_equal(info_b[key], info_p[key], err_msg=f"{key} {step}")
+    assert finished >= 12  # 3 s episodes: every world reset a few times
