@@ -21,7 +21,7 @@ from socialrow.agents.baselines.actions import DiscreteActionSet
 from socialrow.agents.baselines.config import ALGORITHMS, algorithm
 from socialrow.agents.baselines.networks import q_network
 from socialrow.agents.checkpoint import read_checkpoint
-from socialrow.agents.features import flatten_observation
+from socialrow.agents.features import input_dim, network_inputs
 
 
 def shipped_checkpoint(name: str) -> Path:
@@ -82,12 +82,16 @@ class DQNAgent:
         config = spec.config.from_dict(checkpoint["config"])
         self.name: str = name
         self.config = config
+        lane_change = checkpoint.get("lane_change_accelerations_mps2")
         self.actions = DiscreteActionSet(
-            accelerations_mps2=tuple(float(a) for a in checkpoint["accelerations_mps2"])
+            accelerations_mps2=tuple(float(a) for a in checkpoint["accelerations_mps2"]),
+            lane_change_accelerations_mps2=(
+                None if lane_change is None else tuple(float(a) for a in lane_change)
+            ),
         )
         self.observation_shape = tuple(int(d) for d in checkpoint["observation_shape"])
         self.network = q_network(
-            int(np.prod(self.observation_shape)),
+            input_dim(self.observation_shape, config.features),
             self.actions.n,
             config.hidden,
             config.hidden_layers,
@@ -96,9 +100,13 @@ class DQNAgent:
         self.network.load_state_dict(checkpoint["state_dict"])
         self.network.eval()
         self.network.requires_grad_(False)
+        self._held: Action | None = None
+        self._age = 0
 
     def reset(self, seed: int | None = None) -> None:
-        """Nothing to reset: the greedy policy is deterministic and stateless."""
+        """Start an episode: the next :meth:`act` decides afresh (the policy is greedy)."""
+        self._held = None
+        self._age = 0
 
     def q_values(self, observation: np.ndarray) -> np.ndarray:
         """Q-values (n_actions,) of one raw observation ``(1 + K, 10)`` (or (B, n_actions))."""
@@ -108,11 +116,18 @@ class DQNAgent:
                 f"{self.observation_shape}, the shape this network was trained on"
             )
         with torch.no_grad():
-            return self.network(flatten_observation(observation)).numpy()
+            return self.network(network_inputs(observation, self.config.features)).numpy()
 
     def act(self, observation: np.ndarray, info: dict[str, Any]) -> Action:
-        """The discrete action with the highest Q-value, as the hierarchical env action."""
-        return self.actions.decode(int(np.argmax(self.q_values(observation))))
+        """The discrete action with the highest Q-value, as the hierarchical env action.
+
+        A decision is held for ``config.decision_steps`` calls (0.5 s for the shipped agents),
+        as in training; call :meth:`reset` at each episode start.
+        """
+        if self._held is None or self._age % self.config.decision_steps == 0:
+            self._held = self.actions.decode(int(np.argmax(self.q_values(observation))))
+        self._age += 1
+        return self._held
 
 
 class DDQNAgent(DQNAgent):

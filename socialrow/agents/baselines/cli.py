@@ -35,7 +35,8 @@ Density = Annotated[
     str, typer.Option(help="Training density: low, medium, high (60/100/150 veh/km) or a number.")
 ]
 Steps = Annotated[
-    int | None, typer.Option(help="Agent training steps (default 20,000; --quick 160).")
+    int | None,
+    typer.Option(help="Agent decisions (0.5 s each) to train for (default 100,000; --quick 160)."),
 ]
 Seed = Annotated[int, typer.Option(help="Seed of networks, exploration, replay and traffic.")]
 Out = Annotated[
@@ -55,16 +56,16 @@ Resume = Annotated[
 Quick = Annotated[
     bool, typer.Option("--quick", help="Tiny budget for tests and CI (seconds); never for results.")
 ]
-EvalEvery = Annotated[int | None, typer.Option(help="Agent steps between greedy evaluations.")]
+EvalEvery = Annotated[int | None, typer.Option(help="Agent decisions between greedy evaluations.")]
 CheckpointEvery = Annotated[
-    int | None, typer.Option(help="Agent steps between training checkpoints.")
+    int | None, typer.Option(help="Agent decisions between training checkpoints.")
 ]
 Threads = Annotated[int, typer.Option(help="torch intra-op threads.")]
 Tensorboard = Annotated[
     bool, typer.Option("--tensorboard/--no-tensorboard", help="Write TensorBoard scalars.")
 ]
 DemoSteps = Annotated[
-    int | None, typer.Option(help="idm demonstration transitions (default 5,000; --quick 60).")
+    int | None, typer.Option(help="idm demonstration decisions (default 5,000; --quick 60).")
 ]
 PretrainUpdates = Annotated[
     int | None,

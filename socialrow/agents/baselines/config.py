@@ -1,19 +1,39 @@
 """Configuration of the DQN-family baselines (paper §IV-C): one frozen dataclass per family.
 
-The defaults match SF-HLDM's Table II budget so the comparison is fair: 20,000 training steps
-(agent transitions, one gradient update each), discount 0.97, replay capacity 1e6, hidden
-layers of 128, target update rate 1e-3, batch 256, rewards scaled by 0.1, seed 0.
+The budget matches SF-HLDM's so the comparison is fair: 100,000 training steps (agent
+decisions, 5 × Table II's 20,000), replay capacity 1e6, hidden layers of 128, batch 256,
+rewards scaled by 0.1, seed 0. A decision holds for ``decision_steps`` = 5 simulation steps
+(0.5 s), the usual frame skip of value-based driving agents (highway-env's DQN examples decide
+at 1–2 Hz): at 10 Hz a Q-network must tell actions apart by what 0.1 s of them changes, and
+DDQN trained that way crashed in 6–10 of 10 episodes. The discount 0.9 per 0.5 s decision is
+0.81 per second, highway-env's DQN discount at 1 Hz (a 5 s horizon). Training steps run on
+``num_worlds`` worlds of the vectorized engine at once (:func:`socialrow.envs.vector_env`);
+greedy evaluation runs on the default (highway-env) engine, where the agents are deployed.
 :meth:`DQNConfig.quick` is a tiny configuration for tests and CI only.
 
 ``DQfD`` and ``BC+D3QN`` additionally learn from demonstrations of the ``idm`` rule agent,
-collected before training; those demonstrator steps are extra to the 20,000 agent steps.
+collected before training; those demonstrator decisions are extra to the 20,000 agent ones.
+
+Checkpoints written before a field existed are read with its old value
+(:data:`LEGACY_DEFAULTS`), so they keep driving as they were trained.
 """
 
 from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass, fields
-from typing import Any, ClassVar, Literal, Self
+from typing import TYPE_CHECKING, Any, ClassVar, Literal, Self
+
+if TYPE_CHECKING:  # features.py imports torch; the configuration stays light
+    from socialrow.agents.features import Features
+
+LEGACY_DEFAULTS: dict[str, Any] = {
+    "decision_steps": 1,
+    "num_worlds": 1,
+    "features": "table1",
+    "lane_change_levels": "all",
+}
+"""Values of the fields that checkpoints from before them do not record."""
 
 
 @dataclass(frozen=True)
@@ -26,14 +46,24 @@ class DQNConfig:
     """Training episode duration [s]."""
     seed: int = 0
     """Seed of the networks, the exploration, the replay sampling and the training traffic."""
-    steps: int = 20_000
-    """Training steps: agent transitions collected (Table II)."""
+    steps: int = 100_000
+    """Training steps: agent decisions collected, summed over the worlds (5 × Table II's
+    20,000 steps; 500,000 simulation steps of 0.1 s)."""
+    decision_steps: int = 5
+    """Simulation steps (0.1 s each) a decision's action is held for."""
+    num_worlds: int = 32
+    """Worlds of the vectorized engine stepped at once while collecting (one agent each)."""
+    features: Features = "lanes"
+    """Network inputs (:func:`socialrow.agents.features.network_inputs`)."""
+    lane_change_levels: Literal["all", "hold"] = "hold"
+    """Accelerations offered with a lane change: ``hold`` only 0 m/s² (seven actions,
+    :data:`~socialrow.agents.baselines.actions.LANE_ACTIONS`), ``all`` the five levels (15)."""
     hidden: int = 128
     """Features of each hidden layer (Table II)."""
     hidden_layers: int = 2
     """Hidden layers before the Q-values (dueling: one shared, then one per stream)."""
-    gamma: float = 0.97
-    """Discount factor per 0.1 s step (Table II)."""
+    gamma: float = 0.9
+    """Discount factor per decision (0.9 per 0.5 s = 0.81 per second)."""
     buffer_size: int = 1_000_000
     """Replay capacity [transitions] (Table II); storage is allocated for at most
     ``steps`` (+ demonstrations) since a run never holds more."""
@@ -41,13 +71,17 @@ class DQNConfig:
     """Transitions per gradient update (as SF-HLDM's TD3)."""
     learning_rate: float = 5e-4
     """Adam learning rate."""
-    tau: float = 1e-3
+    tau: float = 5e-3
     """Target update rate: the target network moves this fraction toward the online one per
-    update (torchrl ``SoftUpdate``; Table II)."""
-    learning_starts: int = 1_000
-    """Agent transitions collected before the first gradient update."""
-    train_every: int = 1
-    """Agent steps per gradient update."""
+    update (torchrl ``SoftUpdate``; a time constant of 200 updates)."""
+    learning_starts: int = 2_000
+    """Agent decisions collected before the first gradient update."""
+    train_every: float = 8.0
+    """Agent decisions per gradient update: with 256 per batch each stored decision is drawn
+    ≈ 32 times, as in stable-baselines3's highway-env DQN (batch 32, one update per step). One
+    update per decision drew each 256 times: the Q-network over-fitted the young buffer, rated
+    ordinary states at +1.6 where every reward is negative, and crashed 3 of 4 evaluation
+    episodes after 20,000 decisions."""
     reward_scale: float = 0.1
     """Rewards are multiplied by this in the TD targets (±100 terminal rewards become ±10)."""
     loss_function: Literal["l2", "smooth_l1", "l1"] = "smooth_l1"
@@ -58,28 +92,30 @@ class DQNConfig:
     """Gradient norm clip per update."""
     epsilon_start: float = 1.0
     """Initial ε of the ε-greedy exploration."""
-    epsilon_end: float = 0.01
-    """Final ε, reached after ``exploration_steps``. Decisions come at 10 Hz and 10 of the 15
-    discrete actions are lane changes, so ε = 0.05 (the usual Atari value) would still throw
-    in an unchecked random lane change every ≈ 3 s of "greedy" driving — the main cause of
-    training crashes once the policy drives; 0.01 makes it one per ≈ 15 s."""
-    exploration_steps: int = 4_000
-    """Agent steps over which ε anneals linearly (20 % of the budget, as stable-baselines3's
-    ``exploration_fraction`` defaults to 10 %): uniform random actions change lanes two steps
-    in three, so a long fully random phase fills the buffer with crashes seconds into every
-    episode and leaves few steps to learn ordinary driving from."""
-    eval_every: int = 2_000
-    """Agent steps between greedy evaluation episodes (logged to TensorBoard)."""
-    eval_episodes: int = 2
+    epsilon_end: float = 0.02
+    """Final ε, reached after ``exploration_steps``. 10 of the 15 discrete actions are lane
+    changes, so ε = 0.05 (the usual Atari value) would still throw in an unchecked random lane
+    change every ≈ 15 s of "greedy" driving at 2 Hz; 0.02 makes it one per ≈ 40 s."""
+    exploration_steps: int = 20_000
+    """Agent decisions over which ε anneals linearly (20 % of the budget, as
+    stable-baselines3's ``exploration_fraction`` defaults to 10 %): uniform random actions
+    change lanes two decisions in three, so a long fully random phase fills the buffer with
+    crashes seconds into every episode and leaves few decisions to learn ordinary driving
+    from."""
+    eval_every: int = 10_000
+    """Agent decisions between greedy evaluation episodes (logged to TensorBoard)."""
+    eval_episodes: int = 4
     """Greedy episodes per evaluation, on fixed seeds."""
-    checkpoint_every: int = 2_000
-    """Agent steps between training checkpoints (written at the next episode end)."""
+    checkpoint_every: int = 10_000
+    """Agent decisions between training checkpoints."""
 
     algorithms: ClassVar[tuple[str, ...]] = ("ddqn", "dueling-dqn")
     """Algorithms this configuration class trains."""
     _quick: ClassVar[dict[str, Any]] = {
         "duration_s": 5.0,
         "steps": 160,
+        "num_worlds": 2,
+        "train_every": 1.0,
         "hidden": 32,
         "batch_size": 16,
         "learning_starts": 40,
@@ -99,7 +135,8 @@ class DQNConfig:
             "hidden_layers",
             "buffer_size",
             "batch_size",
-            "train_every",
+            "decision_steps",
+            "num_worlds",
             "exploration_steps",
             "eval_every",
             "eval_episodes",
@@ -108,6 +145,8 @@ class DQNConfig:
         for name in at_least_one:
             if getattr(self, name) < 1:
                 raise ValueError(f"{name} must be at least 1, got {getattr(self, name)}")
+        if not self.train_every > 0:
+            raise ValueError(f"train_every must be positive, got {self.train_every}")
         if self.steps < 0 or self.learning_starts < 0:
             raise ValueError("steps and learning_starts must be >= 0")
         if not 0.0 < self.gamma < 1.0:
@@ -121,6 +160,12 @@ class DQNConfig:
             )
         if self.loss_function not in ("l2", "smooth_l1", "l1"):
             raise ValueError(f"loss_function must be l2, smooth_l1 or l1, not {self.loss_function}")
+        if self.lane_change_levels not in ("all", "hold"):
+            raise ValueError(
+                f"lane_change_levels must be all or hold, not {self.lane_change_levels}"
+            )
+        if self.features not in ("table1", "lanes"):
+            raise ValueError(f"features must be table1 or lanes, not {self.features}")
         if self.max_grad_norm <= 0:
             raise ValueError(f"max_grad_norm must be positive, got {self.max_grad_norm}")
 
@@ -155,8 +200,9 @@ class DQNConfig:
 
     @classmethod
     def from_dict(cls, values: dict[str, Any]) -> Self:
-        """Inverse of :meth:`to_dict`; unknown keys raise ``TypeError``."""
-        return cls.build(**dict(values))
+        """Inverse of :meth:`to_dict`; unknown keys raise ``TypeError``; fields a checkpoint
+        predates take their :data:`LEGACY_DEFAULTS`."""
+        return cls.build(**{**LEGACY_DEFAULTS, **dict(values)})
 
 
 @dataclass(frozen=True)
@@ -164,11 +210,11 @@ class DQfDConfig(DQNConfig):
     """DQfD (Hester et al. 2018): demonstrations, pre-training, then mixed replay."""
 
     demo_steps: int = 5_000
-    """Demonstrator (``idm``) transitions collected before training [steps]."""
+    """Demonstrator (``idm``) decisions collected before training."""
     pretrain_updates: int = 2_000
     """Gradient updates on the demonstrations alone before interacting."""
     n_step: int = 10
-    """Look-ahead of the n-step TD loss [steps] (DQfD: 10)."""
+    """Look-ahead of the n-step TD loss [decisions] (DQfD: 10)."""
     margin: float = 0.8
     """Large-margin l(a_E, a) for a ≠ a_E in the supervised loss (DQfD: 0.8)."""
     n_step_weight: float = 1.0
@@ -181,8 +227,8 @@ class DQfDConfig(DQNConfig):
     """Share of every post-pre-training batch drawn from the demonstrations [0, 1]."""
     epsilon_start: float = 0.2
     """Initial ε (the pre-trained network already drives)."""
-    exploration_steps: int = 2_000
-    """Agent steps over which ε anneals linearly (short: the pre-trained network drives)."""
+    exploration_steps: int = 10_000
+    """Agent decisions over which ε anneals linearly (short: the pre-trained network drives)."""
 
     algorithms: ClassVar[tuple[str, ...]] = ("dqfd",)
     _quick: ClassVar[dict[str, Any]] = {"demo_steps": 60, "pretrain_updates": 10, "n_step": 3}
@@ -204,14 +250,14 @@ class BCD3QNConfig(DQNConfig):
     """BC+D3QN: behaviour-cloning pre-training, then double dueling DQN fine-tuning."""
 
     demo_steps: int = 5_000
-    """Demonstrator (``idm``) transitions collected before training [steps]; they also
-    pre-fill the replay buffer."""
+    """Demonstrator (``idm``) decisions collected before training; they also pre-fill the
+    replay buffer."""
     pretrain_updates: int = 2_000
     """Behaviour-cloning updates (cross-entropy of softmax(Q) against a_E)."""
     epsilon_start: float = 0.2
     """Initial ε (the cloned network already drives)."""
-    exploration_steps: int = 2_000
-    """Agent steps over which ε anneals linearly (short: the cloned network drives)."""
+    exploration_steps: int = 10_000
+    """Agent decisions over which ε anneals linearly (short: the cloned network drives)."""
 
     algorithms: ClassVar[tuple[str, ...]] = ("bc-d3qn",)
     _quick: ClassVar[dict[str, Any]] = {"demo_steps": 60, "pretrain_updates": 10}

@@ -7,15 +7,20 @@ One loop serves all four; what differs is read from :data:`ALGORITHMS`:
 2. **Pre-training**: DQfD minimises ``J_DQ + λ₁ J_n + λ₂ J_E + λ₃ J_L2`` on the demonstrations
    alone (:class:`DQfDLoss`); BC+D3QN minimises the cross-entropy of ``softmax(Q(s, ·))``
    against a_E. The target network is then synchronised (torchrl ``HardUpdate``).
-3. **Interaction**: ``steps`` ε-greedy agent steps (torchrl ``EGreedyModule``, linear
-   annealing) on one ego vehicle among NPC traffic; after ``learning_starts`` one gradient
-   update per ``train_every`` steps on torchrl's ``DQNLoss`` (double DQN, ``delay_value=True``,
-   TD(0), discount ``gamma``) with a ``SoftUpdate`` target (rate ``tau``). A finished
-   episode's transitions enter the replay buffer when it ends (with their n-step view). DQfD
-   keeps its demonstrations in a separate buffer and draws ``demo_fraction`` of every batch
-   from it; BC+D3QN pre-fills its single replay buffer with them.
-4. **Evaluation** every ``eval_every`` steps: ``eval_episodes`` greedy episodes on fixed seeds,
-   their return and Table IV metrics logged.
+3. **Interaction**: ``steps`` ε-greedy agent decisions (torchrl ``EGreedyModule``, linear
+   annealing), each held for ``decision_steps`` simulation steps, by one ego vehicle among NPC
+   traffic in each of ``num_worlds`` worlds of the vectorized engine
+   (:func:`socialrow.envs.vector_env`, full metrics layer, so r_d is the env's), batched
+   through one forward pass; after ``learning_starts`` one gradient update per
+   ``train_every`` decisions on torchrl's ``DQNLoss`` (double DQN, ``delay_value=True``, TD(0),
+   discount ``gamma`` per decision) with a ``SoftUpdate`` target (rate ``tau``). A finished
+   episode's transitions enter the replay buffer when it ends (with their n-step view); a
+   world whose episode ends within a decision starts its next episode under "keep lane,
+   no throttle" for the rest of that decision. DQfD keeps its demonstrations in a separate
+   buffer and draws ``demo_fraction`` of every batch from it; BC+D3QN pre-fills its single
+   replay buffer with them.
+4. **Evaluation** every ``eval_every`` decisions: ``eval_episodes`` greedy episodes on fixed
+   seeds on the default (highway-env) engine, their return and Table IV metrics logged.
 
 Output directory::
 
@@ -27,8 +32,10 @@ Output directory::
     OUT/replay/                the replay buffer(s) at the newest checkpoint (torchrl ``dumps``)
     OUT/tensorboard/           TensorBoard scalars
 
-Traffic seeds come from ``SeedSequence([seed, stream, episode])`` with streams distinct from
-``socialrow evaluate``'s, so a baseline is never evaluated on the traffic it was trained on.
+Traffic seeds come from ``SeedSequence([seed, stream, k])`` with streams distinct from
+``socialrow evaluate``'s, so a baseline is never evaluated on the traffic it was trained on
+(the training worlds are seeded from ``k`` = the number of earlier resumes: a resumed run
+continues on fresh traffic and drops the episodes in progress at its checkpoint).
 The library never prints; ``progress`` receives (phase, done, total).
 """
 
@@ -53,7 +60,7 @@ from torchrl.envs.utils import ExplorationType, set_exploration_type
 from torchrl.modules import EGreedyModule
 from torchrl.objectives import HardUpdate, SoftUpdate
 
-from socialrow.agents.baselines.actions import ACTIONS, DiscreteActionSet
+from socialrow.agents.baselines.actions import ACTIONS, LANE_ACTIONS, DiscreteActionSet
 from socialrow.agents.baselines.agent import agent_target
 from socialrow.agents.baselines.config import (
     BCD3QNConfig,
@@ -61,12 +68,16 @@ from socialrow.agents.baselines.config import (
     DQNConfig,
     algorithm,
 )
-from socialrow.agents.baselines.demonstrations import collect_demonstrations, stream_seed
+from socialrow.agents.baselines.demonstrations import (
+    collect_demonstrations,
+    hold_decision,
+    stream_seed,
+)
 from socialrow.agents.baselines.losses import DQfDLoss, dqn_loss
 from socialrow.agents.baselines.networks import q_actor, q_network
 from socialrow.agents.baselines.transitions import episode_transitions, replay_buffer
 from socialrow.agents.checkpoint import read_checkpoint, save_checkpoint
-from socialrow.agents.features import flatten_observation
+from socialrow.agents.features import input_dim, network_inputs
 
 Progress = Callable[[str, int, int], None]
 """``progress(phase, done, total)``; phases ``demonstrations``, ``pre-training``, ``training``."""
@@ -174,7 +185,7 @@ class _Run:
         tensorboard: bool,
         command: str | None,
     ) -> None:
-        from socialrow.envs import parallel_env
+        from socialrow.envs import parallel_env, vector_env
 
         self.algo = algo
         self.spec = algorithm(algo)
@@ -183,7 +194,9 @@ class _Run:
         self.progress = progress
         self.command = command
         self.resumed_with: list[str] = []
-        self.actions: DiscreteActionSet = ACTIONS
+        self.actions: DiscreteActionSet = (
+            LANE_ACTIONS if config.lane_change_levels == "hold" else ACTIONS
+        )
         self.env = parallel_env(
             density=config.density_veh_km, n_agents=1, duration_s=config.duration_s
         )
@@ -191,7 +204,9 @@ class _Run:
         self.observation_shape: tuple[int, ...] = tuple(
             self.env.observation_space(self.agent_name).shape or ()
         )
-        observation_dim = int(np.prod(self.observation_shape))
+        observation_dim = input_dim(self.observation_shape, config.features)
+        self._vector_env = vector_env
+        self.worlds: Any = None
 
         self.network = q_network(
             observation_dim, self.actions.n, config.hidden, config.hidden_layers, self.spec.dueling
@@ -253,10 +268,11 @@ class _Run:
         next_eval = (self.step // config.eval_every + 1) * config.eval_every
         next_checkpoint = (self.step // config.checkpoint_every + 1) * config.checkpoint_every
         self._report("training", self.step, config.steps)
+        self.start_worlds()
         while self.step < config.steps:
-            episode_return, length = self.run_training_episode()
-            self._scalar("train/episode_return", episode_return)
-            self._scalar("train/episode_length", length)
+            for episode_return, length in self.collect_decision():
+                self._scalar("train/episode_return", episode_return)
+                self._scalar("train/episode_length", length)
             self._scalar("train/epsilon", float(self.exploration.eps))
             if self.step >= next_eval or self.step >= config.steps:
                 self.evaluate()
@@ -284,6 +300,8 @@ class _Run:
             reward_scale=config.reward_scale,
             actions=self.actions,
             progress=lambda done, total: self._report("demonstrations", done, total),
+            decision_steps=config.decision_steps,
+            features=config.features,
             density=config.density_veh_km,
             duration_s=config.duration_s,
         )
@@ -308,48 +326,101 @@ class _Run:
         self._flush_losses()
         self.pretrained = True
 
-    def run_training_episode(self) -> tuple[float, int]:
-        """One ε-greedy episode (cut at the budget); updates run while it goes."""
+    def start_worlds(self) -> None:
+        """``num_worlds`` training worlds, seeded from the number of earlier resumes."""
         config = self.config
-        name = self.agent_name
-        seed = stream_seed(config.seed, TRAIN_STREAM, self.episode)
-        observations, _ = self.env.reset(seed=seed)
-        obs_list, act_list, rew_list, next_list = [], [], [], []
-        episode_return, terminated = 0.0, False
-        while self.env.agents and self.step < config.steps:
-            obs = flatten_observation(observations[name])
-            with torch.no_grad(), set_exploration_type(ExplorationType.RANDOM):
-                td = self.policy(TensorDict({"observation": obs[None]}, [1]))
-            index = int(td.get("action")[0])
-            self.exploration.step()
-            observations, rewards, terms, _, _ = self.env.step({name: self.actions.decode(index)})
-            obs_list.append(obs)
-            act_list.append(index)
-            rew_list.append(rewards[name] * config.reward_scale)
-            next_list.append(flatten_observation(observations[name]))
-            episode_return += rewards[name]
-            terminated = bool(terms[name])
-            self.step += 1
-            if (
-                self.step >= config.learning_starts
-                and self.step % config.train_every == 0
-                and len(self.replay) >= config.batch_size
-            ):
-                self.update()
-            self._report("training", self.step, config.steps)
-        self.replay.extend(
-            episode_transitions(
-                torch.stack(obs_list),
-                torch.tensor(act_list),
-                torch.tensor(rew_list, dtype=torch.float32),
-                torch.stack(next_list),
-                terminated=terminated,
-                gamma=config.gamma,
-                n_step=self.n_step,
-            )
+        seed = stream_seed(config.seed, TRAIN_STREAM, len(self.resumed_with))
+        self.worlds = self._vector_env(
+            num_worlds=config.num_worlds,
+            n_agents=1,
+            density=config.density_veh_km,
+            duration_s=config.duration_s,
+            seed=seed,
         )
-        self.episode += 1
-        return episode_return, len(obs_list)
+        observations, _ = self.worlds.reset()
+        self._obs = network_inputs(observations[:, 0], config.features)
+        self._episodes: list[dict[str, list[Any]]] = [
+            {"obs": [], "act": [], "rew": [], "next": []} for _ in range(config.num_worlds)
+        ]
+        self._returns = np.zeros(config.num_worlds)
+        self._update_credit = 0.0
+
+    def collect_decision(self) -> list[tuple[float, int]]:
+        """One ε-greedy decision in every world (cut at the budget), then the updates due.
+
+        Returns:
+            ``(return, decisions)`` of each training episode that ended.
+        """
+        config = self.config
+        n_worlds = config.num_worlds
+        take = min(n_worlds, config.steps - self.step)
+        with torch.no_grad(), set_exploration_type(ExplorationType.RANDOM):
+            td = self.policy(TensorDict({"observation": self._obs}, [n_worlds]))
+        indices = td.get("action").numpy()
+        for _ in range(take):
+            self.exploration.step()
+        chosen = [self.actions.decode(int(i)) for i in indices]
+        maneuver = np.array([[a["maneuver"]] for a in chosen], dtype=np.int64)
+        control = np.array([[a["control"]] for a in chosen], dtype=np.float64)
+        reward = np.zeros(n_worlds)
+        running = np.ones(n_worlds, dtype=bool)  # still in the decision's episode
+        terminated = np.zeros(n_worlds, dtype=bool)
+        final = np.zeros((n_worlds, *self.observation_shape), np.float32)
+        for _ in range(config.decision_steps):
+            # worlds whose episode ended mid-decision start the next one keeping the lane
+            step_maneuver = np.where(running[:, None], maneuver, 1)
+            step_control = np.where(running[:, None, None], control, 0.0)
+            observations, rewards, terms, truncs, info = self.worlds.step(
+                {"maneuver": step_maneuver, "control": step_control}
+            )
+            reward += np.where(running, rewards[:, 0], 0.0)
+            ended = running & (terms[:, 0] | truncs[:, 0])
+            if ended.any():
+                final[ended] = np.where(
+                    info["reset"][ended, None, None], info["final_obs"][ended, 0], 0.0
+                )
+                terminated |= ended & terms[:, 0]
+                running &= ~ended
+        next_obs = network_inputs(observations[:, 0], config.features)
+        ended_at = np.nonzero(~running)[0]
+        if len(ended_at):
+            last = network_inputs(final[ended_at], config.features)
+        finished: list[tuple[float, int]] = []
+        for b in range(take):
+            episode = self._episodes[b]
+            episode["obs"].append(self._obs[b])
+            episode["act"].append(int(indices[b]))
+            episode["rew"].append(reward[b] * config.reward_scale)
+            self._returns[b] += reward[b]
+            if running[b]:
+                episode["next"].append(next_obs[b])
+                continue
+            episode["next"].append(last[int(np.searchsorted(ended_at, b))])
+            self.replay.extend(self._episode_transitions(episode, bool(terminated[b])))
+            finished.append((float(self._returns[b]), len(episode["act"])))
+            self._episodes[b] = {"obs": [], "act": [], "rew": [], "next": []}
+            self._returns[b] = 0.0
+            self.episode += 1
+        self._obs = next_obs
+        self.step += take
+        if self.step >= config.learning_starts:
+            self._update_credit += take / config.train_every
+            while self._update_credit >= 1.0 and len(self.replay) >= config.batch_size:
+                self.update()
+                self._update_credit -= 1.0
+        self._report("training", self.step, config.steps)
+        return finished
+
+    def _episode_transitions(self, episode: dict[str, list[Any]], terminated: bool) -> TensorDict:
+        return episode_transitions(
+            torch.stack(episode["obs"]),
+            torch.tensor(episode["act"]),
+            torch.tensor(episode["rew"], dtype=torch.float32),
+            torch.stack(episode["next"]),
+            terminated=terminated,
+            gamma=self.config.gamma,
+            n_step=self.n_step,
+        )
 
     def update(self) -> None:
         """One gradient update on a replay batch and a soft target update."""
@@ -400,15 +471,22 @@ class _Run:
         name = self.agent_name
         returns, metrics = [], defaultdict(list)
         for k in range(config.eval_episodes):
-            observations, _ = self.env.reset(seed=stream_seed(config.seed, EVAL_STREAM, k))
+            observations, infos = self.env.reset(seed=stream_seed(config.seed, EVAL_STREAM, k))
             total = 0.0
             while self.env.agents:
-                obs = flatten_observation(observations[name])
+                obs = network_inputs(observations[name], config.features)
                 with torch.no_grad():
                     q_values = self.network(obs[None])
                 index = int(q_values.argmax(dim=-1)[0])
-                observations, rewards, _, _, _ = self.env.step({name: self.actions.decode(index)})
-                total += rewards[name]
+                observations, reward, _, infos = hold_decision(
+                    self.env,
+                    name,
+                    self.actions.decode(index),
+                    config.decision_steps,
+                    observations,
+                    infos,
+                )
+                total += reward
             returns.append(total)
             for key, value in self.env.episode_metrics[name].as_dict().items():
                 if key in EVAL_METRICS:
@@ -427,6 +505,11 @@ class _Run:
             "algorithm": self.algo,
             "observation_shape": list(self.observation_shape),
             "accelerations_mps2": list(self.actions.accelerations_mps2),
+            "lane_change_accelerations_mps2": (
+                None
+                if self.actions.lane_change_accelerations_mps2 is None
+                else list(self.actions.lane_change_accelerations_mps2)
+            ),
         }
 
     def save_training_checkpoint(self) -> Path:
@@ -562,6 +645,7 @@ class _Run:
 
     def close(self) -> None:
         self.env.close()
+        self.worlds = None
         if self.writer is not None:
             self.writer.close()
 

@@ -88,12 +88,18 @@ class SFHLDMAgent:
             first = str(exc).strip().splitlines()[0]
             raise ValueError(f"{where}: weights do not fit the network config ({first})") from exc
         self.actor.eval()
-        self._history = ObservationHistory(self.network.history_length, self.network.use_intention)
+        self._history = ObservationHistory(
+            self.network.history_length, self.network.use_intention, self.network.features
+        )
+        self._held: Action | None = None
+        self._age = 0
         self._shape = (1 + self.network.observed_vehicles, 10)
 
     def reset(self, seed: int | None = None) -> None:
-        """Start a new episode (clears the observation history)."""
+        """Start a new episode (clears the observation history; the next act decides)."""
         self._history.reset()
+        self._held = None
+        self._age = 0
 
     def action_vector(self, observation: np.ndarray) -> np.ndarray:
         """Push ``observation`` into the history and return the actor's ``(5,)`` action vector."""
@@ -105,10 +111,17 @@ class SFHLDMAgent:
             return self.actor(torch.from_numpy(history)).numpy()
 
     def act(self, observation: np.ndarray, info: dict[str, Any]) -> Action:
-        """The hierarchical action for the Table I observation (``info`` is not used)."""
-        vector = torch.from_numpy(self.action_vector(observation))
-        maneuver, control = decode_action(vector)
-        return make_action(int(maneuver), float(control[0]), float(control[1]))
+        """The hierarchical action for the Table I observation (``info`` is not used).
+
+        The actor decides every ``network.decision_steps`` calls (as in training) and the
+        action is held in between; call :meth:`reset` at each episode start.
+        """
+        if self._held is None or self._age % self.network.decision_steps == 0:
+            vector = torch.from_numpy(self.action_vector(observation))
+            maneuver, control = decode_action(vector)
+            self._held = make_action(int(maneuver), float(control[0]), float(control[1]))
+        self._age += 1
+        return self._held
 
 
 class SFHLDMSAgent(SFHLDMAgent):

@@ -82,7 +82,8 @@ def _command(variant: str) -> Any:
             typer.Option(help="Training density: low, medium, high (60/100/150 veh/km) or veh/km."),
         ] = "medium",
         steps: Annotated[
-            int | None, typer.Option(help="TD3 training steps (Table II: 20000).", min=0)
+            int | None,
+            typer.Option(help="TD3 agent decisions, 0.5 s each (default 100000).", min=0),
         ] = None,
         generations: Annotated[
             int | None, typer.Option(help="GA generations (Table II: 100).", min=0)

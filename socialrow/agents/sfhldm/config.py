@@ -33,9 +33,18 @@ class NetworkConfig:
     """Features of each of the two hidden layers of the actor and of each critic."""
     use_intention: bool = True
     """Feed the intention slots SI_i to the networks (False zeroes them)."""
+    features: Literal["table1", "lanes"] = "lanes"
+    """Network inputs per observation (:func:`socialrow.agents.features.network_inputs`):
+    the scaled Table I rows, plus (``lanes``) the lane-structured gaps and closing speeds."""
+    decision_steps: int = 5
+    """Simulation steps (0.1 s each) a decision is held for; the history holds one
+    observation per decision. At 10 Hz the critic had to tell actions apart by what 0.1 s of
+    them changes (see :mod:`socialrow.agents.baselines.config`)."""
 
     def __post_init__(self) -> None:
-        for name in ("history_length", "hidden"):
+        if self.features not in ("table1", "lanes"):
+            raise ValueError(f"features must be table1 or lanes, not {self.features!r}")
+        for name in ("history_length", "hidden", "decision_steps"):
             if getattr(self, name) < 1:
                 raise ValueError(f"{name} must be at least 1, got {getattr(self, name)}")
         if self.lstm_hidden < 0 or self.observed_vehicles < 0:
@@ -43,22 +52,33 @@ class NetworkConfig:
 
     @property
     def observation_dim(self) -> int:
-        """Features of one flattened observation: ``(1 + K) · 10``."""
-        return (1 + self.observed_vehicles) * 10
+        """Features of one encoded observation: ``(1 + K) · 10`` (+ 17 lane features)."""
+        from socialrow.agents.features import N_LANE_FEATURES
+
+        lanes = N_LANE_FEATURES if self.features == "lanes" else 0
+        return (1 + self.observed_vehicles) * 10 + lanes
+
+
+NETWORK_LEGACY: dict[str, Any] = {"features": "table1", "decision_steps": 1}
+"""Values of the :class:`NetworkConfig` fields that checkpoints from before them lack."""
 
 
 @dataclass(frozen=True)
 class TD3Config:
     """TD3 (Fujimoto et al. 2018) through torchrl's ``TD3Loss`` and ``SoftUpdate``."""
 
-    steps: int = 20_000
-    """Training steps: agent transitions collected, one gradient update each (Table II)."""
+    steps: int = 100_000
+    """Training steps: agent decisions collected, summed over the worlds (5 × Table II's
+    20,000 steps, the baselines' budget)."""
+    train_every: float = 4.0
+    """Agent decisions per gradient update: with 256 per batch each stored decision is drawn
+    ≈ 64 times (one update per decision drew each 256 times and over-fitted the critics)."""
     buffer_size: int = 1_000_000
     """Replay buffer capacity [transitions] (Table II: 1e6)."""
     batch_size: int = 256
     """Transitions per gradient update."""
     gamma: float = 0.97
-    """Discount factor per 0.1 s step (Table II)."""
+    """Discount factor per decision (Table II's 0.97 per step)."""
     tau: float = 1e-3
     """Target update rate: targets move this fraction toward the online weights (Table II)."""
     actor_lr: float = 3e-4
@@ -101,6 +121,8 @@ class TD3Config:
             )
         if self.steps < 0 or self.learning_starts < 0:
             raise ValueError("steps and learning_starts must be >= 0")
+        if not self.train_every > 0:
+            raise ValueError(f"train_every must be positive, got {self.train_every}")
         for name in ("buffer_size", "batch_size", "policy_delay"):
             if getattr(self, name) < 1:
                 raise ValueError(f"{name} must be at least 1, got {getattr(self, name)}")
@@ -221,6 +243,9 @@ class TrainConfig:
     """Training episode duration [s]."""
     seed: int = 0
     """Seed of the networks, the noise, the GA and the training traffic."""
+    num_worlds: int = 16
+    """Worlds of the vectorized engine (:func:`socialrow.envs.vector_env`) TD3 collects on at
+    once; 1 = the highway-env engine (``parallel_env``)."""
     network: NetworkConfig = field(default_factory=NetworkConfig)
     """Actor and critic sizes."""
     td3: TD3Config = field(default_factory=TD3Config)
@@ -230,7 +255,7 @@ class TrainConfig:
     intention_checkpoint: str | None = "auto"
     """Intention model filling SI_i during training: a ``.pt`` path, ``auto`` (the shipped
     ``sta_intention.pt`` when present) or None; never used by ``sf-hldm-s``."""
-    eval_period_steps: int = 2_000
+    eval_period_steps: int = 10_000
     """Training steps between evaluation episodes (TensorBoard Table IV metrics); 0 = none."""
     eval_episodes: int = 2
     """Evaluation episodes each time, on fixed seeds."""
@@ -244,8 +269,8 @@ class TrainConfig:
     def __post_init__(self) -> None:
         if self.variant not in VARIANTS:
             raise ValueError(f"variant must be one of {VARIANTS}, got {self.variant!r}")
-        if self.n_agents < 1 or self.duration_s <= 0:
-            raise ValueError("n_agents must be >= 1 and duration_s > 0")
+        if self.n_agents < 1 or self.duration_s <= 0 or self.num_worlds < 1:
+            raise ValueError("n_agents and num_worlds must be >= 1 and duration_s > 0")
         if self.eval_period_steps < 0 or self.eval_episodes < 0 or self.checkpoint_period_s <= 0:
             raise ValueError("eval_period_steps, eval_episodes >= 0; checkpoint_period_s > 0")
         if self.variant == "sf-hldm-s":
@@ -291,8 +316,11 @@ def quick(variant: str = "sf-hldm", **overrides: Any) -> TrainConfig:
     options: dict[str, Any] = {
         "variant": variant,
         "duration_s": 5.0,
+        "num_worlds": 2,
         "network": net,
-        "td3": TD3Config(steps=300, batch_size=32, learning_starts=100, buffer_size=10_000),
+        "td3": TD3Config(
+            steps=300, batch_size=32, learning_starts=100, buffer_size=10_000, train_every=1.0
+        ),
         "ga": GAConfig(
             population=4,
             generations=2,
@@ -338,6 +366,7 @@ def from_dict(data: dict[str, Any]) -> TrainConfig:
 
 
 def network_from_dict(data: dict[str, Any]) -> NetworkConfig:
-    """Rebuild a :class:`NetworkConfig` (unknown keys raise)."""
-    config: NetworkConfig = _build(NetworkConfig, dict(data))
+    """Rebuild a :class:`NetworkConfig` (unknown keys raise; fields a checkpoint predates take
+    their :data:`NETWORK_LEGACY` values)."""
+    config: NetworkConfig = _build(NetworkConfig, {**NETWORK_LEGACY, **dict(data)})
     return config

@@ -93,8 +93,7 @@ class EnvFitness:
             self._env,
             policy_of(actor),
             seeds,
-            self.network.history_length,
-            self.network.use_intention,
+            self.network,
         )
         return fitness(results, cfg.weights, self._env.config.reward.v_ref_mps)
 

@@ -16,6 +16,7 @@ from typing import Any
 import numpy as np
 import torch
 
+from socialrow.agents.sfhldm.config import NetworkConfig
 from socialrow.agents.sfhldm.history import ObservationHistory
 from socialrow.agents.sfhldm.networks import decode_action
 
@@ -35,7 +36,7 @@ class EpisodeResult:
     sce_return: float
     """Sum of the SCE rewards r_v + r_c + r_s + r_d + r_t over the episode [-]."""
     steps: int
-    """Decisions taken [steps]."""
+    """Simulation steps driven [steps]."""
     driven_s: float
     """Time driven before the episode ended [s]."""
     planned_s: float
@@ -106,17 +107,18 @@ def run_episodes(
     env: Any,
     policy: Policy,
     seeds: list[int] | range,
-    history_length: int,
-    use_intention: bool,
+    network: NetworkConfig,
 ) -> list[EpisodeResult]:
     """Run one episode per seed with a deterministic policy driving every agent.
+
+    Every ``network.decision_steps`` steps each agent pushes its observation into its history
+    and the policy decides; the actions are held in between.
 
     Args:
         env: a socialrow ``ParallelEnv`` (its ``n_agents`` vehicles all follow ``policy``).
         policy: the policy.
         seeds: traffic seeds, one episode each.
-        history_length: H of the policy's input.
-        use_intention: keep the intention slots in the input.
+        network: the policy's network configuration (history, inputs, decision period).
 
     Returns:
         One result per agent and episode, episode-major.
@@ -126,18 +128,25 @@ def run_episodes(
     results: list[EpisodeResult] = []
     for seed in seeds:
         observations, infos = env.reset(seed=int(seed))
-        histories = {a: ObservationHistory(history_length, use_intention) for a in env.agents}
+        histories = {
+            a: ObservationHistory(network.history_length, network.use_intention, network.features)
+            for a in env.agents
+        }
         stats = {a: _Tally() for a in env.agents}
         last_info = dict(infos)
+        actions: dict[str, dict[str, Any]] = {}
+        step = 0
         while env.agents:
             agents = list(env.agents)
-            batch = np.stack([histories[a].push(observations[a]) for a in agents])
-            maneuver, control = decode_action(torch.as_tensor(policy(batch)))
-            actions = {
-                a: {"maneuver": int(maneuver[i]), "control": control[i].numpy()}
-                for i, a in enumerate(agents)
-            }
-            observations, rewards, _, _, infos = env.step(actions)
+            if step % network.decision_steps == 0:
+                batch = np.stack([histories[a].push(observations[a]) for a in agents])
+                maneuver, control = decode_action(torch.as_tensor(policy(batch)))
+                actions = {
+                    a: {"maneuver": int(maneuver[i]), "control": control[i].numpy()}
+                    for i, a in enumerate(agents)
+                }
+            step += 1
+            observations, rewards, _, _, infos = env.step({a: actions[a] for a in agents})
             for a in agents:
                 s, info = stats[a], infos[a]
                 s.ret += float(rewards[a])

@@ -47,7 +47,7 @@ from socialrow.agents.checkpoint import read_checkpoint, save_checkpoint
 from socialrow.agents.sfhldm.config import TrainConfig, to_dict
 from socialrow.agents.sfhldm.fitness import TERMS
 from socialrow.agents.sfhldm.ga import EnvFitness, Evolution, make_evolution
-from socialrow.agents.sfhldm.history import ObservationHistory
+from socialrow.agents.sfhldm.history import BatchedHistory, encode_observation
 from socialrow.agents.sfhldm.networks import Actor, decode_action
 from socialrow.agents.sfhldm.rollout import (
     EpisodeResult,
@@ -99,6 +99,20 @@ def _changed_fields(old: Any, new: Any, prefix: str = "") -> set[str]:
         else:
             out |= _changed_fields(old[key], new[key], name)
     return out
+
+
+def _attach_intention_per_world(worlds: Any, checkpoint: Path) -> None:
+    """One intention attachment per world (each keeps its own vehicles' histories), all
+    sharing the one model loaded from ``checkpoint``."""
+    from socialrow.intention.attach import IntentionAttachment
+    from socialrow.intention.train import load_checkpoint
+
+    model = load_checkpoint(checkpoint)
+    cfg = worlds.config
+    for episode in worlds.episodes:
+        episode.intention = IntentionAttachment(
+            model, dt_s=cfg.dt_s, lane_width_m=cfg.lane_width_m, lanes_count=cfg.lanes_count
+        )
 
 
 def agent_checkpoint_config(config: TrainConfig, intention: Path | None) -> dict[str, Any]:
@@ -216,10 +230,10 @@ class _Trainer:
 
     # ------------------------------------------------------------------ TD3
     def run_td3(self) -> None:
-        from socialrow.envs import parallel_env
+        from socialrow.envs import parallel_env, vector_env
 
         cfg, tcfg, net = self.config, self.config.td3, self.config.network
-        td3 = TD3(net, tcfg, actor=self.actor)
+        td3 = TD3(net, tcfg, actor=self.actor, total_updates=self._total_updates())
         generator = torch.Generator().manual_seed(cfg.seed + 1)
         step = int(self.state.get("step", 0))
         episode = int(self.state.get("episode", 0))
@@ -228,9 +242,15 @@ class _Trainer:
             generator.set_state(self.state["noise_rng"])
         else:
             td3.load_actor_weights(self.actor.state_dict())  # the GA's best, target included
-        env = parallel_env(**cfg.env_options())
-        attach_intention(env, self.intention)
-        eval_env = parallel_env(**{**cfg.env_options(), "n_agents": 1})
+        options = cfg.env_options()
+        worlds = vector_env(
+            num_worlds=cfg.num_worlds,
+            seed=cfg.seed * 1_000_003 + episode,
+            **options,
+        )
+        if self.intention is not None:
+            _attach_intention_per_world(worlds, self.intention)
+        eval_env = parallel_env(**{**options, "n_agents": 1})
         attach_intention(eval_env, self.intention)
         next_eval = (
             (step // cfg.eval_period_steps + 1) * cfg.eval_period_steps
@@ -245,66 +265,107 @@ class _Trainer:
         next_log = step + cfg.log_period_steps
         env_time = update_time = 0.0
         env_steps = updates = 0
+        credit = 0.0
         losses: dict[str, list[float]] = {}
-        observations: dict[str, np.ndarray] = {}
-        histories: dict[str, ObservationHistory] = {}
-        returns: dict[str, float] = {}
-        lengths: dict[str, int] = {}
+        n_worlds, n_agents = cfg.num_worlds, cfg.n_agents
+        n_slots = n_worlds * n_agents
+        encode = self._encoder()
+        observations, _ = worlds.reset()
+        history = BatchedHistory(n_slots, net.history_length, net.observation_dim)
+        history.restart(
+            np.arange(n_slots), encode(observations.reshape(n_slots, *observations.shape[2:]))
+        )
+        alive = np.ones(n_slots, dtype=bool)
+        returns = np.zeros(n_slots)
+        lengths = np.zeros(n_slots, dtype=np.int64)
         self.progress("td3", step, tcfg.steps)
         while step < tcfg.steps:
-            if not env.agents:
-                observations, _ = env.reset(seed=cfg.seed * 1_000_003 + episode)
-                histories = {
-                    a: ObservationHistory(net.history_length, net.use_intention) for a in env.agents
-                }
-                for a in env.agents:
-                    histories[a].push(observations[a])
-                returns = dict.fromkeys(env.agents, 0.0)
-                lengths = dict.fromkeys(env.agents, 0)
-            agents = list(env.agents)
-            before = np.stack([histories[a].rows for a in agents])
+            slots = np.nonzero(alive)[0]
+            before = history.rows[slots]
             action = td3.act(before, noise=tcfg.exploration_noise, generator=generator)
             maneuver, control = decode_action(torch.as_tensor(action))
+            full_maneuver = np.ones(n_slots, dtype=np.int64)
+            full_control = np.zeros((n_slots, 2))
+            full_maneuver[slots] = maneuver.numpy()
+            full_control[slots] = control.numpy()
+            running = alive.copy()
+            reward = np.zeros(n_slots)
+            terminated = np.zeros(n_slots, dtype=bool)
+            truncated = np.zeros(n_slots, dtype=bool)
+            outcome = np.zeros((n_slots, 3), dtype=bool)  # crashed, offroad, arrived
+            last = np.zeros((n_slots, *observations.shape[2:]), np.float32)
+            restarted = np.zeros(n_worlds, dtype=bool)
             t0 = time.perf_counter()
-            observations, rewards, terms, truncs, infos = env.step(
-                {
-                    a: {"maneuver": int(maneuver[i]), "control": control[i].numpy()}
-                    for i, a in enumerate(agents)
-                }
-            )
+            for _ in range(net.decision_steps):
+                # agents that finished hold "keep lane, no throttle" (ignored by the engine);
+                # a world that reset mid-decision starts its next episode that way too
+                observations, rewards, terms, truncs, info = worlds.step(
+                    {
+                        "maneuver": np.where(running, full_maneuver, 1).reshape(n_worlds, n_agents),
+                        "control": np.where(running[:, None], full_control, 0.0).reshape(
+                            n_worlds, n_agents, 2
+                        ),
+                    }
+                )
+                env_steps += 1
+                flat = observations.reshape(n_slots, *observations.shape[2:])
+                reward += np.where(running, rewards.reshape(n_slots), 0.0)
+                ended = running & (terms | truncs).reshape(n_slots)
+                if ended.any():
+                    reset = np.repeat(info["reset"], n_agents)
+                    final = info["final_obs"].reshape(n_slots, *observations.shape[2:])
+                    last[ended] = np.where(reset[ended, None, None], final[ended], flat[ended])
+                    terminated |= ended & terms.reshape(n_slots)
+                    truncated |= ended & truncs.reshape(n_slots)
+                    for key, column in (("crashed", 0), ("offroad", 1), ("arrived", 2)):
+                        outcome[ended, column] = info[key].reshape(n_slots)[ended] > 0
+                    running &= ~ended
+                restarted |= info["reset"]
             env_time += time.perf_counter() - t0
-            env_steps += 1
-            after = np.stack([histories[a].push(observations[a]) for a in agents])
-            td3.extend(
-                before,
-                action,
-                np.array([rewards[a] for a in agents]),
-                after,
-                np.array([terms[a] for a in agents]),
-                np.array([truncs[a] for a in agents]),
-            )
-            for a in agents:
-                returns[a] += float(rewards[a])
-                lengths[a] += 1
-                if terms[a] or truncs[a]:
-                    self._log_episode(step, episode, a, returns[a], lengths[a], infos[a])
-            if not env.agents:
+            last[running] = flat[running]
+            after = history.pushed(slots, encode(last[slots]))
+            td3.extend(before, action, reward[slots], after, terminated[slots], truncated[slots])
+            history.rows[slots] = after
+            returns[slots] += reward[slots]
+            lengths[slots] += 1
+            step += len(slots)
+            for slot in np.nonzero(alive & ~running)[0]:
+                crashed, offroad, arrived = outcome[slot]
+                self._log_episode(
+                    step,
+                    episode,
+                    f"world_{slot // n_agents}/vehicle_{slot % n_agents}",
+                    float(returns[slot]),
+                    int(lengths[slot]),
+                    {"crashed": crashed, "offroad": offroad, "arrived": arrived},
+                )
                 episode += 1
-            for _ in agents:
-                step += 1
-                if len(td3) >= max(tcfg.learning_starts, tcfg.batch_size):
-                    t0 = time.perf_counter()
+            alive &= running
+            fresh = np.repeat(restarted, n_agents)
+            if fresh.any():
+                slots_fresh = np.nonzero(fresh)[0]
+                history.restart(slots_fresh, encode(flat[slots_fresh]))
+                alive[slots_fresh] = True
+                returns[slots_fresh] = 0.0
+                lengths[slots_fresh] = 0
+            if len(td3) >= max(tcfg.learning_starts, tcfg.batch_size):
+                credit += len(slots) / tcfg.train_every
+                t0 = time.perf_counter()
+                while credit >= 1.0:
+                    credit -= 1.0
                     for key, value in td3.update().items():
                         losses.setdefault(key, []).append(value)
-                    update_time += time.perf_counter() - t0
                     updates += 1
+                update_time += time.perf_counter() - t0
             if step >= next_log:
                 next_log = step + cfg.log_period_steps
                 for key, values in losses.items():
                     self.writer.add_scalar(f"train/{key}", float(np.mean(values)), step)
                 losses = {}
                 if env_time > 0:
-                    self.writer.add_scalar("perf/env_steps_per_s", env_steps / env_time, step)
+                    self.writer.add_scalar(
+                        "perf/env_steps_per_s", env_steps * n_worlds / env_time, step
+                    )
                 if update_time > 0:
                     self.writer.add_scalar("perf/updates_per_s", updates / update_time, step)
             if step >= next_erl:
@@ -321,15 +382,32 @@ class _Trainer:
                 self.save(
                     td3,
                     self._counters(
-                        step, episode, generator, env_steps, env_time, updates, update_time
+                        step,
+                        episode,
+                        generator,
+                        env_steps * n_worlds,
+                        env_time,
+                        updates,
+                        update_time,
                     ),
                 )
         self.save(
-            td3, self._counters(step, episode, generator, env_steps, env_time, updates, update_time)
+            td3,
+            self._counters(
+                step, episode, generator, env_steps * n_worlds, env_time, updates, update_time
+            ),
         )
         self.state["td3_done"] = True
-        env.close()
         eval_env.close()
+
+    def _total_updates(self) -> int:
+        """Gradient updates over the whole TD3 budget (the learning rates anneal over them)."""
+        tcfg = self.config.td3
+        return max(1, math.ceil(tcfg.steps / tcfg.train_every))
+
+    def _encoder(self) -> Callable[[np.ndarray], np.ndarray]:
+        net = self.config.network
+        return lambda obs: encode_observation(obs, net.use_intention, net.features)
 
     def _counters(
         self,
@@ -372,9 +450,7 @@ class _Trainer:
         if cfg.eval_episodes == 0:
             return []
         seeds = range(cfg.eval_seed, cfg.eval_seed + cfg.eval_episodes)
-        results = run_episodes(
-            env, policy_of(self.actor), seeds, cfg.network.history_length, cfg.network.use_intention
-        )
+        results = run_episodes(env, policy_of(self.actor), seeds, cfg.network)
         row: dict[str, Any] = {
             "step": step,
             "return": float(np.mean([r.sce_return for r in results])),

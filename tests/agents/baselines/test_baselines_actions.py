@@ -50,3 +50,14 @@ def test_bad_sets_and_indices_raise() -> None:
         DiscreteActionSet(accelerations_mps2=(-6.0, 0.0))
     with pytest.raises(ValueError, match="outside"):
         ACTIONS.decode(15)
+
+
+def test_checkpoints_that_predate_a_field_read_its_old_value() -> None:
+    from socialrow.agents.baselines.config import DQNConfig
+
+    old = DQNConfig().to_dict()
+    for key in ("decision_steps", "num_worlds", "features"):
+        del old[key]
+    legacy = DQNConfig.from_dict(old)
+    assert (legacy.decision_steps, legacy.num_worlds, legacy.features) == (1, 1, "table1")
+    assert DQNConfig.from_dict(DQNConfig().to_dict()) == DQNConfig()

@@ -12,7 +12,7 @@ from socialrow.agents.baselines.demonstrations import (
     collect_demonstrations,
     stream_seed,
 )
-from socialrow.agents.features import flatten_observation
+from socialrow.agents.features import flatten_observation, network_inputs
 from socialrow.envs import parallel_env
 
 ENV = {"density": "high", "duration_s": 2.0}
@@ -48,3 +48,31 @@ def test_demonstrations_are_the_discretised_idm_actions_on_the_same_observations
     assert demos["n_step", "steps"].squeeze(-1)[17:21].tolist() == [3, 2, 1, 3]
     # the demonstrator does more than one thing in dense traffic
     assert len(set(demos["action"].tolist())) > 1
+
+
+def test_held_decisions_sum_the_rewards_of_their_steps() -> None:
+    """With ``decision_steps`` = 3 a transition spans three env steps under one action."""
+    demos = collect_demonstrations(
+        8, seed=5, gamma=0.9, decision_steps=3, features="lanes", **ENV
+    )  # 2 s = 20 steps: 7 decisions (the last one cut short by the episode end), then one more
+    env = parallel_env(n_agents=1, **ENV)
+    seed = stream_seed(5, DEMO_STREAM, 0)
+    idm = load("idm")
+    idm.reset(seed=seed)
+    observations, infos = env.reset(seed=seed)
+    for k in range(7):
+        obs = observations["vehicle_0"]
+        torch.testing.assert_close(demos["observation"][k], network_inputs(obs, "lanes"))
+        expected = ACTIONS.encode(idm.act(obs, infos["vehicle_0"]))
+        assert int(demos["action"][k]) == expected
+        total = 0.0
+        for j in range(3):
+            if j:
+                idm.act(observations["vehicle_0"], infos["vehicle_0"])
+            observations, rewards, _, _, infos = env.step({"vehicle_0": ACTIONS.decode(expected)})
+            total += rewards["vehicle_0"]
+            if not env.agents:
+                break
+        assert float(demos["next", "reward"][k]) == pytest.approx(total, rel=1e-6)
+    assert not env.agents  # 20 steps = 6 full decisions and one of 2 steps
+    assert demos["next", "done"].squeeze(-1).nonzero().flatten().tolist() == [6, 7]

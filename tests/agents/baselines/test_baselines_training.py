@@ -43,7 +43,7 @@ def test_quick_training_writes_a_loadable_agent(runs: dict[str, Path], algo: str
     demos = ALGORITHMS[algo].demonstrations != "none"
     assert record["budget"]["demonstration_steps"] == (60 if demos else 0)
     assert record["config"] == ALGORITHMS[algo].config.quick().to_dict()
-    assert len(record["discrete_actions"]) == 15
+    assert len(record["discrete_actions"]) == 7  # LANE_ACTIONS
     assert (out / f"{algo}.pt").stat().st_size < 200_000
     assert latest_checkpoint(out) is not None
     assert type(load(str(out / f"{algo}.pt"))) is AGENT_CLASSES[algo]
@@ -133,3 +133,23 @@ def test_bad_input_exits_with_code_2(runs: dict[str, Path], tmp_path: Path) -> N
     assert main(["ddqn", "--demo-steps", "10"]) == 2  # not an option of ddqn
     with pytest.raises(TrainingError, match="takes a DQfDConfig"):
         train("dqfd", DQNConfig.quick(), tmp_path / "w")
+
+
+def test_the_agent_decides_every_decision_steps_calls(runs: dict[str, Path]) -> None:
+    agent = load(str(runs["ddqn"] / "ddqn.pt"))
+    assert agent.config.decision_steps == 5  # type: ignore[attr-defined]
+    asked: list[int] = []
+    q_values = agent.q_values  # type: ignore[attr-defined]
+    agent.q_values = lambda obs: (asked.append(1), q_values(obs))[1]  # type: ignore[attr-defined]
+    env = parallel_env(density=100.0, n_agents=1, duration_s=5.0)
+    observations, infos = env.reset(seed=1)
+    agent.reset(seed=0)
+    actions = []
+    for _ in range(12):
+        actions.append(agent.act(observations["vehicle_0"], infos["vehicle_0"]))
+        observations, _, _, _, infos = env.step({"vehicle_0": actions[-1]})
+    assert len(asked) == 3  # at steps 0, 5 and 10
+    assert all(a is actions[0] for a in actions[:5]) and actions[5] is not actions[4]
+    agent.reset(seed=0)
+    agent.act(observations["vehicle_0"], infos["vehicle_0"])
+    assert len(asked) == 4  # a new episode decides at once

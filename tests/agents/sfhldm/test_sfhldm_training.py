@@ -159,3 +159,48 @@ def test_training_curve_png(tmp_path: Path, quick_run: tuple[Path, float, str]) 
     png = plot_training_curves({"SF-HLDM": quick_run[0]}, tmp_path / "curve.png", window=2)
     pixels = imread(png)
     assert pixels.shape[0] > 100 and pixels[..., :3].std() > 0.05  # not a blank image
+
+
+def test_the_agent_decides_every_decision_steps_calls(quick_run: tuple[Path, float, str]) -> None:
+    agent = SFHLDMAgent(quick_run[0] / "sf-hldm.pt")
+    assert agent.network.decision_steps == 5
+    asked: list[int] = []
+    vector = agent.action_vector
+    agent.action_vector = lambda obs: (asked.append(1), vector(obs))[1]  # type: ignore[method-assign]
+    actions = _drive(agent, steps=12)
+    assert len(asked) == 3  # steps 0, 5 and 10
+    for k in range(1, 5):
+        np.testing.assert_array_equal(actions[k], actions[0])
+
+
+def test_checkpoints_that_predate_decisions_read_as_per_step_table1() -> None:
+    from socialrow.agents.sfhldm.config import NetworkConfig, network_from_dict
+
+    old = to_dict(NetworkConfig())
+    del old["features"], old["decision_steps"]
+    legacy = network_from_dict(old)
+    assert (legacy.features, legacy.decision_steps) == ("table1", 1)
+    assert legacy.observation_dim == 90 and NetworkConfig().observation_dim == 90 + 17
+
+
+def test_batched_history_equals_one_history_per_vehicle() -> None:
+    from socialrow.agents.sfhldm.history import (
+        BatchedHistory,
+        ObservationHistory,
+        encode_observation,
+    )
+
+    rng = np.random.default_rng(0)
+    obs = rng.normal(size=(6, 3, 9, 10)).astype(np.float32)  # 6 decisions of 3 vehicles
+    singles = [ObservationHistory(4, True, "lanes") for _ in range(3)]
+    batch = BatchedHistory(3, 4, 90 + 17)
+    batch.restart(np.arange(3), encode_observation(obs[0], True, "lanes"))
+    for v in range(3):
+        singles[v].push(obs[0, v])
+    for t in range(1, 6):
+        slots = np.array([0, 2]) if t % 2 else np.arange(3)  # vehicle 1 skips some decisions
+        batch.rows[slots] = batch.pushed(slots, encode_observation(obs[t, slots], True, "lanes"))
+        for v in slots:
+            singles[v].push(obs[t, v])
+        for v in range(3):
+            np.testing.assert_array_equal(batch.rows[v], singles[v].rows)
