@@ -18,7 +18,8 @@ def read_episodes(run_dir: Path | str) -> tuple[np.ndarray, np.ndarray]:
     """(step at the episode's end, episode return) of a run's training episodes.
 
     Episodes that a resumed run superseded (logged after the checkpoint it resumed from) are
-    dropped, so the steps increase.
+    dropped, so the steps never decrease; episodes that ended at the same step (in different
+    worlds of one decision) are all kept.
     """
     path = Path(run_dir) / "episodes.csv"
     with path.open(newline="") as f:
@@ -28,8 +29,9 @@ def read_episodes(run_dir: Path | str) -> tuple[np.ndarray, np.ndarray]:
     kept: list[tuple[float, float]] = []
     for r in rows:  # a resumed run redoes the steps after its last checkpoint: drop the old ones
         step = float(r["step"])
-        while kept and kept[-1][0] >= step:
-            kept.pop()
+        if kept and step < kept[-1][0]:  # the step went back: a resumed run from here on
+            while kept and kept[-1][0] >= step:
+                kept.pop()
         kept.append((step, float(r["return"])))
     steps = np.array([k[0] for k in kept])
     returns = np.array([k[1] for k in kept])

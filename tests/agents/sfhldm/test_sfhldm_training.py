@@ -204,3 +204,18 @@ def test_batched_history_equals_one_history_per_vehicle() -> None:
             singles[v].push(obs[t, v])
         for v in range(3):
             np.testing.assert_array_equal(batch.rows[v], singles[v].rows)
+
+
+def test_training_curve_keeps_episodes_that_end_together_and_drops_superseded_ones(
+    tmp_path: Path,
+) -> None:
+    from socialrow.agents.sfhldm.curves import read_episodes
+
+    rows = [(16, -60.0), (16, -61.0), (32, -30.0), (48, -20.0), (32, -25.0), (48, -10.0)]
+    lines = ["step,episode,agent,return,steps,crashed,offroad,arrived"]
+    lines += [f"{s},{k},world_{k}/vehicle_0,{r},1,0,0,0" for k, (s, r) in enumerate(rows)]
+    (tmp_path / "episodes.csv").write_text("\n".join(lines) + "\n")
+    steps, returns = read_episodes(tmp_path)
+    # two worlds ended at step 16; a resume from step 16 redid 32 and 48
+    assert steps.tolist() == [16, 16, 32, 48]
+    assert returns.tolist() == [-60.0, -61.0, -25.0, -10.0]
