@@ -75,7 +75,7 @@ def plot_training_curves(
         color = colors.get(label)
         ax.plot(steps, mean, label=label, color=color, linewidth=1.6)
         ax.fill_between(steps, mean - std, mean + std, color=color, alpha=0.15, linewidth=0)
-    ax.set_xlabel("TD3 training step (agent transitions)")
+    ax.set_xlabel("TD3 training step (agent decisions of 0.5 s, all worlds)")
     ax.set_ylabel(f"episode reward (SCE return), moving mean of {window}")
     ax.set_title(title or "Average reward per episode (cf. paper Fig. 11)")
     ax.grid(alpha=0.3)
