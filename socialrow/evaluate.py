@@ -7,15 +7,20 @@ the paper's protocol (one ego among NPC traffic) and compares models on identica
 
 Each job's seed comes from ``(seed, density index, episode)`` only, so results are identical
 whatever the number of worker processes and whichever specs are compared. Finished jobs are
-appended to ``episodes.jsonl`` (one JSON line each, flushed and fsynced); a rerun with the same
-output directory skips them. Summaries (mean and Student-t 95 % confidence half-width per agent
-type and density) go to ``summary.csv``, ``summary.json`` and ``summary.md``.
+appended to ``episodes.jsonl`` (one JSON line each, flushed and fsynced) with a fingerprint of
+every agent that drove in them (:func:`agent_fingerprint`: its class, settings and network
+weights); a rerun with the same output directory skips them, and refuses to mix in episodes
+driven by agents that have since changed (a retrained checkpoint under the same name).
+Summaries (mean and Student-t 95 % confidence half-width per agent type and density) go to
+``summary.csv``, ``summary.json`` and ``summary.md``.
 """
 
 from __future__ import annotations
 
 import concurrent.futures
 import csv
+import dataclasses
+import hashlib
 import io
 import json
 import math
@@ -177,6 +182,28 @@ def parse_densities(text: str) -> tuple[float, ...]:
         raise EvaluationError(f"--density: {exc}") from None
 
 
+def agent_fingerprint(agent: object) -> str:
+    """A short hash of what makes an agent act as it does, taken right after loading.
+
+    Covers the agent's class, its plain and dataclass attributes (settings) and the
+    ``state_dict`` of every module attribute (network weights), so a retrained checkpoint
+    under the same name gets a new fingerprint.
+    """
+    digest = hashlib.sha256(f"{type(agent).__module__}:{type(agent).__qualname__}".encode())
+    for name, value in sorted(vars(agent).items()):
+        state_dict = getattr(value, "state_dict", None)
+        if callable(state_dict) and type(value).__module__.startswith("torch"):
+            digest.update(name.encode())
+            for key, tensor in state_dict().items():
+                digest.update(key.encode())
+                digest.update(tensor.detach().cpu().contiguous().numpy().tobytes())
+        elif dataclasses.is_dataclass(value) or isinstance(
+            value, (bool, int, float, str, tuple, type(None))
+        ):
+            digest.update(f"{name}={value!r}".encode())
+    return digest.hexdigest()[:16]
+
+
 def run_job(job: Job) -> dict[str, Any]:
     """Run one episode and return its record: one row of metrics per controlled vehicle."""
     from socialrow.agents import load
@@ -261,11 +288,25 @@ def evaluate(
     if out_dir is not None:
         out_dir.mkdir(parents=True, exist_ok=True)
     finished = read_finished(episodes_path) if episodes_path is not None else {}
+    from socialrow.agents import load
+
+    fingerprints = {a.label: agent_fingerprint(load(a.spec)) for a in plan.agents}
+    drivers = {job.key: {s.label: fingerprints[s.label] for s in job.specs} for job in jobs}
+    for job in jobs:
+        recorded = finished.get(job.key, {}).get("agents", {}) if job.key in finished else None
+        if recorded is not None and recorded != drivers[job.key]:
+            changed = sorted(k for k, v in drivers[job.key].items() if recorded.get(k) != v)
+            raise EvaluationError(
+                f"{episodes_path}: episode {job.key} was driven by a different "
+                f"{', '.join(changed)} than the one loaded now (retrained, or recorded before "
+                "fingerprints); use another --out or delete the file"
+            )
     todo = [job for job in jobs if job.key not in finished]
     if progress is not None:
         progress(len(jobs) - len(todo), len(jobs))
 
     def record(result: dict[str, Any]) -> None:
+        result = {**result, "agents": drivers[result["key"]]}
         finished[result["key"]] = result
         if episodes_path is not None:
             with episodes_path.open("a", encoding="utf-8") as fh:

@@ -90,3 +90,30 @@ def test_aggressive_commits_more_row_violations_than_idm() -> None:
     for row in rows:
         committed[row["agent"]] += row["row_violations"]
     assert committed["aggressive"] > committed["idm"], committed
+
+
+def test_resume_refuses_episodes_driven_by_a_changed_agent(tmp_path: Path) -> None:
+    """A retrained checkpoint under the same name must not mix with its predecessor's episodes."""
+    from socialrow.agents import load
+    from socialrow.evaluate import agent_fingerprint
+
+    assert agent_fingerprint(load("idm")) == agent_fingerprint(load("idm"))
+    assert agent_fingerprint(load("idm")) != agent_fingerprint(load("aggressive"))
+    ddqn = load("ddqn")
+    before = agent_fingerprint(ddqn)
+    next(iter(ddqn.network.parameters())).data.add_(1e-3)  # type: ignore[attr-defined]
+    assert agent_fingerprint(ddqn) != before  # weights count
+
+    out = tmp_path / "run"
+    evaluate(plan(episodes=1), out)
+    path = out / "episodes.jsonl"
+    record = json.loads(path.read_text())
+    assert set(record["agents"]) == {"idm", "aggressive"}
+    record["agents"]["aggressive"] = "0" * 16  # as if aggressive had been retrained since
+    path.write_text(json.dumps(record) + "\n")
+    with pytest.raises(EvaluationError, match="different aggressive"):
+        evaluate(plan(episodes=1), out)
+    del record["agents"]  # recorded by a version without fingerprints
+    path.write_text(json.dumps(record) + "\n")
+    with pytest.raises(EvaluationError, match="recorded before fingerprints"):
+        evaluate(plan(episodes=1), out)
