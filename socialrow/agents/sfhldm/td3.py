@@ -44,6 +44,31 @@ from socialrow.agents.sfhldm.networks import (
 )
 
 
+class ForeachSoftUpdate(SoftUpdate):
+    """torchrl's ``SoftUpdate`` moving every target weight in one ``torch._foreach_lerp_``.
+
+    ``SoftUpdate.step`` lerps TensorDict by TensorDict (≈ 0.25 ms per actor step here); the
+    same ``θ' ← θ' + (1 − eps)(θ − θ')`` on the flat lists of leaves is one fused call (the
+    result is identical: the same lerp per element). The lists are built on the first step;
+    parameters and targets are updated in place (optimizers, ``load_state_dict``), so they
+    hold.
+    """
+
+    _pairs: tuple[list[Tensor], list[Tensor]] | None = None
+
+    def step(self) -> None:
+        if self._pairs is None:
+            sources, targets = [], []
+            for key, param in self._sources.items():
+                target = self._targets.get(f"target_{key}")
+                for name, leaf in param.items(True, True):
+                    sources.append(leaf.data)
+                    targets.append(target.get(name).data)
+            self._pairs = (sources, targets)
+        sources, targets = self._pairs
+        torch._foreach_lerp_(targets, sources, 1.0 - self.eps)
+
+
 class TwinCriticTD3Loss(TD3Loss):
     """torchrl's ``TD3Loss`` with the same two losses computed with fewer TensorDict trips.
 
@@ -189,7 +214,7 @@ class TD3:
             self.loss.saturation_weight = config.saturation_weight
             self.loss.saturation_bound = config.saturation_bound
             self.loss.control_l2_weight = config.control_l2_weight
-        self.target_updater = SoftUpdate(self.loss, tau=config.tau)
+        self.target_updater = (ForeachSoftUpdate if lean else SoftUpdate)(self.loss, tau=config.tau)
         self.actor_optimizer = _adam(
             self.loss.actor_network_params.values(True, True), config.actor_lr
         )

@@ -144,3 +144,29 @@ def test_lean_value_loss_matches_torchrl_stock_loss_and_gradients() -> None:
     torch.testing.assert_close(losses[0], losses[1])
     for a, b in zip(*grads, strict=True):
         torch.testing.assert_close(a, b)
+
+
+def test_foreach_soft_update_moves_targets_exactly_as_torchrl_soft_update() -> None:
+    from torchrl.objectives import SoftUpdate
+
+    from socialrow.agents.sfhldm.config import NetworkConfig, TD3Config
+    from socialrow.agents.sfhldm.td3 import TD3, ForeachSoftUpdate
+
+    torch.manual_seed(0)
+    td3 = TD3(NetworkConfig(history_length=2, lstm_hidden=8, hidden=16), TD3Config(steps=10))
+    fast = ForeachSoftUpdate(td3.loss, tau=0.01)
+    stock = SoftUpdate(td3.loss, tau=0.01)  # constructing one copies the weights to the targets
+    for p in td3.loss.parameters():
+        p.data.add_(0.1 * torch.randn_like(p))
+    targets = [td3.loss.target_actor_network_params, td3.loss.target_qvalue_network_params]
+    before = [t.clone() for t in targets]
+    for _ in range(3):
+        fast.step()
+    after_fast = [t.clone() for t in targets]
+    for target, old in zip(targets, before, strict=True):
+        target.data.copy_(old)
+    for _ in range(3):
+        stock.step()
+    for fast_t, stock_t, old in zip(after_fast, targets, before, strict=True):
+        assert bool((fast_t == stock_t).all())  # identical floats
+        assert bool((fast_t != old).any())  # and they did move
