@@ -8,9 +8,10 @@ critic step (plus an actor step and a target update every second one), replay sa
 included. The two are timed in alternating rounds (so load on the shared machine hits both
 alike) and the ratio of the median rates is printed.
 
-Then a short real training run of the full ``sf-hldm`` network (LSTM over 8 observations,
-history-MLP critics) on the medium-density env reports env steps per second during training,
-gradient updates per second, and transitions per second overall (env + policy + updates).
+Then a short real training run of the full ``sf-hldm`` network (LSTM over 8 decisions,
+history-MLP critics) on 16 medium-density worlds of the vectorized engine (the training
+default) reports simulation steps per second during training (all worlds together), gradient
+updates per second, and decisions per second overall (env + policy + updates).
 
 Usage::
 
@@ -62,7 +63,9 @@ def socialrow_updater(data: dict[str, np.ndarray], lean: bool = True) -> Callabl
     ``lean=False`` is torchrl out of the box: the stock ``TD3Loss.actor_loss`` (both critics
     evaluated) and ``TensorDictReplayBuffer.sample()``.
     """
-    net = NetworkConfig(observed_vehicles=8, history_length=1, lstm_hidden=0, hidden=HIDDEN)
+    net = NetworkConfig(
+        observed_vehicles=8, history_length=1, lstm_hidden=0, hidden=HIDDEN, features="table1"
+    )
     n = len(data["reward"])
     config = TD3Config(steps=10**9, buffer_size=n, batch_size=BATCH, reward_scale=1.0)
     td3 = TD3(net, config, capacity=n, lean=lean)
