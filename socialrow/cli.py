@@ -97,6 +97,13 @@ def evaluate(
         ),
     ] = False,
     duration: Annotated[float, typer.Option(help="Episode duration (s).")] = 40.0,
+    engine: Annotated[
+        str,
+        typer.Option(
+            help="Traffic engine: highway-env (the reference) or vectorized (the same models "
+            "on NumPy arrays; same episodes, ~2x faster)."
+        ),
+    ] = "highway-env",
     out: Annotated[
         Path | None,
         typer.Option(help="Output directory: episodes.jsonl (resumable) and summary.csv/json/md."),
@@ -119,6 +126,10 @@ def evaluate(
         raise fail(f"--backend {backend!r} is not available; use 'local'")
     if duration <= 0:
         raise fail(f"--duration must be positive, got {duration}")
+    from socialrow.envs import ENGINES
+
+    if engine not in ENGINES:
+        raise fail(f"--engine {engine!r} is unknown; use one of {', '.join(ENGINES)}")
     try:
         specs = tuple(AgentSpec.parse(a) for a in agent)
         for spec in specs:
@@ -129,7 +140,7 @@ def evaluate(
             episodes=episodes,
             seed=seed,
             each=each,
-            env_options={"duration_s": duration},
+            env_options={"duration_s": duration, "engine": engine},
         )
         if out is not None and out.exists() and not out.is_dir():
             raise EvaluationError(f"--out {out} exists and is not a directory")

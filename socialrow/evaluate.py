@@ -292,8 +292,14 @@ def evaluate(
 
     fingerprints = {a.label: agent_fingerprint(load(a.spec)) for a in plan.agents}
     drivers = {job.key: {s.label: fingerprints[s.label] for s in job.specs} for job in jobs}
+    by_key = {job.key: job for job in jobs}
     for job in jobs:
         recorded = finished.get(job.key, {}).get("agents", {}) if job.key in finished else None
+        if recorded is not None and finished[job.key].get("env") != dict(job.env_options):
+            raise EvaluationError(
+                f"{episodes_path}: episode {job.key} was run with env options "
+                f"{finished[job.key].get('env')}, not {dict(job.env_options)}; use another --out"
+            )
         if recorded is not None and recorded != drivers[job.key]:
             changed = sorted(k for k, v in drivers[job.key].items() if recorded.get(k) != v)
             raise EvaluationError(
@@ -306,7 +312,8 @@ def evaluate(
         progress(len(jobs) - len(todo), len(jobs))
 
     def record(result: dict[str, Any]) -> None:
-        result = {**result, "agents": drivers[result["key"]]}
+        job = by_key[result["key"]]
+        result = {**result, "agents": drivers[job.key], "env": dict(job.env_options)}
         finished[result["key"]] = result
         if episodes_path is not None:
             with episodes_path.open("a", encoding="utf-8") as fh:

@@ -18,6 +18,7 @@ from socialrow.cli import main
         (["evaluate", "--episodes", "0"], "--episodes must be at least 1"),
         (["evaluate", "--episodes", "many"], "--episodes"),
         (["evaluate", "--workers", "0"], "--workers must be at least 1"),
+        (["evaluate", "--engine", "carla"], "--engine 'carla' is unknown"),
         (["evaluate", "--no-such-flag"], "no-such-flag"),
         # square brackets in the user's input are printed, not taken for rich markup
         (["evaluate", "--agent", "no_mod_xyz[s]:Agent"], "no_mod_xyz[s]"),

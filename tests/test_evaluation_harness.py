@@ -117,3 +117,15 @@ def test_resume_refuses_episodes_driven_by_a_changed_agent(tmp_path: Path) -> No
     path.write_text(json.dumps(record) + "\n")
     with pytest.raises(EvaluationError, match="recorded before fingerprints"):
         evaluate(plan(episodes=1), out)
+
+
+def test_both_engines_give_the_same_episodes_and_resume_keeps_them_apart(tmp_path: Path) -> None:
+    """The vectorized engine drives the same episodes as highway-env's, so either can evaluate;
+    a resume refuses to mix the two in one output directory."""
+    runs = {
+        engine: evaluate(plan(env_options={**SHORT, "engine": engine}), tmp_path / engine)
+        for engine in ("highway-env", "vectorized")
+    }
+    assert runs["highway-env"] == runs["vectorized"]
+    with pytest.raises(EvaluationError, match="env options"):
+        evaluate(plan(env_options={**SHORT, "engine": "highway-env"}), tmp_path / "vectorized")
