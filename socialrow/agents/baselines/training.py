@@ -77,6 +77,7 @@ from socialrow.agents.baselines.losses import DQfDLoss, dqn_loss
 from socialrow.agents.baselines.networks import q_actor, q_network
 from socialrow.agents.baselines.transitions import episode_transitions, replay_buffer
 from socialrow.agents.checkpoint import read_checkpoint, save_checkpoint
+from socialrow.agents.decisions import hold_decision as hold_vector_decision
 from socialrow.agents.features import input_dim, network_inputs
 
 Progress = Callable[[str, int, int], None]
@@ -185,7 +186,7 @@ class _Run:
         tensorboard: bool,
         command: str | None,
     ) -> None:
-        from socialrow.envs import parallel_env, vector_env
+        from socialrow.envs import parallel_env
 
         self.algo = algo
         self.spec = algorithm(algo)
@@ -205,7 +206,6 @@ class _Run:
             self.env.observation_space(self.agent_name).shape or ()
         )
         observation_dim = input_dim(self.observation_shape, config.features)
-        self._vector_env = vector_env
         self.worlds: Any = None
 
         self.network = q_network(
@@ -328,9 +328,11 @@ class _Run:
 
     def start_worlds(self) -> None:
         """``num_worlds`` training worlds, seeded from the number of earlier resumes."""
+        from socialrow.envs import vector_env
+
         config = self.config
         seed = stream_seed(config.seed, TRAIN_STREAM, len(self.resumed_with))
-        self.worlds = self._vector_env(
+        self.worlds = vector_env(
             num_worlds=config.num_worlds,
             n_agents=1,
             density=config.density_veh_km,
@@ -357,34 +359,17 @@ class _Run:
         with torch.no_grad(), set_exploration_type(ExplorationType.RANDOM):
             td = self.policy(TensorDict({"observation": self._obs}, [n_worlds]))
         indices = td.get("action").numpy()
-        for _ in range(take):
-            self.exploration.step()
+        self.exploration.step(take)
         chosen = [self.actions.decode(int(i)) for i in indices]
-        maneuver = np.array([[a["maneuver"]] for a in chosen], dtype=np.int64)
-        control = np.array([[a["control"]] for a in chosen], dtype=np.float64)
-        reward = np.zeros(n_worlds)
-        running = np.ones(n_worlds, dtype=bool)  # still in the decision's episode
-        terminated = np.zeros(n_worlds, dtype=bool)
-        final = np.zeros((n_worlds, *self.observation_shape), np.float32)
-        for _ in range(config.decision_steps):
-            # worlds whose episode ended mid-decision start the next one keeping the lane
-            step_maneuver = np.where(running[:, None], maneuver, 1)
-            step_control = np.where(running[:, None, None], control, 0.0)
-            observations, rewards, terms, truncs, info = self.worlds.step(
-                {"maneuver": step_maneuver, "control": step_control}
-            )
-            reward += np.where(running, rewards[:, 0], 0.0)
-            ended = running & (terms[:, 0] | truncs[:, 0])
-            if ended.any():
-                final[ended] = np.where(
-                    info["reset"][ended, None, None], info["final_obs"][ended, 0], 0.0
-                )
-                terminated |= ended & terms[:, 0]
-                running &= ~ended
-        next_obs = network_inputs(observations[:, 0], config.features)
-        ended_at = np.nonzero(~running)[0]
-        if len(ended_at):
-            last = network_inputs(final[ended_at], config.features)
+        held = hold_vector_decision(
+            self.worlds,
+            np.array([[a["maneuver"]] for a in chosen], dtype=np.int64),
+            np.array([[a["control"]] for a in chosen], dtype=np.float64),
+            config.decision_steps,
+        )
+        reward, ended = held.reward[:, 0], held.ended[:, 0]
+        next_obs = network_inputs(held.observations[:, 0], config.features)
+        last = network_inputs(held.last_observations[:, 0], config.features)
         finished: list[tuple[float, int]] = []
         for b in range(take):
             episode = self._episodes[b]
@@ -392,11 +377,10 @@ class _Run:
             episode["act"].append(int(indices[b]))
             episode["rew"].append(reward[b] * config.reward_scale)
             self._returns[b] += reward[b]
-            if running[b]:
-                episode["next"].append(next_obs[b])
+            episode["next"].append(last[b])
+            if not ended[b]:
                 continue
-            episode["next"].append(last[int(np.searchsorted(ended_at, b))])
-            self.replay.extend(self._episode_transitions(episode, bool(terminated[b])))
+            self.replay.extend(self._episode_transitions(episode, bool(held.terminated[b, 0])))
             finished.append((float(self._returns[b]), len(episode["act"])))
             self._episodes[b] = {"obs": [], "act": [], "rew": [], "next": []}
             self._returns[b] = 0.0

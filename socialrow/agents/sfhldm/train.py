@@ -44,6 +44,7 @@ import numpy as np
 import torch
 
 from socialrow.agents.checkpoint import read_checkpoint, save_checkpoint
+from socialrow.agents.decisions import hold_decision as hold_vector_decision
 from socialrow.agents.sfhldm.config import TrainConfig, to_dict
 from socialrow.agents.sfhldm.fitness import TERMS
 from socialrow.agents.sfhldm.ga import EnvFitness, Evolution, make_evolution
@@ -288,60 +289,56 @@ class _Trainer:
             full_control = np.zeros((n_slots, 2))
             full_maneuver[slots] = maneuver.numpy()
             full_control[slots] = control.numpy()
-            running = alive.copy()
-            reward = np.zeros(n_slots)
-            terminated = np.zeros(n_slots, dtype=bool)
-            truncated = np.zeros(n_slots, dtype=bool)
-            outcome = np.zeros((n_slots, 3), dtype=bool)  # crashed, offroad, arrived
-            last = np.zeros((n_slots, *observations.shape[2:]), np.float32)
-            restarted = np.zeros(n_worlds, dtype=bool)
             t0 = time.perf_counter()
-            for _ in range(net.decision_steps):
-                # agents that finished hold "keep lane, no throttle" (ignored by the engine);
-                # a world that reset mid-decision starts its next episode that way too
-                observations, rewards, terms, truncs, info = worlds.step(
-                    {
-                        "maneuver": np.where(running, full_maneuver, 1).reshape(n_worlds, n_agents),
-                        "control": np.where(running[:, None], full_control, 0.0).reshape(
-                            n_worlds, n_agents, 2
-                        ),
-                    }
-                )
-                env_steps += 1
-                flat = observations.reshape(n_slots, *observations.shape[2:])
-                reward += np.where(running, rewards.reshape(n_slots), 0.0)
-                ended = running & (terms | truncs).reshape(n_slots)
-                if ended.any():
-                    reset = np.repeat(info["reset"], n_agents)
-                    final = info["final_obs"].reshape(n_slots, *observations.shape[2:])
-                    last[ended] = np.where(reset[ended, None, None], final[ended], flat[ended])
-                    terminated |= ended & terms.reshape(n_slots)
-                    truncated |= ended & truncs.reshape(n_slots)
-                    for key, column in (("crashed", 0), ("offroad", 1), ("arrived", 2)):
-                        outcome[ended, column] = info[key].reshape(n_slots)[ended] > 0
-                    running &= ~ended
-                restarted |= info["reset"]
+            held = hold_vector_decision(
+                worlds,
+                full_maneuver.reshape(n_worlds, n_agents),
+                full_control.reshape(n_worlds, n_agents, 2),
+                net.decision_steps,
+                active=alive.reshape(n_worlds, n_agents),
+            )
             env_time += time.perf_counter() - t0
-            last[running] = flat[running]
+            env_steps += net.decision_steps
+            per_slot = {
+                key: getattr(held, key).reshape(n_slots)
+                for key in (
+                    "reward",
+                    "ended",
+                    "terminated",
+                    "truncated",
+                    "crashed",
+                    "offroad",
+                    "arrived",
+                )
+            }
+            flat = held.observations.reshape(n_slots, *held.observations.shape[2:])
+            last = held.last_observations.reshape(flat.shape)
+            reward = per_slot["reward"]
             after = history.pushed(slots, encode(last[slots]))
-            td3.extend(before, action, reward[slots], after, terminated[slots], truncated[slots])
+            td3.extend(
+                before,
+                action,
+                reward[slots],
+                after,
+                per_slot["terminated"][slots],
+                per_slot["truncated"][slots],
+            )
             history.rows[slots] = after
             returns[slots] += reward[slots]
             lengths[slots] += 1
             step += len(slots)
-            for slot in np.nonzero(alive & ~running)[0]:
-                crashed, offroad, arrived = outcome[slot]
+            for slot in np.nonzero(per_slot["ended"])[0]:
                 self._log_episode(
                     step,
                     episode,
                     f"world_{slot // n_agents}/vehicle_{slot % n_agents}",
                     float(returns[slot]),
                     int(lengths[slot]),
-                    {"crashed": crashed, "offroad": offroad, "arrived": arrived},
+                    {k: bool(per_slot[k][slot]) for k in ("crashed", "offroad", "arrived")},
                 )
                 episode += 1
-            alive &= running
-            fresh = np.repeat(restarted, n_agents)
+            alive &= ~per_slot["ended"]
+            fresh = np.repeat(held.restarted, n_agents)
             if fresh.any():
                 slots_fresh = np.nonzero(fresh)[0]
                 history.restart(slots_fresh, encode(flat[slots_fresh]))
