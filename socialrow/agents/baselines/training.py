@@ -369,7 +369,9 @@ class _Run:
         )
         reward, ended = held.reward[:, 0], held.ended[:, 0]
         next_obs = network_inputs(held.observations[:, 0], config.features)
-        last = network_inputs(held.last_observations[:, 0], config.features)
+        last = next_obs.clone()  # where the episode goes on, the last observation is the next
+        if ended.any():
+            last[ended] = network_inputs(held.last_observations[ended, 0], config.features)
         finished: list[tuple[float, int]] = []
         for b in range(take):
             episode = self._episodes[b]
