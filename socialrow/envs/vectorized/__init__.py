@@ -2,13 +2,14 @@
 
 highway-env simulates each vehicle as a Python object (IDM/MOBIL decisions, neighbour scans
 and collision checks per vehicle, O(N²) per step); this engine keeps B worlds × N vehicles in
-arrays and runs the same models on all of them at once:
+arrays and runs the same models on all of them at once, as compiled (numba) loops:
 
 * :mod:`.state` — the arrays (:class:`WorldState`);
-* :mod:`.idm` — IDM and MOBIL with ``IDMVehicle``'s formulas and parameters;
+* :mod:`.idm` — IDM and MOBIL: ``IDMVehicle``'s formulas and parameters;
 * :mod:`.neighbours` — front/rear vehicles in every lane (``Road.neighbour_vehicles``);
-* :mod:`.kinematics` — the lateral controller and the kinematic bicycle model;
-* :mod:`.collisions` — highway-env's swept oriented-box collision test;
+* :mod:`.kinematics` — the lateral controller and vehicle constants;
+* :mod:`.kernels` — the compiled loops: neighbours, MOBIL, IDM, the bicycle model,
+  highway-env's swept oriented-box collision test, recycling;
 * :mod:`.world` — :class:`BatchedWorld`: spawning, act, step, recycling, in list order;
 * :mod:`.episode` — one world's observation, SCE reward, metrics and infos;
 * :mod:`.parallel` — :class:`VectorizedHighwayEnv`, the PettingZoo env (B = 1);

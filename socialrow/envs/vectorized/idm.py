@@ -19,15 +19,13 @@ The formulas and parameters are those of ``highway_env.vehicle.behavior.IDMVehic
   ``a_self_new − a_self + p·(a_nf_new − a_nf + a_of_new − a_of) ≥ LANE_CHANGE_MIN_ACC_GAIN``
   (p = ``POLITENESS``).
 
-Vectorized over any array shape; no library computes highway-env's IDM/MOBIL on arrays.
+The formulas run as compiled loops in :mod:`socialrow.envs.vectorized.kernels` (no library
+computes highway-env's IDM/MOBIL on arrays); this module holds the parameters.
 """
 
 from __future__ import annotations
 
-import numpy as np
 from highway_env.vehicle.behavior import IDMVehicle
-
-from socialrow.envs.vectorized.state import BoolArray, FloatArray
 
 COMFORT_ACC_MAX = float(IDMVehicle.COMFORT_ACC_MAX)
 """a_c [m/s²]."""
@@ -51,100 +49,3 @@ LANE_CHANGE_DELAY = float(IDMVehicle.LANE_CHANGE_DELAY)
 """Period of the MOBIL decisions [s]."""
 NOT_ZERO_EPS = 1e-2
 """``highway_env.utils.not_zero``'s default ``eps``."""
-
-
-def not_zero(x: FloatArray, eps: float = NOT_ZERO_EPS) -> FloatArray:
-    """``highway_env.utils.not_zero`` elementwise: values within ±eps are pushed to ±eps."""
-    small = ~(np.abs(x) > eps)
-    if not small.any():  # the common case: nothing to push
-        return x
-    out: FloatArray = np.where(small, np.where(x >= 0, eps, -eps), x)
-    return out
-
-
-def desired_gap(
-    speed: FloatArray, heading: FloatArray, front_speed: FloatArray, front_heading: FloatArray
-) -> FloatArray:
-    """IDM's desired distance d* to the leader (``IDMVehicle.desired_gap``, projected) [m].
-
-    Args:
-        speed: ego speed [m/s].
-        heading: ego heading [rad].
-        front_speed: leader speed [m/s].
-        front_heading: leader heading [rad].
-    """
-    ab = -COMFORT_ACC_MAX * COMFORT_ACC_MIN
-    cos, sin = np.cos(heading), np.sin(heading)
-    dvx = speed * cos - front_speed * np.cos(front_heading)
-    dvy = speed * sin - front_speed * np.sin(front_heading)
-    dv = dvx * cos + dvy * sin
-    d_star: FloatArray = DISTANCE_WANTED + speed * TIME_WANTED + speed * dv / (2 * np.sqrt(ab))
-    return d_star
-
-
-def idm_acceleration(
-    speed: FloatArray,
-    target_speed: FloatArray,
-    heading: FloatArray,
-    delta: FloatArray,
-    speed_limit_mps: float,
-    *,
-    ego_present: BoolArray | bool = True,
-    front_present: BoolArray | bool = False,
-    front_gap_m: FloatArray | float = 1.0,
-    front_speed: FloatArray | float = 0.0,
-    front_heading: FloatArray | float = 0.0,
-) -> FloatArray:
-    """``IDMVehicle.acceleration(ego, front)`` elementwise [m/s²] (unclipped).
-
-    Args:
-        speed: ego speed [m/s].
-        target_speed: ego target speed [m/s] (clipped to ``[0, speed_limit_mps]``).
-        heading: ego heading [rad].
-        delta: δ of the deciding vehicle [-].
-        speed_limit_mps: speed limit of the ego's lane [m/s].
-        ego_present: False where there is no ego (the result is 0).
-        front_present: whether there is a leader.
-        front_gap_m: lane distance ego → leader, centre to centre [m].
-        front_speed: leader speed [m/s].
-        front_heading: leader heading [rad].
-    """
-    v0 = np.clip(target_speed, 0, speed_limit_mps)
-    free = COMFORT_ACC_MAX * (1 - np.power(np.maximum(speed, 0) / np.abs(not_zero(v0)), delta))
-    gap = np.asarray(front_gap_m, dtype=np.float64)
-    d_star = desired_gap(speed, heading, np.asarray(front_speed), np.asarray(front_heading))
-    interaction = COMFORT_ACC_MAX * np.power(d_star / not_zero(gap), 2)
-    accel = np.where(front_present, free - interaction, free)
-    out: FloatArray = np.where(ego_present, accel, 0.0)
-    return out
-
-
-def mobil_accepts(
-    self_new: FloatArray,
-    self_old: FloatArray,
-    new_follower_old: FloatArray,
-    new_follower_new: FloatArray,
-    old_follower_old: FloatArray,
-    old_follower_new: FloatArray,
-) -> BoolArray:
-    """MOBIL's verdict (``IDMVehicle.mobil`` without a route) from the six IDM accelerations.
-
-    Args:
-        self_new: ego behind its new leader [m/s²].
-        self_old: ego behind its current leader.
-        new_follower_old: new follower behind the new leader (before the change).
-        new_follower_new: new follower behind the ego (after the change).
-        old_follower_old: old follower behind the ego (before).
-        old_follower_new: old follower behind the ego's current leader (after).
-
-    Returns:
-        True where the lane change is safe and gains at least the threshold.
-    """
-    safe = ~(new_follower_new < -LANE_CHANGE_MAX_BRAKING_IMPOSED)
-    jerk = (
-        self_new
-        - self_old
-        + POLITENESS * (new_follower_new - new_follower_old + old_follower_new - old_follower_old)
-    )
-    out: BoolArray = safe & ~(jerk < LANE_CHANGE_MIN_ACC_GAIN)
-    return out

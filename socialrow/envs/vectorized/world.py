@@ -26,8 +26,6 @@ Worlds are spawned with socialrow's own :func:`socialrow.envs.traffic.spawn` on 
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 from highway_env.road.lane import AbstractLane, StraightLane
 from highway_env.road.road import Road, RoadNetwork
@@ -35,28 +33,17 @@ from highway_env.vehicle.behavior import IDMVehicle
 
 from socialrow.envs.config import EnvConfig
 from socialrow.envs.traffic import MIN_RECYCLE_GAP_M, spawn
-from socialrow.envs.vectorized import idm
-from socialrow.envs.vectorized.collisions import (
-    candidate_pairs,
-    polygons_intersecting,
-    rectangle_polygons,
-)
+from socialrow.envs.vectorized import kernels
 from socialrow.envs.vectorized.kinematics import (
-    LANE_HEADING,
     LENGTH_M,
     MIN_SPEED_MPS,
     WIDTH_M,
-    bicycle_step,
-    closest_lane,
     steering_control,
 )
-from socialrow.envs.vectorized.neighbours import flat_neighbour_table, lane_members, neighbour_table
 from socialrow.envs.vectorized.state import BoolArray, FloatArray, IntArray, WorldState
 from socialrow.envs.vehicles import (
     ACCELERATION_BOUND_MPS2,
-    LANE_CHANGE_APPROACH_MPS,
     MANEUVER_KEEP,
-    MANEUVER_LEFT,
     STEERING_BOUND_RAD,
     AgentVehicle,
 )
@@ -67,6 +54,7 @@ LANE_WIDTH_M = float(StraightLane.DEFAULT_WIDTH)
 """Lane width of ``RoadNetwork.straight_road_network`` [m]."""
 AGENT_MIN_SPEED_MPS = float(AgentVehicle.MIN_SPEED)
 """``MIN_SPEED`` of socialrow's agents [m/s]."""
+_VEHICLE_LENGTH = float(AbstractLane.VEHICLE_LENGTH)
 DIAGONAL_M = float(np.sqrt(LENGTH_M**2 + WIDTH_M**2))
 """Vehicle diagonal, the radius term of highway-env's collision pre-check [m]."""
 
@@ -112,25 +100,6 @@ def spawn_world(config: EnvConfig, rng: np.random.Generator) -> tuple[WorldState
     return state, np.array([index[id(a)] for a in agents], dtype=np.int64)
 
 
-_TWO_SQRT_AB = 2 * np.sqrt(-idm.COMFORT_ACC_MAX * idm.COMFORT_ACC_MIN)
-"""``2·√(a_c·b_c)`` of IDM's desired gap [m/s²]."""
-
-
-@dataclass(frozen=True)
-class _Kinematics:
-    """Flat ``(B·N,)`` views and per-step products of the state used by IDM/MOBIL."""
-
-    x: FloatArray
-    heading: FloatArray
-    speed: FloatArray
-    target_speed: FloatArray
-    delta: FloatArray
-    cos: FloatArray
-    sin: FloatArray
-    vx: FloatArray
-    vy: FloatArray
-
-
 class BatchedWorld:
     """B independent highway worlds of one configuration (see the module docstring).
 
@@ -163,11 +132,16 @@ class BatchedWorld:
         self.steering_offset_rad = np.zeros((num_worlds, config.n_agents))
         self.acceleration_mps2 = np.zeros((num_worlds, config.n_agents))
         self.next_id = np.zeros(num_worlds, dtype=np.int64)
-        self._lane_preference = [
-            sorted(range(self.lanes_count), key=lambda i: (abs(i - p), i))
-            for p in range(self.lanes_count)
-        ]
-        """Recycling's lane order by preferred lane: nearest first, ties to the lower id."""
+        self._views: tuple[list[np.ndarray], dict[str, np.ndarray]] | None = None
+        self._lane_preference = np.array(
+            [
+                sorted(range(self.lanes_count), key=lambda i: (abs(i - p), i))
+                for p in range(self.lanes_count)
+            ],
+            dtype=np.int64,
+        )
+        """Recycling's lane order by preferred lane, ``(L, L)``: nearest first, ties to the
+        lower id."""
 
     # ------------------------------------------------------------------ reset
     def reset_world(self, b: int, rng: np.random.Generator) -> None:
@@ -208,161 +182,61 @@ class BatchedWorld:
             RuntimeError: when a vehicle reaches the end of the 100 km road, where
                 highway-env's ``follow_road`` would switch lanes (not modelled here).
         """
-        s = self.state
-        if np.where(s.alive, s.x, -np.inf).max() > LANE_LENGTH_M - AbstractLane.VEHICLE_LENGTH / 2:
+        f = self._flat()
+        if kernels.max_alive_x(f["x"], f["alive"]) > LANE_LENGTH_M - _VEHICLE_LENGTH / 2:
             raise RuntimeError(
                 f"a vehicle reached the end of the {LANE_LENGTH_M / 1000:g} km road; "
                 "reset the world (shorter duration_s)"
             )
         self.act()
         self.physics_step()
-        moved = self.recycle()
-        if moved.any():
-            b, k = np.nonzero(moved)
-            for world, slot in zip(b.tolist(), k.tolist(), strict=True):
-                self.state.ids[world, slot] = self.next_id[world]
-                self.next_id[world] += 1
-        return moved
+        return self.recycle()
 
     def act(self) -> None:
-        """``Road.act()`` of every world: the NPCs' IDM/MOBIL and the agents' commands."""
+        """``Road.act()`` of every world: the NPCs' IDM/MOBIL and the agents' commands.
+
+        The decisions run as compiled loops (:mod:`.kernels`); the ``power``, ``arcsin``,
+        ``arctan`` and ``tan`` between them are NumPy's, as highway-env computes them.
+        """
         s = self.state
         n_worlds, n = s.shape
-        lanes = self.lanes_count
-        alive = s.alive
-        npc = (alive & ~s.is_agent & ~s.crashed).ravel()
-        front, rear = self._flat_neighbours()
-        kin = self._kinematics()
-        lane = s.lane.ravel()
-        target_pre = s.target_lane.ravel().copy()
-        target = target_pre.copy()
-
-        # ---- agents: AgentVehicle.act; a lane change in progress is committed
-        bw = np.arange(n_worlds)[:, None]
-        agent_flat = (self.agent_slots + bw * n).ravel()
-        agent_alive = alive.ravel()[agent_flat]
-        agent_ok = agent_alive & ~s.crashed.ravel()[agent_flat]
-        lane_a = lane[agent_flat]
-        target_now = target[agent_flat]
-        y_a = s.y.ravel()[agent_flat]
-        lateral = y_a - target_now * LANE_WIDTH_M
-        lateral_speed = kin.speed[agent_flat] * np.sin(kin.heading[agent_flat] - LANE_HEADING)
-        approach = np.where(lateral > 0, -lateral_speed, lateral_speed)
-        in_progress = (target_now != lane_a) | (approach > LANE_CHANGE_APPROACH_MPS)
-        maneuver = self.maneuver.ravel()
-        wanted = lane_a + np.where(maneuver == MANEUVER_LEFT, -1, 1)
-        change = agent_ok & (maneuver != MANEUVER_KEEP) & ~in_progress
-        change &= (wanted >= 0) & (wanted < lanes)
-        change &= self._reachable(kin.x[agent_flat], y_a, wanted)
-        target[agent_flat] = np.where(change, wanted, target_now)
-
-        # ---- NPCs: IDMVehicle.change_lane_policy, MOBIL branch
-        in_change = npc & (lane != target_pre)
-        decide = npc & ~in_change & (idm.LANE_CHANGE_DELAY < s.timer.ravel())
-        rows = np.arange(n_worlds * n)
-        own_front = front[lane, rows]
-        if decide.any():
-            s.timer[decide.reshape(n_worlds, n)] = 0.0
-            own_rear = rear[lane, rows]
-            y = s.y.ravel()
-            speed_ok = ~(np.abs(kin.speed) < 1)
-            picks, lanes_c = [], []
-            for side in (-1, 1):  # highway-env's side_lanes order
-                lane_c = lane + side
-                ok = decide & (lane_c >= 0) & (lane_c < lanes) & speed_ok
-                ok &= self._reachable(kin.x, y, lane_c)
-                picks.append(np.nonzero(ok)[0])
-                lanes_c.append(lane_c[picks[-1]])
-            d = np.concatenate(picks)
-            if d.size:
-                lc = np.concatenate(lanes_c)
-                accepted = self._mobil_flat(kin, d, lc, front, rear, own_front[d], own_rear[d])
-                # left candidates come first: an accepted right lane overwrites (last wins)
-                target[d[accepted]] = lc[accepted]
-
-        # ---- NPCs: abort a lane change when someone else is already changing into that lane
-        if in_change.any():
-            target = self._abort_rule(
-                in_change.reshape(n_worlds, n),
-                target_pre.reshape(n_worlds, n),
-                target.reshape(n_worlds, n),
-            ).ravel()
-        s.target_lane = target.reshape(n_worlds, n)
-
-        # ---- controls
-        steering = s.steering.ravel().copy()
-        acceleration = s.acceleration.ravel().copy()
-        m = np.nonzero(npc)[0]
-        if m.size:
-            steering[m] = steering_control(
-                s.y.ravel()[m], kin.heading[m], kin.speed[m], target[m], LANE_WIDTH_M
-            )
-            changing = lane[m] != target[m]
-            c = m[changing]
-            both = self._accel_flat(
-                kin,
-                kin.delta[np.concatenate([m, c])],
-                np.concatenate([m, c]),
-                np.concatenate([own_front[m], front[target[c], c]]),
-            )
-            accel = both[: m.size]
-            accel[changing] = np.minimum(accel[changing], both[m.size :])
-            acceleration[m] = np.minimum(np.maximum(accel, -idm.ACC_MAX), idm.ACC_MAX)
-        steer_a = steering_control(
-            y_a,
-            kin.heading[agent_flat],
-            kin.speed[agent_flat],
-            target[agent_flat],
-            LANE_WIDTH_M,
-            self.steering_offset_rad.ravel(),
+        f = self._flat()
+        agents = self._agent_flat()
+        front, rear, target, trig, base, cand, cand_lane, req_base, req_exp = kernels.plan(
+            f["x"], f["y"], f["heading"], f["speed"], f["lane"], f["target_lane"],
+            f["target_speed"], f["delta"], f["timer"], f["alive"], f["is_agent"],
+            f["crashed"], agents, self.maneuver.ravel(), n_worlds,
+            self.lanes_count, LANE_WIDTH_M, LANE_LENGTH_M, self.config.speed_limit_mps,
+        )  # fmt: skip
+        offset = np.empty(n_worlds * n)
+        mode = kernels.decide(
+            f["x"], f["speed"], f["heading"], f["lane"], f["target_lane"], target, f["alive"],
+            f["is_agent"], f["crashed"], offset, f["acceleration"], agents,
+            self.steering_offset_rad.ravel(), self.acceleration_mps2.ravel(), front, rear,
+            trig, cand, cand_lane, np.power(req_base, req_exp), np.power(base, f["delta"]),
+            n_worlds,
+        )  # fmt: skip
+        f["target_lane"][:] = target
+        steering = steering_control(f["y"], f["heading"], f["speed"], target, LANE_WIDTH_M, offset)
+        f["steering"][:] = np.where(
+            mode == kernels.MODE_CONTROL,
+            steering,
+            np.where(mode == kernels.MODE_ZERO, 0.0, f["steering"]),
         )
-        crashed_a = s.crashed.ravel()[agent_flat]
-        steer_a = np.where(crashed_a, 0.0, steer_a)
-        accel_a = np.where(crashed_a, 0.0, self.acceleration_mps2.ravel())
-        live = agent_flat[agent_alive]
-        steering[live] = steer_a[agent_alive]
-        acceleration[live] = accel_a[agent_alive]
-        s.steering = steering.reshape(n_worlds, n)
-        s.acceleration = acceleration.reshape(n_worlds, n)
 
     def physics_step(self) -> None:
         """``Road.step(dt)``: timers, the bicycle model and the collision test."""
         s = self.state
-        dt = self.config.dt_s
-        alive = s.alive
-        s.timer = np.where(alive & ~s.is_agent, s.timer + dt, s.timer)
-        # AgentVehicle.step: braking stops an agent, it never reverses
-        agent = alive & s.is_agent
-        floor = agent & ~s.crashed
-        s.acceleration = np.where(floor, np.maximum(s.acceleration, -s.speed / dt), s.acceleration)
-        min_speed = np.where(s.is_agent, AGENT_MIN_SPEED_MPS, MIN_SPEED_MPS)
-        x, y, heading, speed, crashed = bicycle_step(
-            s.x,
-            s.y,
-            s.heading,
-            s.speed,
-            s.steering,
-            s.acceleration,
-            s.crashed,
-            s.impact,
-            s.has_impact,
-            dt,
-            min_speed,
-        )
-        speed = np.where(agent & (speed < 0.0), 0.0, speed)
-        lane = closest_lane(x, y, heading, self.lanes_count, LANE_WIDTH_M, LANE_LENGTH_M)
-        if alive.all():
-            s.x, s.y, s.heading, s.speed, s.crashed, s.lane = x, y, heading, speed, crashed, lane
-            s.has_impact = np.zeros_like(s.has_impact)
-        else:  # dead slots keep their last state
-            s.x = np.where(alive, x, s.x)
-            s.y = np.where(alive, y, s.y)
-            s.heading = np.where(alive, heading, s.heading)
-            s.speed = np.where(alive, speed, s.speed)
-            s.crashed = np.where(alive, crashed, s.crashed)
-            s.has_impact = s.has_impact & ~alive
-            s.lane = np.where(alive, lane, s.lane)
-        self._collide()
+        f = self._flat()
+        # Vehicle.clip_actions zeroes a crashed vehicle's steering; the slip angle is NumPy's
+        beta = np.arctan(1 / 2 * np.tan(np.where(f["crashed"], 0.0, f["steering"])))
+        kernels.advance(
+            f["x"], f["y"], f["heading"], f["speed"], f["lane"], f["steering"],
+            f["acceleration"], beta, f["timer"], f["crashed"], s.impact.reshape(-1, 2),
+            f["has_impact"], f["alive"], f["is_agent"], s.shape[0], self.lanes_count,
+            LANE_WIDTH_M, LANE_LENGTH_M, self.config.dt_s, MIN_SPEED_MPS, AGENT_MIN_SPEED_MPS,
+            DIAGONAL_M,
+        )  # fmt: skip
 
     def recycle(self) -> BoolArray:
         """:func:`socialrow.envs.traffic.recycle` of every world (list order kept).
@@ -371,60 +245,26 @@ class BatchedWorld:
             ``(B, N)`` mask of the moved vehicles.
         """
         s = self.state
-        cfg = self.config
-        half = cfg.stretch_m / 2
-        bw = np.arange(self.num_worlds)[:, None]
-        agent_alive = s.alive[bw, self.agent_slots]
-        n_live = agent_alive.sum(axis=1)
-        ax = np.where(agent_alive, s.x[bw, self.agent_slots], 0.0)
-        if self.agent_slots.shape[1] < 8:
-            # the highway engine's sum(x of live agents) / count: under 8 terms NumPy also sums
-            # in order, and the zeros of finished agents change nothing
-            centre = np.divide(
-                ax.sum(axis=1), n_live, out=np.zeros(self.num_worlds), where=n_live > 0
-            )
-        else:  # NumPy would sum pairwise: Python's left-to-right sum of the live agents
-            centre = np.array(
-                [
-                    sum(float(v) for v in row[live]) / int(live.sum()) if live.any() else 0.0
-                    for row, live in zip(ax, agent_alive, strict=True)
-                ]
-            )
-        candidates = s.alive & ~s.is_agent & ~s.crashed & (n_live > 0)[:, None]
-        below = s.x < (centre - half)[:, None]
-        above = s.x > (centre + half)[:, None]
-        candidates &= below | above
-        moved = np.zeros_like(candidates)
-        if not candidates.any():
-            return moved
-        for b in np.nonzero(candidates.any(axis=1))[0].tolist():
-            present = s.alive[b]
-            xs = s.x[b].copy()
-            lane_ids = s.lane[b].copy()
-            for k in np.nonzero(candidates[b])[0].tolist():
-                x = xs[k]
-                new_x = x + cfg.stretch_m if x < centre[b] - half else x - cfg.stretch_m
-                preferred = int(lane_ids[k])
-                # the lanes holding a vehicle within the gap of new_x: one test for all lanes
-                # instead of traffic.recycle's one per lane (the same verdicts)
-                near = present & ~(np.abs(xs - new_x) >= MIN_RECYCLE_GAP_M)
-                blocked = set(lane_ids[near].tolist()) if near.any() else set()
-                for lane_id in self._lane_preference[preferred]:
-                    if lane_id not in blocked:
-                        s.x[b, k], s.y[b, k] = new_x, lane_id * LANE_WIDTH_M
-                        s.heading[b, k] = 0.0
-                        s.lane[b, k] = s.target_lane[b, k] = lane_id
-                        xs[k], lane_ids[k] = new_x, lane_id
-                        moved[b, k] = True
-                        break
+        moved: BoolArray = kernels.recycle(
+            s.x, s.y, s.heading, s.lane, s.target_lane, s.crashed, s.alive, s.is_agent, s.ids,
+            self.next_id, self.agent_slots, self.config.stretch_m, MIN_RECYCLE_GAP_M,
+            LANE_WIDTH_M, self._lane_preference,
+        )  # fmt: skip
         return moved
 
     def neighbours(self) -> tuple[IntArray, IntArray]:
         """``(front, rear)``: ``(B, N, L)`` slots of the vehicle ahead / behind every vehicle in
         every lane (-1 for none), as ``Road.neighbour_vehicles`` finds them."""
         s = self.state
-        members = lane_members(s.x, s.y, s.alive, self.lanes_count, LANE_WIDTH_M, LANE_LENGTH_M)
-        return neighbour_table(s.x, s.alive, members)
+        n_worlds, n = s.shape
+        f = self._flat()
+        out = []
+        for table in kernels.neighbour_tables(
+            f["x"], f["y"], f["alive"], n_worlds, self.lanes_count, LANE_WIDTH_M, LANE_LENGTH_M
+        ):
+            slots = np.where(table >= 0, table % n, -1)
+            out.append(np.ascontiguousarray(slots.T).reshape(n_worlds, n, self.lanes_count))
+        return out[0], out[1]
 
     def mobil(self, side: int) -> BoolArray:
         """``IDMVehicle.mobil(lane + side)`` of every vehicle as the deciding one, ``(B, N)``.
@@ -437,13 +277,16 @@ class BatchedWorld:
             side: -1 (lane to the left, id − 1) or +1.
         """
         s = self.state
-        front, rear = self._flat_neighbours()
-        kin = self._kinematics()
+        f = self._flat()
+        front, rear, trig, base = self._tables()
         rows = np.arange(s.x.size)
-        lane = s.lane.ravel()
-        lane_c = np.clip(lane + side, 0, self.lanes_count - 1)
-        out = self._mobil_flat(kin, rows, lane_c, front, rear, front[lane, rows], rear[lane, rows])
-        valid = (lane + side >= 0) & (lane + side < self.lanes_count)
+        lane_c = np.clip(f["lane"] + side, 0, self.lanes_count - 1)
+        req_base, req_exp = kernels.mobil_operands(f["lane"], f["delta"], rear, base, rows, lane_c)
+        out = kernels.mobil_verdicts(
+            f["x"], f["speed"], f["lane"], front, rear, trig, rows, lane_c,
+            np.power(req_base, req_exp),
+        )  # fmt: skip
+        valid = (f["lane"] + side >= 0) & (f["lane"] + side < self.lanes_count)
         result: BoolArray = (out & valid).reshape(s.shape)
         return result
 
@@ -452,143 +295,60 @@ class BatchedWorld:
         vehicle behind its leader in ``lane`` (default: its own lane), unclipped, ``(B, N)``
         [m/s²]."""
         s = self.state
-        front, _ = self._flat_neighbours()
-        kin = self._kinematics()
+        f = self._flat()
+        front, _, trig, base = self._tables()
         rows = np.arange(s.x.size)
         lanes = (s.lane if lane is None else lane).ravel()
-        accel = self._accel_flat(kin, kin.delta, rows, front[lanes, rows])
+        accel = kernels.idm_accelerations(
+            f["x"], f["speed"], trig, rows, front[lanes, rows], np.power(base, f["delta"])
+        )
         out: FloatArray = accel.reshape(s.shape)
         return out
 
     # ------------------------------------------------------------------ internals
-    def _reachable(self, x: FloatArray, y: FloatArray, lane: IntArray) -> BoolArray:
-        """``lane.is_reachable_from(position)``: within two lane widths and along the lane."""
-        lateral = y - lane * LANE_WIDTH_M
-        out: BoolArray = (np.abs(lateral) <= 2 * LANE_WIDTH_M) & (
-            (0 <= x) & (x < LANE_LENGTH_M + AbstractLane.VEHICLE_LENGTH)
-        )
-        return out
+    def _flat(self) -> dict[str, np.ndarray]:
+        """:func:`_flat_views` of the state, rebuilt only when an array was replaced."""
+        sources = [getattr(self.state, name) for name in _KERNEL_FIELDS]
+        cached = self._views
+        if cached is None or any(a is not b for a, b in zip(sources, cached[0], strict=True)):
+            self._views = cached = (sources, _flat_views(self.state))
+        return cached[1]
 
-    def _flat_neighbours(self) -> tuple[IntArray, IntArray]:
-        """:meth:`neighbours` as flat indices ``b·N + slot`` (-1 for none), lanes first:
-        ``(L, B·N)``."""
+    def _agent_flat(self) -> IntArray:
+        """Flat index ``b·N + slot`` of every agent, ``(B·A,)`` in (world, agent) order."""
+        n = self.state.shape[1]
+        flat: IntArray = (self.agent_slots + np.arange(self.num_worlds)[:, None] * n).ravel()
+        return flat
+
+    def _tables(self) -> tuple[IntArray, IntArray, FloatArray, FloatArray]:
+        """Neighbour tables, ``trig`` and ``power`` bases (see :func:`.kernels.plan`)."""
         s = self.state
-        members = lane_members(s.x, s.y, s.alive, self.lanes_count, LANE_WIDTH_M, LANE_LENGTH_M)
-        return flat_neighbour_table(s.x, s.alive, members)
-
-    def _kinematics(self) -> _Kinematics:
-        s = self.state
-        heading = s.heading.ravel()
-        speed = s.speed.ravel()
-        cos, sin = np.cos(heading), np.sin(heading)
-        return _Kinematics(
-            x=s.x.ravel(),
-            heading=heading,
-            speed=speed,
-            target_speed=s.target_speed.ravel(),
-            delta=s.delta.ravel(),
-            cos=cos,
-            sin=sin,
-            vx=speed * cos,
-            vy=speed * sin,
+        f = self._flat()
+        front, rear = kernels.neighbour_tables(
+            f["x"], f["y"], f["alive"], s.shape[0], self.lanes_count, LANE_WIDTH_M, LANE_LENGTH_M
         )
-
-    def _accel_flat(
-        self, kin: _Kinematics, delta: FloatArray, ego: IntArray, front: IntArray
-    ) -> FloatArray:
-        """``IDMVehicle.acceleration(ego, front)`` with exponents ``delta`` (the deciding
-        vehicles'), for flat vehicle indices ``ego`` and ``front`` (-1 = none), ``(M,)``.
-
-        The same formula as :func:`.idm.idm_acceleration`, on precomputed velocities.
-        """
-        e, f = np.maximum(ego, 0), np.maximum(front, 0)
-        v = kin.speed[e]
-        v0 = np.minimum(np.maximum(kin.target_speed[e], 0), self.config.speed_limit_mps)
-        free = idm.COMFORT_ACC_MAX * (
-            1 - np.power(np.maximum(v, 0) / np.abs(idm.not_zero(v0)), delta)
+        trig, base = kernels.trig_and_base(
+            f["heading"], f["speed"], f["target_speed"], self.config.speed_limit_mps
         )
-        dv = (kin.vx[e] - kin.vx[f]) * kin.cos[e] + (kin.vy[e] - kin.vy[f]) * kin.sin[e]
-        d_star = idm.DISTANCE_WANTED + v * idm.TIME_WANTED + v * dv / _TWO_SQRT_AB
-        gap = kin.x[f] - kin.x[e]
-        interaction = idm.COMFORT_ACC_MAX * np.power(d_star / idm.not_zero(gap), 2)
-        out: FloatArray = np.where(ego >= 0, np.where(front >= 0, free - interaction, free), 0.0)
-        return out
+        return front, rear, trig, base
 
-    def _mobil_flat(
-        self,
-        kin: _Kinematics,
-        d: IntArray,
-        lane_c: IntArray,
-        front: IntArray,
-        rear: IntArray,
-        own_front: IntArray,
-        own_rear: IntArray,
-    ) -> BoolArray:
-        """MOBIL verdicts of the deciding vehicles ``d`` (flat indices) for lanes ``lane_c``."""
-        new_front, new_rear = front[lane_c, d], rear[lane_c, d]
-        # the six IDM accelerations of IDMVehicle.mobil in one vectorized call
-        egos = np.concatenate([d, d, new_rear, new_rear, own_rear, own_rear])
-        fronts = np.concatenate([new_front, own_front, new_front, d, d, own_front])
-        a = self._accel_flat(kin, np.tile(kin.delta[d], 6), egos, fronts).reshape(6, d.size)
-        return idm.mobil_accepts(
-            self_new=a[0],
-            self_old=a[1],
-            new_follower_old=a[2],
-            new_follower_new=a[3],
-            old_follower_old=a[4],
-            old_follower_new=a[5],
-        )
 
-    def _abort_rule(self, in_change: BoolArray, target_pre: IntArray, target: IntArray) -> IntArray:
-        """``change_lane_policy``'s abort: a vehicle changing into lane T returns to its lane if
-        another vehicle ``v`` not in T but targeting T is ahead of it within its desired gap
-        (``0 < x_v − x < d*``). ``v``'s target is the one after its own ``act`` if ``v`` acted
-        earlier in the list, else the one before — resolved by iterating to the fixed point
-        (the dependence runs along the list order, so it terminates).
-        """
-        s = self.state
-        w, i = np.nonzero(in_change)
-        n = s.x.shape[1]
-        tgt_i = target_pre[w, i][:, None]  # (C, 1), T
-        xj, sj, hj = s.x[w], s.speed[w], s.heading[w]  # (C, N)
-        d = xj - s.x[w, i][:, None]
-        d_star = idm.desired_gap(s.speed[w, i][:, None], s.heading[w, i][:, None], sj, hj)
-        j = np.arange(n)[None, :]
-        base = s.alive[w] & (j != i[:, None]) & (s.lane[w] != tgt_i) & (0 < d) & (d < d_star)
-        earlier = j < i[:, None]
-        current = target.copy()
-        for _ in range(n + 1):
-            seen = np.where(earlier, current[w], target_pre[w])
-            abort = (base & (seen == tgt_i)).any(axis=1)
-            updated = target.copy()
-            updated[w[abort], i[abort]] = s.lane[w[abort], i[abort]]
-            if np.array_equal(updated, current):
-                break
-            current = updated
-        return current
+def _flat_views(state: WorldState) -> dict[str, np.ndarray]:
+    """Flat ``(B·N,)`` views of the ``(B, N)`` state arrays the kernels read and write in place.
 
-    def _collide(self) -> None:
-        """``handle_collisions`` over all pairs, in list order."""
-        s = self.state
-        dt = self.config.dt_s
-        w, i, j = candidate_pairs(s.x, s.y, s.speed, s.alive, DIAGONAL_M, dt)
-        if w.size == 0:
-            return
-        n = s.shape[1]
-        k = w.size
-        ends = np.concatenate([w * n + i, w * n + j])  # both vehicles of every pair, one gather
-        heading, speed = s.heading.ravel()[ends], s.speed.ravel()[ends]
-        polygons = rectangle_polygons(
-            s.x.ravel()[ends], s.y.ravel()[ends], heading, LENGTH_M, WIDTH_M
-        )
-        # RoadObject.velocity * dt: speed · (cos ψ, sin ψ), then · dt
-        displacement = np.stack([speed * np.cos(heading), speed * np.sin(heading)], axis=1) * dt
-        intersecting, will, translation = polygons_intersecting(
-            polygons[:k], polygons[k:], displacement[:k], displacement[k:]
-        )
-        for p in np.nonzero(will)[0].tolist():  # list order: later pairs overwrite
-            s.impact[w[p], i[p]] = translation[p] / 2
-            s.impact[w[p], j[p]] = -translation[p] / 2
-            s.has_impact[w[p], i[p]] = s.has_impact[w[p], j[p]] = True
-        s.crashed[w[intersecting], i[intersecting]] = True
-        s.crashed[w[intersecting], j[intersecting]] = True
+    Raises:
+        ValueError: for an array that is not C-contiguous (a flat copy would lose the writes).
+    """
+    out = {}
+    for name in _KERNEL_FIELDS:
+        array = getattr(state, name)
+        if not array.flags.c_contiguous:
+            raise ValueError(f"WorldState.{name} must be C-contiguous")
+        out[name] = array.reshape(-1)
+    return out
+
+
+_KERNEL_FIELDS = (
+    "x", "y", "heading", "speed", "lane", "target_lane", "target_speed", "delta", "timer",
+    "steering", "acceleration", "crashed", "has_impact", "alive", "is_agent",
+)  # fmt: skip

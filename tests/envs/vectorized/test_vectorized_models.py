@@ -134,9 +134,20 @@ def test_mobil_verdicts_match_idm_vehicle(seed: int) -> None:
 
 
 def test_idm_formula_against_a_hand_value() -> None:
-    # free road at half the target speed: a = a_c (1 - 0.5^δ)
-    a = idm.idm_acceleration(np.array(10.0), np.array(20.0), np.array(0.0), np.array(4.0), 30.0)
-    assert a == pytest.approx(idm.COMFORT_ACC_MAX * (1 - 0.5**4), abs=1e-12)
+    # free road at half the target speed: a = a_c (1 - 0.5^δ); a leader 30 m ahead at the same
+    # speed: minus a_c (d*/d)² with d* = d0 + v T (no closing speed)
+    world = BatchedWorld(EnvConfig(n_agents=1), 1)
+    s = world.state
+    s.alive[0, :2] = True
+    s.x[0, :2], s.y[0, :2] = (100.0, 130.0), (4.0, 8.0)
+    s.lane[0, :2] = s.target_lane[0, :2] = (1, 2)
+    s.speed[0, :2], s.target_speed[0, :2], s.delta[0, :2] = 10.0, 20.0, 4.0
+    assert world.idm()[0, 0] == pytest.approx(idm.COMFORT_ACC_MAX * (1 - 0.5**4), abs=1e-12)
+    d_star = idm.DISTANCE_WANTED + 10.0 * idm.TIME_WANTED
+    behind = idm.COMFORT_ACC_MAX * (1 - 0.5**4 - (d_star / 30.0) ** 2)
+    lanes = s.lane.copy()
+    lanes[0, 0] = 2  # its acceleration behind the leader in lane 2
+    assert world.idm(lanes)[0, 0] == pytest.approx(behind, abs=1e-12)
     assert idm.DISTANCE_WANTED == IDMVehicle.DISTANCE_WANTED == 10.0
     assert idm.TIME_WANTED == 1.5 and idm.POLITENESS == 0.0 and idm.LANE_CHANGE_DELAY == 1.0
 
@@ -175,10 +186,16 @@ def test_random_steps_exercise_lane_changes_and_collisions() -> None:
 
 @pytest.mark.parametrize("seed", range(10))
 def test_controller_and_bicycle_model_match_vehicle(seed: int) -> None:
+    """Lone vehicles (one world each, so no neighbours) over a wide range of states: the
+    controller, ``Vehicle.step`` with its action clipping and the closest lane."""
     rng = np.random.default_rng(seed)
     config = EnvConfig()
     road = Road(network=make_network(config), np_random=np.random.RandomState(0))
-    for _ in range(50):
+    count = 50
+    world = BatchedWorld(config, count)
+    s = world.state
+    vehicles = []
+    for b in range(count):
         lane = int(rng.integers(4))
         v = IDMVehicle(
             road,
@@ -194,24 +211,19 @@ def test_controller_and_bicycle_model_match_vehicle(seed: int) -> None:
         command = {"steering": rng.uniform(-1, 1), "acceleration": rng.uniform(-6, 6)}
         v.act(command)  # IDMVehicle.act ignores it; store it as Vehicle.act would
         v.action = dict(command)
-        crashed = bool(rng.uniform() < 0.2)
-        v.crashed = crashed
-        x, y, h, sp, _ = kinematics.bicycle_step(
-            np.array(v.position[0]),
-            np.array(v.position[1]),
-            np.array(v.heading),
-            np.array(v.speed),
-            np.array(command["steering"]),
-            np.array(command["acceleration"]),
-            np.array(crashed),
-            np.zeros(2),
-            np.array(False),
-            0.1,
-        )
+        v.crashed = bool(rng.uniform() < 0.2)
+        s.x[b, 0], s.y[b, 0] = v.position
+        s.heading[b, 0], s.speed[b, 0], s.crashed[b, 0] = v.heading, v.speed, v.crashed
+        s.steering[b, 0], s.acceleration[b, 0] = command["steering"], command["acceleration"]
+        s.alive[b, 0] = True
         v.step(0.1)
-        np.testing.assert_allclose([x, y, h, sp], [*v.position, v.heading, v.speed], atol=TOL)
-        lane_index = kinematics.closest_lane(np.array(x), np.array(y), np.array(h), 4, 4.0, 1e5)
-        assert lane_index == v.lane_index[2]
+        vehicles.append(v)
+    world.physics_step()
+    expected = [(*v.position, v.heading, v.speed) for v in vehicles]
+    got = np.stack([s.x[:, 0], s.y[:, 0], s.heading[:, 0], s.speed[:, 0]], axis=1)
+    np.testing.assert_allclose(got, expected, rtol=0, atol=TOL)
+    assert s.lane[:, 0].tolist() == [v.lane_index[2] for v in vehicles]
+    assert (s.timer[:, 0] == 0.1).all()  # IDMVehicle.step's timer
 
 
 def test_world_refuses_to_drive_past_the_end_of_the_road() -> None:
