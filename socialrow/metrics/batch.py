@@ -8,10 +8,10 @@ A simulated episode steps one frame at a time and is scored by
 each batch costs a fixed number of NumPy calls, whatever its number of frames:
 
 * :class:`BatchViolationTracker` builds the A_ROW boxes and footprints of every row of the
-  batch at once, finds the candidate pairs of all its frames with one sort and sweep
-  (:func:`~socialrow.metrics.overlap._candidate_pairs_grouped`: the same bounding-box test as
-  the per-step broad phase), computes the exact overlap areas and SAT depths of those pairs in
-  a few vectorized calls, and turns the overlapping (owner, intruder, frame) triples into events
+  batch at once, finds the overlapping pairs of all its frames with their exact areas and SAT
+  depths in one compiled loop (:func:`~socialrow.metrics.kernels.frame_overlaps`: the per-step
+  broad phase's bounding-box test, then the per-step overlap kernels' arithmetic pair by
+  pair), and turns the overlapping (owner, intruder, frame) triples into events
   by run-length encoding each pair's consecutive frames; events still open at the batch's last
   frame are carried into the next batch. A new event is attributed from the pair's geometry at
   the previous frame (the batch keeps the previous batch's last frame for its first one).
@@ -25,7 +25,9 @@ what the per-step classes give: the same events — pairs, kinds, responsible id
 times, peak areas and depths — and the same per-vehicle metrics, **bit for bit**, because every
 number comes from the same operations on the same operands. Most formulas are shared with the
 per-step classes (:func:`~socialrow.metrics.arow._arow_length`,
-:func:`~socialrow.metrics.violations._overlapping_pairs` with the overlap kernels,
+:func:`~socialrow.metrics.overlap._overlap_area_ccw` and
+:func:`~socialrow.metrics.overlap._penetration_depth_ccw` as the compiled
+:mod:`~socialrow.metrics.kernels`, which are tested bit for bit against them,
 :func:`~socialrow.metrics.violations._attribute_pairs`,
 :func:`~socialrow.metrics.headway._time_headway`,
 :func:`~socialrow.metrics.headway._time_to_collision`,
@@ -56,7 +58,8 @@ from numpy.typing import NDArray
 from socialrow.metrics.arow import ArowBoxes, ArowConfig, _arow_length
 from socialrow.metrics.geometry import FloatArray, IntArray
 from socialrow.metrics.headway import _time_headway, _time_to_collision
-from socialrow.metrics.overlap import Bounds, _candidate_pairs_grouped
+from socialrow.metrics.kernels import frame_overlaps
+from socialrow.metrics.overlap import DEGENERATE_AREA_M2, Bounds
 from socialrow.metrics.recorder import (
     _MAX_GAP_STEPS,
     EpisodeMetrics,
@@ -69,13 +72,7 @@ from socialrow.metrics.violations import (
     ViolationEvent,
     _attribute_pairs,
     _EventTable,
-    _overlapping_pairs,
-    _owner_rows,
 )
-
-# Exact overlap areas are computed this many pairs at a time: the clipping works on arrays of
-# 32 values per pair, which stay in the cache at this size (2-4x faster than 16k pairs).
-_PAIRS_PER_CALL = 2048
 
 
 class FrameBatch(NamedTuple):
@@ -370,40 +367,20 @@ class BatchViolationTracker:
         fidx = work.frame_index()
         geo = _geometry(work, self.config)
         boxes, fps = geo.boxes, geo.footprints
-        h = int(work.starts[base])  # rows before h: the previous frame, context only
-        owners = _owner_rows(boxes)
-        owners = owners[owners >= h]
-        ia, ib = _candidate_pairs_grouped(
-            tuple(v[owners] for v in geo.box_bounds),  # type: ignore[arg-type]
-            fidx[owners],
-            tuple(v[h:] for v in geo.footprint_bounds),  # type: ignore[arg-type]
-            fidx[h:],
+        # The previous frame (before frame `base`) is context only: no pairs in it.
+        ia, ib, area, depth = frame_overlaps(
+            work.starts,
+            base,
+            boxes.length_m * boxes.width_m > DEGENERATE_AREA_M2,  # boxes that can be entered
+            boxes.corners,
+            fps,
+            *geo.box_bounds,
+            *geo.footprint_bounds,
+            self.min_overlap_m2,
         )
-        ia, ib = owners[ia], ib + h
-        keep = ia != ib
-        ia, ib, area, depth = self._exact(boxes.corners, fps, ia[keep], ib[keep])
         self._events(work, fidx, base, boxes, fps, ia, ib, area, depth)
         self._prev = _copy(batch.frames(batch.num_frames - 1, batch.num_frames))
         self._events_cache = None
-
-    def _exact(
-        self, box_corners: FloatArray, fps: FloatArray, ia: IntArray, ib: IntArray
-    ) -> tuple[IntArray, IntArray, FloatArray, FloatArray]:
-        """:func:`~socialrow.metrics.violations._overlapping_pairs` in cache-sized slices."""
-        parts = [
-            _overlapping_pairs(
-                box_corners,
-                fps,
-                ia[k : k + _PAIRS_PER_CALL],
-                ib[k : k + _PAIRS_PER_CALL],
-                self.min_overlap_m2,
-            )
-            for k in range(0, max(ia.shape[0], 1), _PAIRS_PER_CALL)
-        ]
-        if len(parts) == 1:
-            return parts[0]
-        a, b, area, depth = zip(*parts, strict=True)
-        return np.concatenate(a), np.concatenate(b), np.concatenate(area), np.concatenate(depth)
 
     def _events(
         self,

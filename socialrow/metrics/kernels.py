@@ -1,0 +1,314 @@
+"""Compiled (numba) loops of the batched scoring path (:mod:`socialrow.metrics.batch`).
+
+Why hand-written loops: a recording's batch holds thousands of frames of a few dozen
+vehicles. The NumPy formulation of the A_ROW overlap test
+(:func:`~socialrow.metrics.overlap._candidate_pairs_grouped`, then
+:func:`~socialrow.metrics.violations._overlapping_pairs` with the Cyrus–Beck area
+:func:`~socialrow.metrics.overlap._overlap_area_ccw` and the SAT depth
+:func:`~socialrow.metrics.overlap._penetration_depth_ccw`) works on ``(planes, vertices,
+pairs)`` temporaries: dozens of passes over memory per candidate pair, and a sort of the whole
+batch for the broad phase. It was half of ``socialrow score``'s time. The same arithmetic as
+one loop over each frame's pairs keeps every value in registers.
+
+Bit for bit: each loop performs the very operations of the NumPy functions it replaces, in the
+same order and with the same parenthesisation (numba without ``fastmath`` neither
+reassociates nor fuses multiply-adds), and ``math.hypot`` is libm's ``hypot``, which NumPy's
+``np.hypot`` calls too. ``np.maximum(a, b)`` / ``np.minimum(a, b)`` return ``b`` on ties
+(``-0.0`` vs ``0.0``), so the loops write them as ``a if a > b else b`` / ``a if a < b else
+b`` (no NaN reaches them: the inputs are finite). ``tests/metrics/test_kernels.py`` compares
+every kernel with the NumPy functions, bit for bit.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from socialrow.metrics.geometry import FloatArray, IntArray
+from socialrow.metrics.overlap import _ON_LINE_M
+
+_DENSE_ROWS = 24
+"""Frames with up to this many rows test every (box, footprint) pair; larger ones sweep."""
+_SWEEP_MARGIN_M = 1.0
+"""Widening of a sweep window [m]: a superset only (the exact bounding-box test decides), so
+that rounding in ``lower bound − reach`` never drops a pair."""
+
+
+@njit(cache=True, inline="always")
+def _max(a: float, b: float) -> float:
+    """``np.maximum`` of two finite floats (``b`` on ties)."""
+    return a if a > b else b
+
+
+@njit(cache=True, inline="always")
+def _min(a: float, b: float) -> float:
+    """``np.minimum`` of two finite floats (``b`` on ties)."""
+    return a if a < b else b
+
+
+@njit(cache=True, inline="always")
+def _snapped(abs_d: float, ex: float, ey: float) -> int:
+    """Whether ``abs_d <= _ON_LINE_M * hypot(ex, ey)`` as computed (1) or not (0), decided
+    without the hypot where bounds suffice, else -1.
+
+    ``max(|ex|, |ey|) <= hypot <= |ex| + |ey|``, and each rounding moves a value by at most
+    one part in 2⁵²: twice the upper bound exceeds the computed tolerance, half the lower
+    bound stays below it (``2 * _ON_LINE_M`` and ``0.5 * _ON_LINE_M`` are exact scalings).
+    Edges shorter than 1e-200 m (where the bounds could underflow) always take the hypot.
+    """
+    s = abs(ex) + abs(ey)
+    if s < 1e-200:
+        return -1
+    if abs_d > (2.0 * _ON_LINE_M) * s:
+        return 0
+    if abs_d <= (0.5 * _ON_LINE_M) * max(abs(ex), abs(ey)):
+        return 1
+    return -1
+
+
+_SCRATCH = 64
+"""Floats of scratch space the per-pair functions need (one buffer per kernel call, so that
+no pair allocates)."""
+
+
+@njit(cache=True)
+def _half_boundary(w: FloatArray, p: int, c: int, shared_counts: bool) -> float:
+    """Twice the signed area swept by the parts of quad ``p``'s edges inside quad ``c``: one
+    half of :func:`~socialrow.metrics.overlap._overlap_area_ccw`'s ``total``.
+
+    The quads' coordinates (counter-clockwise, relative to one reference point) are in the
+    scratch ``w``: x at ``w[q : q + 4]``, y at ``w[q + 4 : q + 8]`` for ``q`` = ``p``, ``c``;
+    ``shared_counts`` for A's half (A's edges lying on a same-way edge of B count);
+    ``w[16:64]`` is work space.
+    """
+    d, back, ce, el = 16, 32, 48, 56  # d[k, v], back[k, v], (cex, cey)[k], (enter, leave)[k]
+    for k in range(4):
+        k1 = (k + 1) % 4
+        cex = w[c + k1] - w[c + k]
+        cey = w[c + 4 + k1] - w[c + 4 + k]
+        w[ce + k], w[ce + 4 + k] = cex, cey
+        # The snap test |d| <= _ON_LINE_M * hypot(cex, cey), with hypot (9 ns) only where
+        # |d| falls between bounds of the tolerance that decide it otherwise (see _snapped).
+        tol = -1.0
+        for v in range(4):
+            dv = cex * (w[p + 4 + v] - w[c + 4 + k]) - cey * (w[p + v] - w[c + k])
+            snap = _snapped(abs(dv), cex, cey)
+            if snap < 0:
+                if tol < 0:
+                    tol = _ON_LINE_M * math.hypot(cex, cey)
+                snap = 1 if abs(dv) <= tol else 0
+            w[d + 4 * k + v] = 0.0 if snap == 1 else dv
+    for k in range(4):
+        for v in range(4):
+            w[back + 4 * k + v] = w[d + 4 * k + v] - w[d + 4 * k + (v + 1) % 4]
+    total = 0.0
+    pair = 0.0
+    for v in range(4):
+        v1 = (v + 1) % 4
+        ex = w[p + v1] - w[p + v]
+        ey = w[p + 4 + v1] - w[p + 4 + v]
+        cut = False
+        for k in range(4):
+            bk = w[back + 4 * k + v]
+            dk = w[d + 4 * k + v]
+            w[el + k] = dk / bk if bk < 0 else 0.0
+            w[el + 4 + k] = dk / bk if bk > 0 else 1.0
+            if bk == 0 and dk <= 0:
+                same_way = shared_counts and ex * w[ce + k] + ey * w[ce + 4 + k] > 0
+                if not (dk == 0 and same_way):
+                    cut = True
+        t0 = _max(_max(w[el], w[el + 1]), _max(w[el + 2], w[el + 3]))
+        t1 = _min(_min(w[el + 4], w[el + 5]), _min(w[el + 6], w[el + 7]))
+        term = 0.0
+        if t1 > t0 and not cut:
+            x0, y0 = w[p + v] + t0 * ex, w[p + 4 + v] + t0 * ey
+            x1, y1 = w[p + v] + t1 * ex, w[p + 4 + v] + t1 * ey
+            term = x0 * y1 - x1 * y0
+        if v % 2 == 0:
+            pair = term
+        elif v == 1:
+            total = pair + term
+        else:
+            total = total + (pair + term)
+    return total
+
+
+@njit(cache=True)
+def _relative(a: FloatArray, b: FloatArray, w: FloatArray) -> None:
+    """``a`` and ``b`` relative to ``b``'s first corner into ``w``: A's x, y at 0 and 4,
+    B's at 8 and 12."""
+    for v in range(4):
+        w[v] = a[v, 0] - b[0, 0]
+        w[4 + v] = a[v, 1] - b[0, 1]
+        w[8 + v] = b[v, 0] - b[0, 0]
+        w[12 + v] = b[v, 1] - b[0, 1]
+
+
+@njit(cache=True)
+def quad_overlap_area(a: FloatArray, b: FloatArray, w: FloatArray) -> float:
+    """:func:`~socialrow.metrics.overlap._overlap_area_ccw` of one pair of ``(4, 2)``
+    counter-clockwise, non-degenerate convex quads [m²]; ``w``: ``(64,)`` scratch."""
+    _relative(a, b, w)
+    total_a = _half_boundary(w, 0, 8, True)
+    total_b = _half_boundary(w, 8, 0, False)
+    return _max(0.5 * (total_a + total_b), 0.0)
+
+
+@njit(cache=True)
+def quad_penetration_depth(a: FloatArray, b: FloatArray, w: FloatArray) -> float:
+    """:func:`~socialrow.metrics.overlap._penetration_depth_ccw` of one pair of ``(4, 2)``
+    non-degenerate convex quads [m]; ``w``: ``(64,)`` scratch."""
+    _relative(a, b, w)
+    best = np.inf
+    for e in range(8):
+        q = 0 if e < 4 else 8  # A's edges, then B's
+        v = e % 4
+        v1 = (v + 1) % 4
+        ex = w[q + v1] - w[q + v]
+        ey = w[q + 4 + v1] - w[q + 4 + v]
+        norm = math.hypot(ex, ey)
+        if not norm > 1e-12:
+            continue
+        nx, ny = -ey / norm, ex / norm
+        pa0, pb0 = nx * w[0] + ny * w[4], nx * w[8] + ny * w[12]
+        pa1, pb1 = nx * w[1] + ny * w[5], nx * w[9] + ny * w[13]
+        pa2, pb2 = nx * w[2] + ny * w[6], nx * w[10] + ny * w[14]
+        pa3, pb3 = nx * w[3] + ny * w[7], nx * w[11] + ny * w[15]
+        a_hi = _max(_max(pa0, pa1), _max(pa2, pa3))
+        a_lo = _min(_min(pa0, pa1), _min(pa2, pa3))
+        b_hi = _max(_max(pb0, pb1), _max(pb2, pb3))
+        b_lo = _min(_min(pb0, pb1), _min(pb2, pb3))
+        push = _min(a_hi - b_lo, b_hi - a_lo)
+        if push < best:
+            best = push
+    return _max(best, 0.0)
+
+
+@njit(cache=True)
+def frame_overlaps(
+    starts: IntArray,
+    first_frame: int,
+    owner: np.ndarray,
+    box_corners: FloatArray,
+    fps: FloatArray,
+    box_lx: FloatArray,
+    box_hx: FloatArray,
+    box_ly: FloatArray,
+    box_hy: FloatArray,
+    fp_lx: FloatArray,
+    fp_hx: FloatArray,
+    fp_ly: FloatArray,
+    fp_hy: FloatArray,
+    min_overlap_m2: float,
+) -> tuple[IntArray, IntArray, FloatArray, FloatArray]:
+    """Every (box ``i``, footprint ``j``) pair of one frame, ``i != j``, whose overlap area
+    exceeds ``min_overlap_m2``, in the frames ``first_frame …`` of a batch.
+
+    The pairs, areas and depths of the batched tracker's former NumPy path: the broad phase
+    keeps the pairs whose bounding boxes overlap or touch (the test of
+    :func:`~socialrow.metrics.overlap._candidate_pairs_grouped`, every pair of a small frame,
+    a sort and sweep along the frame's wider axis in a large one), then
+    :func:`quad_overlap_area` and, for the overlapping pairs, :func:`quad_penetration_depth`.
+
+    Args:
+        starts: ``(F + 1,)`` first row of each frame, then ``R``.
+        first_frame: frames before it are context only (no pairs).
+        owner: ``(R,)`` whether row ``i``'s box can be entered (non-degenerate).
+        box_corners: ``(R, 4, 2)`` A_ROW boxes [m], counter-clockwise.
+        fps: ``(R, 4, 2)`` footprints [m], counter-clockwise.
+        box_lx: ``(R,)`` boxes' bounds ``x_min`` [m], and so on for ``box_hx … fp_hy``.
+        min_overlap_m2: area above which a pair overlaps [m²].
+
+    Returns:
+        ``(ia, ib, area, depth)`` of the overlapping pairs, by frame (any order within one).
+    """
+    cap = max(64, starts[-1] - starts[first_frame])
+    ia = np.empty(cap, dtype=np.int64)
+    ib = np.empty(cap, dtype=np.int64)
+    area = np.empty(cap)
+    depth = np.empty(cap)
+    w = np.empty(_SCRATCH)
+    n = 0
+    for f in range(first_frame, starts.shape[0] - 1):
+        r0, r1 = starts[f], starts[f + 1]
+        m = r1 - r0
+        if m < 2:
+            continue
+        if m <= _DENSE_ROWS:
+            for i in range(r0, r1):
+                if not owner[i]:
+                    continue
+                for j in range(r0, r1):
+                    if j == i:
+                        continue
+                    if not (
+                        box_lx[i] <= fp_hx[j]
+                        and fp_lx[j] <= box_hx[i]
+                        and box_ly[i] <= fp_hy[j]
+                        and fp_ly[j] <= box_hy[i]
+                    ):
+                        continue
+                    a = quad_overlap_area(box_corners[i], fps[j], w)
+                    if a > min_overlap_m2:
+                        if n == cap:
+                            cap *= 2
+                            ia, ib = _grow_int(ia, cap), _grow_int(ib, cap)
+                            area, depth = _grow_float(area, cap), _grow_float(depth, cap)
+                        ia[n], ib[n], area[n] = i, j, a
+                        depth[n] = quad_penetration_depth(box_corners[i], fps[j], w)
+                        n += 1
+            continue
+        x_lo, x_hi = fp_lx[r0:r1].min(), fp_hx[r0:r1].max()
+        y_lo, y_hi = fp_ly[r0:r1].min(), fp_hy[r0:r1].max()
+        along_x = x_hi - x_lo >= y_hi - y_lo
+        lo = fp_lx[r0:r1] if along_x else fp_ly[r0:r1]
+        hi = fp_hx[r0:r1] if along_x else fp_hy[r0:r1]
+        order = np.argsort(lo)
+        sorted_lo = lo[order]
+        reach = (hi - lo).max() + _SWEEP_MARGIN_M
+        for i in range(r0, r1):
+            if not owner[i]:
+                continue
+            a_lo = box_lx[i] if along_x else box_ly[i]
+            a_hi = box_hx[i] if along_x else box_hy[i]
+            stop = a_hi + _SWEEP_MARGIN_M
+            # (a for loop with a break: numba compiles the equivalent while loop ~4x slower)
+            for k in range(np.searchsorted(sorted_lo, a_lo - reach), m):
+                if sorted_lo[k] > stop:
+                    break
+                j = r0 + order[k]
+                if j == i:
+                    continue
+                if not (
+                    box_lx[i] <= fp_hx[j]
+                    and fp_lx[j] <= box_hx[i]
+                    and box_ly[i] <= fp_hy[j]
+                    and fp_ly[j] <= box_hy[i]
+                ):
+                    continue
+                a = quad_overlap_area(box_corners[i], fps[j], w)
+                if a > min_overlap_m2:
+                    if n == cap:
+                        cap *= 2
+                        ia, ib = _grow_int(ia, cap), _grow_int(ib, cap)
+                        area, depth = _grow_float(area, cap), _grow_float(depth, cap)
+                    ia[n], ib[n], area[n] = i, j, a
+                    depth[n] = quad_penetration_depth(box_corners[i], fps[j], w)
+                    n += 1
+    return ia[:n].copy(), ib[:n].copy(), area[:n].copy(), depth[:n].copy()
+
+
+@njit(cache=True)
+def _grow_int(a: IntArray, cap: int) -> IntArray:
+    out = np.empty(cap, dtype=a.dtype)
+    out[: a.shape[0]] = a
+    return out
+
+
+@njit(cache=True)
+def _grow_float(a: FloatArray, cap: int) -> FloatArray:
+    out = np.empty(cap, dtype=a.dtype)
+    out[: a.shape[0]] = a
+    return out

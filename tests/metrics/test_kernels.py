@@ -1,0 +1,128 @@
+"""The compiled kernels of the batched path give the NumPy functions' results, bit for bit."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from socialrow.metrics import kernels
+from socialrow.metrics.arow import ArowConfig
+from socialrow.metrics.batch import FrameBatch, _geometry
+from socialrow.metrics.geometry import _corners
+from socialrow.metrics.overlap import (
+    _bounds,
+    _candidate_pairs_grouped,
+    _overlap_area_ccw,
+    _penetration_depth_ccw,
+    _prepare,
+)
+from socialrow.metrics.violations import _overlapping_pairs, _owner_rows
+
+
+def _rectangles(rng: np.random.Generator, n: int, quantized: bool, offset_m: float) -> np.ndarray:
+    """Random rectangles; quantized ones share edges and corners exactly."""
+    x, y = rng.uniform(-5, 5, n), rng.uniform(-3, 3, n)
+    length, width = rng.uniform(0.5, 6, n), rng.uniform(0.5, 3, n)
+    if quantized:
+        heading = rng.choice([0.0, np.pi / 2, np.pi, -np.pi / 2, 0.3, -2.0], n)
+        x, y = np.round(2 * x) / 2, np.round(2 * y) / 2
+        length, width = np.round(2 * length) / 2 + 0.5, np.round(2 * width) / 2 + 0.5
+    else:
+        heading = rng.uniform(-np.pi, np.pi, n)
+    return _corners(x + offset_m, y, heading, length, width)
+
+
+def _near_lines(rng: np.random.Generator, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """Pairs whose corners lie about ``_ON_LINE_M`` from the other's edges: the snap test's
+    undecided band (where the kernel computes the hypot)."""
+    b = _rectangles(rng, n, True, 0.0)
+    a = b.copy()
+    shift = rng.uniform(0.2, 3.0, (n, 1, 2)) * 1e-9 * rng.choice([-1.0, 1.0], (n, 1, 2))
+    a += shift * rng.uniform(1.0, 6.0, (n, 1, 1))
+    a[::3] = np.roll(a[::3], 1, axis=1)  # other corner orders
+    return a, b
+
+
+@pytest.mark.parametrize(
+    "case", ["random", "quantized", "far_from_origin", "quantized_far", "near_lines"]
+)
+def test_pair_kernels_equal_numpy(case: str) -> None:
+    rng = np.random.default_rng(7)
+    n = 20_000
+    if case == "near_lines":
+        a, b = _near_lines(rng, n)
+    else:
+        quantized, offset = "quantized" in case, (1e6 if "far" in case else 0.0)
+        a, b = _rectangles(rng, n, quantized, offset), _rectangles(rng, n, quantized, offset)
+    a, b, ok = _prepare(a, b)
+    a, b = np.ascontiguousarray(a[ok]), np.ascontiguousarray(b[ok])
+    w = np.empty(kernels._SCRATCH)
+    area = np.array([kernels.quad_overlap_area(a[k], b[k], w) for k in range(a.shape[0])])
+    depth = np.array([kernels.quad_penetration_depth(a[k], b[k], w) for k in range(a.shape[0])])
+    assert (area > 0).any()
+    assert area.tobytes() == _overlap_area_ccw(a, b).tobytes()
+    assert depth.tobytes() == _penetration_depth_ccw(a, b).tobytes()
+
+
+@pytest.mark.parametrize("per_frame", [3, 20, 60])
+@pytest.mark.parametrize("seed", [0, 1])
+def test_frame_overlaps_equal_the_numpy_broad_and_narrow_phase(per_frame: int, seed: int) -> None:
+    """Every frame's overlapping pairs: dense frames and swept ones, standing vehicles
+    (degenerate boxes), quantized positions (touching shapes)."""
+    rng = np.random.default_rng(seed)
+    counts = rng.integers(0, per_frame + 1, 40)
+    counts[:2] = [0, 1]
+    starts = np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
+    r = int(starts[-1])
+    x = np.round(rng.uniform(0, 8.0 * per_frame, r), 1)
+    y = 3.5 * rng.integers(0, 3, r) + np.round(rng.normal(0, 0.4, r), 1)
+    heading = np.where(rng.uniform(size=r) < 0.2, rng.normal(0, 0.2, r), 0.0)
+    speed = np.where(rng.uniform(size=r) < 0.1, 0.0, rng.uniform(0, 30, r))
+    ids = np.concatenate(
+        [np.sort(rng.choice(10 * per_frame + 1, c, replace=False)) for c in counts]
+    )
+    batch = FrameBatch(
+        0.1 * np.arange(counts.size),
+        starts,
+        ids.astype(np.int64),
+        x,
+        y,
+        heading,
+        speed,
+        rng.uniform(4, 5, r),
+        rng.uniform(1.7, 2, r),
+        np.zeros(r, dtype=np.int64),
+        x,
+        np.full(r, 30.0),
+    )
+    geo = _geometry(batch, ArowConfig())
+    boxes, fps = geo.boxes, geo.footprints
+    first = 1  # frame 0 is context only
+    got = kernels.frame_overlaps(
+        starts,
+        first,
+        boxes.length_m * boxes.width_m > 1e-12,
+        boxes.corners,
+        fps,
+        *geo.box_bounds,
+        *geo.footprint_bounds,
+        1e-6,
+    )
+    h = int(starts[first])
+    fidx = batch.frame_index()
+    owners = _owner_rows(boxes)
+    owners = owners[owners >= h]
+    ia, ib = _candidate_pairs_grouped(
+        tuple(v[owners] for v in geo.box_bounds),  # type: ignore[arg-type]
+        fidx[owners],
+        tuple(v[h:] for v in geo.footprint_bounds),  # type: ignore[arg-type]
+        fidx[h:],
+    )
+    ia, ib = owners[ia], ib + h
+    keep = ia != ib
+    ref = _overlapping_pairs(boxes.corners, fps, ia[keep], ib[keep], 1e-6)
+    assert ref[0].size > 0
+    by_ref, by_got = np.lexsort((ref[1], ref[0])), np.lexsort((got[1], got[0]))
+    for a_ref, a_got in zip(ref, got, strict=True):
+        assert a_ref[by_ref].tobytes() == a_got[by_got].tobytes()
+    assert np.array_equal(_bounds(fps)[0], geo.footprint_bounds[0])
