@@ -158,11 +158,11 @@ def timed_rate(
     stock_step: Callable[[], object], stepper: Callable[[], None], steps: int
 ) -> tuple[float, float]:
     """Interleave ``stock_step`` and ``stepper``; return (stock steps/s, stepper steps/s), the
-    latter from the time spent inside its own timed region."""
-    rate_stock, _ = _interleaved(stock_step, stepper, steps)
+    latter from the time spent inside its own timed region after the untimed warm-up steps
+    (the first of which loads the compiled kernels)."""
     timer = stepper.timer  # type: ignore[attr-defined]
-    # _interleaved runs WARMUP untimed steps first: their time is in the timer too
-    return rate_stock, (steps + WARMUP) / timer["t"]
+    rate_stock, _ = _interleaved(stock_step, stepper, steps, on_start=lambda: timer.update(t=0.0))
+    return rate_stock, steps / timer["t"]
 
 
 def best_rate(stepper: Callable[[], None], repeats: int = 7, block: int = 10) -> float:
