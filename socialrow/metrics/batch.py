@@ -55,10 +55,10 @@ from typing import Any, NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
-from socialrow.metrics.arow import ArowBoxes, ArowConfig, _arow_length
+from socialrow.metrics.arow import ArowBoxes, ArowConfig
 from socialrow.metrics.geometry import FloatArray, IntArray
 from socialrow.metrics.headway import _time_headway, _time_to_collision
-from socialrow.metrics.kernels import frame_overlaps
+from socialrow.metrics.kernels import arow_geometry, frame_overlaps
 from socialrow.metrics.overlap import DEGENERATE_AREA_M2, Bounds
 from socialrow.metrics.recorder import (
     _MAX_GAP_STEPS,
@@ -148,48 +148,6 @@ def _join(first: FrameBatch, second: FrameBatch) -> FrameBatch:
     )
 
 
-def _rectangles(
-    cx: FloatArray,
-    cy: FloatArray,
-    c: FloatArray,
-    s: FloatArray,
-    length: FloatArray,
-    width: FloatArray,
-) -> tuple[FloatArray, Bounds]:
-    """:func:`~socialrow.metrics.geometry._corners` from the heading's cosine and sine, and
-    the corners' bounding boxes (:func:`~socialrow.metrics.overlap._bounds`).
-
-    The same arithmetic, operation for operation (so the same bits): corner ``j`` is
-    ``(cx + u_j·length·c) − w_j·width·s`` and ``(cy + u_j·length·s) + w_j·width·c`` with
-    ``u_j, w_j = ±0.5``, where ``±0.5·length·c`` is ``±(0.5·length·c)`` exactly. Written on
-    whole columns rather than ``(N, 4)`` broadcasts, whose inner loops of 4 values cost about
-    5× more; and the cosine and sine are shared with the caller. The bounds follow from the
-    rounding being monotone: e.g. the smallest of the four rounded x's is
-    ``min(cx − lc, cx + lc) − |ws|``, rounded.
-    """
-    half_l, half_w = 0.5 * length, 0.5 * width
-    lc, ls, wc, ws = half_l * c, half_l * s, half_w * c, half_w * s
-    back_x, front_x, back_y, front_y = cx - lc, cx + lc, cy - ls, cy + ls
-    out = np.empty((cx.shape[0], 4, 2))
-    # rear-right, front-right, front-left, rear-left (geometry._UNIT_CORNERS)
-    np.add(back_x, ws, out=out[:, 0, 0])
-    np.subtract(back_y, wc, out=out[:, 0, 1])
-    np.add(front_x, ws, out=out[:, 1, 0])
-    np.subtract(front_y, wc, out=out[:, 1, 1])
-    np.subtract(front_x, ws, out=out[:, 2, 0])
-    np.add(front_y, wc, out=out[:, 2, 1])
-    np.subtract(back_x, ws, out=out[:, 3, 0])
-    np.add(back_y, wc, out=out[:, 3, 1])
-    aws, awc = np.abs(ws), np.abs(wc)
-    bounds = (
-        np.minimum(back_x, front_x) - aws,
-        np.maximum(back_x, front_x) + aws,
-        np.minimum(back_y, front_y) - awc,
-        np.maximum(back_y, front_y) + awc,
-    )
-    return out, bounds
-
-
 class _Geometry(NamedTuple):
     """The A_ROW boxes and footprints of a batch's rows, with their bounding boxes."""
 
@@ -202,28 +160,37 @@ class _Geometry(NamedTuple):
 def _geometry(batch: FrameBatch, config: ArowConfig) -> _Geometry:
     """A_ROW boxes and footprints of every row: :func:`~socialrow.metrics.arow._arow_boxes`
     and :func:`~socialrow.metrics.geometry._corners`, bit for bit (tested), sharing one cosine
-    and sine per row."""
-    x, y, heading, length, width = batch.x, batch.y, batch.heading, batch.length, batch.width
-    stop = _arow_length(batch.speed, batch.density, config.a_max_mps2, config.k_rho_km)
-    if config.min_length_m > 0.0:
-        stop = np.maximum(stop, config.min_length_m)
+    and sine per row; the arithmetic after those is the compiled
+    :func:`~socialrow.metrics.kernels.arow_geometry` (one pass instead of ~60 NumPy calls)."""
+    heading = batch.heading
     c, s = np.cos(heading), np.sin(heading)
-    if config.form == "oriented":
-        origin = np.stack([x + 0.5 * length * c, y + 0.5 * length * s], axis=1)
-        axis, extent, ac, as_ = heading, stop, c, s
-        centre_x = origin[:, 0] + 0.5 * stop * c
-        centre_y = origin[:, 1] + 0.5 * stop * s
+    oriented = config.form == "oriented"
+    if oriented:
+        axis, ac, as_ = heading, c, s
     else:  # axis_aligned
-        origin = np.stack([x, y], axis=1)
         axis = np.where(c < 0.0, np.pi, 0.0)
-        extent = stop * np.abs(c)
-        centre_x = x + 0.5 * stop * c
-        centre_y = y
         ac, as_ = np.cos(axis), np.sin(axis)
-    corners, box_bounds = _rectangles(centre_x, centre_y, ac, as_, extent, width)
-    fps, fp_bounds = _rectangles(x, y, c, s, length, width)
+    corners, origin, extent, stop, box_bounds, fps, fp_bounds = arow_geometry(
+        batch.x,
+        batch.y,
+        c,
+        s,
+        batch.speed,
+        batch.density,
+        batch.length,
+        batch.width,
+        2.0 * config.a_max_mps2,
+        config.k_rho_km,
+        config.min_length_m,
+        oriented,
+        ac,
+        as_,
+    )
     return _Geometry(
-        ArowBoxes(corners, origin, axis, extent, width, stop), box_bounds, fps, fp_bounds
+        ArowBoxes(corners, origin, axis, extent, batch.width, stop),
+        (box_bounds[0], box_bounds[1], box_bounds[2], box_bounds[3]),
+        fps,
+        (fp_bounds[0], fp_bounds[1], fp_bounds[2], fp_bounds[3]),
     )
 
 

@@ -187,6 +187,110 @@ def quad_penetration_depth(a: FloatArray, b: FloatArray, w: FloatArray) -> float
 
 
 @njit(cache=True)
+def _rectangle(
+    r: int,
+    cx: float,
+    cy: float,
+    c: float,
+    s: float,
+    length: float,
+    width: float,
+    out: FloatArray,
+    bounds: FloatArray,
+) -> None:
+    """:func:`~socialrow.metrics.geometry._corners` of row ``r`` from the heading's cosine and
+    sine into ``out[r]``, and their bounding box (:func:`~socialrow.metrics.overlap._bounds`)
+    ``(x_min, x_max, y_min, y_max)`` into ``bounds[:, r]``.
+
+    The same arithmetic, operation for operation (so the same bits): corner ``j`` is
+    ``(cx + u_j·length·c) − w_j·width·s`` and ``(cy + u_j·length·s) + w_j·width·c`` with
+    ``u_j, w_j = ±0.5``, where ``±0.5·length·c`` is ``±(0.5·length·c)`` exactly. The bounds
+    follow from the rounding being monotone: e.g. the smallest of the four rounded x's is
+    ``min(cx − lc, cx + lc) − |ws|``, rounded.
+    """
+    half_l, half_w = 0.5 * length, 0.5 * width
+    lc, ls, wc, ws = half_l * c, half_l * s, half_w * c, half_w * s
+    back_x, front_x, back_y, front_y = cx - lc, cx + lc, cy - ls, cy + ls
+    out[r, 0, 0] = back_x + ws
+    out[r, 0, 1] = back_y - wc
+    out[r, 1, 0] = front_x + ws
+    out[r, 1, 1] = front_y - wc
+    out[r, 2, 0] = front_x - ws
+    out[r, 2, 1] = front_y + wc
+    out[r, 3, 0] = back_x - ws
+    out[r, 3, 1] = back_y + wc
+    aws, awc = abs(ws), abs(wc)
+    bounds[0, r] = _min(back_x, front_x) - aws
+    bounds[1, r] = _max(back_x, front_x) + aws
+    bounds[2, r] = _min(back_y, front_y) - awc
+    bounds[3, r] = _max(back_y, front_y) + awc
+
+
+@njit(cache=True)
+def arow_geometry(
+    x: FloatArray,
+    y: FloatArray,
+    c: FloatArray,
+    s: FloatArray,
+    speed: FloatArray,
+    density: FloatArray,
+    length: FloatArray,
+    width: FloatArray,
+    two_a_max: float,
+    k_rho: float,
+    min_length_m: float,
+    oriented: bool,
+    axis_c: FloatArray,
+    axis_s: FloatArray,
+) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray, FloatArray, FloatArray]:
+    """:func:`~socialrow.metrics.batch._geometry` after the cosine and sine: every row's A_ROW
+    box (:func:`~socialrow.metrics.arow._arow_boxes`) and footprint
+    (:func:`~socialrow.metrics.geometry._corners`), with their bounding boxes.
+
+    Args:
+        x: ``(R,)`` centres [m], and ``y``.
+        c: ``(R,)`` ``np.cos(heading)``, and ``s`` its sine.
+        speed: ``(R,)`` [m/s]; ``density`` ``(R,)`` [vehicles/km]; ``length``, ``width`` [m].
+        two_a_max: ``2.0 * a_max_mps2`` [m/s²]; ``k_rho`` [km]; ``min_length_m`` [m] (0: none).
+        oriented: the box form ``"oriented"`` (else ``"axis_aligned"``).
+        axis_c: ``(R,)`` cosine of the box axis (``c`` when oriented), and ``axis_s``.
+
+    Returns:
+        ``(box_corners, origin, extent, stop, box_bounds, footprints, footprint_bounds)``;
+        bounds are ``(4, R)``: ``x_min, x_max, y_min, y_max``.
+    """
+    n = x.shape[0]
+    boxes = np.empty((n, 4, 2))
+    fps = np.empty((n, 4, 2))
+    origin = np.empty((n, 2))
+    extent = np.empty(n)
+    stop = np.empty(n)
+    box_bounds = np.empty((4, n))
+    fp_bounds = np.empty((4, n))
+    for r in range(n):
+        v = speed[r]
+        st = v * v / two_a_max / (1.0 + k_rho * density[r])  # arow._arow_length
+        if min_length_m > 0.0:
+            st = _max(st, min_length_m)
+        stop[r] = st
+        if oriented:
+            ox = x[r] + 0.5 * length[r] * c[r]
+            oy = y[r] + 0.5 * length[r] * s[r]
+            ext = st
+            centre_x = ox + 0.5 * st * c[r]
+            centre_y = oy + 0.5 * st * s[r]
+        else:
+            ox, oy = x[r], y[r]
+            ext = st * abs(c[r])
+            centre_x = x[r] + 0.5 * st * c[r]
+            centre_y = y[r]
+        origin[r, 0], origin[r, 1], extent[r] = ox, oy, ext
+        _rectangle(r, centre_x, centre_y, axis_c[r], axis_s[r], ext, width[r], boxes, box_bounds)
+        _rectangle(r, x[r], y[r], c[r], s[r], length[r], width[r], fps, fp_bounds)
+    return boxes, origin, extent, stop, box_bounds, fps, fp_bounds
+
+
+@njit(cache=True)
 def frame_overlaps(
     starts: IntArray,
     first_frame: int,
