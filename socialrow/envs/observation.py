@@ -22,7 +22,10 @@ all zeros. The road frame of the ``highway`` scenario is the world frame (lanes 
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
+from numba import njit
 
 FEATURES: tuple[str, ...] = (
     "presence",
@@ -68,27 +71,65 @@ def build_observations(
     out = np.zeros((n_egos, 1 + k_neighbours, N_FEATURES), dtype=np.float32)
     if n_egos == 0:
         return out
-    ego_pos = position[ego_rows]
-    out[:, 0, 0] = 1.0
-    out[:, 0, 1] = progress_m
-    out[:, 0, 2] = ego_pos[:, 1]
-    out[:, 0, 3:5] = velocity[ego_rows]
-    out[:, 0, 5:7] = acceleration[ego_rows]
-    if k_neighbours == 0 or len(position) < 2:
-        return out
-    rel = position[None, :, :] - ego_pos[:, None, :]  # (A, N, 2)
-    dist = np.hypot(rel[..., 0], rel[..., 1])
-    dist[np.arange(n_egos), ego_rows] = np.inf
-    dist[dist > range_m] = np.inf
-    k = min(k_neighbours, len(position) - 1)
-    nearest = np.argsort(dist, axis=1, kind="stable")[:, :k]  # (A, k)
-    present = np.isfinite(np.take_along_axis(dist, nearest, axis=1))
-    rows = out[:, 1 : 1 + k]
-    rows[..., 0] = present
-    rows[..., 1:3] = np.take_along_axis(rel, nearest[..., None], axis=1)
-    rows[..., 3:5] = velocity[nearest]
-    rows[..., 5:7] = acceleration[nearest]
-    if intention is not None:
-        rows[..., 7:10] = intention[nearest]
-    rows[~present] = 0.0
+    with_intention = intention is not None
+    _fill_observations(
+        out,
+        np.asarray(ego_rows, dtype=np.int64),
+        np.ascontiguousarray(position, dtype=np.float64),
+        np.ascontiguousarray(velocity, dtype=np.float64),
+        np.ascontiguousarray(acceleration, dtype=np.float64),
+        np.asarray(progress_m, dtype=np.float64),
+        np.ascontiguousarray(intention if with_intention else np.zeros((0, 3)), dtype=np.float64),
+        with_intention,
+        float(range_m),
+    )
     return out
+
+
+@njit(cache=True)
+def _fill_observations(
+    out: np.ndarray,
+    ego_rows: np.ndarray,
+    position: np.ndarray,
+    velocity: np.ndarray,
+    acceleration: np.ndarray,
+    progress_m: np.ndarray,
+    intention: np.ndarray,
+    with_intention: bool,
+    range_m: float,
+) -> None:
+    """The rows of :func:`build_observations`, ego by ego, into the zeroed ``out``.
+
+    A compiled loop, because per ego it is a distance sort of a few dozen vehicles: as
+    whole-array NumPy (hypot, argsort, take_along_axis, masked writes) it cost ~20 calls per
+    step, most of the observation's time at B = 1. The values are the same bits (``hypot`` is
+    libm's in both; the stable sort keeps equal distances in row order).
+    """
+    n = position.shape[0]
+    k = min(out.shape[1] - 1, n - 1)
+    dist = np.empty(n)
+    for a in range(ego_rows.size):
+        r = ego_rows[a]
+        ex, ey = position[r, 0], position[r, 1]
+        out[a, 0, 0] = 1.0
+        out[a, 0, 1] = progress_m[a]
+        out[a, 0, 2] = ey
+        out[a, 0, 3], out[a, 0, 4] = velocity[r, 0], velocity[r, 1]
+        out[a, 0, 5], out[a, 0, 6] = acceleration[r, 0], acceleration[r, 1]
+        if k <= 0:
+            continue
+        for j in range(n):
+            d = math.hypot(position[j, 0] - ex, position[j, 1] - ey)
+            dist[j] = np.inf if (j == r or d > range_m) else d
+        nearest = np.argsort(dist, kind="mergesort")
+        for t in range(k):
+            j = nearest[t]
+            if not np.isfinite(dist[j]):
+                continue  # absent rows stay zero
+            row = out[a, 1 + t]
+            row[0] = 1.0
+            row[1], row[2] = position[j, 0] - ex, position[j, 1] - ey
+            row[3], row[4] = velocity[j, 0], velocity[j, 1]
+            row[5], row[6] = acceleration[j, 0], acceleration[j, 1]
+            if with_intention:
+                row[7], row[8], row[9] = intention[j, 0], intention[j, 1], intention[j, 2]
