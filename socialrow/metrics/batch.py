@@ -16,31 +16,26 @@ each batch costs a fixed number of NumPy calls, whatever its number of frames:
   frame are carried into the next batch. A new event is attributed from the pair's geometry at
   the previous frame (the batch keeps the previous batch's last frame for its first one).
 * :class:`BatchEpisodeRecorder` finds every frame's same-lane leaders with one sort over
-  ``(frame, lane, s)`` and accumulates each vehicle's sums, minima and lane changes with
-  ``ufunc.at`` group-bys over vehicle slots, carrying each vehicle's last sample across
-  batches.
+  ``(frame, lane, s)`` and accumulates each vehicle's sums, minima and lane changes in one
+  compiled pass over the rows (:func:`~socialrow.metrics.kernels.record_samples`), carrying
+  each vehicle's last sample across batches.
 
 **Equivalence.** For the same frames (per step: one frame's rows in the same order) both give
 what the per-step classes give: the same events — pairs, kinds, responsible ids, start and end
 times, peak areas and depths — and the same per-vehicle metrics, **bit for bit**, because every
-number comes from the same operations on the same operands. Most formulas are shared with the
-per-step classes (:func:`~socialrow.metrics.arow._arow_length`,
-:func:`~socialrow.metrics.overlap._overlap_area_ccw` and
-:func:`~socialrow.metrics.overlap._penetration_depth_ccw` as the compiled
-:mod:`~socialrow.metrics.kernels`, which are tested bit for bit against them,
-:func:`~socialrow.metrics.violations._attribute_pairs`,
-:func:`~socialrow.metrics.headway._time_headway`,
-:func:`~socialrow.metrics.headway._time_to_collision`,
-:func:`~socialrow.metrics.recorder._increments`); two are restated here in a faster layout
-with the same arithmetic, operation for operation, and tested bit for bit against the
-originals: :func:`_geometry` (``arow._arow_boxes`` and ``geometry._corners``) and
-:func:`_frame_lane_leaders` (``headway._lane_leaders``). Every reduction is either exact in
-any order (maxima, minima, integer counts) or a sum accumulated sample after sample in time
-order, as the per-step recorder does (``np.add.at`` applies its additions in index order); the
-broad phase keeps the pairs whose bounding boxes overlap or touch, the per-step test (and any
-pair it could add or miss by rounding has a zero exact area anyway).
-``tests/metrics/test_batch.py`` checks all this on random recordings, with batches of one
-frame up to whole recordings, and on the real samples.
+number comes from the same operations on the same operands. Some formulas are shared with the
+per-step classes (:func:`~socialrow.metrics.violations._attribute_pairs`); the others are
+restated in a faster layout with the same arithmetic, operation for operation, and tested bit
+for bit against the originals: :func:`_geometry` (``arow._arow_boxes`` and
+``geometry._corners``), :func:`_frame_lane_leaders` (``headway._lane_leaders``), and the
+compiled loops of :mod:`~socialrow.metrics.kernels` (the overlap kernels
+``overlap._overlap_area_ccw`` and ``overlap._penetration_depth_ccw``; the recorder's
+``_increments``, ``_time_headway`` and ``_time_to_collision``). Every reduction is either
+exact in any order (maxima, minima, integer counts) or a sum accumulated sample after sample
+in time order, as the per-step recorder does; the broad phase keeps the pairs whose bounding
+boxes overlap or touch, the per-step test (and any pair it could add or miss by rounding has
+a zero exact area anyway). ``tests/metrics/test_batch.py`` checks all this on random
+recordings, with batches of one frame up to whole recordings, and on the real samples.
 
 Inputs are trusted: the readers have validated them (finite values, positive sizes, unique
 (vehicle, frame) rows, sorted rows), so nothing is checked again here except that time moves
@@ -57,14 +52,11 @@ from numpy.typing import NDArray
 
 from socialrow.metrics.arow import ArowBoxes, ArowConfig
 from socialrow.metrics.geometry import FloatArray, IntArray
-from socialrow.metrics.headway import _time_headway, _time_to_collision
-from socialrow.metrics.kernels import arow_geometry, frame_overlaps
+from socialrow.metrics.kernels import arow_geometry, frame_overlaps, record_samples
 from socialrow.metrics.overlap import DEGENERATE_AREA_M2, Bounds
 from socialrow.metrics.recorder import (
     _MAX_GAP_STEPS,
     EpisodeMetrics,
-    _increments,
-    _lane_changed,
 )
 from socialrow.metrics.recorder import _STATE as _RECORDER_STATE
 from socialrow.metrics.snapshot import IdIndex
@@ -428,6 +420,29 @@ _STATE: dict[str, tuple[type, float]] = {
 }
 
 
+# The accumulators in the order kernels.record_samples takes them.
+_KERNEL_STATE = (
+    "n",
+    "n_diff",
+    "sum_speed",
+    "sum_abs_accel",
+    "sum_abs_yaw",
+    "distance",
+    "min_thw",
+    "min_ttc",
+    "lane_changes",
+    "last_lane",
+    "last_t",
+    "last_speed",
+    "last_heading",
+    "last_x",
+    "last_y",
+    "first_row",
+    "last_row",
+)
+assert set(_KERNEL_STATE) == set(_STATE)
+
+
 class BatchEpisodeRecorder:
     """:class:`~socialrow.metrics.recorder.EpisodeRecorder` over batches of frames, tracking
     every vehicle of the recording (module docstring).
@@ -485,71 +500,22 @@ class BatchEpisodeRecorder:
         fidx = batch.frame_index()
         slot = self._slots(batch.ids)
         v = batch.speed
-
         leader, gap = _frame_lane_leaders(fidx, batch.lane, batch.s, batch.length)
-        v_lead = np.where(leader >= 0, v[leader], 0.0)
-        np.minimum.at(st["min_thw"], slot, _time_headway(gap, v))
-        np.minimum.at(st["min_ttc"], slot, _time_to_collision(gap, v, v_lead))
-
-        # Each row's previous sample of its vehicle: the row before it in vehicle order, or
-        # the vehicle's last sample of an earlier batch.
-        order = stable_argsort(slot)  # by vehicle, then time
-        sl = slot[order]
-        head = np.ones(n, dtype=bool)
-        head[1:] = sl[1:] != sl[:-1]
-        seg = np.flatnonzero(head)
-        seg_slot = sl[seg]
-        tail = np.append(seg[1:] - 1, n - 1)
-
-        def previous(values: NDArray[Any], last: NDArray[Any]) -> NDArray[Any]:
-            out = np.empty_like(values)
-            out[1:] = values[:-1]
-            out[seg] = last[seg_slot]
-            return out
-
-        t = batch.t_s[fidx][order]
-        x, y = batch.x[order], batch.y[order]
-        vg, heading = v[order], batch.heading[order]
-        step, accel, yaw, diff = _increments(
-            t - previous(t, st["last_t"]),
-            x - previous(x, st["last_x"]),
-            y - previous(y, st["last_y"]),
-            vg - previous(vg, st["last_speed"]),
-            heading - previous(heading, st["last_heading"]),
+        record_samples(
+            batch.t_s,
+            batch.starts,
+            slot,
+            batch.x,
+            batch.y,
+            v,
+            batch.heading,
+            batch.lane,
+            gap,
+            np.where(leader >= 0, v[leader], 0.0),
+            row0,
             _MAX_GAP_STEPS * self.dt_s,
+            *(st[k] for k in _KERNEL_STATE),
         )
-        # Sums accumulate sample after sample in time order (np.add.at goes in index order).
-        np.add.at(st["distance"], sl, step)
-        np.add.at(st["sum_abs_accel"], sl, accel)
-        np.add.at(st["sum_abs_yaw"], sl, yaw)
-        np.add.at(st["sum_speed"], sl, vg)
-        cap = st["n"].shape[0]
-        st["n_diff"] += np.bincount(sl[diff], minlength=cap)
-        st["n"] += np.bincount(sl, minlength=cap)
-
-        # Lane changes against the last known lane before each row.
-        lane = batch.lane[order]
-        known = np.where(lane >= 0, np.arange(n), -1)
-        np.maximum.accumulate(known, out=known)
-        before = np.empty(n, dtype=np.int64)
-        before[0] = -1
-        before[1:] = known[:-1]
-        seg_start = np.repeat(seg, np.diff(np.append(seg, n)))
-        last_lane = np.where(before >= seg_start, lane[np.maximum(before, 0)], st["last_lane"][sl])
-        st["lane_changes"] += np.bincount(sl[_lane_changed(lane, last_lane)], minlength=cap)
-        tail_known = known[tail]
-        has_lane = tail_known >= seg
-        st["last_lane"][seg_slot[has_lane]] = lane[tail_known[has_lane]]
-
-        st["last_t"][seg_slot] = t[tail]
-        st["last_speed"][seg_slot] = vg[tail]
-        st["last_heading"][seg_slot] = heading[tail]
-        st["last_x"][seg_slot] = x[tail]
-        st["last_y"][seg_slot] = y[tail]
-        rows = row0 + order
-        fresh = st["first_row"][seg_slot] < 0
-        st["first_row"][seg_slot[fresh]] = rows[seg[fresh]]
-        st["last_row"][seg_slot] = rows[tail]
 
     # ------------------------------------------------------------------ results
     def columns(self, tracker: BatchViolationTracker | None = None) -> dict[str, NDArray[Any]]:

@@ -405,6 +405,105 @@ def frame_overlaps(
 
 
 @njit(cache=True)
+def record_samples(
+    t_frame: FloatArray,
+    starts: IntArray,
+    slot: IntArray,
+    x: FloatArray,
+    y: FloatArray,
+    speed: FloatArray,
+    heading: FloatArray,
+    lane: IntArray,
+    gap: FloatArray,
+    lead_speed: FloatArray,
+    row0: int,
+    max_gap_s: float,
+    n: IntArray,
+    n_diff: IntArray,
+    sum_speed: FloatArray,
+    sum_abs_accel: FloatArray,
+    sum_abs_yaw: FloatArray,
+    distance: FloatArray,
+    min_thw: FloatArray,
+    min_ttc: FloatArray,
+    lane_changes: IntArray,
+    last_lane: IntArray,
+    last_t: FloatArray,
+    last_speed: FloatArray,
+    last_heading: FloatArray,
+    last_x: FloatArray,
+    last_y: FloatArray,
+    first_row: IntArray,
+    last_row: IntArray,
+) -> None:
+    """:meth:`BatchEpisodeRecorder.update <socialrow.metrics.batch.BatchEpisodeRecorder.update>`
+    after the slots and leaders: every row's sample into its vehicle's accumulators (the
+    arrays from ``n`` on, indexed by slot, updated in place).
+
+    Rows go in frame order, so each vehicle's samples arrive in time order and every sum
+    adds them one after another, as :class:`~socialrow.metrics.recorder.EpisodeRecorder`
+    does; each increment is :func:`~socialrow.metrics.recorder._increments`' (with
+    :func:`~socialrow.metrics.kinematics.wrap_angle`; ``%`` is Python's float modulo, as
+    NumPy's), THW and TTC are :func:`~socialrow.metrics.headway._time_headway`'s and
+    :func:`~socialrow.metrics.headway._time_to_collision`'s, lane changes
+    :func:`~socialrow.metrics.recorder._lane_changed`'s.
+
+    Args:
+        t_frame: ``(F,)`` time of each frame [s]; ``starts`` ``(F + 1,)`` its first rows.
+        slot: ``(R,)`` accumulator slot of each row's vehicle.
+        x: ``(R,)`` [m], and ``y``, ``speed`` [m/s], ``heading`` [rad], ``lane`` (-1 unknown).
+        gap: ``(R,)`` gap to the same-lane leader [m] (inf: none); ``lead_speed`` its speed.
+        row0: recording row of the batch's first row (for ``first_row``, ``last_row``).
+        max_gap_s: samples further apart are not differenced [s].
+    """
+    two_pi = 2.0 * np.pi
+    for f in range(starts.shape[0] - 1):
+        t = t_frame[f]
+        for r in range(starts[f], starts[f + 1]):
+            k = slot[r]
+            v = speed[r]
+            g = gap[r] if gap[r] > 0.0 else 0.0  # np.maximum(gap, 0.0)
+            if v > 0.0:
+                thw = g / v
+                if thw < min_thw[k]:
+                    min_thw[k] = thw
+            closing = v - lead_speed[r]
+            if closing > 0.0 and math.isfinite(gap[r]):
+                ttc = g / closing
+                if ttc < min_ttc[k]:
+                    min_ttc[k] = ttc
+            dt = t - last_t[k]
+            seen = not math.isnan(dt)
+            step = math.hypot(x[r] - last_x[k], y[r] - last_y[k]) if seen else 0.0
+            differenced = seen and dt <= max_gap_s
+            if differenced:
+                accel = abs(v - last_speed[k]) / dt
+                turn = ((heading[r] - last_heading[k]) + np.pi) % two_pi - np.pi
+                yaw = abs(turn) / dt
+            else:
+                accel = yaw = 0.0
+            distance[k] += step
+            sum_abs_accel[k] += accel
+            sum_abs_yaw[k] += yaw
+            sum_speed[k] += v
+            n_diff[k] += 1 if differenced else 0
+            n[k] += 1
+            ln = lane[r]
+            if ln >= 0:
+                if last_lane[k] >= 0 and ln != last_lane[k]:
+                    lane_changes[k] += 1
+                last_lane[k] = ln
+            last_t[k] = t
+            last_speed[k] = v
+            last_heading[k] = heading[r]
+            last_x[k] = x[r]
+            last_y[k] = y[r]
+            if first_row[k] < 0:
+                first_row[k] = row0 + r
+            last_row[k] = row0 + r
+
+
+@njit(cache=True)
 def _grow_int(a: IntArray, cap: int) -> IntArray:
     out = np.empty(cap, dtype=a.dtype)
     out[: a.shape[0]] = a
