@@ -32,6 +32,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from socialrow.metrics.geometry import FloatArray, _as_vector, _common_length, _corners
+from socialrow.metrics.kernels import arow_geometry
 
 ArowForm = Literal["oriented", "axis_aligned"]
 
@@ -199,3 +200,36 @@ def _arow_boxes(
         centre_x, centre_y, axis, extent, width, (c, s) if config.form == "oriented" else None
     )
     return ArowBoxes(corners, origin, axis, extent, width, stop)
+
+
+def _arow_geometry(
+    x: FloatArray,
+    y: FloatArray,
+    heading: FloatArray,
+    speed: FloatArray,
+    length: FloatArray,
+    width: FloatArray,
+    density: FloatArray,
+    config: ArowConfig,
+    cos_sin: tuple[FloatArray, FloatArray],
+) -> tuple[ArowBoxes, FloatArray, FloatArray, FloatArray]:
+    """:func:`_arow_boxes` and the footprints (:func:`~socialrow.metrics.geometry._corners`)
+    with their bounding boxes, bit for bit, in one compiled pass after NumPy's ``cos``/``sin``
+    (:func:`socialrow.metrics.kernels.arow_geometry`; ~40 NumPy calls otherwise).
+
+    Returns:
+        ``(boxes, box_bounds, footprints, footprint_bounds)``; bounds ``(4, N)`` = x_min,
+        x_max, y_min, y_max [m].
+    """
+    c, s = cos_sin
+    oriented = config.form == "oriented"
+    if oriented:
+        axis, ac, as_ = heading, c, s
+    else:  # axis_aligned
+        axis = np.where(c < 0.0, np.pi, 0.0)
+        ac, as_ = np.cos(axis), np.sin(axis)
+    corners, origin, extent, stop, box_bounds, fps, fp_bounds = arow_geometry(
+        x, y, c, s, speed, density, length, width, 2.0 * config.a_max_mps2, config.k_rho_km,
+        config.min_length_m, oriented, ac, as_,
+    )  # fmt: skip
+    return ArowBoxes(corners, origin, axis, extent, width, stop), box_bounds, fps, fp_bounds

@@ -49,18 +49,17 @@ from typing import Any, ClassVar, Literal
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from socialrow.metrics.arow import ArowBoxes, ArowConfig, _arow_boxes
+from socialrow.metrics.arow import ArowBoxes, ArowConfig, _arow_geometry
 from socialrow.metrics.geometry import (
     FloatArray,
     IntArray,
     _as_int_vector,
     _as_vector,
-    _corners,
     _to_frame,
 )
+from socialrow.metrics.kernels import frame_overlaps
 from socialrow.metrics.overlap import (
     DEGENERATE_AREA_M2,
-    _candidate_pairs,
     _overlap_area_ccw,
     _penetration_depth_ccw,
 )
@@ -445,24 +444,41 @@ class ViolationTracker:
             grown[: self._counts.shape[0]] = self._counts
             self._counts = grown
         cos_sin = (np.cos(th), np.sin(th))  # shared by the boxes and the footprints
-        boxes = _arow_boxes(xs, ys, th, sp, ln, wd, rho, self.config, cos_sin)
-        fps = _corners(xs, ys, th, ln, wd, cos_sin)
+        boxes, box_bounds, fps, fp_bounds = _arow_geometry(
+            xs, ys, th, sp, ln, wd, rho, self.config, cos_sin
+        )
         frame = _Frame(vid, codes, boxes, fps)
-        ia, ib, area, depth = self._overlaps(boxes, fps)
+        ia, ib, area, depth = self._overlaps(boxes, fps, box_bounds, fp_bounds)
         step = self._advance(t, frame, ia, ib, area, depth)
         self._prev = frame
         self._t_s = t
         return step
 
     def _overlaps(
-        self, boxes: ArowBoxes, fps: FloatArray
+        self, boxes: ArowBoxes, fps: FloatArray, box_bounds: FloatArray, fp_bounds: FloatArray
     ) -> tuple[IntArray, IntArray, FloatArray, FloatArray]:
-        """Owner rows, intruder rows, areas and depths of the overlapping pairs."""
-        owners = _owner_rows(boxes)
-        ia, ib = _candidate_pairs(boxes.corners[owners], fps, False)
-        ia = owners[ia]
-        keep = ia != ib
-        return _overlapping_pairs(boxes.corners, fps, ia[keep], ib[keep], self.min_overlap_m2)
+        """Owner rows, intruder rows, areas and depths of the overlapping pairs: the batched
+        tracker's compiled frame pass (:func:`~socialrow.metrics.kernels.frame_overlaps`) on
+        this one frame — the same pairs, areas and depths as :func:`_overlapping_pairs` on
+        the bounding-box candidates, in one call instead of ~40 NumPy calls per step.
+
+        Args:
+            boxes: this step's A_ROW boxes; ``fps`` ``(N, 4, 2)`` the footprints [m].
+            box_bounds: ``(4, N)`` the boxes' x_min, x_max, y_min, y_max [m]; ``fp_bounds``
+                the footprints'.
+        """
+        owner = boxes.length_m * boxes.width_m > DEGENERATE_AREA_M2
+        ia, ib, area, depth = frame_overlaps(
+            np.array([0, fps.shape[0]], dtype=np.int64),
+            0,
+            owner,
+            boxes.corners,
+            fps,
+            *box_bounds,
+            *fp_bounds,
+            self.min_overlap_m2,
+        )
+        return ia, ib, area, depth
 
     def _advance(
         self,
