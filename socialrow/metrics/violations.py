@@ -474,8 +474,14 @@ class ViolationTracker:
             owner,
             boxes.corners,
             fps,
-            *box_bounds,
-            *fp_bounds,
+            box_bounds[0],
+            box_bounds[1],
+            box_bounds[2],
+            box_bounds[3],
+            fp_bounds[0],
+            fp_bounds[1],
+            fp_bounds[2],
+            fp_bounds[3],
             self.min_overlap_m2,
         )
         return ia, ib, area, depth
