@@ -351,7 +351,12 @@ def finalize(
     # 3. canonical order: frame, then vehicle
     fmin = int(frame_v.min())
     fspan = int(frame_v.max()) - fmin + 1
-    if vrange * fspan < 2**62:
+    if fspan <= 1 << 16:
+        # Rows are in (vehicle, frame) order with unique pairs, so a stable sort by frame alone
+        # gives the (frame, vehicle) permutation; on 16-bit keys NumPy's stable sort is a
+        # linear radix sort (~5x faster than merging the runs of 64-bit composite keys).
+        final = np.argsort((frame_v - fmin).astype(np.uint16), kind="stable")
+    elif vrange * fspan < 2**62:
         final = np.argsort((frame_v - fmin) * vrange + (vid_v - vmin), kind="stable")
     else:  # pragma: no cover
         final = np.lexsort((vid_v, frame_v))
