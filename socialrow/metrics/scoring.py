@@ -393,8 +393,18 @@ def _score(
         density_veh_km=float(dens.mean()) if dens.size else 0.0,
         directions_rad=tuple(float(d) for d in frames.directions_rad),
         stretch_m=tuple(float(d) for d in frames.stretch_m),
-        num_lanes=int(np.unique(lane[lane >= 0]).size),
+        num_lanes=_count_distinct(lane[lane >= 0]),
     )
+
+
+def _count_distinct(values: IntArray) -> int:
+    """Distinct values among non-negative integers: a bincount where their range is small
+    (as lane ids are; ``np.unique`` sorts all rows), else ``np.unique``."""
+    if values.size == 0:
+        return 0
+    if int(values.max()) < 4 * values.size + 1024:
+        return int(np.count_nonzero(np.bincount(values)))
+    return int(np.unique(values).size)
 
 
 def _frame_times(tr: Trajectories, starts: IntArray) -> FloatArray:
