@@ -39,7 +39,9 @@ _TAR_SUFFIXES = (".tar", ".tar.gz", ".tgz", ".tar.bz2", ".tar.xz")
 _XML_SUFFIXES = (".xml",)
 _NOT_TABLES = (".osm", ".pdf", ".png", ".jpg", ".jpeg", ".json", ".md", ".pkl", ".npy", ".npz")
 
-_CSV_BLOCK_BYTES = 16 << 20  # pyarrow CSV block (one batch) [bytes]
+# pyarrow CSV block (one batch) [bytes]: pyarrow's default. 16 MiB blocks made the first read
+# of a process 1.5-3x slower at 100k rows (fresh buffers to fault in) and were no faster at 1M.
+_CSV_BLOCK_BYTES = 1 << 20
 _PARQUET_BATCH_ROWS = 1 << 20  # rows per Parquet batch
 _SNIFF_BYTES = 4096
 
