@@ -136,7 +136,10 @@ def steering_control(
     flat_y, flat_heading, flat_speed = (
         np.ravel(np.asarray(a, np.float64)) for a in (y, heading, speed)
     )
-    offset = np.broadcast_to(np.asarray(heading_offset_rad, np.float64), shape).ravel()
+    if isinstance(heading_offset_rad, np.ndarray) and heading_offset_rad.shape == flat_y.shape:
+        offset = heading_offset_rad  # the engine's flat per-vehicle offsets: no broadcast
+    else:
+        offset = np.broadcast_to(np.asarray(heading_offset_rad, np.float64), shape).ravel()
     target = np.ravel(np.asarray(target_lane, np.int64))
     heading_command = np.arcsin(_steering_lateral(flat_y, flat_speed, target, lane_width_m))
     slip_angle = np.arcsin(_steering_heading(heading_command, flat_heading, flat_speed, offset))
