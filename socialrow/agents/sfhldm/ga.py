@@ -20,9 +20,12 @@ and children (elitism). The fitness is deterministic (fixed seeds, deterministic
 parents are not re-evaluated and the best fitness never decreases.
 
 :class:`EnvFitness` measures an actor in the env (:mod:`socialrow.agents.sfhldm.fitness`);
-any callable ``actor -> Fitness | float`` works (tests use a quadratic). With
-``num_actors > 0`` evotorch spreads the evaluations over Ray actors (ray must be installed);
-otherwise they run in-process, one after the other.
+any callable ``actor -> Fitness | float`` works (tests use a quadratic). A fitness function
+with a ``batch(actors) -> list[Fitness]`` method scores a whole population at once:
+:meth:`EnvFitness.batch` runs every individual's episodes on one ``vector_env`` of
+``population × fitness_episodes`` worlds (the same values as one actor at a time, ~2.8× less
+CPU for 10 individuals). With ``num_actors > 0`` evotorch spreads the evaluations over Ray
+actors (ray must be installed), each scoring its share the same way.
 
 Interleaved ERL (:meth:`Evolution.inject`): the TD3 actor replaces the worst individual (and
 is evaluated), then evolution goes on.
@@ -30,10 +33,11 @@ is evaluated), then evolution goes on.
 
 from __future__ import annotations
 
+import copy
 import functools
 import importlib.util
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from typing import Any
 
 import torch
@@ -45,7 +49,13 @@ from torch import nn
 from socialrow.agents.sfhldm.config import GAConfig, NetworkConfig
 from socialrow.agents.sfhldm.fitness import TERMS, Fitness, fitness
 from socialrow.agents.sfhldm.networks import Actor, actor_vector, load_actor_vector
-from socialrow.agents.sfhldm.rollout import attach_intention, policy_of, run_episodes
+from socialrow.agents.sfhldm.rollout import (
+    attach_intention,
+    attach_intention_per_world,
+    policy_of,
+    run_episodes,
+    run_episodes_batched,
+)
 
 FitnessFunction = Callable[[nn.Module], "Fitness | float"]
 """Scores an actor; larger is better."""
@@ -73,6 +83,7 @@ class EnvFitness:
         self.config = config
         self.intention_checkpoint = intention_checkpoint
         self._env: Any = None
+        self._worlds: dict[int, Any] = {}
 
     def _make_env(self) -> Any:
         from pathlib import Path
@@ -97,9 +108,35 @@ class EnvFitness:
         )
         return fitness(results, cfg.weights, self._env.config.reward.v_ref_mps)
 
+    def batch(self, actors: Sequence[nn.Module]) -> list[Fitness]:
+        """The fitness of several actors at once: all their episodes on one
+        :func:`~socialrow.envs.vector_env` of ``len(actors) × fitness_episodes`` worlds
+        (:func:`~socialrow.agents.sfhldm.rollout.run_episodes_batched`), the same values as
+        calling this object on each actor."""
+        cfg = self.config
+        seeds = list(range(cfg.fitness_seed, cfg.fitness_seed + cfg.fitness_episodes))
+        worlds = self._worlds.get(len(actors))
+        if worlds is None:
+            from pathlib import Path
+
+            from socialrow.envs import vector_env
+
+            worlds = vector_env(len(actors) * len(seeds), **self.env_options)
+            path = self.intention_checkpoint
+            attach_intention_per_world(
+                worlds, Path(path) if path and self.network.use_intention else None
+            )
+            self._worlds = {len(actors): worlds}  # one size at a time (population, inject)
+        per_actor = run_episodes_batched(
+            worlds, [policy_of(a) for a in actors], seeds, self.network
+        )
+        v_ref = worlds.config.reward.v_ref_mps
+        return [fitness(results, cfg.weights, v_ref) for results in per_actor]
+
     def __getstate__(self) -> dict[str, Any]:
         state = self.__dict__.copy()
         state["_env"] = None
+        state["_worlds"] = {}
         return state
 
 
@@ -191,6 +228,21 @@ class ActorProblem(Problem):
     def load_genome(self, actor: nn.Module, genome: torch.Tensor) -> None:
         """Write a genome into an actor's weights (in place)."""
         load_actor_vector(actor, torch.as_tensor(genome) * self.scale)
+
+    def _evaluate_batch(self, batch: SolutionBatch) -> None:
+        """All solutions at once when the fitness function scores batches (``batch``
+        method, e.g. :meth:`EnvFitness.batch`), else one by one."""
+        scorer = getattr(self._fitness_fn, "batch", None)
+        if scorer is None or len(batch) == 0:
+            super()._evaluate_batch(batch)
+            return
+        actors = []
+        for values in batch.access_values(keep_evals=True):
+            actor = copy.deepcopy(self._template)
+            self.load_genome(actor, torch.as_tensor(values))
+            actors.append(actor)
+        for solution, result in zip(batch, scorer(actors), strict=True):
+            solution.set_evals(result.value, list(result.terms()))
 
     def _evaluate(self, solution: Solution) -> None:
         self.load_genome(self._template, torch.as_tensor(solution.values))

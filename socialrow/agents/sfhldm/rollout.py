@@ -8,7 +8,7 @@ during training. A *policy* maps a batch of encoded histories ``(B, H, D)`` to a
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -17,7 +17,7 @@ import numpy as np
 import torch
 
 from socialrow.agents.sfhldm.config import NetworkConfig
-from socialrow.agents.sfhldm.history import ObservationHistory
+from socialrow.agents.sfhldm.history import BatchedHistory, ObservationHistory, encode_observation
 from socialrow.agents.sfhldm.networks import decode_action
 
 Policy = Callable[[np.ndarray], np.ndarray]
@@ -103,6 +103,22 @@ def attach_intention(env: Any, checkpoint: Path | None) -> None:
     )
 
 
+def attach_intention_per_world(worlds: Any, checkpoint: Path | None) -> None:
+    """One intention attachment per world of a ``VectorEnv`` (each keeps its own vehicles'
+    histories), all sharing the one model loaded from ``checkpoint`` (None: leave zeros)."""
+    if checkpoint is None:
+        return
+    from socialrow.intention.attach import IntentionAttachment
+    from socialrow.intention.train import load_checkpoint
+
+    model = load_checkpoint(checkpoint)
+    cfg = worlds.config
+    for episode in worlds.episodes:
+        episode.intention = IntentionAttachment(
+            model, dt_s=cfg.dt_s, lane_width_m=cfg.lane_width_m, lanes_count=cfg.lanes_count
+        )
+
+
 def run_episodes(
     env: Any,
     policy: Policy,
@@ -174,6 +190,111 @@ def run_episodes(
                     offroad=bool(info["offroad"]),
                     arrived=bool(info["arrived"]),
                     metrics=metrics,
+                )
+            )
+    return results
+
+
+def run_episodes_batched(
+    worlds: Any,
+    policies: Sequence[Policy],
+    seeds: Sequence[int],
+    network: NetworkConfig,
+) -> list[list[EpisodeResult]]:
+    """:func:`run_episodes` of several policies at once, on one
+    :class:`~socialrow.envs.vectorized.VectorEnv` of ``len(policies) × len(seeds)`` worlds.
+
+    World ``p·E + e`` runs policy ``p`` on traffic seed ``seeds[e]``; each world's first
+    episode is kept (later ones, after the auto-reset, are ignored until every world is done).
+    Each policy sees exactly the batches :func:`run_episodes` gives it (the active agents of
+    one world at a time), so the results are those of :func:`run_episodes` on
+    ``parallel_env(engine="vectorized")`` — the highway-env engine's episodes — while the
+    worlds of all policies step together.
+
+    Args:
+        worlds: a ``VectorEnv`` with ``len(policies) · len(seeds)`` worlds (full metrics layer:
+            the SCE return needs r_d and the episode metrics).
+        policies: the policies.
+        seeds: traffic seeds, one episode each per policy.
+        network: the policies' network configuration (all alike).
+
+    Returns:
+        Per policy, one result per agent and episode, episode-major (as :func:`run_episodes`).
+    """
+    n_pol, n_ep, n_agents = len(policies), len(seeds), worlds.n_agents
+    n_worlds = n_pol * n_ep
+    if worlds.num_worlds != n_worlds:
+        raise ValueError(f"{worlds.num_worlds} worlds for {n_pol} policies × {n_ep} seeds")
+    if not worlds.metrics:
+        raise ValueError("fitness episodes need the metrics layer (vector_env metrics=True)")
+    cfg = worlds.config
+    dt = cfg.dt_s
+    obs, info = worlds.reset(seeds=[int(seeds[e]) for _ in range(n_pol) for e in range(n_ep)])
+    shape = (n_worlds, n_agents)
+    history = BatchedHistory(n_worlds * n_agents, network.history_length, network.observation_dim)
+    running = np.ones(shape, dtype=bool)  # the agent's first episode goes on
+    ret, shortfall = np.zeros(shape), np.zeros(shape)
+    steps = np.zeros(shape, dtype=np.int64)
+    speeds: list[list[list[float]]] = [[[] for _ in range(n_agents)] for _ in range(n_worlds)]
+    outcome = {k: np.zeros(shape, dtype=bool) for k in ("crashed", "offroad", "arrived")}
+    metrics: dict[tuple[int, int], dict[str, float]] = {}
+    maneuver = np.ones(shape, dtype=np.int64)
+    control = np.zeros((*shape, 2))
+    step = 0
+    while running.any():
+        if step % network.decision_steps == 0:
+            encoded = encode_observation(obs, network.use_intention, network.features)
+            flat = encoded.reshape(n_worlds * n_agents, -1)
+            slots = np.flatnonzero(running)
+            if step == 0:
+                history.restart(slots, flat[slots])
+            else:
+                history.rows[slots] = history.pushed(slots, flat[slots])
+            for w in range(n_worlds):
+                agents = np.flatnonzero(running[w])
+                if agents.size == 0:
+                    continue
+                batch = history.rows[w * n_agents + agents]
+                m, c = decode_action(torch.as_tensor(policies[w // n_ep](batch)))
+                maneuver[w, agents] = m.numpy()
+                control[w, agents] = c.numpy()
+        step += 1
+        obs, reward, _, _, info = worlds.step({"maneuver": maneuver, "control": control})
+        live = running & info["active"]
+        ret[live] += reward[live]
+        steps[live] += 1
+        ttc = info["ttc_s"]
+        finite = np.isfinite(ttc)
+        gap = np.where(finite, np.maximum(0.0, (3.5 - np.where(finite, ttc, 0.0)) / 3.5), 0.0)
+        shortfall[live] += gap[live]
+        for w, a in zip(*np.nonzero(live), strict=True):
+            speeds[w][a].append(float(info["speed_mps"][w, a]))
+        for key, flags in outcome.items():
+            flags[live] = info[key][live].astype(bool)
+        for ended in info["episodes"]:
+            w, a = int(ended["world"]), worlds.agent_names.index(ended["agent"])
+            if running[w, a]:
+                metrics[(w, a)] = {k: float(v) for k, v in ended["metrics"].as_dict().items()}
+                running[w, a] = False
+    results: list[list[EpisodeResult]] = [[] for _ in range(n_pol)]
+    for w in range(n_worlds):
+        for a in range(n_agents):
+            v = np.asarray(speeds[w][a])
+            accel = np.diff(v) / dt
+            jerk = np.abs(np.diff(accel)) / dt
+            results[w // n_ep].append(
+                EpisodeResult(
+                    sce_return=float(ret[w, a]),
+                    steps=int(steps[w, a]),
+                    driven_s=int(steps[w, a]) * dt,
+                    planned_s=cfg.duration_s,
+                    avg_speed_mps=float(v.mean()) if len(v) else 0.0,
+                    mean_ttc_shortfall=float(shortfall[w, a]) / max(int(steps[w, a]), 1),
+                    mean_abs_jerk_mps3=float(jerk.mean()) if len(jerk) else 0.0,
+                    crashed=bool(outcome["crashed"][w, a]),
+                    offroad=bool(outcome["offroad"][w, a]),
+                    arrived=bool(outcome["arrived"][w, a]),
+                    metrics=metrics[(w, a)],
                 )
             )
     return results

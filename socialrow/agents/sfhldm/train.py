@@ -53,6 +53,7 @@ from socialrow.agents.sfhldm.networks import Actor, decode_action
 from socialrow.agents.sfhldm.rollout import (
     EpisodeResult,
     attach_intention,
+    attach_intention_per_world,
     policy_of,
     resolve_intention,
     run_episodes,
@@ -100,20 +101,6 @@ def _changed_fields(old: Any, new: Any, prefix: str = "") -> set[str]:
         else:
             out |= _changed_fields(old[key], new[key], name)
     return out
-
-
-def _attach_intention_per_world(worlds: Any, checkpoint: Path) -> None:
-    """One intention attachment per world (each keeps its own vehicles' histories), all
-    sharing the one model loaded from ``checkpoint``."""
-    from socialrow.intention.attach import IntentionAttachment
-    from socialrow.intention.train import load_checkpoint
-
-    model = load_checkpoint(checkpoint)
-    cfg = worlds.config
-    for episode in worlds.episodes:
-        episode.intention = IntentionAttachment(
-            model, dt_s=cfg.dt_s, lane_width_m=cfg.lane_width_m, lanes_count=cfg.lanes_count
-        )
 
 
 def agent_checkpoint_config(config: TrainConfig, intention: Path | None) -> dict[str, Any]:
@@ -250,7 +237,7 @@ class _Trainer:
             **options,
         )
         if self.intention is not None:
-            _attach_intention_per_world(worlds, self.intention)
+            attach_intention_per_world(worlds, self.intention)
         eval_env = parallel_env(**{**options, "n_agents": 1})
         attach_intention(eval_env, self.intention)
         next_eval = (

@@ -46,6 +46,7 @@ reset first with ``seed + b`` and then without a seed.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import Any
 
 import gymnasium
@@ -120,17 +121,26 @@ class VectorEnv:
         if model is not None:
             self._lean_synced = False  # the observations need the per-world snapshots now
 
-    def reset(self, seed: int | None = None) -> tuple[np.ndarray, dict[str, Any]]:
-        """Spawn every world afresh; world b from ``seed + b`` (default: the constructor's).
+    def reset(
+        self, seed: int | None = None, seeds: Sequence[int] | None = None
+    ) -> tuple[np.ndarray, dict[str, Any]]:
+        """Spawn every world afresh; world b from ``seed + b`` (default: the constructor's
+        seed), or from ``seeds[b]`` when given (e.g. the same traffic seeds for many policies).
 
         Returns:
             ``(obs, info)`` as in the module docstring (``info["active"]`` all True).
+
+        Raises:
+            ValueError: when ``seeds`` does not hold one seed per world.
         """
-        base = seed if seed is not None else self._seed
-        self._rngs = []
-        for b in range(self.num_worlds):
-            rng, _ = gymnasium.utils.seeding.np_random(None if base is None else base + b)
-            self._rngs.append(rng)
+        if seeds is not None:
+            if len(seeds) != self.num_worlds:
+                raise ValueError(f"seeds holds {len(seeds)} seeds for {self.num_worlds} worlds")
+            world_seeds: list[int | None] = [int(s) for s in seeds]
+        else:
+            base = seed if seed is not None else self._seed
+            world_seeds = [None if base is None else base + b for b in range(self.num_worlds)]
+        self._rngs = [gymnasium.utils.seeding.np_random(s)[0] for s in world_seeds]
         obs = self._zeros_obs()
         info = self._empty_info()
         if self.metrics:

@@ -108,3 +108,61 @@ def test_fitness_terms() -> None:
     assert weighted.value == pytest.approx(1.0)
     with pytest.raises(ValueError):
         FitnessWeights(safety=0, efficiency=0, comfort=0, sce=0)
+
+
+def test_batched_env_fitness_equals_one_actor_at_a_time() -> None:
+    """All individuals' episodes on one vector_env give each individual exactly the fitness of
+    its own episodes in the vectorized engine's PettingZoo env, and to 1e-9 that of the
+    highway-env engine (whose polygon rotation in collision impacts runs through BLAS and can
+    differ in the last bit)."""
+    from socialrow.agents.sfhldm.config import NetworkConfig
+    from socialrow.agents.sfhldm.ga import EnvFitness
+    from socialrow.agents.sfhldm.networks import Actor
+    from socialrow.agents.sfhldm.rollout import policy_of, run_episodes
+    from socialrow.envs import parallel_env
+
+    network = NetworkConfig()
+    config = GAConfig(fitness_episodes=2, fitness_duration_s=4.0)
+    options = {"density": "high", "n_agents": 2, "observed_vehicles": network.observed_vehicles}
+    actors = []
+    for seed in range(3):
+        torch.manual_seed(seed)
+        actors.append(Actor(network))
+    batched = EnvFitness(options, network, config).batch(actors)
+    env = parallel_env(engine="vectorized", **options, duration_s=config.fitness_duration_s)
+    seeds = range(config.fitness_seed, config.fitness_seed + config.fitness_episodes)
+    v_ref = env.config.reward.v_ref_mps
+    exact = [
+        fitness(run_episodes(env, policy_of(a), seeds, network), config.weights, v_ref)
+        for a in actors
+    ]
+    assert batched == exact
+    stock = [EnvFitness(options, network, config)(actor) for actor in actors]
+    for mine, theirs in zip(batched, stock, strict=True):
+        assert mine.terms() == pytest.approx(theirs.terms(), rel=1e-9, abs=1e-12)
+    assert len({f.value for f in batched}) == len(actors)  # the actors drive differently
+
+
+def test_problem_evaluates_a_population_through_the_batch_scorer() -> None:
+    calls: list[int] = []
+
+    class Batched:
+        def __call__(self, net: nn.Module) -> float:
+            raise AssertionError("one by one although a batch scorer exists")
+
+        def batch(self, nets: list[nn.Module]) -> list[object]:
+            calls.append(len(nets))
+            from socialrow.agents.sfhldm.fitness import Fitness
+
+            return [Fitness(_quadratic(n), 0.0, 0.0, 0.0, 0.0) for n in nets]
+
+    config = GAConfig(population=6, generations=0, tournament_size=2)
+    evolution = Evolution(ActorProblem(_tiny, Batched(), seed=0), config)  # type: ignore[arg-type]
+    evolution.step()
+    assert calls and calls[0] == 6  # the whole initial population in one call
+    values = evolution.population.access_values(keep_evals=True)
+    evals = evolution.population.access_evals()[:, 0]
+    for v, e in zip(values, evals, strict=True):
+        net = _tiny()
+        torch.nn.utils.vector_to_parameters(v * evolution.problem.scale, net.parameters())
+        assert float(e) == pytest.approx(_quadratic(net), rel=1e-6)

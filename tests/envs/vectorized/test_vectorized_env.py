@@ -318,3 +318,14 @@ def test_vector_env_batched_outputs_equal_the_per_world_path_exactly() -> None:
             else:
                 np.testing.assert_array_equal(info_b[key], info_p[key], err_msg=f"{key} {step}")
     assert finished >= 12  # 3 s episodes: every world reset a few times
+
+
+def test_vector_env_reset_with_one_seed_per_world() -> None:
+    venv = vector_env(num_worlds=3, n_agents=2, density="high")
+    obs, _ = venv.reset(seeds=[5, 5, 9])
+    assert np.array_equal(obs[0], obs[1])  # the same traffic seed, the same world
+    assert not np.array_equal(obs[0], obs[2])
+    single, _ = vector_env(num_worlds=1, n_agents=2, density="high", seed=9).reset()
+    assert np.array_equal(obs[2], single[0])
+    with pytest.raises(ValueError, match="2 seeds for 3 worlds"):
+        venv.reset(seeds=[1, 2])
