@@ -91,10 +91,15 @@ def _direction_centres(
     from scipy.signal import find_peaks
 
     # Real arithmetic throughout (complex exponentials of every row cost 4× as much), and
-    # cos 2θ = 2cos²θ − 1, sin 2θ = 2 sinθ cosθ from the one cos/sin pass.
+    # cos 2θ = 2cos²θ − 1, sin 2θ = 2 sinθ cosθ from the one cos/sin pass. The sums are
+    # NumPy's pairwise ones, not np.dot: BLAS's dot runs on every core above 10,000 rows
+    # (its sum then depends on the core count) and its idle threads spin for a while after,
+    # which cost ~45 ms of CPU per 100k-row score on two cores, as much as scoring itself.
     cos_h, sin_h = np.cos(heading), np.sin(heading)
     wc, ws = weight * cos_h, weight * sin_h
-    z2 = complex(2.0 * np.dot(wc, cos_h) - float(weight.sum()), 2.0 * np.dot(ws, cos_h))
+    z2 = complex(
+        2.0 * float((wc * cos_h).sum()) - float(weight.sum()), 2.0 * float((ws * cos_h).sum())
+    )
     del cos_h, sin_h
     ref = float(np.angle(z2) / 2.0) if abs(z2) > 1e-9 * max(float(weight.sum()), 1.0) else 0.0
     nbins = _DIRECTION_BINS
