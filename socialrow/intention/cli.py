@@ -207,6 +207,13 @@ def dataset(
     horizon_s: Annotated[float, typer.Option(help="Label horizon after the window (s).")] = 2.0,
     stride_s: Annotated[float, typer.Option(help="Spacing of window ends (s).")] = 0.2,
     test_fraction: Annotated[float, typer.Option(help="Share of episodes held out.")] = 0.2,
+    engine: Annotated[
+        str,
+        typer.Option(
+            help="Traffic engine for --source env: vectorized (all episodes of a density at "
+            "once) or highway-env (one after the other; the same rows)."
+        ),
+    ] = "vectorized",
 ) -> None:
     """Record traffic, cut labelled windows, split 8:2 by episode, balance, write Parquet."""
     from socialrow.intention.dataset import DatasetConfig, DatasetError, WindowConfig, build_dataset
@@ -229,6 +236,7 @@ def dataset(
                 seed=seed,
                 windows=windows,
                 test_fraction=test_fraction,
+                engine=engine,
             )
             from socialrow.envs import parse_density
 

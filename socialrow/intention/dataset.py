@@ -138,6 +138,10 @@ class DatasetConfig:
     """A step longer than this is a recycling teleport: the track is cut there [m]."""
     agent: str = "idm"
     """Driver of the env's one controlled vehicle (it is traffic too, but never a target)."""
+    engine: str = "vectorized"
+    """Traffic engine: ``vectorized`` runs all episodes of a density at once on
+    :func:`socialrow.envs.vector_env` (the same trajectories, tested equal), ``highway-env``
+    one ``parallel_env`` episode after the other."""
 
     def __post_init__(self) -> None:
         if not self.total_s > 0 or not self.episode_s > 0:
@@ -148,6 +152,8 @@ class DatasetConfig:
             raise ValueError(f"test_fraction must be in (0, 1), got {self.test_fraction}")
         if self.episode_s <= self.windows.lookback_s + self.windows.horizon_s:
             raise ValueError("episode_s must exceed lookback_s + horizon_s")
+        if self.engine not in ("vectorized", "highway-env"):
+            raise ValueError(f"engine must be vectorized or highway-env, not {self.engine!r}")
 
     @property
     def episodes(self) -> int:
@@ -798,6 +804,8 @@ def record_env(config: DatasetConfig, progress: ProgressCallback | None = None) 
     Returns:
         The rows of all episodes; ``scene == episode == k``.
     """
+    if config.engine == "vectorized":
+        return _record_vectorized(config, progress)
     from socialrow.agents import load
     from socialrow.envs import parallel_env, parse_density
     from socialrow.envs.vehicles import AgentVehicle
@@ -841,6 +849,101 @@ def record_env(config: DatasetConfig, progress: ProgressCallback | None = None) 
     return Frames.concatenate(parts)
 
 
+def _record_vectorized(config: DatasetConfig, progress: ProgressCallback | None) -> Frames:
+    """:func:`record_env` on the vectorized engine: the episodes of each density as the worlds
+    of one ``vector_env`` (``metrics=False``: the recording needs no A_ROW layer), world ``b``
+    seeded as its episode, each world's first episode recorded (a world's last step is read
+    before its auto-reset). Vehicles are followed by their world slot, as by object identity
+    on the highway-env engine."""
+    total = config.episodes
+    by_density: dict[str | float, list[int]] = {}
+    for k in range(total):
+        by_density.setdefault(config.densities[k % len(config.densities)], []).append(k)
+    parts: dict[int, Frames] = {}
+    for density, episodes in by_density.items():
+        for k, frames in _record_worlds(config, density, episodes):
+            parts[k] = frames
+            if progress is not None:
+                progress("episodes", len(parts), total)
+    return Frames.concatenate([parts[k] for k in range(total)])
+
+
+_Rows = tuple[list[int], np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]
+"""The arguments of :meth:`_EpisodeRecorder.record_arrays`."""
+
+
+def _world_rows(state: Any, b: int) -> _Rows:
+    """The vehicles on the road in world ``b`` of a ``WorldState``, in road (slot) order."""
+    slots = np.flatnonzero(state.alive[b])
+    return (
+        slots.tolist(),
+        np.stack([state.x[b, slots], state.y[b, slots]], axis=1),
+        state.heading[b, slots],
+        state.speed[b, slots],
+        state.lane[b, slots],
+        ~state.is_agent[b, slots],
+    )
+
+
+def _record_worlds(
+    config: DatasetConfig, density: str | float, episodes: list[int]
+) -> Iterator[tuple[int, Frames]]:
+    """The episodes ``episodes`` (all at ``density``) on one ``vector_env``; yields
+    ``(episode, frames)`` as each world finishes."""
+    from socialrow.agents import load
+    from socialrow.envs import parse_density, vector_env
+    from socialrow.envs.vehicles import AgentVehicle
+
+    n = len(episodes)
+    worlds = vector_env(
+        n,
+        n_agents=1,
+        density=density,
+        metrics=False,
+        duration_s=config.episode_s,
+        route_length_m=1e9,
+        lanes_count=config.lanes_count,
+        dt_s=config.windows.dt_s,
+    )
+    state = worlds.world.state
+    last: dict[int, _Rows] = {}
+    worlds.on_world_done = lambda b: last.__setitem__(b, _world_rows(state, b))
+    observations, info = worlds.reset(seeds=[config.seed + k for k in episodes])
+    agents = [load(config.agent) for _ in episodes]
+    recorders = []
+    for b, k in enumerate(episodes):
+        agents[b].reset(config.seed + k)
+        recorder = _EpisodeRecorder(
+            episode=k,
+            dt_s=config.windows.dt_s,
+            lane_width_m=worlds.config.lane_width_m,
+            lanes_count=config.lanes_count,
+            teleport_m=config.teleport_m,
+            density_veh_km=float(parse_density(density)),
+            agent_type=AgentVehicle,
+        )
+        recorder.record_arrays(*_world_rows(state, b))
+        recorders.append(recorder)
+    running = np.ones(n, dtype=bool)
+    maneuver = np.ones((n, 1), dtype=np.int64)
+    control = np.zeros((n, 1, 2))
+    keys = [key for key in info if np.ndim(info[key]) == 2]  # the per-agent info values
+    while running.any():
+        live = np.flatnonzero(running).tolist()
+        for b in live:
+            action = agents[b].act(observations[b, 0], {key: info[key][b, 0] for key in keys})
+            maneuver[b, 0] = int(action["maneuver"])
+            control[b, 0] = np.asarray(action["control"], dtype=np.float64)
+        observations, _, _, _, info = worlds.step({"maneuver": maneuver, "control": control})
+        for b in live:
+            if info["reset"][b]:
+                recorders[b].record_arrays(*last[b])
+                running[b] = False
+                yield episodes[b], recorders[b].frames()
+            else:
+                recorders[b].record_arrays(*_world_rows(state, b))
+
+
 class _EpisodeRecorder:
     """Accumulates the rows of one env episode, cutting tracks at teleports."""
 
@@ -864,18 +967,36 @@ class _EpisodeRecorder:
         self._rows: list[np.ndarray] = []
 
     def record(self, vehicles: list[Any]) -> None:
+        """One step of highway-env vehicle objects (followed by object identity)."""
         n = len(vehicles)
-        pos = np.array([v.position for v in vehicles], dtype=np.float64).reshape(n, 2)
-        heading = np.array([v.heading for v in vehicles], dtype=np.float64)
+        self.record_arrays(
+            [id(v) for v in vehicles],
+            np.array([v.position for v in vehicles], dtype=np.float64).reshape(n, 2),
+            np.array([v.heading for v in vehicles], dtype=np.float64),
+            np.array([v.speed for v in vehicles], dtype=np.float64),
+            np.array([v.lane_index[2] for v in vehicles], dtype=np.int64),
+            np.array([not isinstance(v, self.agent_type) for v in vehicles], dtype=bool),
+        )
+
+    def record_arrays(
+        self,
+        keys: list[int],
+        pos: np.ndarray,
+        heading: np.ndarray,
+        speed: np.ndarray,
+        lane: np.ndarray,
+        target: np.ndarray,
+    ) -> None:
+        """One step of N vehicles in road order: ``keys`` identify vehicles across steps (an
+        object's id, a world slot), ``pos`` ``(N, 2)`` [m], ``heading`` [rad] (wrapped here),
+        ``speed`` [m/s], ``lane`` ids, ``target`` whether windows are cut for it."""
+        n = len(keys)
         heading = (heading + np.pi) % (2 * np.pi) - np.pi
-        speed = np.array([v.speed for v in vehicles], dtype=np.float64)
-        lane = np.array([v.lane_index[2] for v in vehicles], dtype=np.int64)
-        target = np.array([not isinstance(v, self.agent_type) for v in vehicles])
         track = np.empty(n, np.int64)
         previous = np.zeros((n, 3))
         fresh = np.ones(n, bool)
-        for k, v in enumerate(vehicles):
-            prev = self._last.get(id(v))
+        for k, key in enumerate(keys):
+            prev = self._last.get(key)
             jump = prev is not None and math.hypot(pos[k, 0] - prev[1], pos[k, 1] - prev[2])
             if prev is None or jump > self.teleport_m:
                 track[k] = self._next_track
@@ -888,8 +1009,8 @@ class _EpisodeRecorder:
             pos[:, 0], pos[:, 1], heading, speed, previous, fresh, self.dt_s
         )
         self._last = {
-            id(v): (int(track[k]), float(pos[k, 0]), float(pos[k, 1]), float(speed[k]))
-            for k, v in enumerate(vehicles)
+            key: (int(track[k]), float(pos[k, 0]), float(pos[k, 1]), float(speed[k]))
+            for k, key in enumerate(keys)
         }
         rows = np.empty((n, 11))
         rows[:, 0] = self._step

@@ -81,3 +81,21 @@ def test_index_path_equals_materialising_everything(frames: Frames) -> None:
         for name in ("regions", "ego", "label", "episode", "track", "end_step"):
             np.testing.assert_array_equal(getattr(a, name), getattr(b, name), name)
     assert direct.metadata == light.metadata
+
+
+def test_vectorized_recording_equals_the_highway_env_engine() -> None:
+    """Episodes of several densities batched on vector_env record the very rows one
+    parallel_env episode after the other records (same tracks, positions, lanes, targets)."""
+    base = dict(
+        total_s=24, episode_s=4, densities=("low", "high", 120.0),
+        windows=WindowConfig(lookback_s=1.0, horizon_s=1.0, stride_s=0.5), seed=3,
+    )  # fmt: skip
+    fast = record_env(DatasetConfig(**base, engine="vectorized"))  # type: ignore[arg-type]
+    stock = record_env(DatasetConfig(**base, engine="highway-env"))  # type: ignore[arg-type]
+    assert len(np.unique(fast.episode)) == 6 and len(fast) == len(stock)
+    for f in dataclasses.fields(Frames):
+        np.testing.assert_allclose(
+            getattr(fast, f.name), getattr(stock, f.name), rtol=0, atol=1e-9, err_msg=f.name
+        )
+    with pytest.raises(ValueError, match="engine must be"):
+        DatasetConfig(engine="sumo")

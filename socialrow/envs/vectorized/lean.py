@@ -207,4 +207,5 @@ class LeanOutputs:
             "progress_m": s.x[bw, slots] - self.start_x,
             "crashed": s.crashed[bw, slots].astype(np.float64),
             "offroad": (~arrays["on_road"][bw, slots]).astype(np.float64),
+            "lanes_count": np.full(slots.shape, float(w.lanes_count)),
         }

@@ -46,7 +46,7 @@ reset first with ``seed + b`` and then without a seed.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import Any
 
 import gymnasium
@@ -97,6 +97,10 @@ class VectorEnv:
         self._rngs: list[np.random.Generator] = []
         self._lean_synced = False
         """Whether :attr:`lean` follows every world (metrics=True without intention model)."""
+        self.on_world_done: Callable[[int], None] | None = None
+        """Called with ``b`` when world ``b`` has finished, before its auto-reset: its
+        :attr:`world` state is still the last step's (finished agents off the road), as
+        ``parallel_env``'s ``env.road`` after the step that ended the episode."""
         bound = np.array([STEERING_BOUND_RAD, ACCELERATION_BOUND_MPS2], dtype=np.float32)
         self.single_observation_space = spaces.Box(
             -np.inf, np.inf, (1 + config.observed_vehicles, N_FEATURES), np.float32
@@ -214,6 +218,7 @@ class VectorEnv:
             if not episode.agents:
                 info["final_obs"][b] = obs[b]
                 info["reset"][b] = True
+                self._world_done(b)
                 self._reset_world(b, obs, None)
         return obs, reward, terminated, truncated, info
 
@@ -263,6 +268,7 @@ class VectorEnv:
             info["final_obs"][done_worlds] = obs[done_worlds]
             info["reset"] = done_worlds
             for b in np.nonzero(done_worlds)[0].tolist():
+                self._world_done(b)
                 self._reset_world(b, obs, None)
                 lean.reset_world(b)
             lean.observe(done_worlds)
@@ -293,11 +299,16 @@ class VectorEnv:
             info["final_obs"][done] = obs[done]
             info["reset"] = done
             for b in np.nonzero(done)[0].tolist():
+                self._world_done(b)
                 world.reset_world(b, self._rngs[b])
                 lean.reset_world(b)
             fresh = lean.observe(done)
             obs[done] = fresh["obs"][done]
         return obs, out["reward"], out["terminated"], out["truncated"], info
+
+    def _world_done(self, b: int) -> None:
+        if self.on_world_done is not None:
+            self.on_world_done(b)
 
     def _reset_world(self, b: int, obs: np.ndarray, info: dict[str, Any] | None) -> None:
         self.world.reset_world(b, self._rngs[b])
