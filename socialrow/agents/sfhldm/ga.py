@@ -126,7 +126,7 @@ class EnvFitness:
             attach_intention_per_world(
                 worlds, Path(path) if path and self.network.use_intention else None
             )
-            self._worlds = {len(actors): worlds}  # one size at a time (population, inject)
+            self._worlds[len(actors)] = worlds  # by size: the population's, an injection's
         per_actor = run_episodes_batched(
             worlds, [policy_of(a) for a in actors], seeds, self.network
         )
