@@ -15,10 +15,11 @@ each batch costs a fixed number of NumPy calls, whatever its number of frames:
   by run-length encoding each pair's consecutive frames; events still open at the batch's last
   frame are carried into the next batch. A new event is attributed from the pair's geometry at
   the previous frame (the batch keeps the previous batch's last frame for its first one).
-* :class:`BatchEpisodeRecorder` finds every frame's same-lane leaders with one sort over
-  ``(frame, lane, s)`` and accumulates each vehicle's sums, minima and lane changes in one
-  compiled pass over the rows (:func:`~socialrow.metrics.kernels.record_samples`), carrying
-  each vehicle's last sample across batches.
+* :class:`BatchEpisodeRecorder` finds every frame's same-lane leaders in one compiled pass
+  (:func:`~socialrow.metrics.kernels.lane_leaders`: rows by lane, then ``s``) and
+  accumulates each vehicle's sums, minima and lane changes in one compiled pass over the rows
+  (:func:`~socialrow.metrics.kernels.record_samples`), carrying each vehicle's last sample
+  across batches.
 
 **Equivalence.** For the same frames (per step: one frame's rows in the same order) both give
 what the per-step classes give: the same events — pairs, kinds, responsible ids, start and end
@@ -52,7 +53,12 @@ from numpy.typing import NDArray
 
 from socialrow.metrics.arow import ArowBoxes, ArowConfig
 from socialrow.metrics.geometry import FloatArray, IntArray
-from socialrow.metrics.kernels import arow_geometry, frame_overlaps, record_samples
+from socialrow.metrics.kernels import (
+    arow_geometry,
+    frame_overlaps,
+    lane_leaders,
+    record_samples,
+)
 from socialrow.metrics.overlap import DEGENERATE_AREA_M2, Bounds
 from socialrow.metrics.recorder import (
     _MAX_GAP_STEPS,
@@ -191,33 +197,14 @@ def _frame_lane_leaders(
 ) -> tuple[IntArray, FloatArray]:
     """:func:`~socialrow.metrics.headway._lane_leaders` of every frame at once: the same
     leaders and the same gap arithmetic (tested bit for bit), with lanes of different frames
-    kept apart and a cheaper sort.
+    kept apart.
 
-    ``_lane_leaders`` orders rows by ``np.lexsort((s, lane))``, stable; here the same order
-    comes from the dense rank of ``s`` (one unstable sort) and an unstable sort of the unique
-    integers ``(group · R + rank) · R + row``, about 3× faster on a batch.
+    ``_lane_leaders`` orders rows by ``np.lexsort((s, lane))``, stable; the compiled
+    :func:`~socialrow.metrics.kernels.lane_leaders` gives each frame that order with a
+    counting sort by lane and an insertion sort by ``s`` per lane (was a sort of the whole
+    batch's ``s`` and of ``(frame, lane, rank, row)`` keys, ~5 ms per 100k rows).
     """
-    n = lane.shape[0]
-    leader = np.full(n, -1, dtype=np.int64)
-    gap = np.full(n, np.inf)
-    if n < 2:
-        return leader, gap
-    span = max(int(lane.max()) + 1, 1)
-    group = np.where(lane >= 0, fidx * span + lane, -1) + 1  # >= 0; 0 = unknown lane
-    by_s = np.argsort(s)
-    s_sorted = s[by_s]
-    rank = np.empty(n, dtype=np.int64)  # dense rank of s: equal s, equal rank
-    rank[by_s] = np.cumsum(np.concatenate([[0], s_sorted[1:] != s_sorted[:-1]]))
-    if int(group.max()) < (2**62) // (n * n):
-        order = np.argsort((group * n + rank) * n + np.arange(n))  # unique keys
-    else:  # pragma: no cover - lane ids or frames beyond about 2**30
-        order = np.lexsort((s, group))
-    g_sorted = group[order]
-    follows = (g_sorted[:-1] == g_sorted[1:]) & (g_sorted[:-1] > 0)
-    fol, lead = order[:-1][follows], order[1:][follows]
-    leader[fol] = lead
-    gap[fol] = (s[lead] - 0.5 * length[lead]) - (s[fol] + 0.5 * length[fol])
-    return leader, gap
+    return lane_leaders(fidx, lane, s, length)
 
 
 def stable_argsort(values: IntArray) -> IntArray:

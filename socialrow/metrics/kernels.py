@@ -515,3 +515,89 @@ def _grow_float(a: FloatArray, cap: int) -> FloatArray:
     out = np.empty(cap, dtype=a.dtype)
     out[: a.shape[0]] = a
     return out
+
+
+@njit(cache=True)
+def lane_leaders(
+    fidx: IntArray, lane: IntArray, s: FloatArray, length: FloatArray
+) -> tuple[IntArray, FloatArray]:
+    """:func:`~socialrow.metrics.batch._frame_lane_leaders`: every row's same-lane leader in
+    its frame and the gap to it, frame by frame.
+
+    The order is ``_lane_leaders``' (lane, then ``s``, ties in row order): each frame's rows
+    of known lane are dealt into per-lane buckets in row order (a counting sort where the
+    frame's lane ids span little, else a stable merge sort by lane), and each bucket is
+    sorted stably by ``s`` (insertion sort, merge sort above 32 rows). The gap is the same
+    expression, ``(s[lead] - 0.5·length[lead]) - (s[fol] + 0.5·length[fol])``.
+
+    Args:
+        fidx: ``(R,)`` frame of each row, non-decreasing; ``lane`` ``(R,)`` (-1 unknown).
+        s: ``(R,)`` longitudinal coordinate [m]; ``length`` ``(R,)`` [m].
+
+    Returns:
+        ``(leader, gap)``: the leader's row (-1: none) and the gap [m] (inf: none).
+    """
+    n = lane.shape[0]
+    leader = np.full(n, -1, dtype=np.int64)
+    gap = np.full(n, np.inf)
+    order = np.empty(n, dtype=np.int64)  # a frame's rows by (lane, s)
+    a = 0
+    while a < n:
+        b = a + 1
+        while b < n and fidx[b] == fidx[a]:
+            b += 1
+        lo, hi, m = 0, -1, 0
+        for r in range(a, b):
+            ln = lane[r]
+            if ln >= 0:
+                if m == 0 or ln < lo:
+                    lo = ln
+                if m == 0 or ln > hi:
+                    hi = ln
+                m += 1
+        if m >= 2:
+            span = hi - lo + 1
+            if span <= 4 * m + 16:  # counting sort by lane (stable: rows in row order)
+                count = np.zeros(span + 1, dtype=np.int64)
+                for r in range(a, b):
+                    if lane[r] >= 0:
+                        count[lane[r] - lo + 1] += 1
+                for k in range(span):
+                    count[k + 1] += count[k]
+                for r in range(a, b):
+                    if lane[r] >= 0:
+                        k = lane[r] - lo
+                        order[a + count[k]] = r
+                        count[k] += 1
+            else:
+                rows = np.empty(m, dtype=np.int64)
+                k = 0
+                for r in range(a, b):
+                    if lane[r] >= 0:
+                        rows[k] = r
+                        k += 1
+                rows = rows[np.argsort(lane[rows], kind="mergesort")]
+                order[a : a + m] = rows
+            k0 = a
+            while k0 < a + m:  # each lane's bucket by s, stably
+                k1 = k0 + 1
+                while k1 < a + m and lane[order[k1]] == lane[order[k0]]:
+                    k1 += 1
+                if k1 - k0 <= 32:
+                    for k in range(k0 + 1, k1):
+                        r = order[k]
+                        j = k
+                        while j > k0 and s[order[j - 1]] > s[r]:
+                            order[j] = order[j - 1]
+                            j -= 1
+                        order[j] = r
+                else:
+                    bucket = order[k0:k1].copy()
+                    order[k0:k1] = bucket[np.argsort(s[bucket], kind="mergesort")]
+                for k in range(k0, k1 - 1):
+                    f, ld = order[k], order[k + 1]
+                    leader[f] = ld
+                    gap[f] = (s[ld] - 0.5 * length[ld]) - (s[f] + 0.5 * length[f])
+                k0 = k1
+        a = b
+    return leader, gap

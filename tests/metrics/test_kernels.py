@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import itertools
+
 import numpy as np
 import pytest
 
@@ -126,3 +128,31 @@ def test_frame_overlaps_equal_the_numpy_broad_and_narrow_phase(per_frame: int, s
     for a_ref, a_got in zip(ref, got, strict=True):
         assert a_ref[by_ref].tobytes() == a_got[by_got].tobytes()
     assert np.array_equal(_bounds(fps)[0], geo.footprint_bounds[0])
+
+
+@pytest.mark.parametrize("lanes", ["few", "sparse_ids", "one_crowded_lane"])
+def test_lane_leaders_equal_lane_leaders_per_frame(lanes: str) -> None:
+    """The counting-sort and merge-sort branches (sparse lane ids, buckets of more than 32
+    rows), ties in ``s`` and signed zeros: the leaders and gaps of ``_lane_leaders``."""
+    from socialrow.metrics.headway import _lane_leaders
+
+    rng = np.random.default_rng(3)
+    sizes = rng.integers(0, 200, 30)
+    starts = np.concatenate([[0], np.cumsum(sizes)])
+    fidx = np.repeat(np.arange(sizes.size), sizes)
+    n = fidx.size
+    if lanes == "few":
+        lane = rng.integers(-1, 5, n)
+    elif lanes == "sparse_ids":
+        lane = np.where(rng.uniform(size=n) < 0.1, -1, 3000 + 1000 * rng.integers(0, 6, n))
+    else:
+        lane = np.where(rng.uniform(size=n) < 0.9, 2, rng.integers(-1, 4, n))
+    s = rng.integers(-3, 12, n).astype(float)
+    s[s == 0] = np.where(rng.uniform(size=int((s == 0).sum())) < 0.5, -0.0, 0.0)
+    s[::2] += rng.uniform(0, 1, s[::2].size)
+    length = rng.uniform(3, 6, n)
+    leader, gap = kernels.lane_leaders(fidx, lane, s, length)
+    for a, b in itertools.pairwise(starts):
+        ref_leader, ref_gap = _lane_leaders(lane[a:b], s[a:b], length[a:b])
+        assert np.array_equal(np.where(ref_leader >= 0, ref_leader + a, -1), leader[a:b])
+        assert ref_gap.tobytes() == gap[a:b].tobytes()
