@@ -362,8 +362,10 @@ def finalize(
         final = np.lexsort((vid_v, frame_v))
     frame_out = frame_v[final]
     del frame_v
-    width_out = p.width_m[order[final]]
-    lane_out = p.lane_id[order[final]]
+    source_row = order[final]
+    width_out = p.width_m[source_row]
+    lane_out = p.lane_id[source_row]
+    del source_row
     p.width_m, p.lane_id = _EMPTY, _EMPTY_INT
     info = ReadInfo(
         source=source,
@@ -409,7 +411,13 @@ def _mode_step(steps: FloatArray, rate_hz: float | None) -> float:
     pos = steps[steps > 0]
     if pos.size == 0:
         return 1.0 / rate_hz if rate_hz else 0.1
-    vals, counts = np.unique(np.round(pos, 6), return_counts=True)
+    rounded = np.round(pos, 6)
+    # A value held by more than half of the steps is the mode, and the only one: no sort of
+    # every step (np.unique's) where the frame period is that regular, as recordings are.
+    first = rounded[0]
+    if 2 * int(np.count_nonzero(rounded == first)) > rounded.size:
+        return float(first)
+    vals, counts = np.unique(rounded, return_counts=True)
     return float(vals[np.argmax(counts)])
 
 
