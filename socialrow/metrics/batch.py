@@ -146,6 +146,10 @@ def _join(first: FrameBatch, second: FrameBatch) -> FrameBatch:
     )
 
 
+CosSin = tuple[FloatArray, FloatArray]
+"""``(np.cos(heading), np.sin(heading))`` of some rows, each ``(R,)``."""
+
+
 class _Geometry(NamedTuple):
     """The A_ROW boxes and footprints of a batch's rows, with their bounding boxes."""
 
@@ -155,13 +159,16 @@ class _Geometry(NamedTuple):
     footprint_bounds: Bounds
 
 
-def _geometry(batch: FrameBatch, config: ArowConfig) -> _Geometry:
+def _geometry(
+    batch: FrameBatch, config: ArowConfig, heading_cos_sin: CosSin | None = None
+) -> _Geometry:
     """A_ROW boxes and footprints of every row: :func:`~socialrow.metrics.arow._arow_boxes`
     and :func:`~socialrow.metrics.geometry._corners`, bit for bit (tested), sharing one cosine
-    and sine per row; the arithmetic after those is the compiled
+    and sine per row (``heading_cos_sin``: ``np.cos`` and ``np.sin`` of ``batch.heading``
+    where the caller has them); the arithmetic after those is the compiled
     :func:`~socialrow.metrics.kernels.arow_geometry` (one pass instead of ~60 NumPy calls)."""
     heading = batch.heading
-    c, s = np.cos(heading), np.sin(heading)
+    c, s = heading_cos_sin if heading_cos_sin is not None else (np.cos(heading), np.sin(heading))
     oriented = config.form == "oriented"
     if oriented:
         axis, ac, as_ = heading, c, s
@@ -263,6 +270,7 @@ class BatchViolationTracker:
         self._open_key = np.zeros(0, dtype=np.int64)  # sorted pair keys of the open events
         self._open_row = np.zeros(0, dtype=np.int64)  # their event rows
         self._prev: FrameBatch | None = None  # the last frame seen, for attribution
+        self._prev_cos_sin: CosSin = (np.zeros(0), np.zeros(0))  # its headings' cos, sin
         self._events_cache: tuple[ViolationEvent, ...] | None = None
 
     # ------------------------------------------------------------------ queries
@@ -296,8 +304,13 @@ class BatchViolationTracker:
         return count(c["intruder"][~hw]), count(c["owner"][~hw]), count(c["owner"][hw])
 
     # ------------------------------------------------------------------ update
-    def update(self, batch: FrameBatch) -> None:
+    def update(self, batch: FrameBatch, heading_cos_sin: CosSin | None = None) -> None:
         """Advances the tracker by the batch's frames.
+
+        Args:
+            batch: the next frames.
+            heading_cos_sin: ``np.cos`` and ``np.sin`` of ``batch.heading`` where the caller
+                has them already (the same bits; computed here otherwise).
 
         Raises:
             ValueError: when the batch starts no later than the last frame seen.
@@ -307,11 +320,19 @@ class BatchViolationTracker:
         prev = self._prev
         if prev is not None and not batch.t_s[0] > prev.t_s[-1]:
             raise ValueError(f"t_s must increase: {batch.t_s[0]} after {prev.t_s[-1]}")
+        if heading_cos_sin is None:
+            heading_cos_sin = (np.cos(batch.heading), np.sin(batch.heading))
         # The previous frame goes first: its geometry attributes events starting at frame 0.
         work = batch if prev is None else _join(prev, batch)
+        cos_sin = heading_cos_sin
+        if prev is not None:
+            cos_sin = (
+                np.concatenate([self._prev_cos_sin[0], heading_cos_sin[0]]),
+                np.concatenate([self._prev_cos_sin[1], heading_cos_sin[1]]),
+            )
         base = 0 if prev is None else 1  # frame of work holding the batch's first frame
         fidx = work.frame_index()
-        geo = _geometry(work, self.config)
+        geo = _geometry(work, self.config, cos_sin)
         boxes, fps = geo.boxes, geo.footprints
         # The previous frame (before frame `base`) is context only: no pairs in it.
         ia, ib, area, depth = frame_overlaps(
@@ -326,6 +347,8 @@ class BatchViolationTracker:
         )
         self._events(work, fidx, base, boxes, fps, ia, ib, area, depth)
         self._prev = _copy(batch.frames(batch.num_frames - 1, batch.num_frames))
+        last = int(batch.starts[-2])
+        self._prev_cos_sin = (heading_cos_sin[0][last:].copy(), heading_cos_sin[1][last:].copy())
         self._events_cache = None
 
     def _events(

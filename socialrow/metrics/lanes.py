@@ -80,12 +80,16 @@ def _vehicle_order(vehicle_id: IntArray) -> tuple[IntArray, IntArray, IntArray]:
 
 
 def _direction_centres(
-    heading: FloatArray, weight: FloatArray, min_separation_rad: float
+    heading: FloatArray,
+    weight: FloatArray,
+    min_separation_rad: float,
+    heading_cos_sin: tuple[FloatArray, FloatArray] | None = None,
 ) -> FloatArray:
     """Travel directions: peaks of the weighted circular histogram of headings [rad].
 
     The histogram's bins start at the headings' axial mean direction, which turns with the
     scene, so a rotation of the whole recording rotates the result and changes nothing else.
+    ``heading_cos_sin``: ``np.cos`` and ``np.sin`` of ``heading`` if the caller has them.
     """
     from scipy.ndimage import gaussian_filter1d
     from scipy.signal import find_peaks
@@ -95,7 +99,9 @@ def _direction_centres(
     # NumPy's pairwise ones, not np.dot: BLAS's dot runs on every core above 10,000 rows
     # (its sum then depends on the core count) and its idle threads spin for a while after,
     # which cost ~45 ms of CPU per 100k-row score on two cores, as much as scoring itself.
-    cos_h, sin_h = np.cos(heading), np.sin(heading)
+    if heading_cos_sin is None:
+        heading_cos_sin = (np.cos(heading), np.sin(heading))
+    cos_h, sin_h = heading_cos_sin
     wc, ws = weight * cos_h, weight * sin_h
     z2 = complex(
         2.0 * float((wc * cos_h).sum()) - float(weight.sum()), 2.0 * float((ws * cos_h).sum())
@@ -140,6 +146,7 @@ def road_frames(
     speed_mps: ArrayLike,
     *,
     group_gap_rad: float = GROUP_GAP_RAD,
+    heading_cos_sin: tuple[FloatArray, FloatArray] | None = None,
 ) -> RoadFrames:
     """Direction groups and heading-aligned coordinates of every row.
 
@@ -150,6 +157,8 @@ def road_frames(
         heading_rad: ``(R,)`` headings [rad].
         speed_mps: ``(R,)`` speeds [m/s] (weights: moving rows say more about the road).
         group_gap_rad: smallest angle between two travel directions [rad].
+        heading_cos_sin: ``np.cos`` and ``np.sin`` of ``heading_rad`` (float64) where the
+            caller has them already (scoring shares them with the A_ROW boxes).
 
     Returns:
         The road frames (see :class:`RoadFrames`).
@@ -163,7 +172,7 @@ def road_frames(
     if n == 0:
         z = np.zeros(0)
         return RoadFrames(np.zeros(1), np.zeros(0, np.int64), z, z.copy(), np.zeros(1))
-    directions = _direction_centres(th, v + 0.1, group_gap_rad)
+    directions = _direction_centres(th, v + 0.1, group_gap_rad, heading_cos_sin)
     group = np.zeros(n, dtype=np.int64)
     if directions.size > 1:  # nearest direction, one group at a time (bounded memory)
         best = np.full(n, np.inf)

@@ -263,8 +263,17 @@ def parse_density(text: str | float | None) -> float | str:
     return value
 
 
-def road_lanes(tr: Trajectories, options: ScoreOptions) -> tuple[RoadFrames, IntArray, str]:
+def road_lanes(
+    tr: Trajectories,
+    options: ScoreOptions,
+    heading_cos_sin: tuple[FloatArray, FloatArray] | None = None,
+) -> tuple[RoadFrames, IntArray, str]:
     """The road frame of every row and the lanes scoring uses.
+
+    Args:
+        tr: the recording.
+        options: lane options (``lanes``, ``lane_width_m`` …).
+        heading_cos_sin: ``np.cos`` and ``np.sin`` of ``tr.heading_rad`` if at hand.
 
     Returns:
         ``(frames, lane_id, lane_source)``; ``lane_source`` is the data's (``"data"``,
@@ -280,6 +289,7 @@ def road_lanes(tr: Trajectories, options: ScoreOptions) -> tuple[RoadFrames, Int
         tr.heading_rad,
         tr.speed_mps,
         group_gap_rad=options.group_gap_rad,
+        heading_cos_sin=heading_cos_sin,
     )
     has_lanes = bool((tr.lane_id >= 0).any())
     if options.lanes == "data" or (options.lanes == "auto" and has_lanes):
@@ -379,11 +389,15 @@ def _score(
 ) -> Scores:
     """Scores read trajectories; ``per_frame=True`` replays them one frame at a time through
     the per-step classes instead (the reference the batched path must equal)."""
-    frames, lane, lane_source = road_lanes(tr, options)
+    # One cosine and sine per row, for the direction groups and the A_ROW boxes alike.
+    cos_sin = (np.cos(tr.heading_rad), np.sin(tr.heading_rad))
+    frames, lane, lane_source = road_lanes(tr, options, cos_sin)
     starts = tr.frame_starts()
     dens = _row_density(tr, frames, starts, options)
     replay = _replay_per_frame if per_frame else _replay_batched
-    columns, events = replay(tr, lane, frames.s_m, dens, starts, options, progress, max_batch_rows)
+    columns, events = replay(
+        tr, lane, frames.s_m, dens, starts, options, progress, max_batch_rows, cos_sin
+    )
     table = _vehicle_table(tr, columns, events)
     return Scores(
         vehicles=table,
@@ -428,6 +442,7 @@ def _replay_batched(
     options: ScoreOptions,
     progress: Progress | None,
     max_batch_rows: int,
+    heading_cos_sin: tuple[FloatArray, FloatArray],
 ) -> _Replay:
     """The recording through :mod:`socialrow.metrics.batch`, in batches of at most
     ``options.chunk_frames`` frames and (unless a single frame has more) ``max_batch_rows``
@@ -457,7 +472,8 @@ def _replay_batched(
             b1 = int(np.searchsorted(starts, limit, side="right")) - 1
             b1 = min(max(b1, b0 + 1), c1)
             batch = whole.frames(b0, b1)
-            tracker.update(batch)
+            rows = slice(int(starts[b0]), int(starts[b1]))
+            tracker.update(batch, (heading_cos_sin[0][rows], heading_cos_sin[1][rows]))
             recorder.update(batch, int(starts[b0]))
             b0 = b1
         if progress is not None:
@@ -474,10 +490,11 @@ def _replay_per_frame(
     options: ScoreOptions,
     progress: Progress | None,
     max_batch_rows: int,
+    heading_cos_sin: tuple[FloatArray, FloatArray],
 ) -> _Replay:
     """The recording one :class:`Snapshot` per frame through :class:`ViolationTracker` and
     :class:`EpisodeRecorder` (the simulator's path)."""
-    del max_batch_rows
+    del max_batch_rows, heading_cos_sin
     nframes = starts.size - 1
     frame_times = _frame_times(tr, starts)
     tracker = ViolationTracker(options.arow)
