@@ -55,6 +55,7 @@ from socialrow.metrics.arow import ArowBoxes, ArowConfig
 from socialrow.metrics.geometry import FloatArray, IntArray
 from socialrow.metrics.kernels import (
     arow_geometry,
+    assign_slots,
     frame_overlaps,
     lane_leaders,
     record_samples,
@@ -466,18 +467,48 @@ class BatchEpisodeRecorder:
             raise ValueError(f"dt_s must be finite and > 0, got {dt_s}")
         self.dt_s = float(dt_s)
         self._index = IdIndex()  # vehicle id -> slot, in order of first sight
+        # id -> slot as a dense table (slot of id lo + k at k, -1 unseen); None once too sparse
+        self._slot_table: IntArray | None = np.zeros(0, dtype=np.int64)
+        self._slot_lo = 0
+        self._rows_seen = 0
         self._state: dict[str, NDArray[Any]] = {
             k: np.full(0, v, dtype=d) for k, (d, v) in _STATE.items()
         }
         self._t_s: float | None = None
 
     def _slots(self, ids: IntArray) -> IntArray:
-        """Slots of the rows' ids; unseen ids get the next slots in order of first row."""
-        slots, found = self._index.find(ids)
-        if found.all():
-            return slots
-        new, first_row = np.unique(ids[~found], return_index=True)
-        self._index.add(new[np.argsort(first_row, kind="stable")])
+        """Slots of the rows' ids; unseen ids get the next slots in order of first row.
+
+        While the ids span little (recordings' integer ids do: at most 2²⁰ or 8 per row seen),
+        through a dense id → slot table in one compiled pass
+        (:func:`~socialrow.metrics.kernels.assign_slots`); else (for good) by binary search
+        and a sort of the unseen ids. Both give the same slots."""
+        if ids.shape[0] == 0:
+            return np.zeros(0, dtype=np.int64)
+        self._rows_seen += ids.shape[0]
+        table = self._slot_table
+        if table is not None:
+            lo, hi = int(ids.min()), int(ids.max())
+            if table.shape[0]:
+                lo = min(lo, self._slot_lo)
+                hi = max(hi, self._slot_lo + table.shape[0] - 1)
+            if hi - lo >= max(1 << 20, 8 * self._rows_seen):
+                table = self._slot_table = None
+            elif hi - lo + 1 > table.shape[0]:  # grow the table to cover the batch's ids
+                grown = np.full(hi - lo + 1, -1, dtype=np.int64)
+                at = self._slot_lo - lo
+                grown[at : at + table.shape[0]] = table
+                table, self._slot_table, self._slot_lo = grown, grown, lo
+        if table is not None:
+            slots, new = assign_slots(ids, table, self._slot_lo, len(self._index))
+            if new.size:
+                self._index.add(new)
+        else:
+            slots, found = self._index.find(ids)
+            if not found.all():
+                new, first_row = np.unique(ids[~found], return_index=True)
+                self._index.add(new[np.argsort(first_row, kind="stable")])
+                slots = self._index.find(ids)[0]
         size, capacity = len(self._index), self._state["n"].shape[0]
         if size > capacity:
             grow = max(size, 2 * capacity) - capacity
@@ -485,7 +516,7 @@ class BatchEpisodeRecorder:
                 self._state[key] = np.concatenate(
                     [self._state[key], np.full(grow, init, dtype=dtype)]
                 )
-        return self._index.find(ids)[0]
+        return slots
 
     def update(self, batch: FrameBatch, row0: int = 0) -> None:
         """Accumulates the batch's frames (every vehicle in them is tracked).

@@ -601,3 +601,36 @@ def lane_leaders(
                 k0 = k1
         a = b
     return leader, gap
+
+
+@njit(cache=True)
+def assign_slots(
+    ids: IntArray, table: IntArray, lo: int, next_slot: int
+) -> tuple[IntArray, IntArray]:
+    """Slots of the rows' vehicle ids through a dense table, unseen ids getting the next slots
+    in order of their first row (:meth:`BatchEpisodeRecorder._slots
+    <socialrow.metrics.batch.BatchEpisodeRecorder._slots>`).
+
+    Args:
+        ids: ``(R,)`` vehicle ids, each within ``lo … lo + table.size - 1``.
+        table: slot of id ``lo + k`` at ``k``, -1 where unseen; updated in place.
+        lo: the id at ``table[0]``.
+        next_slot: the slot the first unseen id gets.
+
+    Returns:
+        ``(slots, new_ids)``: each row's slot, and the unseen ids in the order they got slots.
+    """
+    n = ids.shape[0]
+    slots = np.empty(n, dtype=np.int64)
+    new_ids = np.empty(n, dtype=np.int64)
+    m = 0
+    for r in range(n):
+        k = ids[r] - lo
+        s = table[k]
+        if s < 0:
+            s = next_slot + m
+            table[k] = s
+            new_ids[m] = ids[r]
+            m += 1
+        slots[r] = s
+    return slots, new_ids[:m].copy()

@@ -348,6 +348,32 @@ def test_frame_lane_leaders_equal_lane_leaders_per_frame(seed: int, ties: bool) 
         assert ref_gap.tobytes() == gap[a:b].tobytes()
 
 
+@pytest.mark.parametrize("ids", ["dense", "shifting", "sparse_later", "sparse"])
+def test_recorder_slots_are_the_order_of_first_sight(ids: str) -> None:
+    """The dense id table (grown downwards and upwards across batches, negative ids) and the
+    binary-search path it falls back to give every vehicle its slot by first sight."""
+    rng = np.random.default_rng(5)
+    batches = []
+    for k in range(6):
+        if ids == "dense":
+            b = rng.integers(0, 300, 200)
+        elif ids == "shifting":
+            b = rng.integers(-50 * k, 100 + 400 * k, 200)
+        elif ids == "sparse_later":
+            b = rng.integers(0, 300, 200) if k < 3 else rng.integers(-(2**40), 2**40, 200)
+        else:
+            b = rng.integers(-(2**62), 2**62, 200)
+        batches.append(b.astype(np.int64))
+    recorder = BatchEpisodeRecorder(0.1)
+    first_sight: dict[int, int] = {}
+    for b in batches:
+        got = recorder._slots(b)
+        want = [first_sight.setdefault(int(i), len(first_sight)) for i in b]
+        assert got.tolist() == want
+    assert recorder._index.ids.tolist() == list(first_sight)
+    assert (recorder._slot_table is None) == (ids in ("sparse_later", "sparse"))
+
+
 # ---------------------------------------------------------------------- real recordings
 
 
