@@ -634,3 +634,46 @@ def assign_slots(
             m += 1
         slots[r] = s
     return slots, new_ids[:m].copy()
+
+
+@njit(cache=True)
+def motion_window(
+    vehicle_id: IntArray, x: FloatArray, y: FloatArray, t: FloatArray, k: int
+) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, np.ndarray]:
+    """The readers' central differences over ``±k`` rows within each vehicle
+    (:func:`~socialrow.metrics.readers.canonical.finalize`): for row ``r`` of a vehicle whose
+    rows are ``a … b − 1``, ``lo = max(r − k, a)``, ``hi = min(r + k, b − 1)`` and
+    ``x[hi] − x[lo]``, ``y[hi] − y[lo]``, ``t[hi] − t[lo]``, ``hypot`` of the first two
+    (libm's, as ``np.hypot``).
+
+    Args:
+        vehicle_id: ``(R,)`` ids, rows of one vehicle contiguous and in time order.
+        x: ``(R,)`` [m], and ``y``; ``t`` ``(R,)`` [s].
+        k: half window [rows], >= 1.
+
+    Returns:
+        ``(dx, dy, dt, displacement, single)``, each ``(R,)``; ``single``: the row is its
+        vehicle's only one.
+    """
+    n = vehicle_id.shape[0]
+    dx = np.empty(n)
+    dy = np.empty(n)
+    dt = np.empty(n)
+    disp = np.empty(n)
+    single = np.zeros(n, dtype=np.bool_)
+    a = 0
+    while a < n:
+        b = a + 1
+        while b < n and vehicle_id[b] == vehicle_id[a]:
+            b += 1
+        for r in range(a, b):
+            lo = r - k if r - k > a else a
+            hi = r + k if r + k < b - 1 else b - 1
+            ex = x[hi] - x[lo]
+            ey = y[hi] - y[lo]
+            dx[r], dy[r], dt[r] = ex, ey, t[hi] - t[lo]
+            disp[r] = math.hypot(ex, ey)
+        if b - a == 1:
+            single[a] = True
+        a = b
+    return dx, dy, dt, disp, single

@@ -156,3 +156,24 @@ def test_lane_leaders_equal_lane_leaders_per_frame(lanes: str) -> None:
         ref_leader, ref_gap = _lane_leaders(lane[a:b], s[a:b], length[a:b])
         assert np.array_equal(np.where(ref_leader >= 0, ref_leader + a, -1), leader[a:b])
         assert ref_gap.tobytes() == gap[a:b].tobytes()
+
+
+@pytest.mark.parametrize("k", [1, 5])
+def test_motion_window_equals_the_numpy_central_difference(k: int) -> None:
+    """The readers' window ``max(r − k, start) … min(r + k, end − 1)`` within each vehicle
+    (single-row vehicles included), the differences and ``np.hypot``, bit for bit."""
+    from socialrow.metrics.readers.canonical import _segments
+
+    rng = np.random.default_rng(k)
+    vid = np.repeat(np.arange(40), rng.integers(1, 30, 40))
+    n = vid.size
+    x, y = rng.normal(0, 50, n), rng.normal(0, 5, n)
+    t = np.cumsum(rng.uniform(0.05, 0.2, n))
+    start, end = _segments(vid)
+    ar = np.arange(n)
+    lo, hi = np.maximum(ar - k, start), np.minimum(ar + k, end - 1)
+    ref = (x[hi] - x[lo], y[hi] - y[lo], t[hi] - t[lo])
+    dx, dy, dt, disp, single = kernels.motion_window(vid, x, y, t, k)
+    for got, want in zip((dx, dy, dt, disp), (*ref, np.hypot(ref[0], ref[1])), strict=True):
+        assert got.tobytes() == want.tobytes()
+    assert np.array_equal(single, (end - start) == 1)

@@ -282,18 +282,14 @@ def finalize(
         notes.append("rows sorted by vehicle and frame")
 
     # 2. motion-derived quantities, in vehicle order
-    start, end = _segments(vid_v)
+    from socialrow.metrics.kernels import motion_window  # compiled: imported when needed
+
     x_v = p.x_m[order]
     y_v = p.y_m[order]
     p.x_m = p.y_m = _EMPTY
     k = max(1, round(heading_window_s / (2.0 * dt)))
-    ar = np.arange(n)
-    lo = np.maximum(ar - k, start)
-    hi = np.minimum(ar + k, end - 1)
-    del ar
-    dx, dy, dtt = x_v[hi] - x_v[lo], y_v[hi] - y_v[lo], t_v[hi] - t_v[lo]
-    del lo, hi
-    disp = np.hypot(dx, dy)
+    # central differences within each vehicle, and which rows are their vehicle's only one
+    dx, dy, dtt, disp, single = motion_window(vid_v, x_v, y_v, t_v, k)
     if p.speed_mps is not None:
         speed_v = p.speed_mps[order]
     elif p.vx_mps is not None and p.vy_mps is not None:
@@ -319,7 +315,9 @@ def finalize(
         else:
             notes.append(f"heading from motion (central difference over {2 * k * dt:g} s)")
         if not valid.all():
+            start, end = _segments(vid_v)
             heading_v, filled = _fill_within(heading_v, valid, start, end)
+            del start, end
             if not filled.all():
                 axis = _dominant_axis(heading_v[filled], np.ones(int(filled.sum())))
                 heading_v = np.where(filled, heading_v, axis)
@@ -337,9 +335,8 @@ def finalize(
     if p.position_reference == "front":
         x_v -= 0.5 * length_v * np.cos(heading_v)
         y_v -= 0.5 * length_v * np.sin(heading_v)
-    seg_len = end - start
-    singles = np.unique(vid_v[seg_len == 1])
-    del start, end, seg_len
+    singles = np.unique(vid_v[single])
+    del single
     if singles.size:
         warnings.append(
             f"{singles.size} vehicle(s) seen in a single frame (e.g. {_shown(raw, singles[0])}): "
