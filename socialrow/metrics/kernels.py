@@ -527,8 +527,9 @@ def lane_leaders(
     The order is ``_lane_leaders``' (lane, then ``s``, ties in row order): each frame's rows
     of known lane are dealt into per-lane buckets in row order (a counting sort where the
     frame's lane ids span little, else a stable merge sort by lane), and each bucket is
-    sorted stably by ``s`` (insertion sort, merge sort above 32 rows). The gap is the same
-    expression, ``(s[lead] - 0.5·length[lead]) - (s[fol] + 0.5·length[fol])``.
+    sorted by ``(s, row)``, i.e. stably by ``s`` (insertion sort, merge sort above 32 rows).
+    The gap is the same expression, ``(s[lead] - 0.5·length[lead]) - (s[fol] +
+    0.5·length[fol])``.
 
     Args:
         fidx: ``(R,)`` frame of each row, non-decreasing; ``lane`` ``(R,)`` (-1 unknown).
@@ -584,10 +585,17 @@ def lane_leaders(
                 while k1 < a + m and lane[order[k1]] == lane[order[k0]]:
                     k1 += 1
                 if k1 - k0 <= 32:
+                    # Insertion sort by (s, row), the stable order by s. A bucket whose rows
+                    # run against s (ids ascending while vehicles further ahead have lower
+                    # ids) is reversed first, so that its sort is linear too.
+                    if s[order[k0]] > s[order[k1 - 1]]:
+                        order[k0:k1] = order[k0:k1][::-1].copy()
                     for k in range(k0 + 1, k1):
                         r = order[k]
                         j = k
-                        while j > k0 and s[order[j - 1]] > s[r]:
+                        while j > k0 and (
+                            s[order[j - 1]] > s[r] or (s[order[j - 1]] == s[r] and order[j - 1] > r)
+                        ):
                             order[j] = order[j - 1]
                             j -= 1
                         order[j] = r

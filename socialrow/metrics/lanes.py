@@ -295,11 +295,16 @@ def cluster_lanes(
     vid = np.asarray(vehicle_id, dtype=np.int64)
     lane = np.zeros(vid.shape[0], dtype=np.int64)
     offset = 0
-    for g in range(frames.directions_rad.size):
-        rows = np.flatnonzero(frames.group == g)
-        if rows.size == 0:
+    groups = frames.directions_rad.size
+    for g in range(groups):
+        rows: slice | IntArray
+        if groups == 1:  # one direction (one-way roads): every row, no gathers
+            rows, lat = slice(None), frames.lateral_m
+        else:
+            rows = np.flatnonzero(frames.group == g)
+            lat = frames.lateral_m[rows]
+        if lat.size == 0:
             continue
-        lat = frames.lateral_m[rows]
         bounds = _split_offsets(lat, lane_width_m)
         lane[rows] = offset + np.searchsorted(bounds, lat)
         offset += bounds.size + 1
