@@ -305,28 +305,44 @@ class BatchViolationTracker:
         return count(c["intruder"][~hw]), count(c["owner"][~hw]), count(c["owner"][hw])
 
     # ------------------------------------------------------------------ update
-    def update(self, batch: FrameBatch, heading_cos_sin: CosSin | None = None) -> None:
+    def update(
+        self,
+        batch: FrameBatch,
+        heading_cos_sin: CosSin | None = None,
+        *,
+        repeats_last_frame: bool = False,
+    ) -> None:
         """Advances the tracker by the batch's frames.
 
         Args:
             batch: the next frames.
             heading_cos_sin: ``np.cos`` and ``np.sin`` of ``batch.heading`` where the caller
                 has them already (the same bits; computed here otherwise).
+            repeats_last_frame: the batch's first frame is the previous update's last frame
+                again (the same rows), context only: the tracker then keeps no copy of it to
+                join (a replay of one recording passes overlapping views).
 
         Raises:
-            ValueError: when the batch starts no later than the last frame seen.
+            ValueError: when the batch starts no later than the last frame seen, or repeats
+                a frame that is not the last one seen.
         """
-        if batch.num_frames == 0:
-            return
         prev = self._prev
-        if prev is not None and not batch.t_s[0] > prev.t_s[-1]:
-            raise ValueError(f"t_s must increase: {batch.t_s[0]} after {prev.t_s[-1]}")
+        if repeats_last_frame:
+            if prev is None or batch.num_frames < 1 or batch.t_s[0] != prev.t_s[-1]:
+                raise ValueError("repeats_last_frame: the batch must start with the last frame")
+            if batch.num_frames == 1:
+                return
+        elif batch.num_frames == 0:
+            return
+        first_new = 1 if repeats_last_frame else 0
+        if prev is not None and not batch.t_s[first_new] > prev.t_s[-1]:
+            raise ValueError(f"t_s must increase: {batch.t_s[first_new]} after {prev.t_s[-1]}")
         if heading_cos_sin is None:
             heading_cos_sin = (np.cos(batch.heading), np.sin(batch.heading))
         # The previous frame goes first: its geometry attributes events starting at frame 0.
-        work = batch if prev is None else _join(prev, batch)
-        cos_sin = heading_cos_sin
-        if prev is not None:
+        work, cos_sin = batch, heading_cos_sin
+        if prev is not None and not repeats_last_frame:
+            work = _join(prev, batch)
             cos_sin = (
                 np.concatenate([self._prev_cos_sin[0], heading_cos_sin[0]]),
                 np.concatenate([self._prev_cos_sin[1], heading_cos_sin[1]]),

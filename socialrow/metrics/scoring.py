@@ -471,10 +471,15 @@ def _replay_batched(
             limit = starts[b0] + max_batch_rows
             b1 = int(np.searchsorted(starts, limit, side="right")) - 1
             b1 = min(max(b1, b0 + 1), c1)
-            batch = whole.frames(b0, b1)
-            rows = slice(int(starts[b0]), int(starts[b1]))
-            tracker.update(batch, (heading_cos_sin[0][rows], heading_cos_sin[1][rows]))
-            recorder.update(batch, int(starts[b0]))
+            # The tracker's batch starts one frame early (its context, a view: no copy).
+            f0 = max(b0 - 1, 0)
+            rows = slice(int(starts[f0]), int(starts[b1]))
+            tracker.update(
+                whole.frames(f0, b1),
+                (heading_cos_sin[0][rows], heading_cos_sin[1][rows]),
+                repeats_last_frame=b0 > 0,
+            )
+            recorder.update(whole.frames(b0, b1), int(starts[b0]))
             b0 = b1
         if progress is not None:
             progress(c1, nframes)

@@ -297,6 +297,13 @@ def test_batches_must_move_forward_in_time() -> None:
         tracker.update(batch)
     with pytest.raises(ValueError, match="increase"):
         recorder.update(batch)
+    later = _batch(
+        [Snapshot(2.0, [1], [0.0], [0.0], [0.0], [10.0], 4.5, 1.8, [0], [0.0])], [np.zeros(1)]
+    )
+    with pytest.raises(ValueError, match="last frame"):  # a repeated frame must be the last one
+        tracker.update(later, repeats_last_frame=True)
+    with pytest.raises(ValueError, match="last frame"):
+        BatchViolationTracker().update(batch, repeats_last_frame=True)
     with pytest.raises(ValueError, match="min_overlap_m2"):
         BatchViolationTracker(min_overlap_m2=-1.0)
     with pytest.raises(ValueError, match="dt_s"):
