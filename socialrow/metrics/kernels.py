@@ -1,4 +1,10 @@
-"""Compiled (numba) loops of the batched scoring path (:mod:`socialrow.metrics.batch`).
+"""Compiled (numba) loops of the batched scoring path (:mod:`socialrow.metrics.batch`) and of
+the readers' motion window.
+
+The kernels: each frame's A_ROW overlaps (:func:`frame_overlaps`), the boxes and footprints
+(:func:`arow_geometry`), the same-lane leaders (:func:`lane_leaders`), the recorder's vehicle
+slots (:func:`assign_slots`) and accumulators (:func:`record_samples`), and the central
+differences that derive heading and speed from motion (:func:`motion_window`).
 
 Why hand-written loops: a recording's batch holds thousands of frames of a few dozen
 vehicles. The NumPy formulation of the A_ROW overlap test
