@@ -278,6 +278,8 @@ def finalize(
             dt = _mode_step(np.diff(t_v)[same] / np.maximum(dframe, 1), p.frame_rate_hz)
             del dframe
     p.t_s = None
+    p.vehicle_id = _EMPTY_INT
+    del vid
     if np.any(order[1:] < order[:-1]):
         notes.append("rows sorted by vehicle and frame")
 
@@ -360,10 +362,29 @@ def finalize(
     frame_out = frame_v[final]
     del frame_v
     source_row = order[final]
-    width_out = p.width_m[source_row]
-    lane_out = p.lane_id[source_row]
+    del order
+    width_out = np.asarray(p.width_m[source_row], dtype=np.float64)
+    p.width_m = _EMPTY
+    lane_out = p.lane_id[source_row].astype(np.int64, copy=False)
+    p.lane_id = _EMPTY_INT
     del source_row
-    p.width_m, p.lane_id = _EMPTY, _EMPTY_INT
+    # Each column's canonical copy replaces its vehicle-order one at once, so that the block
+    # just freed serves the next copy: the peak memory holds one spare column instead of
+    # seven (~0.5 GB less fresh memory to fault in at 10M rows; the same bits).
+    vehicle_out = vid_v[final]
+    del vid_v
+    t_out = t_v[final]
+    del t_v
+    x_out = x_v[final]
+    del x_v
+    y_out = y_v[final]
+    del y_v
+    heading_out = heading_v[final]
+    del heading_v
+    speed_out = np.asarray(speed_v[final], dtype=np.float64)
+    del speed_v
+    length_out = length_v[final]
+    del length_v, final
     info = ReadInfo(
         source=source,
         format=p.format,
@@ -380,16 +401,16 @@ def finalize(
         id_labels=dict(raw.id_labels),
     )
     return Trajectories(
-        vehicle_id=vid_v[final],
+        vehicle_id=vehicle_out,
         frame=frame_out,
-        t_s=t_v[final],
-        x_m=x_v[final],
-        y_m=y_v[final],
-        heading_rad=heading_v[final],
-        speed_mps=np.asarray(speed_v[final], dtype=np.float64),
-        length_m=length_v[final],
-        width_m=np.asarray(width_out, dtype=np.float64),
-        lane_id=lane_out.astype(np.int64, copy=False),
+        t_s=t_out,
+        x_m=x_out,
+        y_m=y_out,
+        heading_rad=heading_out,
+        speed_mps=speed_out,
+        length_m=length_out,
+        width_m=width_out,
+        lane_id=lane_out,
         info=info,
     )
 

@@ -15,6 +15,8 @@ bad value is reported with its file, column and 1-based data row:
 from __future__ import annotations
 
 import difflib
+import functools
+import os
 import re
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
@@ -26,7 +28,14 @@ import pyarrow.compute as pc
 from numpy.typing import NDArray
 
 from socialrow.metrics.readers.errors import TrajectoryError
-from socialrow.metrics.readers.sources import Source, TableMember, column_names, iter_batches
+from socialrow.metrics.readers.sources import (
+    CSV_BLOCK_BYTES,
+    Source,
+    TableMember,
+    column_names,
+    iter_batches,
+    table_rows,
+)
 
 FieldKind = Literal["id", "float", "text"]
 FloatArray = NDArray[np.float64]
@@ -256,6 +265,94 @@ class IdCoder:
         return np.concatenate(out), {v: k for k, v in labels.items()}
 
 
+class _Appender:
+    """The batches of each field, copied into one growing buffer per field as they come.
+
+    Each batch's arrays are copied at once and the batch released, so that Arrow's memory pool
+    reuses the same few blocks for every batch; keeping every batch until a final
+    ``np.concatenate`` touched fresh memory twice per row and field (the batches and the
+    concatenation: ~1.3 GB of page faults at 10M rows, half the load's time there). The
+    buffers are sized from a row estimate (:meth:`reserve`) and grow by half when it falls
+    short; text and object batches are kept as they come and joined at the end.
+    """
+
+    def __init__(self, names: list[str]) -> None:
+        self.capacity = 0
+        self.bufs: dict[str, NDArray[np.generic]] = {}
+        self.used: dict[str, int] = dict.fromkeys(names, 0)
+        # per field: (start, stop) in its buffer, or an array kept as it came
+        self.parts: dict[str, list[tuple[int, int] | NDArray[np.generic]]] = {n: [] for n in names}
+
+    def reserve(self, rows: int) -> None:
+        """Room for ``rows`` rows in every buffer (an estimate: more rows still fit)."""
+        if rows > self.capacity:
+            self._grow(rows)
+
+    def _grow(self, rows: int) -> None:
+        self.capacity = rows
+        for name, buf in self.bufs.items():
+            new = np.empty(rows, dtype=buf.dtype)
+            new[: self.used[name]] = buf[: self.used[name]]
+            self.bufs[name] = new
+
+    def append(self, name: str, values: NDArray[np.generic]) -> None:
+        parts = self.parts[name]
+        buf = self.bufs.get(name)
+        k = values.shape[0]
+        if values.dtype not in (np.float64, np.int64) or (
+            buf is not None and buf.dtype != values.dtype
+        ):
+            parts.append(values)
+            return
+        used = self.used[name]
+        if used + k > self.capacity:
+            self._grow(max(used + k, self.capacity + self.capacity // 2))
+        if buf is None:
+            buf = self.bufs[name] = np.empty(self.capacity, dtype=values.dtype)
+        buf[used : used + k] = values
+        parts.append((used, used + k))
+        self.used[name] = used + k
+
+    def mark(self) -> tuple[dict[str, int], dict[str, int]]:
+        return dict(self.used), {n: len(p) for n, p in self.parts.items()}
+
+    def truncate(self, mark: tuple[dict[str, int], dict[str, int]]) -> None:
+        used, counts = mark
+        self.used.update(used)
+        for name, count in counts.items():
+            del self.parts[name][count:]
+
+    def has(self, name: str) -> bool:
+        return bool(self.parts[name])
+
+    def whole(self, name: str) -> NDArray[np.generic] | None:
+        """The field as one array when every batch went into its buffer, else ``None``."""
+        parts = self.parts[name]
+        if all(isinstance(p, tuple) for p in parts):
+            return self.bufs[name][: self.used[name]]
+        return None
+
+    def pop_parts(self, name: str) -> list[NDArray[np.generic]]:
+        """The field's batches in order (views of its buffer or the arrays kept)."""
+        buf = self.bufs.get(name)
+        out: list[NDArray[np.generic]] = []
+        for p in self.parts[name]:
+            if isinstance(p, tuple):
+                assert buf is not None
+                out.append(buf[p[0] : p[1]])
+            else:
+                out.append(p)
+        return out
+
+    def release(self, name: str) -> None:
+        self.parts[name] = []
+        self.bufs.pop(name, None)
+
+
+def _reserve_after(acc: _Appender, offset: int, rows: int) -> None:
+    acc.reserve(offset + rows)
+
+
 def read_fields(
     source: Source,
     fields: tuple[Field, ...],
@@ -278,7 +375,7 @@ def read_fields(
             inf, non-positive sizes, or a source without data rows.
     """
     raw = RawTable()
-    parts: dict[str, list[NDArray[np.generic]]] = {f.name: [] for f in fields}
+    acc = _Appender([f.name for f in fields])
     coder = IdCoder()
     offset = 0
     starts: list[int] = []
@@ -298,12 +395,19 @@ def read_fields(
             if f.name not in raw.columns:
                 raw.columns[f.name] = found[f.name]
         n_member = 0
-        for batch_offset, converted in batches(coder):
+        mark = acc.mark()
+        reserve = functools.partial(_reserve_after, acc, offset)
+        for batch_offset, converted in batches(coder, reserve):
+            if batch_offset < 0:  # the member is read again (as text): drop its rows so far
+                acc.truncate(mark)
+                n_member = 0
+                continue
             for name, values in converted.items():
-                parts[name].append(values)
+                acc.append(name, values)
+            del converted
             n_member = batch_offset
         # fields missing from this member but present in others
-        missing = [f for f in fields if f.name not in found and parts[f.name]]
+        missing = [f for f in fields if f.name not in found and acc.has(f.name)]
         if missing:
             raise TrajectoryError(
                 member.label,
@@ -316,14 +420,22 @@ def read_fields(
     if offset == 0:
         raise TrajectoryError(source.label, "no data rows (only a header)")
     for f in fields:
-        chunks = parts.pop(f.name)  # release each field's batches once concatenated
-        if not chunks:
+        if not acc.has(f.name):
             continue
         if f.kind == "id":
-            raw.values[f.name], raw.id_labels = coder.finish(chunks)
+            whole = acc.whole(f.name)
+            if whole is not None and whole.dtype != object:
+                raw.values[f.name], raw.id_labels = np.asarray(whole, dtype=np.int64), {}
+            else:
+                raw.values[f.name], raw.id_labels = coder.finish(acc.pop_parts(f.name))
         else:
-            raw.values[f.name] = chunks[0] if len(chunks) == 1 else np.concatenate(chunks)
-        del chunks
+            whole = acc.whole(f.name)
+            if whole is None:
+                chunks = acc.pop_parts(f.name)
+                whole = chunks[0] if len(chunks) == 1 else np.concatenate(chunks)
+                del chunks
+            raw.values[f.name] = whole
+        acc.release(f.name)
     return raw
 
 
@@ -338,11 +450,15 @@ def _renamed(name: str, rename: dict[str, str] | None) -> str:
 
 def _member_batches(
     member: TableMember, present: list[Field], src_cols: list[str], found: dict[str, str]
-) -> Callable[[IdCoder], Iterable[tuple[int, dict[str, NDArray[np.generic]]]]]:
+) -> Callable[
+    [IdCoder, Callable[[int], None]], Iterable[tuple[int, dict[str, NDArray[np.generic]]]]
+]:
     """A generator factory over converted batches of one member.
 
     CSV numbers are first parsed natively as float64 (fast); a value that does not parse makes
-    the member be read again with those columns as text, which locates the row.
+    the member be read again with those columns as text, which locates the row: the generator
+    then yields ``(-1, {})`` before the member's batches again. Each batch's row end comes
+    with its converted arrays; ``reserve`` is told the member's (estimated) row count first.
     """
 
     def convert(batch: pa.RecordBatch, row0: int, coder: IdCoder) -> dict[str, NDArray[np.generic]]:
@@ -380,30 +496,53 @@ def _member_batches(
                 out[f.name] = v
         return out
 
-    def gen(coder: IdCoder) -> Iterable[tuple[int, dict[str, NDArray[np.generic]]]]:
+    def gen(
+        coder: IdCoder, reserve: Callable[[int], None]
+    ) -> Iterable[tuple[int, dict[str, NDArray[np.generic]]]]:
         pairs = list(zip(present, src_cols, strict=True))
         numeric = {c: pa.float64() for f, c in pairs if f.kind in ("float", "id")}
         text = {c: pa.string() for f, c in pairs if f.kind == "text"}
         if member.kind == "csv":
-            fast: list[tuple[int, dict[str, NDArray[np.generic]]]] = []
             row0 = 0
             try:
                 for batch in iter_batches(member, src_cols, {**numeric, **text}):
-                    fast.append((row0 + batch.num_rows, convert(batch, row0, coder)))
+                    if row0 == 0:
+                        reserve(_csv_rows_estimate(member, batch.num_rows))
+                    converted = convert(batch, row0, coder)
                     row0 += batch.num_rows
+                    del batch
+                    yield row0, converted
             except pa.ArrowInvalid:
-                fast = []
+                yield -1, {}  # the caller drops the rows of this member read so far
                 row0 = 0
                 as_text = {c: pa.string() for c in src_cols}
                 for batch in iter_batches(member, src_cols, as_text):
-                    fast.append((row0 + batch.num_rows, convert(batch, row0, coder)))
+                    converted = convert(batch, row0, coder)
                     row0 += batch.num_rows
-            yield from fast
+                    del batch
+                    yield row0, converted
             return
+        reserve(table_rows(member))
         row0 = 0
         for batch in iter_batches(member, src_cols):
             converted = convert(batch, row0, coder)
             row0 += batch.num_rows
+            del batch
             yield row0, converted
 
     return gen
+
+
+def _csv_rows_estimate(member: TableMember, first_rows: int) -> int:
+    """Rows of a CSV member from its size and its first block's rows (2% over)."""
+    if member.data is not None:
+        size = len(member.data)
+    elif member.path is not None:
+        try:
+            size = os.path.getsize(member.path)
+        except OSError:
+            return first_rows
+    else:  # pragma: no cover - a CSV member is a file or bytes
+        return first_rows
+    block = min(size, CSV_BLOCK_BYTES)
+    return int(first_rows * (size / max(block, 1)) * 1.02) + 64

@@ -42,6 +42,7 @@ _NOT_TABLES = (".osm", ".pdf", ".png", ".jpg", ".jpeg", ".json", ".md", ".pkl", 
 # pyarrow CSV block (one batch) [bytes]: pyarrow's default. 16 MiB blocks made the first read
 # of a process 1.5-3x slower at 100k rows (fresh buffers to fault in) and were no faster at 1M.
 _CSV_BLOCK_BYTES = 1 << 20
+CSV_BLOCK_BYTES = _CSV_BLOCK_BYTES  # bytes of CSV text per batch
 _PARQUET_BATCH_ROWS = 1 << 20  # rows per Parquet batch
 _SNIFF_BYTES = 4096
 
@@ -320,6 +321,19 @@ def column_names(member: TableMember) -> list[str]:
     delimiter = _csv_delimiter(member)
     names = next(csv.reader(io.StringIO(first), delimiter=delimiter))
     return [n.strip() for n in names]
+
+
+def table_rows(member: TableMember) -> int:
+    """Data rows of an in-memory or Parquet member (from its metadata); 0 for CSV or when the
+    Parquet footer cannot be read (the batches then report the problem)."""
+    if member.table is not None:
+        return int(member.table.num_rows)
+    if member.kind == "parquet":
+        try:
+            return int(pq.ParquetFile(member._input()).metadata.num_rows)
+        except (pa.ArrowException, OSError):
+            return 0
+    return 0
 
 
 def iter_batches(
