@@ -807,8 +807,7 @@ def record_env(config: DatasetConfig, progress: ProgressCallback | None = None) 
     if config.engine == "vectorized":
         return _record_vectorized(config, progress)
     from socialrow.agents import load
-    from socialrow.envs import parallel_env, parse_density
-    from socialrow.envs.vehicles import AgentVehicle
+    from socialrow.envs import parallel_env
 
     parts: list[Frames] = []
     total = config.episodes
@@ -828,15 +827,7 @@ def record_env(config: DatasetConfig, progress: ProgressCallback | None = None) 
         agent = load(config.agent)
         observations, infos = env.reset(seed=seed)
         agent.reset(seed)
-        recorder = _EpisodeRecorder(
-            episode=k,
-            dt_s=config.windows.dt_s,
-            lane_width_m=env.config.lane_width_m,
-            lanes_count=config.lanes_count,
-            teleport_m=config.teleport_m,
-            density_veh_km=float(parse_density(density)),
-            agent_type=AgentVehicle,
-        )
+        recorder = _EpisodeRecorder.for_episode(config, k, density, env.config.lane_width_m)
         recorder.record(env.road.vehicles)
         while env.agents:
             actions = {a: agent.act(observations[a], infos[a]) for a in env.agents}
@@ -891,8 +882,7 @@ def _record_worlds(
     """The episodes ``episodes`` (all at ``density``) on one ``vector_env``; yields
     ``(episode, frames)`` as each world finishes."""
     from socialrow.agents import load
-    from socialrow.envs import parse_density, vector_env
-    from socialrow.envs.vehicles import AgentVehicle
+    from socialrow.envs import vector_env
 
     n = len(episodes)
     worlds = vector_env(
@@ -913,15 +903,7 @@ def _record_worlds(
     recorders = []
     for b, k in enumerate(episodes):
         agents[b].reset(config.seed + k)
-        recorder = _EpisodeRecorder(
-            episode=k,
-            dt_s=config.windows.dt_s,
-            lane_width_m=worlds.config.lane_width_m,
-            lanes_count=config.lanes_count,
-            teleport_m=config.teleport_m,
-            density_veh_km=float(parse_density(density)),
-            agent_type=AgentVehicle,
-        )
+        recorder = _EpisodeRecorder.for_episode(config, k, density, worlds.config.lane_width_m)
         recorder.record_arrays(*_world_rows(state, b))
         recorders.append(recorder)
     running = np.ones(n, dtype=bool)
@@ -965,6 +947,24 @@ class _EpisodeRecorder:
         self._next_track = 0
         self._last: dict[int, tuple[int, float, float, float]] = {}  # id -> track, x, y, speed
         self._rows: list[np.ndarray] = []
+
+    @classmethod
+    def for_episode(
+        cls, config: DatasetConfig, episode: int, density: str | float, lane_width_m: float
+    ) -> _EpisodeRecorder:
+        """The recorder of :func:`record_env`'s episode ``episode`` at ``density``."""
+        from socialrow.envs import parse_density
+        from socialrow.envs.vehicles import AgentVehicle
+
+        return cls(
+            episode=episode,
+            dt_s=config.windows.dt_s,
+            lane_width_m=lane_width_m,
+            lanes_count=config.lanes_count,
+            teleport_m=config.teleport_m,
+            density_veh_km=float(parse_density(density)),
+            agent_type=AgentVehicle,
+        )
 
     def record(self, vehicles: list[Any]) -> None:
         """One step of highway-env vehicle objects (followed by object identity)."""
