@@ -66,6 +66,34 @@ class _Tally:
     shortfall: float = 0.0
     speeds: list[float] = field(default_factory=list)
 
+    def add(self, reward: float, ttc_s: float, speed_mps: float) -> None:
+        """One step driven."""
+        self.ret += reward
+        self.steps += 1
+        self.shortfall += max(0.0, (3.5 - ttc_s) / 3.5) if math.isfinite(ttc_s) else 0.0
+        self.speeds.append(speed_mps)
+
+    def result(
+        self, dt_s: float, planned_s: float, outcome: dict[str, Any], metrics: dict[str, float]
+    ) -> EpisodeResult:
+        """The episode's result; ``outcome`` holds its last ``crashed``/``offroad``/``arrived``."""
+        speeds = np.asarray(self.speeds)
+        accel = np.diff(speeds) / dt_s
+        jerk = np.abs(np.diff(accel)) / dt_s
+        return EpisodeResult(
+            sce_return=self.ret,
+            steps=self.steps,
+            driven_s=self.steps * dt_s,
+            planned_s=planned_s,
+            avg_speed_mps=float(speeds.mean()) if len(speeds) else 0.0,
+            mean_ttc_shortfall=self.shortfall / max(self.steps, 1),
+            mean_abs_jerk_mps3=float(jerk.mean()) if len(jerk) else 0.0,
+            crashed=bool(outcome["crashed"]),
+            offroad=bool(outcome["offroad"]),
+            arrived=bool(outcome["arrived"]),
+            metrics=metrics,
+        )
+
 
 def policy_of(actor: torch.nn.Module) -> Policy:
     """A deterministic policy from an actor module."""
@@ -164,34 +192,12 @@ def run_episodes(
             step += 1
             observations, rewards, _, _, infos = env.step({a: actions[a] for a in agents})
             for a in agents:
-                s, info = stats[a], infos[a]
-                s.ret += float(rewards[a])
-                s.steps += 1
-                ttc = float(info["ttc_s"])
-                s.shortfall += max(0.0, (3.5 - ttc) / 3.5) if math.isfinite(ttc) else 0.0
-                s.speeds.append(float(info["speed_mps"]))
+                info = infos[a]
+                stats[a].add(float(rewards[a]), float(info["ttc_s"]), float(info["speed_mps"]))
                 last_info[a] = info
         for a, s in stats.items():
-            info = last_info[a]
-            speeds = np.asarray(s.speeds)
-            accel = np.diff(speeds) / dt
-            jerk = np.abs(np.diff(accel)) / dt
             metrics = {k: float(v) for k, v in env.episode_metrics[a].as_dict().items()}
-            results.append(
-                EpisodeResult(
-                    sce_return=s.ret,
-                    steps=s.steps,
-                    driven_s=s.steps * dt,
-                    planned_s=cfg.duration_s,
-                    avg_speed_mps=float(speeds.mean()) if len(speeds) else 0.0,
-                    mean_ttc_shortfall=s.shortfall / max(s.steps, 1),
-                    mean_abs_jerk_mps3=float(jerk.mean()) if len(jerk) else 0.0,
-                    crashed=bool(info["crashed"]),
-                    offroad=bool(info["offroad"]),
-                    arrived=bool(info["arrived"]),
-                    metrics=metrics,
-                )
-            )
+            results.append(s.result(dt, cfg.duration_s, last_info[a], metrics))
     return results
 
 
@@ -233,9 +239,7 @@ def run_episodes_batched(
     shape = (n_worlds, n_agents)
     history = BatchedHistory(n_worlds * n_agents, network.history_length, network.observation_dim)
     running = np.ones(shape, dtype=bool)  # the agent's first episode goes on
-    ret, shortfall = np.zeros(shape), np.zeros(shape)
-    steps = np.zeros(shape, dtype=np.int64)
-    speeds: list[list[list[float]]] = [[[] for _ in range(n_agents)] for _ in range(n_worlds)]
+    tallies = [[_Tally() for _ in range(n_agents)] for _ in range(n_worlds)]
     outcome = {k: np.zeros(shape, dtype=bool) for k in ("crashed", "offroad", "arrived")}
     metrics: dict[tuple[int, int], dict[str, float]] = {}
     maneuver = np.ones(shape, dtype=np.int64)
@@ -261,14 +265,9 @@ def run_episodes_batched(
         step += 1
         obs, reward, _, _, info = worlds.step({"maneuver": maneuver, "control": control})
         live = running & info["active"]
-        ret[live] += reward[live]
-        steps[live] += 1
-        ttc = info["ttc_s"]
-        finite = np.isfinite(ttc)
-        gap = np.where(finite, np.maximum(0.0, (3.5 - np.where(finite, ttc, 0.0)) / 3.5), 0.0)
-        shortfall[live] += gap[live]
+        ttc, speed = info["ttc_s"], info["speed_mps"]
         for w, a in zip(*np.nonzero(live), strict=True):
-            speeds[w][a].append(float(info["speed_mps"][w, a]))
+            tallies[w][a].add(float(reward[w, a]), float(ttc[w, a]), float(speed[w, a]))
         for key, flags in outcome.items():
             flags[live] = info[key][live].astype(bool)
         for ended in info["episodes"]:
@@ -279,22 +278,8 @@ def run_episodes_batched(
     results: list[list[EpisodeResult]] = [[] for _ in range(n_pol)]
     for w in range(n_worlds):
         for a in range(n_agents):
-            v = np.asarray(speeds[w][a])
-            accel = np.diff(v) / dt
-            jerk = np.abs(np.diff(accel)) / dt
+            last = {key: flags[w, a] for key, flags in outcome.items()}
             results[w // n_ep].append(
-                EpisodeResult(
-                    sce_return=float(ret[w, a]),
-                    steps=int(steps[w, a]),
-                    driven_s=int(steps[w, a]) * dt,
-                    planned_s=cfg.duration_s,
-                    avg_speed_mps=float(v.mean()) if len(v) else 0.0,
-                    mean_ttc_shortfall=float(shortfall[w, a]) / max(int(steps[w, a]), 1),
-                    mean_abs_jerk_mps3=float(jerk.mean()) if len(jerk) else 0.0,
-                    crashed=bool(outcome["crashed"][w, a]),
-                    offroad=bool(outcome["offroad"][w, a]),
-                    arrived=bool(outcome["arrived"][w, a]),
-                    metrics=metrics[(w, a)],
-                )
+                tallies[w][a].result(dt, cfg.duration_s, last, metrics[(w, a)])
             )
     return results
