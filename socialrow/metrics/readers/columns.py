@@ -307,6 +307,7 @@ class _Appender:
         used = self.used[name]
         if used + k > self.capacity:
             self._grow(max(used + k, self.capacity + self.capacity // 2))
+            buf = self.bufs.get(name)
         if buf is None:
             buf = self.bufs[name] = np.empty(self.capacity, dtype=values.dtype)
         buf[used : used + k] = values
