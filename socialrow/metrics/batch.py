@@ -51,10 +51,9 @@ from typing import Any, NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
-from socialrow.metrics.arow import ArowBoxes, ArowConfig
+from socialrow.metrics.arow import ArowBoxes, ArowConfig, _arow_geometry
 from socialrow.metrics.geometry import FloatArray, IntArray
 from socialrow.metrics.kernels import (
-    arow_geometry,
     assign_slots,
     frame_overlaps,
     lane_leaders,
@@ -166,34 +165,16 @@ def _geometry(
     """A_ROW boxes and footprints of every row: :func:`~socialrow.metrics.arow._arow_boxes`
     and :func:`~socialrow.metrics.geometry._corners`, bit for bit (tested), sharing one cosine
     and sine per row (``heading_cos_sin``: ``np.cos`` and ``np.sin`` of ``batch.heading``
-    where the caller has them); the arithmetic after those is the compiled
-    :func:`~socialrow.metrics.kernels.arow_geometry` (one pass instead of ~60 NumPy calls)."""
+    where the caller has them): :func:`~socialrow.metrics.arow._arow_geometry`, the per-step
+    tracker's geometry too."""
     heading = batch.heading
     c, s = heading_cos_sin if heading_cos_sin is not None else (np.cos(heading), np.sin(heading))
-    oriented = config.form == "oriented"
-    if oriented:
-        axis, ac, as_ = heading, c, s
-    else:  # axis_aligned
-        axis = np.where(c < 0.0, np.pi, 0.0)
-        ac, as_ = np.cos(axis), np.sin(axis)
-    corners, origin, extent, stop, box_bounds, fps, fp_bounds = arow_geometry(
-        batch.x,
-        batch.y,
-        c,
-        s,
-        batch.speed,
-        batch.density,
-        batch.length,
-        batch.width,
-        2.0 * config.a_max_mps2,
-        config.k_rho_km,
-        config.min_length_m,
-        oriented,
-        ac,
-        as_,
-    )
+    boxes, box_bounds, fps, fp_bounds = _arow_geometry(
+        batch.x, batch.y, heading, batch.speed, batch.length, batch.width, batch.density,
+        config, (c, s),
+    )  # fmt: skip
     return _Geometry(
-        ArowBoxes(corners, origin, axis, extent, batch.width, stop),
+        boxes,
         (box_bounds[0], box_bounds[1], box_bounds[2], box_bounds[3]),
         fps,
         (fp_bounds[0], fp_bounds[1], fp_bounds[2], fp_bounds[3]),
