@@ -346,47 +346,35 @@ def frame_overlaps(
         m = r1 - r0
         if m < 2:
             continue
-        if m <= _DENSE_ROWS:
-            for i in range(r0, r1):
-                if not owner[i]:
-                    continue
-                for j in range(r0, r1):
-                    if j == i:
-                        continue
-                    if not (
-                        box_lx[i] <= fp_hx[j]
-                        and fp_lx[j] <= box_hx[i]
-                        and box_ly[i] <= fp_hy[j]
-                        and fp_ly[j] <= box_hy[i]
-                    ):
-                        continue
-                    a = quad_overlap_area(box_corners[i], fps[j], w)
-                    if a > min_overlap_m2:
-                        if n == cap:
-                            cap *= 2
-                            ia, ib = _grow_int(ia, cap), _grow_int(ib, cap)
-                            area, depth = _grow_float(area, cap), _grow_float(depth, cap)
-                        ia[n], ib[n], area[n] = i, j, a
-                        depth[n] = quad_penetration_depth(box_corners[i], fps[j], w)
-                        n += 1
-            continue
-        x_lo, x_hi = fp_lx[r0:r1].min(), fp_hx[r0:r1].max()
-        y_lo, y_hi = fp_ly[r0:r1].min(), fp_hy[r0:r1].max()
-        along_x = x_hi - x_lo >= y_hi - y_lo
-        lo = fp_lx[r0:r1] if along_x else fp_ly[r0:r1]
-        hi = fp_hx[r0:r1] if along_x else fp_hy[r0:r1]
-        order = np.argsort(lo)
-        sorted_lo = lo[order]
-        reach = (hi - lo).max() + _SWEEP_MARGIN_M
+        # a small frame: every pair, in row order; a large one: a sort and sweep along its
+        # wider axis (rows whose footprint starts within reach of the box)
+        dense = m <= _DENSE_ROWS
+        along_x = True
+        if dense:
+            order = np.arange(m)
+            sorted_lo = np.empty(0)
+            reach = 0.0
+        else:
+            x_lo, x_hi = fp_lx[r0:r1].min(), fp_hx[r0:r1].max()
+            y_lo, y_hi = fp_ly[r0:r1].min(), fp_hy[r0:r1].max()
+            along_x = x_hi - x_lo >= y_hi - y_lo
+            lo = fp_lx[r0:r1] if along_x else fp_ly[r0:r1]
+            hi = fp_hx[r0:r1] if along_x else fp_hy[r0:r1]
+            order = np.argsort(lo)
+            sorted_lo = lo[order]
+            reach = (hi - lo).max() + _SWEEP_MARGIN_M
         for i in range(r0, r1):
             if not owner[i]:
                 continue
-            a_lo = box_lx[i] if along_x else box_ly[i]
-            a_hi = box_hx[i] if along_x else box_hy[i]
-            stop = a_hi + _SWEEP_MARGIN_M
+            first, stop = 0, np.inf
+            if not dense:
+                a_lo = box_lx[i] if along_x else box_ly[i]
+                a_hi = box_hx[i] if along_x else box_hy[i]
+                first = np.searchsorted(sorted_lo, a_lo - reach)
+                stop = a_hi + _SWEEP_MARGIN_M
             # (a for loop with a break: numba compiles the equivalent while loop ~4x slower)
-            for k in range(np.searchsorted(sorted_lo, a_lo - reach), m):
-                if sorted_lo[k] > stop:
+            for k in range(first, m):
+                if not dense and sorted_lo[k] > stop:
                     break
                 j = r0 + order[k]
                 if j == i:
