@@ -30,6 +30,7 @@ import os
 import tempfile
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field, fields
+from functools import cached_property
 from pathlib import Path
 from typing import Any
 
@@ -170,7 +171,8 @@ class Scores:
     Attributes:
         vehicles: one row per vehicle, columns :data:`SCORE_COLUMNS` (plus ``source_id``
             when the source's ids were text), sorted by ``vehicle_id``.
-        events: every A_ROW event in start order.
+        event_table: every A_ROW event in start order, one row each, columns
+            :data:`EVENT_COLUMNS` (:attr:`events` gives them as objects).
         info: what was read (``info.format``, ``info.detected``, notes, warnings …).
         lane_source: ``"data"``, ``"lanelets"`` or ``"clustered"``.
         density_veh_km: the density used: the given number, or the mean over rows of the
@@ -181,7 +183,7 @@ class Scores:
     """
 
     vehicles: pa.Table
-    events: tuple[ViolationEvent, ...]
+    event_table: pa.Table
     info: ReadInfo
     lane_source: str
     density_veh_km: float
@@ -189,14 +191,25 @@ class Scores:
     stretch_m: tuple[float, ...]
     num_lanes: int
 
+    @cached_property
+    def events(self) -> tuple[ViolationEvent, ...]:
+        """Every A_ROW event in start order as a :class:`ViolationEvent` (built on first
+        use: a large recording's tens of thousands of objects cost more than its columns)."""
+        t = self.event_table
+        cols = [t.column(c).to_pylist() for c in EVENT_COLUMNS if c != "duration_s"]
+        return tuple(
+            ViolationEvent(o, i, k, r, s, e, a, d)  # EVENT_COLUMNS order, less duration_s
+            for o, i, k, r, s, e, a, d in zip(*cols, strict=True)
+        )
+
     def events_table(self) -> pa.Table:
-        """The events as a table with :data:`EVENT_COLUMNS`."""
-        return events_table(self.events)
+        """The events as a table with :data:`EVENT_COLUMNS` (:attr:`event_table`)."""
+        return self.event_table
 
     def summary(self) -> dict[str, Any]:
         """Headline figures of the recording (plain JSON-able values)."""
         v = self.vehicles
-        kinds = [e.kind for e in self.events]
+        kinds = self.event_table.column("kind").to_pylist()
         thw = np.asarray(v.column("min_thw_s").to_numpy(zero_copy_only=False), dtype=float)
         finite_thw = thw[np.isfinite(thw)]
         hours = float(pc.sum(v.column("duration_s")).as_py() or 0.0) / 3600.0
@@ -237,6 +250,31 @@ def events_table(events: Sequence[ViolationEvent]) -> pa.Table:
             "duration_s": pa.array([e.duration_s for e in events], pa.float64()),
             "peak_area_m2": pa.array([e.peak_area_m2 for e in events], pa.float64()),
             "peak_depth_m": pa.array([e.peak_depth_m for e in events], pa.float64()),
+        }
+    )
+
+
+def _event_table_from_columns(c: Mapping[str, NDArray[Any]]) -> pa.Table:
+    """:func:`events_table` of the events in the columns of
+    :meth:`~socialrow.metrics.batch.BatchViolationTracker.event_columns` (the same values,
+    without a Python object per event)."""
+    headway = np.asarray(c["headway"], dtype=bool)
+    owner = np.asarray(c["owner"], dtype=np.int64)
+    intruder = np.asarray(c["intruder"], dtype=np.int64)
+    start, end = np.asarray(c["start"], dtype=float), np.asarray(c["end"], dtype=float)
+    active = np.isnan(end)
+    kind = np.where(headway, "headway_intrusion", "violation")
+    return pa.table(
+        {
+            "owner_id": pa.array(owner, pa.int64()),
+            "intruder_id": pa.array(intruder, pa.int64()),
+            "kind": pa.array(kind.tolist(), pa.string()),
+            "responsible_id": pa.array(np.where(headway, owner, intruder), pa.int64()),
+            "start_s": pa.array(start, pa.float64()),
+            "end_s": pa.array(end, pa.float64(), mask=active),
+            "duration_s": pa.array(end - start, pa.float64(), mask=active),
+            "peak_area_m2": pa.array(np.asarray(c["peak_area"], dtype=float), pa.float64()),
+            "peak_depth_m": pa.array(np.asarray(c["peak_depth"], dtype=float), pa.float64()),
         }
     )
 
@@ -401,7 +439,7 @@ def _score(
     table = _vehicle_table(tr, columns, events)
     return Scores(
         vehicles=table,
-        events=events,
+        event_table=events,
         info=tr.info,
         lane_source=lane_source,
         density_veh_km=float(dens.mean()) if dens.size else 0.0,
@@ -430,7 +468,8 @@ def _frame_times(tr: Trajectories, starts: IntArray) -> FloatArray:
     return np.asarray(times, dtype=np.float64)
 
 
-_Replay = tuple[dict[str, NDArray[Any]], tuple[ViolationEvent, ...]]
+_Replay = tuple[dict[str, NDArray[Any]], pa.Table]
+"""The recorder's columns and the events table (:data:`EVENT_COLUMNS`)."""
 
 
 def _replay_batched(
@@ -483,7 +522,7 @@ def _replay_batched(
             b0 = b1
         if progress is not None:
             progress(c1, nframes)
-    return recorder.columns(tracker), tracker.events
+    return recorder.columns(tracker), _event_table_from_columns(tracker.event_columns())
 
 
 def _replay_per_frame(
@@ -531,11 +570,11 @@ def _replay_per_frame(
     columns: dict[str, NDArray[Any]] = {"vehicle_id": np.asarray(vids, dtype=np.int64)}
     for c in _RECORDER_COLUMNS:
         columns[c] = np.asarray([getattr(metrics[v_], c) for v_ in vids])
-    return columns, tracker.events
+    return columns, events_table(tracker.events)
 
 
 def _vehicle_table(
-    tr: Trajectories, metrics: Mapping[str, NDArray[Any]], events: Sequence[ViolationEvent]
+    tr: Trajectories, metrics: Mapping[str, NDArray[Any]], events: pa.Table
 ) -> pa.Table:
     """One row per vehicle, sorted by id, from the recorder's columns (any vehicle order),
     which may hold each vehicle's ``frames``, ``first_row`` and ``last_row`` already."""
@@ -548,10 +587,11 @@ def _vehicle_table(
         first_t, last_t = tr.t_s[first_idx], np.full(vids.size, -np.inf)
         np.maximum.at(last_t, np.searchsorted(vids, tr.vehicle_id), tr.t_s)
     depth = np.zeros(vids.size)
-    viol = [e for e in events if e.kind == "violation"]
-    if viol:
-        who = np.searchsorted(vids, np.array([e.intruder_id for e in viol], dtype=np.int64))
-        np.maximum.at(depth, who, np.array([e.peak_depth_m for e in viol]))
+    viol = np.asarray(pc.equal(events.column("kind"), "violation"), dtype=bool)
+    if viol.any():
+        intruder = events.column("intruder_id").to_numpy()[viol]
+        who = np.searchsorted(vids, intruder)
+        np.maximum.at(depth, who, events.column("peak_depth_m").to_numpy()[viol])
     row = np.argsort(metrics["vehicle_id"], kind="stable")  # recorder order -> id order
     if not np.array_equal(metrics["vehicle_id"][row], vids):
         raise AssertionError("the recorder's vehicles differ from the recording's")
