@@ -308,6 +308,48 @@ def test_time_going_backwards_refused(tmp_path: Path) -> None:
     assert "time goes backwards for vehicle 1" in msg and "column 't_s', row 5" in msg
 
 
+def by_vehicle(rows: list[str]) -> list[str]:
+    """``rows`` reordered by (vehicle, frame), as highD and NGSIM files come."""
+    return sorted(rows, key=lambda r: (int(r.split(",")[0]), int(r.split(",")[1])))
+
+
+def test_time_going_backwards_refused_in_vehicle_sorted_file(tmp_path: Path) -> None:
+    # Rows already in (vehicle, frame) order take the reader's no-sort path; the error must
+    # still name the file's row: vehicle 1's frames are rows 1-4, frame 2 is row 3.
+    rows = [r.split(",") for r in by_vehicle(generic_rows())]
+    rows[2][2] = "0.05"
+    with pytest.raises(TrajectoryError) as exc:
+        read_trajectories(
+            write_csv(tmp_path / "b.csv", GENERIC_HEADER, [",".join(r) for r in rows])
+        )
+    msg = one_line(exc)
+    assert "time goes backwards for vehicle 1" in msg and "column 't_s', row 3" in msg
+
+
+def test_duplicate_row_refused_in_vehicle_sorted_file(tmp_path: Path) -> None:
+    rows = by_vehicle(generic_rows())
+    rows.insert(2, rows[1])  # vehicle 1, frame 1 twice, next to each other
+    with pytest.raises(TrajectoryError) as exc:
+        read_trajectories(write_csv(tmp_path / "d.csv", GENERIC_HEADER, rows))
+    assert "duplicate row: vehicle 1 has two rows for frame 1 (rows 2 and 3)" in one_line(exc)
+
+
+def test_vehicle_sorted_frame_sorted_and_shuffled_files_read_alike(tmp_path: Path) -> None:
+    rows = generic_rows(n_frames=6, vehicles=(3, 1, 7))
+    rng = np.random.default_rng(1)
+    variants = [rows, by_vehicle(rows), [rows[i] for i in rng.permutation(len(rows))]]
+    read = [
+        read_trajectories(write_csv(tmp_path / f"{k}.csv", GENERIC_HEADER, v))
+        for k, v in enumerate(variants)
+    ]
+    for other in read[1:]:
+        for c in CANONICAL_COLUMNS:
+            assert np.array_equal(getattr(read[0], c), getattr(other, c)), c
+    # the note says the rows were sorted only where they were not in vehicle order
+    assert not any("rows sorted" in n for n in read[1].info.notes)
+    assert any("rows sorted" in n for n in read[0].info.notes)
+
+
 def test_unsorted_rows_are_sorted_not_refused(tmp_path: Path) -> None:
     rows = generic_rows()
     rng = np.random.default_rng(0)

@@ -34,6 +34,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass, field
+from typing import Any, TypeVar, cast
 
 import numpy as np
 import pyarrow as pa
@@ -223,6 +224,7 @@ def finalize(
     assert p.t_s is not None
 
     # 1. vehicle order, frames, time checks
+    order: IntArray | None  # None: the rows are in that order already
     if p.frames_from_time:
         order = np.lexsort((p.t_s, vid))
         vid_v = vid[order]
@@ -249,24 +251,29 @@ def finalize(
         fmin = int(frame.min())
         span = int(frame.max()) - fmin + 1
         if vrange * span < 2**62:
-            order = np.argsort((vid - vmin) * span + (frame - fmin), kind="stable")
+            key = (vid - vmin) * span + (frame - fmin)
+            # Recordings mostly come sorted by vehicle and frame (highD's, NGSIM's and
+            # INTERACTION's tracks): strictly increasing keys need no sort and no gathers.
+            order = None if bool((key[1:] > key[:-1]).all()) else np.argsort(key, kind="stable")
+            del key
         else:  # pragma: no cover - astronomically sparse ids and frames
             order = np.lexsort((frame, vid))
-        vid_v = vid[order]
-        frame_v = frame[order]
+        vid_v = _take(vid, order)
+        frame_v = _take(frame, order)
         del frame
         same = vid_v[1:] == vid_v[:-1]
-        _check_duplicates(
-            raw, order, same & (frame_v[1:] == frame_v[:-1]), vid_v, frame_v, "frame", "frame"
-        )
-        t_v = p.t_s[order]
+        if order is not None:
+            _check_duplicates(
+                raw, order, same & (frame_v[1:] == frame_v[:-1]), vid_v, frame_v, "frame", "frame"
+            )
+        t_v = _take(p.t_s, order)
         if time_col is not None:
             back = np.flatnonzero(same & (t_v[1:] <= t_v[:-1]))
             if back.size:
                 k = int(back[0])
                 raise raw.error(
                     time_col,
-                    int(order[k + 1]),
+                    k + 1 if order is None else int(order[k + 1]),
                     f"time goes backwards for vehicle {_shown(raw, vid_v[k])}: frame "
                     f"{frame_v[k + 1]} at {t_v[k + 1]:.6g} s after frame {frame_v[k]} at "
                     f"{t_v[k]:.6g} s",
@@ -280,22 +287,22 @@ def finalize(
     p.t_s = None
     p.vehicle_id = _EMPTY_INT
     del vid
-    if np.any(order[1:] < order[:-1]):
+    if order is not None and np.any(order[1:] < order[:-1]):
         notes.append("rows sorted by vehicle and frame")
 
     # 2. motion-derived quantities, in vehicle order
     from socialrow.metrics.kernels import motion_window  # compiled: imported when needed
 
-    x_v = p.x_m[order]
-    y_v = p.y_m[order]
+    x_v = _take(p.x_m, order)
+    y_v = _take(p.y_m, order)
     p.x_m = p.y_m = _EMPTY
     k = max(1, round(heading_window_s / (2.0 * dt)))
     # central differences within each vehicle, and which rows are their vehicle's only one
     dx, dy, dtt, disp, single = motion_window(vid_v, x_v, y_v, t_v, k)
     if p.speed_mps is not None:
-        speed_v = p.speed_mps[order]
+        speed_v = _take(p.speed_mps, order)
     elif p.vx_mps is not None and p.vy_mps is not None:
-        speed_v = np.hypot(p.vx_mps[order], p.vy_mps[order])
+        speed_v = np.hypot(_take(p.vx_mps, order), _take(p.vy_mps, order))
     else:
         with np.errstate(divide="ignore", invalid="ignore"):
             speed_v = np.where(dtt > 0, disp / np.where(dtt > 0, dtt, 1.0), 0.0)
@@ -303,12 +310,12 @@ def finalize(
     p.speed_mps = None
     del dtt
     if p.heading_rad is not None:
-        heading_v = np.asarray(p.heading_rad[order], dtype=np.float64)
+        heading_v = np.asarray(_take(p.heading_rad, order), dtype=np.float64)
     else:
         valid = disp >= MIN_HEADING_DISPLACEMENT_M
         heading_v = np.arctan2(dy, dx)
         if p.vx_mps is not None and p.vy_mps is not None:
-            vx, vy = p.vx_mps[order], p.vy_mps[order]
+            vx, vy = _take(p.vx_mps, order), _take(p.vy_mps, order)
             valid_v = np.hypot(vx, vy) >= MIN_HEADING_SPEED_MPS
             heading_v = np.where(valid_v, np.arctan2(vy, vx), heading_v)
             valid |= valid_v
@@ -332,11 +339,11 @@ def finalize(
     p.heading_rad = p.vx_mps = p.vy_mps = None
     del dx, dy, disp
     heading_v = np.arctan2(np.sin(heading_v), np.cos(heading_v))
-    length_v = p.length_m[order]
+    length_v = _take(p.length_m, order)
     p.length_m = _EMPTY
     if p.position_reference == "front":
-        x_v -= 0.5 * length_v * np.cos(heading_v)
-        y_v -= 0.5 * length_v * np.sin(heading_v)
+        x_v = x_v - 0.5 * length_v * np.cos(heading_v)  # (x_v may be the prepared array)
+        y_v = y_v - 0.5 * length_v * np.sin(heading_v)
     singles = np.unique(vid_v[single])
     del single
     if singles.size:
@@ -361,7 +368,7 @@ def finalize(
         final = np.lexsort((vid_v, frame_v))
     frame_out = frame_v[final]
     del frame_v
-    source_row = order[final]
+    source_row = final if order is None else order[final]
     del order
     width_out = np.asarray(p.width_m[source_row], dtype=np.float64)
     p.width_m = _EMPTY
@@ -415,8 +422,15 @@ def finalize(
     )
 
 
+_A = TypeVar("_A", bound=NDArray[Any])
 _EMPTY = np.zeros(0)
 _EMPTY_INT = np.zeros(0, dtype=np.int64)
+
+
+def _take(values: _A, order: IntArray | None) -> _A:
+    """``values[order]``, or ``values`` itself where ``order`` is ``None`` (rows already in
+    order)."""
+    return values if order is None else cast(_A, values[order])
 
 
 def _shown(raw: RawTable, vid: int | np.integer) -> object:
