@@ -679,3 +679,72 @@ def motion_window(
             single[a] = True
         a = b
     return dx, dy, dt, disp, single
+
+
+@njit(cache=True)
+def heading_histogram(
+    heading: FloatArray, weight: FloatArray, ref: float, width: float, nbins: int
+) -> FloatArray:
+    """The direction groups' weighted histogram of headings
+    (:func:`~socialrow.metrics.lanes._direction_centres`) in one pass: bin
+    ``clip(int(rel / width), 0, nbins − 1)`` of ``rel = (heading − ref)`` taken modulo 2π as
+    ``rel − 2π·floor(rel / 2π)``, weights summed in row order (``np.bincount``'s order, so
+    the same bits as the NumPy expression).
+
+    Args:
+        heading: ``(R,)`` [rad]; ``weight`` ``(R,)``.
+        ref: the bins' origin [rad]; ``width``: bin width [rad]; ``nbins``: bins.
+
+    Returns:
+        ``(nbins,)`` summed weights.
+    """
+    two_pi = 2.0 * np.pi
+    hist = np.zeros(nbins)
+    for r in range(heading.shape[0]):
+        rel = heading[r] - ref
+        rel = rel - two_pi * math.floor(rel / two_pi)
+        k = int(rel / width)
+        k = 0 if k < 0 else (nbins - 1 if k > nbins - 1 else k)
+        hist[k] += weight[r]
+    return hist
+
+
+@njit(cache=True)
+def near_direction(heading: FloatArray, centre: float, half_gap: float) -> np.ndarray:
+    """Whether each heading lies within ``half_gap`` [rad] of ``centre`` [rad] on the circle:
+    ``|d − 2π·round(d / 2π)| <= half_gap`` with ``d = heading − centre`` (``np.round``'s
+    half-to-even rounding), ``(R,)`` bool."""
+    two_pi = 2.0 * np.pi
+    out = np.empty(heading.shape[0], dtype=np.bool_)
+    for r in range(heading.shape[0]):
+        d = heading[r] - centre
+        out[r] = abs(d - two_pi * np.round(d / two_pi)) <= half_gap
+    return out
+
+
+@njit(cache=True)
+def offset_histogram(offsets: FloatArray, lo: float, bin_m: float, nbins: int) -> FloatArray:
+    """Counts of lateral offsets in bins of ``bin_m`` [m] from ``lo`` [m]
+    (:func:`~socialrow.metrics.lanes._split_offsets`): bin ``min(int((offset − lo) / bin_m),
+    nbins − 1)`` of each offset >= ``lo``, as float64 counts ``(nbins,)``."""
+    hist = np.zeros(nbins)
+    for r in range(offsets.shape[0]):
+        k = int((offsets[r] - lo) / bin_m)
+        hist[k if k < nbins - 1 else nbins - 1] += 1.0
+    return hist
+
+
+@njit(cache=True)
+def count_below(values: FloatArray, bounds: FloatArray, offset: int) -> IntArray:
+    """``offset + np.searchsorted(bounds, values)`` for a few ascending ``bounds``: the
+    number of bounds strictly below each value, counted (a lane's id from the lane
+    boundaries, :func:`~socialrow.metrics.lanes.cluster_lanes`)."""
+    out = np.empty(values.shape[0], dtype=np.int64)
+    nb = bounds.shape[0]
+    for r in range(values.shape[0]):
+        v = values[r]
+        k = 0
+        while k < nb and bounds[k] < v:
+            k += 1
+        out[r] = offset + k
+    return out

@@ -34,6 +34,12 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from socialrow.metrics.batch import stable_argsort
+from socialrow.metrics.kernels import (
+    count_below,
+    heading_histogram,
+    near_direction,
+    offset_histogram,
+)
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -68,17 +74,6 @@ class RoadFrames:
     stretch_m: FloatArray
 
 
-def _vehicle_order(vehicle_id: IntArray) -> tuple[IntArray, IntArray, IntArray]:
-    """Stable order by vehicle, the dense vehicle code of each row, and segment starts."""
-    order = stable_argsort(vehicle_id)
-    v = vehicle_id[order]
-    cut = np.flatnonzero(np.diff(v)) + 1
-    starts = np.concatenate([[0], cut]).astype(np.int64)
-    code = np.empty(vehicle_id.shape[0], dtype=np.int64)
-    code[order] = np.repeat(np.arange(starts.size), np.diff(np.append(starts, v.size)))
-    return order, code, starts
-
-
 def _direction_centres(
     heading: FloatArray,
     weight: FloatArray,
@@ -110,12 +105,7 @@ def _direction_centres(
     ref = float(np.angle(z2) / 2.0) if abs(z2) > 1e-9 * max(float(weight.sum()), 1.0) else 0.0
     nbins = _DIRECTION_BINS
     width = 2 * np.pi / nbins
-    rel = heading - ref
-    rel -= 2 * np.pi * np.floor(rel / (2 * np.pi))  # np.mod's result, without its slow fmod
-    idx = np.clip((rel / width).astype(np.int64), 0, nbins - 1)
-    del rel
-    hist = np.bincount(idx, weights=weight, minlength=nbins)
-    del idx
+    hist = heading_histogram(heading, weight, ref, width, nbins)
     dens = gaussian_filter1d(hist, sigma=_DIRECTION_SIGMA_RAD / width, mode="wrap")
     tiled = np.concatenate([dens, dens, dens])
     peaks, _ = find_peaks(
@@ -130,9 +120,7 @@ def _direction_centres(
     # refine each centre: circular mean of the headings within half a separation of it
     out = []
     for c in centres:
-        d = heading - c
-        d = np.abs(d - 2 * np.pi * np.round(d / (2 * np.pi)))  # |wrapped difference|
-        near = d <= 0.5 * min_separation_rad
+        near = near_direction(heading, float(c), 0.5 * min_separation_rad)
         zc, zs = float(wc[near].sum()), float(ws[near].sum())
         out.append(float(np.arctan2(zs, zc)) if (zc, zs) != (0.0, 0.0) else float(c))
     return np.asarray(out)
@@ -209,8 +197,7 @@ def _split_offsets(offsets: FloatArray, lane_width_m: float) -> FloatArray:
     if span < 0.6 * lane_width_m:
         return np.zeros(0)
     nbins = int(np.ceil(span / _BIN_M)) + 1
-    idx = np.minimum(((offsets - lo) / _BIN_M).astype(np.int64), nbins - 1)
-    hist = np.bincount(idx, minlength=nbins).astype(np.float64)
+    hist = offset_histogram(offsets, lo, _BIN_M, nbins)
     pad = int(np.ceil(lane_width_m / _BIN_M))
     dens = gaussian_filter1d(np.pad(hist, pad), sigma=lane_width_m / 8 / _BIN_M, mode="constant")
     peaks, _ = find_peaks(
@@ -306,7 +293,7 @@ def cluster_lanes(
         if lat.size == 0:
             continue
         bounds = _split_offsets(lat, lane_width_m)
-        lane[rows] = offset + np.searchsorted(bounds, lat)
+        lane[rows] = count_below(lat, bounds, offset)  # offset + np.searchsorted(bounds, lat)
         offset += bounds.size + 1
     dwell_rows = round(min_dwell_s / dt_s)
     return _smooth_visits(lane, vid, dwell_rows)

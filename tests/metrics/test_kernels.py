@@ -177,3 +177,39 @@ def test_motion_window_equals_the_numpy_central_difference(k: int) -> None:
     for got, want in zip((dx, dy, dt, disp), (*ref, np.hypot(ref[0], ref[1])), strict=True):
         assert got.tobytes() == want.tobytes()
     assert np.array_equal(single, (end - start) == 1)
+
+
+@pytest.mark.parametrize("n", [0, 1, 7, 1000, 20_001])
+def test_heading_histogram_and_near_direction_equal_numpy(n: int) -> None:
+    """The direction groups' two passes against the NumPy expressions they replace (the
+    weighted bincount of 5° bins from ``ref``, and the wrapped-difference test), bit for bit,
+    with headings beyond ±π and on the bin and wrap edges."""
+    rng = np.random.default_rng(n)
+    edges = np.array([np.pi, -np.pi, 0.0, 2 * np.pi, 3 * np.pi, 1e-300, -1e-300])
+    heading = np.concatenate([rng.uniform(-10.0, 10.0, n), edges])
+    weight = rng.uniform(0.1, 30.0, heading.size)
+    width = 2 * np.pi / 72
+    for ref in (0.3, -2.0, np.pi, 0.0):
+        rel = heading - ref
+        rel -= 2 * np.pi * np.floor(rel / (2 * np.pi))
+        idx = np.clip((rel / width).astype(np.int64), 0, 71)
+        expected = np.bincount(idx, weights=weight, minlength=72)
+        assert np.array_equal(kernels.heading_histogram(heading, weight, ref, width, 72), expected)
+        d = heading - ref
+        near = np.abs(d - 2 * np.pi * np.round(d / (2 * np.pi))) <= 0.4
+        assert np.array_equal(kernels.near_direction(heading, ref, 0.4), near)
+
+
+@pytest.mark.parametrize("n", [1, 9, 5000])
+def test_offset_histogram_and_count_below_equal_numpy(n: int) -> None:
+    """The lane clustering's histogram and boundary count against ``np.bincount`` and
+    ``np.searchsorted`` (values on the bounds and the last bin's edge included)."""
+    rng = np.random.default_rng(n)
+    offsets = np.concatenate([rng.uniform(-2.0, 12.0, n), [-2.0, 12.0, 3.7, 7.4]])
+    lo, nbins = float(offsets.min()), int(np.ceil((offsets.max() - offsets.min()) / 0.1)) + 1
+    idx = np.minimum(((offsets - lo) / 0.1).astype(np.int64), nbins - 1)
+    expected = np.bincount(idx, minlength=nbins).astype(np.float64)
+    assert np.array_equal(kernels.offset_histogram(offsets, lo, 0.1, nbins), expected)
+    for bounds in (np.zeros(0), np.array([3.7]), np.array([1.85, 3.7, 7.4, 9.0])):
+        got = kernels.count_below(offsets, bounds, 5)
+        assert np.array_equal(got, 5 + np.searchsorted(bounds, offsets))
