@@ -231,6 +231,20 @@ def _rows_in_frame(
     return lo, found
 
 
+def _pair_order(owner: IntArray, intruder: IntArray) -> IntArray:
+    """``np.lexsort((k, intruder, owner))`` of pairs listed in frame order (``k``
+    non-decreasing, each (owner, intruder) at most once per frame): a stable sort by
+    (owner, intruder) gives that permutation, here one sort of a combined key where the ids'
+    range allows (else a two-key lexsort)."""
+    if owner.size == 0:
+        return np.zeros(0, dtype=np.int64)
+    lo = min(int(owner.min()), int(intruder.min()))
+    span = max(int(owner.max()), int(intruder.max())) - lo + 1
+    if span < 1 << 31:
+        return np.argsort((owner - lo) * span + (intruder - lo), kind="stable")
+    return np.lexsort((intruder, owner))  # pragma: no cover - ids spread over 2^31
+
+
 class BatchViolationTracker:
     """:class:`~socialrow.metrics.violations.ViolationTracker` over batches of frames.
 
@@ -336,6 +350,7 @@ class BatchViolationTracker:
         ia, ib, area, depth = frame_overlaps(
             work.starts,
             base,
+            work.ids,
             boxes.length_m * boxes.width_m > DEGENERATE_AREA_M2,  # boxes that can be entered
             boxes.corners,
             fps,
@@ -370,7 +385,7 @@ class BatchViolationTracker:
                 self._open_key = self._open_row = np.zeros(0, dtype=np.int64)
             return
         owner, intruder, k = work.ids[ia], work.ids[ib], fidx[ia]
-        order = np.lexsort((k, intruder, owner))
+        order = _pair_order(owner, intruder)
         owner, intruder, k = owner[order], intruder[order], k[order]
         ia, ib, area, depth = ia[order], ib[order], area[order], depth[order]
         brk = np.ones(k.shape[0], dtype=bool)

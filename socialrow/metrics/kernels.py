@@ -297,9 +297,44 @@ def arow_geometry(
 
 
 @njit(cache=True)
+def _sweep_order(
+    r0: int,
+    m: int,
+    lo: FloatArray,
+    order: IntArray,
+    sorted_lo: FloatArray,
+    reuse: bool,
+) -> None:
+    """Sorts a frame's rows ``r0 … r0 + m − 1`` by ``lo`` into ``order`` (row offsets) and
+    ``sorted_lo``.
+
+    With ``reuse`` the frame holds the previous frame's vehicles in the same rows, and
+    ``order`` still holds that frame's sorted offsets: vehicles rarely pass one another in
+    one frame, so an insertion sort from that order costs about ``m`` steps (a fresh sort of
+    every frame was a third of the broad phase). Ties may come in either order: the sweep
+    only needs the values ascending.
+    """
+    if not reuse:
+        fresh = np.argsort(lo[r0 : r0 + m])
+        for q in range(m):
+            order[q] = fresh[q]
+    for q in range(m):
+        v = lo[r0 + order[q]]
+        o = order[q]
+        p = q - 1
+        while p >= 0 and sorted_lo[p] > v:
+            sorted_lo[p + 1] = sorted_lo[p]
+            order[p + 1] = order[p]
+            p -= 1
+        sorted_lo[p + 1] = v
+        order[p + 1] = o
+
+
+@njit(cache=True)
 def frame_overlaps(
     starts: IntArray,
     first_frame: int,
+    ids: IntArray,
     owner: np.ndarray,
     box_corners: FloatArray,
     fps: FloatArray,
@@ -325,6 +360,8 @@ def frame_overlaps(
     Args:
         starts: ``(F + 1,)`` first row of each frame, then ``R``.
         first_frame: frames before it are context only (no pairs).
+        ids: ``(R,)`` vehicle ids (a frame with the previous frame's ids, row for row,
+            starts its sweep from that frame's order: :func:`_sweep_order`).
         owner: ``(R,)`` whether row ``i``'s box can be entered (non-degenerate).
         box_corners: ``(R, 4, 2)`` A_ROW boxes [m], counter-clockwise.
         fps: ``(R, 4, 2)`` footprints [m], counter-clockwise.
@@ -332,7 +369,8 @@ def frame_overlaps(
         min_overlap_m2: area above which a pair overlaps [m²].
 
     Returns:
-        ``(ia, ib, area, depth)`` of the overlapping pairs, by frame (any order within one).
+        ``(ia, ib, area, depth)`` of the overlapping pairs, frame after frame (any order
+        within one).
     """
     cap = max(64, starts[-1] - starts[first_frame])
     ia = np.empty(cap, dtype=np.int64)
@@ -340,6 +378,12 @@ def frame_overlaps(
     area = np.empty(cap)
     depth = np.empty(cap)
     w = np.empty(_SCRATCH)
+    widest = 0
+    for f in range(first_frame, starts.shape[0] - 1):
+        widest = max(widest, starts[f + 1] - starts[f])
+    order = np.empty(widest, dtype=np.int64)  # the sweep's row offsets and values
+    sorted_lo = np.empty(widest)
+    prev_r0, prev_m, prev_x = -1, -1, True  # the last frame swept, its axis
     n = 0
     for f in range(first_frame, starts.shape[0] - 1):
         r0, r1 = starts[f], starts[f + 1]
@@ -350,33 +394,39 @@ def frame_overlaps(
         # wider axis (rows whose footprint starts within reach of the box)
         dense = m <= _DENSE_ROWS
         along_x = True
-        if dense:
-            order = np.arange(m)
-            sorted_lo = np.empty(0)
-            reach = 0.0
-        else:
-            x_lo, x_hi = fp_lx[r0:r1].min(), fp_hx[r0:r1].max()
-            y_lo, y_hi = fp_ly[r0:r1].min(), fp_hy[r0:r1].max()
+        reach = 0.0
+        if not dense:
+            x_lo, x_hi = fp_lx[r0], fp_hx[r0]
+            y_lo, y_hi = fp_ly[r0], fp_hy[r0]
+            reach_x, reach_y = fp_hx[r0] - fp_lx[r0], fp_hy[r0] - fp_ly[r0]
+            for j in range(r0 + 1, r1):
+                x_lo, x_hi = min(x_lo, fp_lx[j]), max(x_hi, fp_hx[j])
+                y_lo, y_hi = min(y_lo, fp_ly[j]), max(y_hi, fp_hy[j])
+                reach_x = max(reach_x, fp_hx[j] - fp_lx[j])
+                reach_y = max(reach_y, fp_hy[j] - fp_ly[j])
             along_x = x_hi - x_lo >= y_hi - y_lo
-            lo = fp_lx[r0:r1] if along_x else fp_ly[r0:r1]
-            hi = fp_hx[r0:r1] if along_x else fp_hy[r0:r1]
-            order = np.argsort(lo)
-            sorted_lo = lo[order]
-            reach = (hi - lo).max() + _SWEEP_MARGIN_M
+            reach = (reach_x if along_x else reach_y) + _SWEEP_MARGIN_M
+            reuse = prev_m == m and prev_x == along_x and prev_r0 + m == r0
+            q = 0
+            while reuse and q < m:
+                reuse = ids[prev_r0 + q] == ids[r0 + q]
+                q += 1
+            _sweep_order(r0, m, fp_lx if along_x else fp_ly, order, sorted_lo, reuse)
+            prev_r0, prev_m, prev_x = r0, m, along_x
         for i in range(r0, r1):
             if not owner[i]:
                 continue
-            first, stop = 0, np.inf
+            first, stop, last = 0, np.inf, m
             if not dense:
                 a_lo = box_lx[i] if along_x else box_ly[i]
                 a_hi = box_hx[i] if along_x else box_hy[i]
-                first = np.searchsorted(sorted_lo, a_lo - reach)
+                first = np.searchsorted(sorted_lo[:m], a_lo - reach)
                 stop = a_hi + _SWEEP_MARGIN_M
             # (a for loop with a break: numba compiles the equivalent while loop ~4x slower)
-            for k in range(first, m):
+            for k in range(first, last):
                 if not dense and sorted_lo[k] > stop:
                     break
-                j = r0 + order[k]
+                j = r0 + (k if dense else order[k])
                 if j == i:
                     continue
                 if not (
@@ -702,7 +752,9 @@ def heading_histogram(
     hist = np.zeros(nbins)
     for r in range(heading.shape[0]):
         rel = heading[r] - ref
-        rel = rel - two_pi * math.floor(rel / two_pi)
+        # floor(rel / 2π) is 0 well inside [0, 2π): rel − 2π·0 is rel (one division saved)
+        if not 0.0 <= rel < 6.28:
+            rel = rel - two_pi * np.floor(rel / two_pi)
         k = int(rel / width)
         k = 0 if k < 0 else (nbins - 1 if k > nbins - 1 else k)
         hist[k] += weight[r]

@@ -71,6 +71,9 @@ _SEPARATION_TOL_M = 1e-9
 _TIE_TOL = 1e-9
 
 
+_NO_IDS = np.zeros(0, dtype=np.int64)
+
+
 @dataclass(frozen=True)
 class ViolationEvent:
     """One entry of vehicle ``intruder_id``'s footprint into vehicle ``owner_id``'s A_ROW."""
@@ -471,6 +474,7 @@ class ViolationTracker:
         ia, ib, area, depth = frame_overlaps(
             np.array([0, fps.shape[0]], dtype=np.int64),
             0,
+            _NO_IDS,  # one frame: no previous frame's order to reuse, ids never read
             owner,
             boxes.corners,
             fps,

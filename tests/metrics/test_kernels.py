@@ -66,25 +66,20 @@ def test_pair_kernels_equal_numpy(case: str) -> None:
     assert depth.tobytes() == _penetration_depth_ccw(a, b).tobytes()
 
 
-@pytest.mark.parametrize("per_frame", [3, 20, 60])
-@pytest.mark.parametrize("seed", [0, 1])
-def test_frame_overlaps_equal_the_numpy_broad_and_narrow_phase(per_frame: int, seed: int) -> None:
-    """Every frame's overlapping pairs: dense frames and swept ones, standing vehicles
-    (degenerate boxes), quantized positions (touching shapes)."""
-    rng = np.random.default_rng(seed)
-    counts = rng.integers(0, per_frame + 1, 40)
-    counts[:2] = [0, 1]
-    starts = np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
+def _assert_frame_overlaps_equal_numpy(
+    starts: np.ndarray,
+    ids: np.ndarray,
+    x: np.ndarray,
+    y: np.ndarray,
+    heading: np.ndarray,
+    speed: np.ndarray,
+    rng: np.random.Generator,
+) -> None:
+    """frame_overlaps of a batch (frame 0 context only) against the NumPy broad phase and
+    narrow phase, pair for pair, bit for bit."""
     r = int(starts[-1])
-    x = np.round(rng.uniform(0, 8.0 * per_frame, r), 1)
-    y = 3.5 * rng.integers(0, 3, r) + np.round(rng.normal(0, 0.4, r), 1)
-    heading = np.where(rng.uniform(size=r) < 0.2, rng.normal(0, 0.2, r), 0.0)
-    speed = np.where(rng.uniform(size=r) < 0.1, 0.0, rng.uniform(0, 30, r))
-    ids = np.concatenate(
-        [np.sort(rng.choice(10 * per_frame + 1, c, replace=False)) for c in counts]
-    )
     batch = FrameBatch(
-        0.1 * np.arange(counts.size),
+        0.1 * np.arange(starts.size - 1),
         starts,
         ids.astype(np.int64),
         x,
@@ -103,6 +98,7 @@ def test_frame_overlaps_equal_the_numpy_broad_and_narrow_phase(per_frame: int, s
     got = kernels.frame_overlaps(
         starts,
         first,
+        batch.ids,
         boxes.length_m * boxes.width_m > 1e-12,
         boxes.corners,
         fps,
@@ -127,7 +123,66 @@ def test_frame_overlaps_equal_the_numpy_broad_and_narrow_phase(per_frame: int, s
     by_ref, by_got = np.lexsort((ref[1], ref[0])), np.lexsort((got[1], got[0]))
     for a_ref, a_got in zip(ref, got, strict=True):
         assert a_ref[by_ref].tobytes() == a_got[by_got].tobytes()
+    assert np.all(np.diff(fidx[got[0]]) >= 0)  # frame after frame
     assert np.array_equal(_bounds(fps)[0], geo.footprint_bounds[0])
+
+
+@pytest.mark.parametrize("per_frame", [3, 20, 60])
+@pytest.mark.parametrize("seed", [0, 1])
+def test_frame_overlaps_equal_the_numpy_broad_and_narrow_phase(per_frame: int, seed: int) -> None:
+    """Every frame's overlapping pairs: dense frames and swept ones, standing vehicles
+    (degenerate boxes), quantized positions (touching shapes), other vehicles every frame."""
+    rng = np.random.default_rng(seed)
+    counts = rng.integers(0, per_frame + 1, 40)
+    counts[:2] = [0, 1]
+    starts = np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
+    r = int(starts[-1])
+    x = np.round(rng.uniform(0, 8.0 * per_frame, r), 1)
+    y = 3.5 * rng.integers(0, 3, r) + np.round(rng.normal(0, 0.4, r), 1)
+    heading = np.where(rng.uniform(size=r) < 0.2, rng.normal(0, 0.2, r), 0.0)
+    speed = np.where(rng.uniform(size=r) < 0.1, 0.0, rng.uniform(0, 30, r))
+    ids = np.concatenate(
+        [np.sort(rng.choice(10 * per_frame + 1, c, replace=False)) for c in counts]
+    )
+    _assert_frame_overlaps_equal_numpy(starts, ids, x, y, heading, speed, rng)
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_frame_overlaps_equal_numpy_on_moving_traffic(seed: int) -> None:
+    """The same vehicles frame after frame (each frame's sweep starts from the previous
+    frame's order), overtaking one another, with frames where a vehicle leaves and another
+    enters (same count, other ids: no reuse), and a road that turns from x to y (the sweep's
+    axis changes)."""
+    rng = np.random.default_rng(seed)
+    n_veh, n_frames = 40, 30
+    x0 = rng.uniform(0, 400, n_veh)
+    v = rng.uniform(5, 35, n_veh)  # fast ones overtake slow ones within a few frames
+    lane_y = 3.5 * rng.integers(0, 4, n_veh)
+    ids_all = np.arange(n_veh) * 3 + 7
+    rows = []
+    for f in range(n_frames):
+        present = np.ones(n_veh, dtype=bool)
+        if f % 7 == 3:  # one vehicle swapped for another: same count, other ids
+            present[f % n_veh] = False
+        keep = np.flatnonzero(present)
+        ids = ids_all[keep] if f % 7 != 3 else np.append(ids_all[keep], 1000 + f)
+        s = x0[keep] + v[keep] * 0.5 * f
+        if ids.size > keep.size:
+            s = np.append(s, 50.0)
+        lat = (lane_y[keep] if ids.size == keep.size else np.append(lane_y[keep], 0.0)) + (
+            rng.normal(0, 0.3, ids.size)
+        )
+        order = np.argsort(ids)
+        turn = f >= 20  # the last frames run along y
+        rows.append((ids[order], (lat if turn else s)[order], (s if turn else lat)[order], turn))
+    counts = np.array([r[0].size for r in rows])
+    starts = np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
+    ids = np.concatenate([r[0] for r in rows])
+    x = np.concatenate([r[1] for r in rows])
+    y = np.concatenate([r[2] for r in rows])
+    heading = np.concatenate([np.full(r[0].size, np.pi / 2 if r[3] else 0.0) for r in rows])
+    speed = rng.uniform(5, 30, ids.size)
+    _assert_frame_overlaps_equal_numpy(starts, ids, x, y, heading, speed, rng)
 
 
 @pytest.mark.parametrize("lanes", ["few", "sparse_ids", "one_crowded_lane"])
