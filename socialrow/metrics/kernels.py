@@ -74,6 +74,10 @@ def _snapped(abs_d: float, ex: float, ey: float) -> int:
     return -1
 
 
+_PUSH_SLACK = 1e-9
+"""Margin of :func:`quad_penetration_depth`'s estimates, relative to the largest coordinate
+(at least 1 m): the estimate of a push is within ~1e-15 of that scale of the exact push."""
+
 _SCRATCH = 64
 """Floats of scratch space the per-pair functions need (one buffer per kernel call, so that
 no pair allocates)."""
@@ -162,31 +166,68 @@ def quad_overlap_area(a: FloatArray, b: FloatArray, w: FloatArray) -> float:
     return _max(0.5 * (total_a + total_b), 0.0)
 
 
+@njit(cache=True, inline="always")
+def _push(w: FloatArray, e: int, nx: float, ny: float) -> float:
+    """How far quads A and B (in the scratch ``w``, see :func:`_relative`) must move apart
+    along the normal ``(nx, ny)`` to separate: ``min(a_hi − b_lo, b_hi − a_lo)`` of their
+    projections."""
+    pa0, pb0 = nx * w[0] + ny * w[4], nx * w[8] + ny * w[12]
+    pa1, pb1 = nx * w[1] + ny * w[5], nx * w[9] + ny * w[13]
+    pa2, pb2 = nx * w[2] + ny * w[6], nx * w[10] + ny * w[14]
+    pa3, pb3 = nx * w[3] + ny * w[7], nx * w[11] + ny * w[15]
+    a_hi = _max(_max(pa0, pa1), _max(pa2, pa3))
+    a_lo = _min(_min(pa0, pa1), _min(pa2, pa3))
+    b_hi = _max(_max(pb0, pb1), _max(pb2, pb3))
+    b_lo = _min(_min(pb0, pb1), _min(pb2, pb3))
+    return _min(a_hi - b_lo, b_hi - a_lo)
+
+
+@njit(cache=True, inline="always")
+def _edge(w: FloatArray, e: int) -> tuple[float, float]:
+    """Edge ``e`` of the quads in ``w``: A's edges 0-3, then B's 4-7, as ``(ex, ey)``."""
+    q = 0 if e < 4 else 8
+    v = e % 4
+    v1 = (v + 1) % 4
+    return w[q + v1] - w[q + v], w[q + 4 + v1] - w[q + 4 + v]
+
+
 @njit(cache=True)
 def quad_penetration_depth(a: FloatArray, b: FloatArray, w: FloatArray) -> float:
     """:func:`~socialrow.metrics.overlap._penetration_depth_ccw` of one pair of ``(4, 2)``
-    non-degenerate convex quads [m]; ``w``: ``(64,)`` scratch."""
+    non-degenerate convex quads [m]; ``w``: ``(64,)`` scratch.
+
+    The depth is the smallest push over the eight edge normals, each normal ``(−ey, ex)``
+    divided by ``hypot(ex, ey)`` (libm's, 8 of the function's ~140 ns). A cheap estimate of
+    every axis's push first (``sqrt`` instead of ``hypot``, the division after the
+    projections) rules out the axes whose push exceeds the smallest estimate by more than
+    ``_PUSH_SLACK`` times the coordinates' scale, far above the estimate's rounding error
+    (a few parts in 10¹⁶ of it); the exact push of the rest decides, so the result is the
+    NumPy function's, bit for bit, at about half the cost.
+    """
     _relative(a, b, w)
+    scale = 1.0
+    for k in range(16):
+        scale = _max(scale, abs(w[k]))
+    slack = _PUSH_SLACK * scale
+    est = w[16:24]
+    low = np.inf
+    for e in range(8):
+        ex, ey = _edge(w, e)
+        norm = math.sqrt(ex * ex + ey * ey)
+        if norm > 1e-6:
+            est[e] = _push(w, e, -ey, ex) / norm
+            low = _min(low, est[e])
+        else:  # short edges (and hypot's 1e-12 cut) always take the exact path
+            est[e] = -np.inf
     best = np.inf
     for e in range(8):
-        q = 0 if e < 4 else 8  # A's edges, then B's
-        v = e % 4
-        v1 = (v + 1) % 4
-        ex = w[q + v1] - w[q + v]
-        ey = w[q + 4 + v1] - w[q + 4 + v]
+        if est[e] > low + slack:  # (-inf, a short edge, never is)
+            continue
+        ex, ey = _edge(w, e)
         norm = math.hypot(ex, ey)
         if not norm > 1e-12:
             continue
-        nx, ny = -ey / norm, ex / norm
-        pa0, pb0 = nx * w[0] + ny * w[4], nx * w[8] + ny * w[12]
-        pa1, pb1 = nx * w[1] + ny * w[5], nx * w[9] + ny * w[13]
-        pa2, pb2 = nx * w[2] + ny * w[6], nx * w[10] + ny * w[14]
-        pa3, pb3 = nx * w[3] + ny * w[7], nx * w[11] + ny * w[15]
-        a_hi = _max(_max(pa0, pa1), _max(pa2, pa3))
-        a_lo = _min(_min(pa0, pa1), _min(pa2, pa3))
-        b_hi = _max(_max(pb0, pb1), _max(pb2, pb3))
-        b_lo = _min(_min(pb0, pb1), _min(pb2, pb3))
-        push = _min(a_hi - b_lo, b_hi - a_lo)
+        push = _push(w, e, -ey / norm, ex / norm)
         if push < best:
             best = push
     return _max(best, 0.0)

@@ -45,14 +45,33 @@ def _near_lines(rng: np.random.Generator, n: int) -> tuple[np.ndarray, np.ndarra
     return a, b
 
 
+def _short_boxes(rng: np.random.Generator, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """A_ROW boxes of nearly standing vehicles (1 nm to 1 m long, some edges below the depth
+    estimate's 1e-6 m cut) against footprints around them."""
+    x, y = rng.uniform(-1, 1, n), rng.uniform(-1, 1, n)
+    length = 10.0 ** rng.uniform(-9, 0, n)
+    a = _corners(x, y, rng.uniform(-np.pi, np.pi, n), length, rng.uniform(1.5, 2.5, n))
+    b = _corners(
+        x + rng.uniform(-1, 1, n),
+        y,
+        rng.uniform(-0.3, 0.3, n),
+        rng.uniform(3, 5, n),
+        np.full(n, 1.8),
+    )
+    return a, b
+
+
 @pytest.mark.parametrize(
-    "case", ["random", "quantized", "far_from_origin", "quantized_far", "near_lines"]
+    "case",
+    ["random", "quantized", "far_from_origin", "quantized_far", "near_lines", "short_edges"],
 )
 def test_pair_kernels_equal_numpy(case: str) -> None:
     rng = np.random.default_rng(7)
     n = 20_000
     if case == "near_lines":
         a, b = _near_lines(rng, n)
+    elif case == "short_edges":
+        a, b = _short_boxes(rng, n)
     else:
         quantized, offset = "quantized" in case, (1e6 if "far" in case else 0.0)
         a, b = _rectangles(rng, n, quantized, offset), _rectangles(rng, n, quantized, offset)
