@@ -841,3 +841,15 @@ def count_below(values: FloatArray, bounds: FloatArray, offset: int) -> IntArray
             k += 1
         out[r] = offset + k
     return out
+
+
+@njit(cache=True)
+def first_non_integer(values: FloatArray, finite: bool) -> int:
+    """Row of the first value that is not a whole number (``v != np.round(v)``; NaN
+    included, and with ``finite`` also ±inf), or -1: the readers' check of ids, frames and
+    lane ids in one pass without temporaries."""
+    for r in range(values.shape[0]):
+        v = values[r]
+        if v != np.floor(v) or (finite and not abs(v) < np.inf):
+            return r
+    return -1

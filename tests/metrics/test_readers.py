@@ -469,3 +469,46 @@ def test_first_line_is_the_first_of_all_lines(tmp_path: Path, text: str) -> None
     expected = text.lstrip("\ufeff").splitlines()[0]
     assert _first_line(TableMember(str(path), "csv", path=str(path))) == expected
     assert _first_line(TableMember("m", "csv", data=text.encode())) == expected
+
+
+def _ngsim_lengths(tmp_path: Path, lengths: list[float], upper: bool) -> Path:
+    """An NGSIM-style file without unit hints in its names (upper-case names: NGSIM's own
+    feet; lower-case: a re-export in metres), one vehicle per length."""
+    header = (
+        "Vehicle_ID,Frame_ID,Global_Time,Local_X,Local_Y,v_Length,v_Width,v_Vel"
+        if upper
+        else "Vehicle_ID,Frame_ID,Global_Time,local_x,local_y,v_length,v_width,v_vel"
+    )
+    rows = [
+        f"{v},{f},{1000 + 100 * f},{3.0 * v},{10.0 * f},{length},2.0,10.0"
+        for v, length in enumerate(lengths, start=1)
+        for f in range(3)
+    ]
+    return write_csv(tmp_path / f"n{upper}.csv", header, rows)
+
+
+def test_unit_guess_from_the_median_vehicle_length(tmp_path: Path) -> None:
+    # metres by the names, but the median length is a car's length in feet
+    tr = read_trajectories(_ngsim_lengths(tmp_path, [15.0, 16.0, 4.5], upper=False))
+    assert tr.info.units == "ft"
+    assert any("median vehicle length 15.0 looks like feet" in w for w in tr.info.warnings)
+    # feet by the names, but the median length (under 3) can only be metres
+    tr = read_trajectories(_ngsim_lengths(tmp_path, [2.5, 2.0, 12.0], upper=True))
+    assert tr.info.units == "m"
+    assert any("median vehicle length 2.5 looks like metres" in w for w in tr.info.warnings)
+    # one long truck among cars (the longest past the threshold, the median not): no change
+    tr = read_trajectories(_ngsim_lengths(tmp_path, [4.5, 4.0, 18.0], upper=False))
+    assert tr.info.units == "m" and not any("median" in w for w in tr.info.warnings)
+
+
+def test_explicit_units_warn_on_implausible_median_length(tmp_path: Path) -> None:
+    path = _ngsim_lengths(tmp_path, [40.0, 45.0, 4.5], upper=False)
+    tr = read_trajectories(path, units="m")
+    assert tr.info.units == "m"
+    assert any("median vehicle length is 40.0 m" in w for w in tr.info.warnings)
+    # in feet the same numbers are 12-14 m buses: plausible
+    tr = read_trajectories(path, units="ft")
+    assert not any("median vehicle length" in w for w in tr.info.warnings)
+    # a long vehicle among cars keeps the median plausible
+    tr = read_trajectories(_ngsim_lengths(tmp_path, [4.5, 4.0, 30.0], upper=False), units="m")
+    assert not any("median vehicle length" in w for w in tr.info.warnings)

@@ -232,10 +232,12 @@ class IdCoder:
         if pa.types.is_integer(t):
             return np.asarray(arr.to_numpy(zero_copy_only=False), dtype=np.int64)
         if pa.types.is_floating(t):
+            from socialrow.metrics.kernels import first_non_integer  # compiled: when needed
+
             v = np.asarray(arr.to_numpy(zero_copy_only=False), dtype=np.float64)
-            bad = np.flatnonzero(~np.isfinite(v) | (v != np.round(v)))
-            if bad.size:
-                raise fail(int(bad[0]), f"identifier {float(v[bad[0]])!r} is not an integer")
+            bad = first_non_integer(v, True)
+            if bad >= 0:
+                raise fail(bad, f"identifier {float(v[bad])!r} is not an integer")
             return v.astype(np.int64)
         if pa.types.is_string(t) or pa.types.is_large_string(t):
             trimmed = pc.utf8_trim_whitespace(arr)

@@ -187,11 +187,18 @@ def _resolve_units(raw: RawTable, requested: str, fmt: str, label: str) -> tuple
         raise TrajectoryError(label, f"unknown units {requested!r}; use 'auto', 'm' or 'ft'")
     warnings: list[str] = []
     length = raw.get("length")
-    median_length = (
-        float(np.median(np.asarray(length, dtype=np.float64)))
-        if length is not None and len(length)
-        else None
-    )
+    lengths = np.asarray(length, dtype=np.float64) if length is not None else np.zeros(0)
+    # The median is only needed where the lengths reach past a threshold: with every length
+    # on one side of it, so is the median (np.median's partition is ~5 ms per 1M rows).
+    lo_len, hi_len = (float(lengths.min()), float(lengths.max())) if lengths.size else (0, 0)
+
+    def median_beyond(low: float, high: float, scale: float = 1.0) -> float | None:
+        """The median length when ``scale`` times it may lie outside ``[low, high]`` (the
+        product rounds monotonically, so the extremes decide), else ``None``."""
+        if not lengths.size or low <= lo_len * scale <= hi_len * scale <= high:
+            return None
+        return float(np.median(lengths))
+
     if requested == "auto":
         unit = _units_from_names(raw, ("x", "y", "speed", "length"))
         if unit is None:
@@ -202,6 +209,7 @@ def _resolve_units(raw: RawTable, requested: str, fmt: str, label: str) -> tuple
                 unit = "ft" if col[:1].isupper() else "m"
             else:
                 unit = "m"
+        median_length = median_beyond(-np.inf, 9.0) if unit == "m" else median_beyond(3.0, np.inf)
         if median_length is not None:
             if unit == "m" and median_length > 9.0:
                 warnings.append(
@@ -214,8 +222,10 @@ def _resolve_units(raw: RawTable, requested: str, fmt: str, label: str) -> tuple
                 )
                 unit = "m"
         return unit, warnings
+    to_m = FEET_TO_M if requested == "ft" else 1.0
+    median_length = median_beyond(1.0, 25.0, to_m)
     if median_length is not None:
-        in_m = median_length * (FEET_TO_M if requested == "ft" else 1.0)
+        in_m = median_length * to_m
         if not 1.0 <= in_m <= 25.0:
             warnings.append(
                 f"with units={requested!r} the median vehicle length is {in_m:.1f} m; "
@@ -225,13 +235,15 @@ def _resolve_units(raw: RawTable, requested: str, fmt: str, label: str) -> tuple
 
 
 def _as_lane(raw: RawTable) -> IntArray:
+    from socialrow.metrics.kernels import first_non_integer  # compiled: imported when needed
+
     lane = raw.get("lane")
     if lane is None:
         return np.full(raw.num_rows, -1, dtype=np.int64)
     v = np.asarray(lane, dtype=np.float64)
-    bad = np.flatnonzero(v != np.round(v))
-    if bad.size:
-        raise raw.error("lane", int(bad[0]), f"lane id {float(v[bad[0]])!r} is not an integer")
+    bad = first_non_integer(v, False)
+    if bad >= 0:
+        raise raw.error("lane", bad, f"lane id {float(v[bad])!r} is not an integer")
     return v.astype(np.int64)
 
 
@@ -315,11 +327,11 @@ def prepare(
     lane = _as_lane(raw)
     frame = get("frame")
     if frame is not None:
-        bad = np.flatnonzero(frame != np.round(frame))
-        if bad.size:
-            raise raw.error(
-                "frame", int(bad[0]), f"frame {float(frame[bad[0]])!r} is not an integer"
-            )
+        from socialrow.metrics.kernels import first_non_integer
+
+        bad = first_non_integer(frame, False)
+        if bad >= 0:
+            raise raw.error("frame", bad, f"frame {float(frame[bad])!r} is not an integer")
     vid = np.asarray(raw.values["vehicle_id"], dtype=np.int64)
     if fmt == "highd":
         length, width = _sizes(raw, warnings, default_size_m)
