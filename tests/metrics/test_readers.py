@@ -512,3 +512,21 @@ def test_explicit_units_warn_on_implausible_median_length(tmp_path: Path) -> Non
     # a long vehicle among cars keeps the median plausible
     tr = read_trajectories(_ngsim_lengths(tmp_path, [4.5, 4.0, 30.0], upper=False), units="m")
     assert not any("median vehicle length" in w for w in tr.info.warnings)
+
+
+def test_given_headings_wrapped_into_minus_pi_pi(tmp_path: Path) -> None:
+    # headings inside [-π, π] are kept as given, bit for bit; others are the same direction
+    given = [0.5, 3 * np.pi / 2, -7.0, np.pi, -np.pi, 2 * np.pi + 0.25, -1e-300, 1.0 - 1e-16]
+    rows = [
+        f"{v},{f},{0.1 * f:.1f},{10.0 * f},{3.7 * v},{h!r},10.0,4.5,1.8"
+        for f in range(2)
+        for v, h in enumerate(given, start=1)
+    ]
+    header = "vehicle_id,frame,t_s,x_m,y_m,heading_rad,speed_mps,length_m,width_m"
+    tr = read_trajectories(write_csv(tmp_path / "h.csv", header, rows))
+    got = tr.heading_rad[tr.frame == 0][np.argsort(tr.vehicle_id[tr.frame == 0])]
+    g = np.asarray(given)
+    inside = np.abs(g) <= np.pi
+    assert got[inside].tobytes() == g[inside].tobytes()
+    assert (np.abs(got) <= np.pi).all()
+    assert np.allclose(np.cos(got), np.cos(g)) and np.allclose(np.sin(got), np.sin(g))

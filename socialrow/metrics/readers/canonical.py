@@ -10,7 +10,7 @@ column             unit   meaning
 ``frame``          –      integer frame number; frames are ``dt_s`` apart
 ``t_s``            s      time
 ``x_m``, ``y_m``   m      centre of the vehicle
-``heading_rad``    rad    heading (from the data, its velocity, or its motion)
+``heading_rad``    rad    heading in [-π, π] (from the data, its velocity, or its motion)
 ``speed_mps``      m/s    speed (from the data, its velocity, or its motion)
 ``length_m``       m      length along the heading, > 0
 ``width_m``        m      width across the heading, > 0
@@ -26,6 +26,7 @@ Checks and repairs (each a :class:`TrajectoryError` naming file, column and row,
 * headings missing from the data come from the velocity vector, or else from the motion over
   ``heading_window_s`` (central difference); while a vehicle stands still it keeps its last
   heading; speeds missing come from the velocity vector or the same central difference;
+  headings given outside [-π, π] are wrapped into it (the others are kept bit for bit);
 * a vehicle seen in a single frame is kept (it has no motion: speed 0 unless the data gives
   one) and listed in ``info.warnings``.
 """
@@ -336,9 +337,14 @@ def finalize(
                     "heading set to the road's dominant direction"
                 )
         del valid
+    given = p.heading_rad is not None
     p.heading_rad = p.vx_mps = p.vy_mps = None
     del dx, dy, disp
-    heading_v = np.arctan2(np.sin(heading_v), np.cos(heading_v))
+    if given:  # into [-π, π]; derived headings (arctan2's, the dominant axis) are already
+        out = np.flatnonzero(np.abs(heading_v) > np.pi)
+        if out.size:
+            heading_v = heading_v.copy()  # (may be the prepared array)
+            heading_v[out] = np.arctan2(np.sin(heading_v[out]), np.cos(heading_v[out]))
     length_v = _take(p.length_m, order)
     p.length_m = _EMPTY
     if p.position_reference == "front":
