@@ -55,6 +55,7 @@ from socialrow.metrics.arow import ArowBoxes, ArowConfig, _arow_geometry
 from socialrow.metrics.geometry import FloatArray, IntArray
 from socialrow.metrics.kernels import (
     assign_slots,
+    counting_argsort,
     frame_overlaps,
     lane_leaders,
     record_samples,
@@ -199,14 +200,16 @@ def _frame_lane_leaders(
 def stable_argsort(values: IntArray) -> IntArray:
     """``np.argsort(values, kind="stable")`` of integers, the same permutation, faster.
 
-    Values spanning fewer than 2¹⁶ are sorted as 16-bit offsets from their minimum (same
-    order, same ties), for which NumPy's stable sort is a linear radix sort: about 10× faster
-    than the merge sort of 64-bit keys on a batch's vehicle slots, 2× on a recording's ids.
+    Values spanning little (at most 4 per value, or 2¹⁶) take a counting sort
+    (:func:`~socialrow.metrics.kernels.counting_argsort`: same order, same ties), linear
+    where NumPy's stable sort merges runs of 64-bit keys: ~10× faster on a batch's vehicle
+    slots, several times on a recording's ids.
     """
-    if values.shape[0] > 1:
+    n = values.shape[0]
+    if n > 1:
         lo, hi = int(values.min()), int(values.max())
-        if hi - lo < 1 << 16:
-            return np.argsort((values - lo).astype(np.uint16), kind="stable")
+        if hi - lo < 4 * n + (1 << 16):
+            return counting_argsort(np.ascontiguousarray(values, dtype=np.int64), lo, hi - lo + 1)
     return np.argsort(values, kind="stable")
 
 

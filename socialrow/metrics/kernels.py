@@ -563,7 +563,10 @@ def record_samples(
             differenced = seen and dt <= max_gap_s
             if differenced:
                 accel = abs(v - last_speed[k]) / dt
-                turn = ((heading[r] - last_heading[k]) + np.pi) % two_pi - np.pi
+                u = (heading[r] - last_heading[k]) + np.pi
+                if not 0.0 <= u < two_pi:  # u % 2π is u itself inside [0, 2π) (fmod's rule)
+                    u = u % two_pi
+                turn = u - np.pi
                 yaw = abs(turn) / dt
             else:
                 accel = yaw = 0.0
@@ -853,3 +856,21 @@ def first_non_integer(values: FloatArray, finite: bool) -> int:
         if v != np.floor(v) or (finite and not abs(v) < np.inf):
             return r
     return -1
+
+
+@njit(cache=True)
+def counting_argsort(values: IntArray, lo: int, span: int) -> IntArray:
+    """``np.argsort(values, kind="stable")`` of integers in ``lo … lo + span − 1`` as a
+    counting sort: two passes over the values and one over the ``span`` counts (NumPy's
+    stable sort of wider integers merges runs; its 16-bit radix sort makes extra passes)."""
+    count = np.zeros(span + 1, dtype=np.int64)
+    for r in range(values.shape[0]):
+        count[values[r] - lo + 1] += 1
+    for k in range(span):
+        count[k + 1] += count[k]
+    out = np.empty(values.shape[0], dtype=np.int64)
+    for r in range(values.shape[0]):
+        k = values[r] - lo
+        out[count[k]] = r
+        count[k] += 1
+    return out

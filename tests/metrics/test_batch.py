@@ -423,9 +423,9 @@ def test_shared_commonroad_batched_equals_per_frame() -> None:
         check_batched(read_trajectories(path), ScoreOptions(), [(1000, 65_536), (3, 10)])
 
 
-@pytest.mark.parametrize("span", [1, 7, 3000, (1 << 16) - 1, 1 << 16, 1 << 40])
+@pytest.mark.parametrize("span", [1, 7, 3000, (1 << 16) - 1, 1 << 16, 90_000, 1 << 40])
 def test_stable_argsort_is_numpys_stable_argsort(span: int) -> None:
-    """The 16-bit radix path gives the very permutation of the 64-bit merge sort (ties
+    """The counting-sort path gives the very permutation of the 64-bit merge sort (ties
     included), and so does the fallback for wide spans."""
     from socialrow.metrics.batch import stable_argsort
 

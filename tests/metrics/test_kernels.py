@@ -287,3 +287,11 @@ def test_offset_histogram_and_count_below_equal_numpy(n: int) -> None:
     for bounds in (np.zeros(0), np.array([3.7]), np.array([1.85, 3.7, 7.4, 9.0])):
         got = kernels.count_below(offsets, bounds, 5)
         assert np.array_equal(got, 5 + np.searchsorted(bounds, offsets))
+
+
+def test_counting_argsort_is_numpys_stable_argsort() -> None:
+    rng = np.random.default_rng(3)
+    for n, span in ((0, 1), (1, 1), (7, 3), (1000, 50), (100_000, 20_000)):
+        values = rng.integers(10, 10 + span, n).astype(np.int64)
+        got = kernels.counting_argsort(values, 10, span)
+        assert np.array_equal(got, np.argsort(values, kind="stable"))

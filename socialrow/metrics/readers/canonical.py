@@ -363,11 +363,13 @@ def finalize(
     # 3. canonical order: frame, then vehicle
     fmin = int(frame_v.min())
     fspan = int(frame_v.max()) - fmin + 1
-    if fspan <= 1 << 16:
+    if fspan <= 4 * n + (1 << 16):
         # Rows are in (vehicle, frame) order with unique pairs, so a stable sort by frame alone
-        # gives the (frame, vehicle) permutation; on 16-bit keys NumPy's stable sort is a
-        # linear radix sort (~5x faster than merging the runs of 64-bit composite keys).
-        final = np.argsort((frame_v - fmin).astype(np.uint16), kind="stable")
+        # gives the (frame, vehicle) permutation: a counting sort where the frames span
+        # little (linear; merging the runs of 64-bit composite keys costs ~5x as much).
+        from socialrow.metrics.kernels import counting_argsort
+
+        final = counting_argsort(frame_v, fmin, fspan)
     elif vrange * fspan < 2**62:
         final = np.argsort((frame_v - fmin) * vrange + (vid_v - vmin), kind="stable")
     else:  # pragma: no cover
