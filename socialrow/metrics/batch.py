@@ -244,7 +244,7 @@ def _pair_order(owner: IntArray, intruder: IntArray) -> IntArray:
     lo = min(int(owner.min()), int(intruder.min()))
     span = max(int(owner.max()), int(intruder.max())) - lo + 1
     if span < 1 << 31:
-        return np.argsort((owner - lo) * span + (intruder - lo), kind="stable")
+        return stable_argsort((owner - lo) * span + (intruder - lo))
     return np.lexsort((intruder, owner))  # pragma: no cover - ids spread over 2^31
 
 

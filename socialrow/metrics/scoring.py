@@ -587,7 +587,7 @@ def _vehicle_table(
         first_t, last_t = tr.t_s[first_idx], np.full(vids.size, -np.inf)
         np.maximum.at(last_t, np.searchsorted(vids, tr.vehicle_id), tr.t_s)
     depth = np.zeros(vids.size)
-    viol = np.asarray(pc.equal(events.column("kind"), "violation"), dtype=bool)
+    viol = events.column("kind").to_numpy(zero_copy_only=False) == "violation"
     if viol.any():
         intruder = events.column("intruder_id").to_numpy()[viol]
         who = np.searchsorted(vids, intruder)

@@ -22,6 +22,7 @@ import tarfile
 import zipfile
 from collections.abc import Iterator
 from dataclasses import dataclass
+from functools import cached_property
 from pathlib import Path
 from typing import Literal
 
@@ -64,6 +65,12 @@ class TableMember:
     path: str | None = None
     data: bytes | None = None
     table: pa.Table | None = None
+
+    @cached_property
+    def header_line(self) -> str:
+        """The first line of a CSV member (read once: the delimiter, the column names and
+        the batches all need it)."""
+        return _read_first_line(self)
 
     def _input(self) -> str | pa.BufferReader:
         if self.data is not None:
@@ -288,6 +295,10 @@ def _csv_delimiter(member: TableMember) -> str:
 
 
 def _first_line(member: TableMember) -> str:
+    return member.header_line
+
+
+def _read_first_line(member: TableMember) -> str:
     if member.data is not None:
         raw = member.data[: 1 << 16]
     else:
