@@ -295,3 +295,29 @@ def test_counting_argsort_is_numpys_stable_argsort() -> None:
         values = rng.integers(10, 10 + span, n).astype(np.int64)
         got = kernels.counting_argsort(values, 10, span)
         assert np.array_equal(got, np.argsort(values, kind="stable"))
+
+
+def _frame_ordered(tracks: dict[int, list[int]], first: dict[int, int]) -> tuple[np.ndarray, ...]:
+    """Rows (vehicle, lane) in frame order from per-vehicle lane sequences starting at
+    ``first[vehicle]``."""
+    rows = [(first[v] + t, v, ln) for v, seq in tracks.items() for t, ln in enumerate(seq)]
+    rows.sort()
+    return (
+        np.array([r[1] for r in rows], dtype=np.int64),
+        np.array([r[2] for r in rows], dtype=np.int64),
+    )
+
+
+def test_smooth_visits_by_hand() -> None:
+    from socialrow.metrics.lanes import _smooth_visits
+
+    tracks = {
+        5: [0, 0, 0, 1, 0, 0, 0],  # a one-row visit to lane 1: back to 0
+        9: [1, 0, 0, 0, 2, 2, 2],  # a short start takes the first long visit after it
+        2: [3, 4, 3],  # no visit long enough: kept as it is
+    }
+    vid, lane = _frame_ordered(tracks, {5: 0, 9: 2, 2: 1})
+    out = _smooth_visits(lane, vid, 2)
+    got = {v: out[vid == v].tolist() for v in tracks}
+    assert got == {5: [0] * 7, 9: [0, 0, 0, 0, 2, 2, 2], 2: [3, 4, 3]}
+    assert _smooth_visits(lane, vid, 1) is lane
