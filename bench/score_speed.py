@@ -12,9 +12,10 @@ each process first reading and scoring the file's first 2,000 rows untimed (one-
 and thread-pool costs would otherwise land on the first measurement),
 
 and prints rows/s, µs per row, the ratio score/read and the peak resident memory. Every size
-up to 1M rows is measured ``--repeat`` times (3; each time in a fresh process) and each time
-is the fastest of those runs: on a shared machine one cold pyarrow read of the same file
-varied 0.3-0.9 s of CPU at 1M rows, which alone moved a single run's ratio from 2x to 6x.
+up to 1M rows is measured ``--repeat`` times (7; each time in a fresh process; 10M rows
+``--repeat-large``, 3) and each time is the fastest of those runs: on a shared machine one cold
+pyarrow read of the same file varied 0.3-0.9 s of CPU at 1M rows (and 2.9-10 s at 10M), which
+alone moved a single run's ratio from 2x to 6x.
 Ratios are
 measured in one run on one machine; absolute numbers are for that machine only. Each step is
 timed in wall time and in the process's CPU time (all its threads: pyarrow reads with every
@@ -24,7 +25,7 @@ the steadier one (a busy machine stretches wall time, not the work done).
     python bench/score_speed.py            # 10k, 100k, 1M, 10M rows
     python bench/score_speed.py --quick    # stops at 1M
     python bench/score_speed.py --default-malloc   # without socialrow score's malloc setting
-    python bench/score_speed.py --repeat 5         # best of 5 runs per size (10M: --repeat-large)
+    python bench/score_speed.py --repeat 3         # best of 3 runs per size (10M: --repeat-large)
 """
 
 from __future__ import annotations
@@ -183,10 +184,10 @@ def main(argv: list[str] | None = None) -> int:
         help="leave glibc malloc's defaults (no keep_freed_memory, unlike socialrow score)",
     )
     parser.add_argument(
-        "--repeat", type=int, default=3, help="runs per size up to 1M rows (fastest kept)"
+        "--repeat", type=int, default=7, help="runs per size up to 1M rows (fastest kept)"
     )
     parser.add_argument(
-        "--repeat-large", type=int, default=1, help="runs per size above 1M rows (fastest kept)"
+        "--repeat-large", type=int, default=3, help="runs per size above 1M rows (fastest kept)"
     )
     parser.add_argument("--_measure", type=str, default=None, help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
