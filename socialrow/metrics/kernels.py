@@ -874,3 +874,100 @@ def counting_argsort(values: IntArray, lo: int, span: int) -> IntArray:
         out[count[k]] = r
         count[k] += 1
     return out
+
+
+_NO_LANE = np.iinfo(np.int64).min  # a vehicle's lane before its first row
+
+
+@njit(cache=True)
+def _count_visits(lane: IntArray, vid: IntArray, lo: int, span: int) -> int:
+    """Visits (a vehicle's stretch of consecutive rows in one lane) in rows in frame order."""
+    cur = np.full(span, _NO_LANE, dtype=np.int64)
+    m = 0
+    for r in range(lane.shape[0]):
+        k = vid[r] - lo
+        if cur[k] != lane[r] or cur[k] == _NO_LANE:
+            cur[k] = lane[r]
+            m += 1
+    return m
+
+
+@njit(cache=True)
+def _number_visits(
+    lane: IntArray,
+    vid: IntArray,
+    lo: int,
+    span: int,
+    visit_lane: IntArray,
+    visit_len: IntArray,
+    visit_prev: IntArray,
+    visit_next: IntArray,
+    row_visit: IntArray,
+) -> None:
+    """Numbers the visits as they open (rows in frame order): each visit's lane, rows, the
+    vehicle's visit before and after it (-1: none), and with a non-empty ``row_visit`` the
+    visit of every row."""
+    cur = np.full(span, -1, dtype=np.int64)
+    per_row = row_visit.shape[0] > 0
+    m = 0
+    for r in range(lane.shape[0]):
+        k = vid[r] - lo
+        c = cur[k]
+        if c < 0 or visit_lane[c] != lane[r]:
+            visit_lane[m], visit_len[m], visit_prev[m], visit_next[m] = lane[r], 0, c, -1
+            if c >= 0:
+                visit_next[c] = m
+            cur[k] = m
+            c = m
+            m += 1
+        visit_len[c] += 1
+        if per_row:
+            row_visit[r] = c
+
+
+@njit(cache=True)
+def smooth_visits(lane: IntArray, vid: IntArray, min_rows: int, lo: int, span: int) -> IntArray:
+    """:func:`~socialrow.metrics.lanes._smooth_visits` on rows in frame order (each
+    vehicle's rows in time order) without sorting them by vehicle: a vehicle's visit to a
+    lane shorter than ``min_rows`` rows takes the lane of its last long-enough visit before
+    it, else of its first one after, else keeps its own. Vehicle ids lie in
+    ``lo … lo + span − 1``.
+
+    Sequential passes with per-vehicle tables (the sort by vehicle and the scatter back
+    touched a 10M-row recording's 80 MB columns in random order: ~1.3 s of a score).
+
+    Returns:
+        ``lane`` itself when every visit is long enough, else the smoothed lanes.
+    """
+    m = _count_visits(lane, vid, lo, span)
+    visit_lane = np.empty(m, dtype=np.int64)
+    visit_len = np.empty(m, dtype=np.int64)
+    prev = np.empty(m, dtype=np.int64)
+    nxt = np.empty(m, dtype=np.int64)
+    none = np.zeros(0, dtype=np.int64)
+    _number_visits(lane, vid, lo, span, visit_lane, visit_len, prev, nxt, none)
+    fwd = np.empty(m, dtype=np.int64)  # last long-enough visit at or before, -1 none
+    short = False
+    for c in range(m):
+        if visit_len[c] >= min_rows:
+            fwd[c] = c
+        else:
+            short = True
+            fwd[c] = fwd[prev[c]] if prev[c] >= 0 else -1
+    if not short:
+        return lane
+    new_lane = np.empty(m, dtype=np.int64)
+    bwd = np.empty(m, dtype=np.int64)  # first long-enough visit at or after, -1 none
+    for c in range(m - 1, -1, -1):
+        if visit_len[c] >= min_rows:
+            bwd[c] = c
+        else:
+            bwd[c] = bwd[nxt[c]] if nxt[c] >= 0 else -1
+        src = fwd[c] if fwd[c] >= 0 else (bwd[c] if bwd[c] >= 0 else c)
+        new_lane[c] = visit_lane[src]
+    row_visit = np.empty(lane.shape[0], dtype=np.int64)
+    _number_visits(lane, vid, lo, span, visit_lane, visit_len, prev, nxt, row_visit)
+    out = np.empty_like(lane)
+    for r in range(lane.shape[0]):
+        out[r] = new_lane[row_visit[r]]
+    return out

@@ -39,6 +39,7 @@ from socialrow.metrics.kernels import (
     heading_histogram,
     near_direction,
     offset_histogram,
+    smooth_visits,
 )
 
 FloatArray = NDArray[np.float64]
@@ -216,14 +217,22 @@ def _split_offsets(offsets: FloatArray, lane_width_m: float) -> FloatArray:
     return np.asarray(bounds)
 
 
-def _smooth_visits(lane: IntArray, vehicle_id: IntArray, min_dwell_rows: int) -> IntArray:
+def _smooth_visits(
+    lane: IntArray, vehicle_id: IntArray, min_dwell_rows: int, *, compiled: bool = True
+) -> IntArray:
     """Replaces visits shorter than ``min_dwell_rows`` rows by the lane before (or after).
 
-    Works on runs (maximal stretches of one vehicle in one lane), not rows: the runs are few,
+    Rows are in time order within each vehicle (``cluster_lanes``' contract). Ids spanning
+    little take the compiled sequential form (:func:`~socialrow.metrics.kernels.smooth_visits`,
+    the same lanes); the NumPy form (also with ``compiled=False``, the tests' reference)
+    works on runs (maximal stretches of one vehicle in one lane), not rows: the runs are few,
     so after two gathers and one comparison over the rows everything is per run.
     """
     if min_dwell_rows <= 1 or lane.size == 0:
         return lane
+    lo, hi = int(vehicle_id.min()), int(vehicle_id.max())
+    if compiled and hi - lo < 4 * lane.size + (1 << 16):
+        return smooth_visits(lane, vehicle_id, min_dwell_rows, lo, hi - lo + 1)
     order = stable_argsort(vehicle_id)
     lv = lane[order]
     vv = vehicle_id[order]

@@ -321,3 +321,20 @@ def test_smooth_visits_by_hand() -> None:
     got = {v: out[vid == v].tolist() for v in tracks}
     assert got == {5: [0] * 7, 9: [0, 0, 0, 0, 2, 2, 2], 2: [3, 4, 3]}
     assert _smooth_visits(lane, vid, 1) is lane
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_smooth_visits_compiled_equals_numpy(seed: int) -> None:
+    """The compiled sequential lane smoothing against the NumPy one (sort by vehicle, runs):
+    vehicles entering at different frames, visits of 1-8 rows, repeated lanes."""
+    from socialrow.metrics.lanes import _smooth_visits
+
+    rng = np.random.default_rng(seed)
+    tracks, first = {}, {}
+    for v in rng.choice(10_000, int(rng.integers(1, 40)), replace=False).tolist():
+        seq = np.repeat(rng.integers(0, 4, 12), rng.integers(1, 9, 12))[: int(rng.integers(1, 80))]
+        tracks[v], first[v] = seq.tolist(), int(rng.integers(0, 50))
+    vid, lane = _frame_ordered(tracks, first)
+    for min_rows in (2, 3, 5, 10, 100):
+        want = _smooth_visits(lane, vid, min_rows, compiled=False)
+        assert np.array_equal(_smooth_visits(lane, vid, min_rows), want)
