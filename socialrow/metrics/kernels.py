@@ -971,3 +971,41 @@ def smooth_visits(lane: IntArray, vid: IntArray, min_rows: int, lo: int, span: i
     for r in range(lane.shape[0]):
         out[r] = new_lane[row_visit[r]]
     return out
+
+
+@njit(cache=True)
+def frame_group_density(
+    starts: IntArray, group: IntArray, groups: int, stretch_km: FloatArray
+) -> FloatArray:
+    """The automatic A_ROW density of every row [vehicles/km]: the rows of its frame in its
+    direction group (counted as a float) ÷ that group's stretch [km] (``scoring._row_density``'s
+    ``counts[key] / stretch_km[group]``, the same bits, without its five row-sized temporaries)."""
+    out = np.empty(group.shape[0])
+    count = np.zeros(groups)
+    for f in range(starts.shape[0] - 1):
+        for g in range(groups):
+            count[g] = 0.0
+        for r in range(starts[f], starts[f + 1]):
+            count[group[r]] += 1.0
+        for r in range(starts[f], starts[f + 1]):
+            out[r] = count[group[r]] / stretch_km[group[r]]
+    return out
+
+
+@njit(cache=True)
+def along_across(
+    x: FloatArray, y: FloatArray, c: FloatArray, s: FloatArray
+) -> tuple[FloatArray, FloatArray]:
+    """``x·c + y·s`` and ``−x·s + y·c`` of every row (a road frame's ``s_m`` and
+    ``lateral_m``; ``c``, ``s`` of length 1 apply to every row), the same bits as the NumPy
+    expressions without their four row-sized temporaries."""
+    n = x.shape[0]
+    along = np.empty(n)
+    across = np.empty(n)
+    one = c.shape[0] == 1
+    for r in range(n):
+        cr = c[0] if one else c[r]
+        sr = s[0] if one else s[r]
+        along[r] = x[r] * cr + y[r] * sr
+        across[r] = -x[r] * sr + y[r] * cr
+    return along, across

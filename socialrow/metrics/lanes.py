@@ -35,6 +35,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from socialrow.metrics.batch import stable_argsort
 from socialrow.metrics.kernels import (
+    along_across,
     count_below,
     heading_histogram,
     near_direction,
@@ -97,11 +98,14 @@ def _direction_centres(
     # which cost ~45 ms of CPU per 100k-row score on two cores, as much as scoring itself.
     if heading_cos_sin is None:
         heading_cos_sin = (np.cos(heading), np.sin(heading))
+    # One scratch array serves every row-sized product and selection below (each fresh
+    # temporary of a 10M-row recording is 80 MB of pages to fault in); the sums are the same.
     cos_h, sin_h = heading_cos_sin
     wc, ws = weight * cos_h, weight * sin_h
-    z2 = complex(
-        2.0 * float((wc * cos_h).sum()) - float(weight.sum()), 2.0 * float((ws * cos_h).sum())
-    )
+    scratch = np.multiply(wc, cos_h)
+    sum_wcc = float(scratch.sum())
+    sum_wsc = float(np.multiply(ws, cos_h, out=scratch).sum())
+    z2 = complex(2.0 * sum_wcc - float(weight.sum()), 2.0 * sum_wsc)
     del cos_h, sin_h
     ref = float(np.angle(z2) / 2.0) if abs(z2) > 1e-9 * max(float(weight.sum()), 1.0) else 0.0
     nbins = _DIRECTION_BINS
@@ -122,7 +126,9 @@ def _direction_centres(
     out = []
     for c in centres:
         near = near_direction(heading, float(c), 0.5 * min_separation_rad)
-        zc, zs = float(wc[near].sum()), float(ws[near].sum())
+        k = int(np.count_nonzero(near))
+        zc = float(np.compress(near, wc, out=scratch[:k]).sum())  # wc[near].sum()
+        zs = float(np.compress(near, ws, out=scratch[:k]).sum())
         out.append(float(np.arctan2(zs, zc)) if (zc, zs) != (0.0, 0.0) else float(c))
     return np.asarray(out)
 
@@ -172,14 +178,11 @@ def road_frames(
             best = np.where(closer, dist, best)
         del best
     g = directions.size
-    c: float | FloatArray
-    s: float | FloatArray
-    if g == 1:  # one direction: scalar cos/sin, no per-row gathers
-        c, s = float(np.cos(directions[0])), float(np.sin(directions[0]))
+    if g == 1:  # one direction: one cos/sin for every row, no per-row gathers
+        c, s = np.cos(directions[:1]), np.sin(directions[:1])
     else:
         c, s = np.cos(directions[group]), np.sin(directions[group])
-    s_m = x * c + y * s
-    lat = -x * s + y * c
+    s_m, lat = along_across(x, y, c, s)  # x·c + y·s, −x·s + y·c
     stretch = np.zeros(g)
     for k in range(g):  # a few groups: masked min/max beat np.minimum.at's per-row loop
         s_k = s_m if g == 1 else s_m[group == k]

@@ -350,13 +350,11 @@ def _row_density(
     """ρ of every row [vehicles/km] (module docstring)."""
     if not isinstance(options.density, str):
         return np.full(tr.num_rows, float(options.density))
-    nframes = starts.size - 1
-    frame_index = np.repeat(np.arange(nframes), np.diff(starts))
-    g = frames.directions_rad.size
-    key = frame_index * g + frames.group
-    counts = np.bincount(key, minlength=nframes * g).astype(np.float64)
+    from socialrow.metrics.kernels import frame_group_density
+
     stretch_km = np.maximum(frames.stretch_m, options.min_stretch_m) / 1000.0
-    return counts[key] / stretch_km[frames.group]
+    group = np.ascontiguousarray(frames.group, dtype=np.int64)
+    return frame_group_density(starts, group, frames.directions_rad.size, stretch_km)
 
 
 def score_trajectories(

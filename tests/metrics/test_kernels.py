@@ -338,3 +338,27 @@ def test_smooth_visits_compiled_equals_numpy(seed: int) -> None:
     for min_rows in (2, 3, 5, 10, 100):
         want = _smooth_visits(lane, vid, min_rows, compiled=False)
         assert np.array_equal(_smooth_visits(lane, vid, min_rows), want)
+
+
+def test_frame_group_density_and_along_across_equal_numpy() -> None:
+    rng = np.random.default_rng(11)
+    counts = rng.integers(0, 30, 200)
+    starts = np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
+    n, groups = int(starts[-1]), 3
+    group = rng.integers(0, groups, n).astype(np.int64)
+    stretch_km = rng.uniform(0.1, 2.0, groups)
+    frame_index = np.repeat(np.arange(counts.size), counts)
+    key = frame_index * groups + group
+    want = np.bincount(key, minlength=counts.size * groups).astype(np.float64)[key]
+    want = want / stretch_km[group]
+    got = kernels.frame_group_density(starts, group, groups, stretch_km)
+    assert got.tobytes() == want.tobytes()
+    x, y = rng.uniform(-1e5, 1e5, n), rng.uniform(-50, 50, n)
+    heading = rng.uniform(-np.pi, np.pi, groups)
+    for c, s in (
+        (np.cos(heading[:1]), np.sin(heading[:1])),
+        (np.cos(heading[group]), np.sin(heading[group])),
+    ):
+        along, across = kernels.along_across(x, y, c, s)
+        assert along.tobytes() == (x * c + y * s).tobytes()
+        assert across.tobytes() == (-x * s + y * c).tobytes()
