@@ -98,8 +98,8 @@ def _direction_centres(
     # which cost ~45 ms of CPU per 100k-row score on two cores, as much as scoring itself.
     if heading_cos_sin is None:
         heading_cos_sin = (np.cos(heading), np.sin(heading))
-    # One scratch array serves every row-sized product and selection below (each fresh
-    # temporary of a 10M-row recording is 80 MB of pages to fault in); the sums are the same.
+    # One scratch array serves both row-sized products (each fresh temporary of a 10M-row
+    # recording is 80 MB of pages to fault in; np.compress into it was slower than indexing).
     cos_h, sin_h = heading_cos_sin
     wc, ws = weight * cos_h, weight * sin_h
     scratch = np.multiply(wc, cos_h)
@@ -126,9 +126,7 @@ def _direction_centres(
     out = []
     for c in centres:
         near = near_direction(heading, float(c), 0.5 * min_separation_rad)
-        k = int(np.count_nonzero(near))
-        zc = float(np.compress(near, wc, out=scratch[:k]).sum())  # wc[near].sum()
-        zs = float(np.compress(near, ws, out=scratch[:k]).sum())
+        zc, zs = float(wc[near].sum()), float(ws[near].sum())
         out.append(float(np.arctan2(zs, zc)) if (zc, zs) != (0.0, 0.0) else float(c))
     return np.asarray(out)
 
