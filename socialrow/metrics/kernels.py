@@ -796,8 +796,12 @@ def heading_histogram(
     hist = np.zeros(nbins)
     for r in range(heading.shape[0]):
         rel = heading[r] - ref
-        # floor(rel / 2π) is 0 well inside [0, 2π): rel − 2π·0 is rel (one division saved)
-        if not 0.0 <= rel < 6.28:
+        # floor(rel / 2π) is 0 well inside [0, 2π) and -1 well inside [-2π, 0): there
+        # rel − 2π·floor(…) is rel, or rel + 2π exactly (x − (−y) is x + y), chosen without a
+        # branch (the sign of rel is a coin flip on a road along ref)
+        if -6.28 <= rel < 6.28:
+            rel = rel + two_pi if rel < 0.0 else rel
+        else:
             rel = rel - two_pi * np.floor(rel / two_pi)
         k = int(rel / width)
         k = 0 if k < 0 else (nbins - 1 if k > nbins - 1 else k)
