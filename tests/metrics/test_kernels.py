@@ -259,10 +259,9 @@ def test_heading_histogram_and_near_direction_equal_numpy(n: int) -> None:
     weighted bincount of 5° bins from ``ref``, and the wrapped-difference test), bit for bit,
     with headings beyond ±π and on the bin and wrap edges."""
     rng = np.random.default_rng(n)
-    edges = np.array(
-        [np.pi, -np.pi, 0.0, -0.0, 2 * np.pi, -2 * np.pi, 3 * np.pi, 1e-300, -1e-300]
-        + [6.28, -6.28, np.nextafter(6.28, 0), np.nextafter(-6.28, 0), 6.2832, -6.2832]
-    )
+    wraps = [np.pi, -np.pi, 0.0, -0.0, 2 * np.pi, -2 * np.pi, 3 * np.pi, 1e-300, -1e-300]
+    cuts = [6.28, -6.28, np.nextafter(6.28, 0), np.nextafter(-6.28, 0), 6.2832, -6.2832]
+    edges = np.array([*wraps, *cuts])  # wrap points, and the kernel's ±6.28 fast-path cuts
     heading = np.concatenate([rng.uniform(-10.0, 10.0, n), edges])
     weight = rng.uniform(0.1, 30.0, heading.size)
     width = 2 * np.pi / 72
