@@ -99,7 +99,7 @@ def _direction_centres(
     if heading_cos_sin is None:
         heading_cos_sin = (np.cos(heading), np.sin(heading))
     # One scratch array serves both row-sized products (each fresh temporary of a 10M-row
-    # recording is 80 MB of pages to fault in; np.compress into it was slower than indexing).
+    # recording is 80 MB of pages to fault in).
     cos_h, sin_h = heading_cos_sin
     wc, ws = weight * cos_h, weight * sin_h
     scratch = np.multiply(wc, cos_h)

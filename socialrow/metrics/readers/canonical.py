@@ -361,19 +361,11 @@ def finalize(
     del same
 
     # 3. canonical order: frame, then vehicle
-    fmin = int(frame_v.min())
-    fspan = int(frame_v.max()) - fmin + 1
-    if fspan <= 4 * n + (1 << 16):
-        # Rows are in (vehicle, frame) order with unique pairs, so a stable sort by frame alone
-        # gives the (frame, vehicle) permutation: a counting sort where the frames span
-        # little (linear; merging the runs of 64-bit composite keys costs ~5x as much).
-        from socialrow.metrics.kernels import counting_argsort
+    # Rows are in (vehicle, frame) order with unique pairs, so a stable sort by frame alone
+    # gives the (frame, vehicle) permutation (a counting sort where the frames span little).
+    from socialrow.metrics.batch import stable_argsort  # compiled: imported when needed
 
-        final = counting_argsort(frame_v, fmin, fspan)
-    elif vrange * fspan < 2**62:
-        final = np.argsort((frame_v - fmin) * vrange + (vid_v - vmin), kind="stable")
-    else:  # pragma: no cover
-        final = np.lexsort((vid_v, frame_v))
+    final = stable_argsort(frame_v)
     frame_out = frame_v[final]
     del frame_v
     source_row = final if order is None else order[final]

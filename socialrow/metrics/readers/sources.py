@@ -288,14 +288,10 @@ def resolve_source(source: str | os.PathLike[str]) -> Source:
 
 def _csv_delimiter(member: TableMember) -> str:
     """Sniffs the delimiter from the header line (``,``, tab or ``;``)."""
-    first = _first_line(member)
+    first = member.header_line
     counts = {d: first.count(d) for d in (",", "\t", ";")}
     best = max(counts, key=lambda d: counts[d])
     return best if counts[best] > 0 else ","
-
-
-def _first_line(member: TableMember) -> str:
-    return member.header_line
 
 
 def _read_first_line(member: TableMember) -> str:
@@ -326,7 +322,7 @@ def column_names(member: TableMember) -> list[str]:
             return list(pq.ParquetFile(member._input()).schema_arrow.names)
         except (pa.ArrowException, OSError) as exc:
             raise TrajectoryError(member.label, f"not a readable Parquet file ({exc})") from None
-    first = _first_line(member)
+    first = member.header_line
     if not first.strip():
         raise TrajectoryError(member.label, "the file is empty (no header line)")
     delimiter = _csv_delimiter(member)
