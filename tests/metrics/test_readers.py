@@ -462,13 +462,13 @@ def test_shared_non_trajectory_files_are_refused_cleanly() -> None:
 def test_first_line_is_the_first_of_all_lines(tmp_path: Path, text: str) -> None:
     """The header is cut at the first newline before splitting: the same line as splitting
     the whole 64 KiB read (any line break before that newline still ends it)."""
-    from socialrow.metrics.readers.sources import TableMember, _first_line
+    from socialrow.metrics.readers.sources import TableMember
 
     path = tmp_path / "h.csv"
     path.write_bytes(text.encode())
     expected = text.lstrip("\ufeff").splitlines()[0]
-    assert _first_line(TableMember(str(path), "csv", path=str(path))) == expected
-    assert _first_line(TableMember("m", "csv", data=text.encode())) == expected
+    assert TableMember(str(path), "csv", path=str(path)).header_line == expected
+    assert TableMember("m", "csv", data=text.encode()).header_line == expected
 
 
 def _ngsim_lengths(tmp_path: Path, lengths: list[float], upper: bool) -> Path:
