@@ -1,11 +1,11 @@
 """Rule-based agents: IDM car-following with MOBIL lane changes, emitting the hierarchical action.
 
 Both agents read only their observation (Table I rows, see :mod:`socialrow.envs.observation`)
-and the live ``info`` (lane index, lane count, whether a lane change is in progress). They use
-highway-env's ``IDMVehicle`` formulas and defaults (IDM: a = 3 m/s², b = 5 m/s², δ = 4,
-d₀ = 10 m centre to centre, T = 1.5 s; MOBIL: gain threshold 0.2 m/s², safe braking 2 m/s²,
-a decision every 1 s); written against the observation rather than highway-env's vehicle
-objects because an agent sees the world only through its observation.
+and the live ``info`` (lane index, the road's lane count and lane width, whether a lane change
+is in progress). They use highway-env's ``IDMVehicle`` formulas and defaults (IDM: a = 3 m/s²,
+b = 5 m/s², δ = 4, d₀ = 10 m centre to centre, T = 1.5 s; MOBIL: gain threshold 0.2 m/s², safe
+braking 2 m/s², a decision every 1 s); written against the observation rather than
+highway-env's vehicle objects because an agent sees the world only through its observation.
 
 * ``idm`` — polite (MOBIL politeness 0.5): weighs the braking it imposes on others.
 * ``aggressive`` — short headway (T = 0.6 s, d₀ = 7 m), politeness 0, accepts any gain and
@@ -18,6 +18,7 @@ from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
+from highway_env.road.lane import StraightLane
 from highway_env.vehicle.behavior import IDMVehicle
 
 from socialrow.agents.base import Action, make_action
@@ -48,8 +49,9 @@ class IDMParameters:
     """MOBIL safety criterion: the new follower must not brake harder than this [m/s²]."""
     decision_period_s: float = IDMVehicle.LANE_CHANGE_DELAY
     """Time between lane-change decisions [s]."""
-    lane_width_m: float = 4.0
-    """Lane width, to tell which lane an observed vehicle is in [m]."""
+    lane_width_m: float = float(StraightLane.DEFAULT_WIDTH)
+    """Lane width, to tell which lane an observed vehicle is in, when the ``info`` carries none
+    [m] (the env's ``info["lane_width_m"]`` is used whenever it is there)."""
     dt_s: float = 0.1
     """Decision step of the env [s]."""
 
@@ -104,10 +106,11 @@ class IDMAgent:
         obs = np.asarray(observation, dtype=np.float64)
         ego_y, ego_v = obs[0, 2], obs[0, 3]
         rows = obs[1:][obs[1:, 0] > 0.5]
-        lane = int(info.get("lane_index", round(ego_y / p.lane_width_m)))
+        lane_width_m = float(info.get("lane_width_m", p.lane_width_m))
+        lane = int(info.get("lane_index", round(ego_y / lane_width_m)))
         lanes_count = int(info.get("lanes_count", lane + 1))
         # lane of each observed vehicle from its absolute lateral position
-        other_lane = np.rint((ego_y + rows[:, 2]) / p.lane_width_m).astype(int)
+        other_lane = np.rint((ego_y + rows[:, 2]) / lane_width_m).astype(int)
         dx, vx = rows[:, 1], rows[:, 3]
 
         def neighbours(lane_id: int) -> tuple[int | None, int | None]:

@@ -10,9 +10,15 @@ import dataclasses
 from dataclasses import dataclass, field
 from typing import Any, Literal
 
+from highway_env.road.lane import StraightLane
+from highway_env.vehicle.kinematics import Vehicle
+
 from socialrow.envs.densities import parse_density
 from socialrow.metrics.arow import ArowConfig
 from socialrow.metrics.rewards import RewardWeights
+
+VEHICLE_WIDTH_M = float(Vehicle.WIDTH)
+"""Width of highway-env's vehicles [m]: the narrowest lane a road may have."""
 
 Scenario = Literal["highway"]
 SCENARIOS: tuple[str, ...] = ("highway",)
@@ -29,9 +35,10 @@ class EnvConfig:
     n_agents: int = 1
     """Number of controlled vehicles ``vehicle_0 … vehicle_{n-1}``."""
     lanes_count: int = 4
-    """Number of lanes of the highway."""
-    lane_width_m: float = 4.0
-    """Lane width [m] (highway-env's ``StraightLane.DEFAULT_WIDTH``)."""
+    """Number of lanes of the highway (lane 0 leftmost); also in every ``infos[agent]``."""
+    lane_width_m: float = float(StraightLane.DEFAULT_WIDTH)
+    """Width of every lane [m] (default: highway-env's ``StraightLane.DEFAULT_WIDTH``, 4 m); lane
+    k's centre line is at ``y = k · lane_width_m``; also in every ``infos[agent]``."""
     speed_limit_mps: float = 20.0
     """Speed limit of every lane [m/s]; IDM target speeds are clipped to it."""
     stretch_m: float = 400.0
@@ -82,6 +89,11 @@ class EnvConfig:
                 raise ValueError(
                     f"{name} must be (low, high) with 0 <= low <= high, got {(lo, hi)}"
                 )
+        if not VEHICLE_WIDTH_M <= self.lane_width_m < float("inf"):
+            raise ValueError(
+                "lane_width_m must be finite and at least the vehicle width "
+                f"{VEHICLE_WIDTH_M:g} m, got {self.lane_width_m}"
+            )
         if self.observed_vehicles < 0:
             raise ValueError(f"observed_vehicles must be >= 0, got {self.observed_vehicles}")
         if self.total_vehicles < self.n_agents:

@@ -11,15 +11,18 @@ Truncation         ``duration_s`` elapsed
 Step               0.1 s (10 Hz simulation and decisions)
 =================  ==========================================================================
 
-The world is highway-env's: its ``Road`` on a straight ``RoadNetwork``, its ``IDMVehicle``
+The world is highway-env's: its ``Road`` on a straight ``RoadNetwork`` of ``lanes_count``
+``StraightLane`` s of ``lane_width_m`` (lane k's centre line at ``y = k · lane_width_m``, lane 0
+leftmost, built by :func:`make_network`), its ``IDMVehicle``
 (IDM + MOBIL) traffic and its kinematic bicycle model. Every step, one snapshot of all vehicles
 feeds the observation and the metrics layer, which tracks every vehicle's A_ROW box (NPCs
 included) and the right-of-way violation events between all of them.
 
 ``infos[agent]`` carries live metrics with fixed keys and numeric values (torchrl's
 ``PettingZooWrapper`` turns them into tensors): the A_ROW box corners, counts of violations
-committed/suffered and headway intrusions so far, THW and TTC to the leader, lane index, speed,
-progress and the reward terms. The Table IV summary of a finished agent is in
+committed/suffered and headway intrusions so far, THW and TTC to the leader, lane index, the
+road's ``lanes_count`` and ``lane_width_m`` (so that an agent can build its inputs for the road it
+is given), speed, progress and the reward terms. The Table IV summary of a finished agent is in
 :attr:`HighwayParallelEnv.episode_metrics`.
 """
 
@@ -32,6 +35,7 @@ from typing import Any, ClassVar
 import gymnasium
 import numpy as np
 from gymnasium import spaces
+from highway_env.road.lane import LineType, StraightLane
 from highway_env.road.road import Road, RoadNetwork
 from highway_env.vehicle.kinematics import Vehicle
 from pettingzoo import ParallelEnv
@@ -63,6 +67,7 @@ INFO_KEYS: tuple[str, ...] = (
     "lane_index",
     "target_lane_index",
     "lanes_count",
+    "lane_width_m",
     "speed_mps",
     "progress_m",
     "crashed",
@@ -76,10 +81,43 @@ INFO_KEYS: tuple[str, ...] = (
 )
 
 
+ROAD_LENGTH_M = 1e5
+"""Length of the straight road's lanes [m] (episodes stay far from its end)."""
+
+
+def make_network(config: EnvConfig) -> RoadNetwork:
+    """The highway-env road network of the ``highway`` scenario.
+
+    highway-env's ``RoadNetwork.straight_road_network`` (lanes from x = 0 to
+    :data:`ROAD_LENGTH_M` along +x, node names ``"0"`` → ``"1"``, its line types: a continuous
+    line at both edges, striped between lanes) with the configured lane width: lane ``k`` is a
+    ``StraightLane`` of width ``config.lane_width_m`` whose centre line is at
+    ``y = k · config.lane_width_m`` [m]. (``straight_road_network`` itself always uses
+    ``StraightLane.DEFAULT_WIDTH``; on the default width both build the same lanes.)
+    """
+    network = RoadNetwork()
+    lanes, width = config.lanes_count, float(config.lane_width_m)
+    for lane in range(lanes):
+        line_types = (
+            LineType.CONTINUOUS_LINE if lane == 0 else LineType.STRIPED,
+            LineType.CONTINUOUS_LINE if lane == lanes - 1 else LineType.NONE,
+        )
+        network.add_lane(
+            "0",
+            "1",
+            StraightLane(
+                np.array([0.0, lane * width]),
+                np.array([ROAD_LENGTH_M, lane * width]),
+                width=width,
+                line_types=line_types,
+                speed_limit=config.speed_limit_mps,
+            ),
+        )
+    return network
+
+
 def _make_road(config: EnvConfig, np_random: np.random.RandomState) -> Road:
-    network = RoadNetwork.straight_road_network(
-        config.lanes_count, length=1e5, speed_limit=config.speed_limit_mps
-    )
+    network = make_network(config)
     road_cls: type[Road] = Road
     if config.fast_road:
         try:
@@ -394,6 +432,7 @@ class HighwayParallelEnv(ParallelEnv[str, np.ndarray, dict[str, Any]]):
             "lane_index": int(vehicle.lane_index[2]),
             "target_lane_index": int(vehicle.target_lane_index[2]),
             "lanes_count": int(self.config.lanes_count),
+            "lane_width_m": float(self.config.lane_width_m),
             "speed_mps": float(vehicle.speed),
             "progress_m": self._progress(agent),
             "crashed": bool(vehicle.crashed),
@@ -455,4 +494,11 @@ def _parse_action(agent: str, action: Any) -> tuple[int, float, float]:
     return maneuver, float(control[0]), float(control[1])
 
 
-__all__ = ["INFO_KEYS", "AgentVehicle", "HighwayParallelEnv", "IntentionModel"]
+__all__ = [
+    "INFO_KEYS",
+    "ROAD_LENGTH_M",
+    "AgentVehicle",
+    "HighwayParallelEnv",
+    "IntentionModel",
+    "make_network",
+]

@@ -7,8 +7,9 @@ column  meaning
 ======  =========================================================================
 0       presence (1 for a real row, 0 for padding)
 1, 2    x, y [m]: ego row — distance travelled since reset and lateral position
-        across the road (lane k's centre is at ``k · lane_width``); other rows —
-        position relative to the ego
+        across the road (lane k's centre is at ``k · lane_width_m``, the config's
+        lane width, also in ``infos[agent]``); other rows — position relative to the
+        ego
 3, 4    vx, vy [m/s], absolute, road frame
 5, 6    ax, ay [m/s²], absolute, finite difference over the last step
 7–9     intention slot SI_i: probabilities of (left lane change, keep, right lane

@@ -32,7 +32,9 @@ def spawn(
 ) -> tuple[list[AgentVehicle], list[IDMVehicle]]:
     """Place ``config.total_vehicles`` vehicles on the stretch around ``centre_x_m``.
 
-    Each lane gets an even share, evenly spaced with ±15 % jitter; the agents take the slots
+    Vehicles are placed on the centre lines of the road's own lanes (``lane.position(s, 0)``,
+    whatever their count and width). Each lane gets an even share, evenly spaced with ±15 %
+    jitter; the agents take the slots
     nearest the centre. Initial speeds are drawn from the configured ranges and lowered to the
     IDM equilibrium speed of the gap ahead, so dense traffic starts congested, not crashing.
 
@@ -40,10 +42,11 @@ def spawn(
         The agent vehicles (in order ``vehicle_0 …``) and the NPC vehicles.
     """
     lanes = road.network.graph["0"]["1"]
+    n_lanes = len(lanes)  # the road's lanes (``config.lanes_count`` of them)
     n_total = config.total_vehicles
-    counts = np.full(config.lanes_count, n_total // config.lanes_count)
-    counts[: n_total % config.lanes_count] += 1
-    counts = counts[rng.permutation(config.lanes_count)]
+    counts = np.full(n_lanes, n_total // n_lanes)
+    counts[: n_total % n_lanes] += 1
+    counts = counts[rng.permutation(n_lanes)]
     start = centre_x_m - config.stretch_m / 2
     slots: list[tuple[float, int, float]] = []  # (x, lane, gap ahead)
     for lane_id, count in enumerate(counts):
@@ -79,7 +82,8 @@ def spawn(
 
 
 def recycle(road: Road, config: EnvConfig, centre_x_m: float) -> list[Vehicle]:
-    """Move NPCs that left the stretch around ``centre_x_m`` to its other end.
+    """Move NPCs that left the stretch around ``centre_x_m`` to its other end, onto the centre
+    line of one of the road's lanes.
 
     Returns:
         The vehicles that were moved (they should get new metrics ids).

@@ -5,6 +5,11 @@ checkpoints shipped in ``socialrow/checkpoints/`` (so ``socialrow evaluate --age
 out of the box); give a path to load another one. Checkpoints are weights-only
 (:mod:`socialrow.agents.checkpoint`) and name their class in ``"agent"``, so
 ``socialrow.agents.load("run/ddqn.pt")`` restores them too.
+
+The inputs are built for the road in each ``info`` (``lanes_count``, ``lane_width_m``; see
+:mod:`socialrow.agents.features`): a network with ``"lanes"`` inputs drives any road, one with
+``"table1"`` inputs refuses a road of another lane count than it was trained on
+(:class:`~socialrow.agents.features.RoadMismatchError` at the first :meth:`DQNAgent.act`).
 """
 
 from __future__ import annotations
@@ -21,7 +26,13 @@ from socialrow.agents.baselines.actions import DiscreteActionSet
 from socialrow.agents.baselines.config import ALGORITHMS, algorithm
 from socialrow.agents.baselines.networks import q_network
 from socialrow.agents.checkpoint import read_checkpoint
-from socialrow.agents.features import input_dim, network_inputs
+from socialrow.agents.features import (
+    TRAINED_ROAD,
+    RoadGeometry,
+    input_dim,
+    network_inputs,
+    road_from_info,
+)
 
 
 def shipped_checkpoint(name: str) -> Path:
@@ -102,28 +113,44 @@ class DQNAgent:
         self.network.requires_grad_(False)
         self._held: Action | None = None
         self._age = 0
+        self._road: RoadGeometry = TRAINED_ROAD
+        """The road of the last :meth:`act`'s ``info``."""
 
     def reset(self, seed: int | None = None) -> None:
         """Start an episode: the next :meth:`act` decides afresh (the policy is greedy)."""
         self._held = None
         self._age = 0
 
-    def q_values(self, observation: np.ndarray) -> np.ndarray:
-        """Q-values (n_actions,) of one raw observation ``(1 + K, 10)`` (or (B, n_actions))."""
+    def q_values(self, observation: np.ndarray, road: RoadGeometry | None = None) -> np.ndarray:
+        """Q-values (n_actions,) of one raw observation ``(1 + K, 10)`` (or (B, n_actions)).
+
+        Args:
+            observation: raw observation(s).
+            road: the road it was observed on (the inputs are built for it as they are);
+                None: the road of the last :meth:`act`'s ``info`` (the trained road before).
+        """
+        road = self._road if road is None else road
         if tuple(np.shape(observation))[-2:] != self.observation_shape:
             raise ValueError(
                 f"observation shape {np.shape(observation)} does not end in "
                 f"{self.observation_shape}, the shape this network was trained on"
             )
         with torch.no_grad():
-            return self.network(network_inputs(observation, self.config.features)).numpy()
+            inputs = network_inputs(observation, self.config.features, road=road)
+            return self.network(inputs).numpy()
 
     def act(self, observation: np.ndarray, info: dict[str, Any]) -> Action:
         """The discrete action with the highest Q-value, as the hierarchical env action.
 
         A decision is held for ``config.decision_steps`` calls (0.5 s for the shipped agents),
-        as in training; call :meth:`reset` at each episode start.
+        as in training; call :meth:`reset` at each episode start. The inputs are built for
+        the road of ``info`` (``lanes_count``, ``lane_width_m``; missing keys: the trained road).
+
+        Raises:
+            RoadMismatchError: the network cannot drive the road of ``info`` (see the module
+                docstring).
         """
+        self._road = road_from_info(info, self.config.features)
         if self._held is None or self._age % self.config.decision_steps == 0:
             self._held = self.actions.decode(int(np.argmax(self.q_values(observation))))
         self._age += 1

@@ -78,7 +78,7 @@ from socialrow.agents.baselines.networks import q_actor, q_network
 from socialrow.agents.baselines.transitions import episode_transitions, replay_buffer
 from socialrow.agents.checkpoint import read_checkpoint, save_checkpoint
 from socialrow.agents.decisions import hold_decision as hold_vector_decision
-from socialrow.agents.features import input_dim, network_inputs
+from socialrow.agents.features import RoadGeometry, input_dim, network_inputs
 
 Progress = Callable[[str, int, int], None]
 """``progress(phase, done, total)``; phases ``demonstrations``, ``pre-training``, ``training``."""
@@ -340,7 +340,8 @@ class _Run:
             seed=seed,
         )
         observations, _ = self.worlds.reset()
-        self._obs = network_inputs(observations[:, 0], config.features)
+        self._road = RoadGeometry.from_config(self.worlds.config)
+        self._obs = network_inputs(observations[:, 0], config.features, road=self._road)
         self._episodes: list[dict[str, list[Any]]] = [
             {"obs": [], "act": [], "rew": [], "next": []} for _ in range(config.num_worlds)
         ]
@@ -368,10 +369,12 @@ class _Run:
             config.decision_steps,
         )
         reward, ended = held.reward[:, 0], held.ended[:, 0]
-        next_obs = network_inputs(held.observations[:, 0], config.features)
+        next_obs = network_inputs(held.observations[:, 0], config.features, road=self._road)
         last = next_obs.clone()  # where the episode goes on, the last observation is the next
         if ended.any():
-            last[ended] = network_inputs(held.last_observations[ended, 0], config.features)
+            last[ended] = network_inputs(
+                held.last_observations[ended, 0], config.features, road=self._road
+            )
         finished: list[tuple[float, int]] = []
         for b in range(take):
             episode = self._episodes[b]
@@ -455,12 +458,13 @@ class _Run:
         """Greedy episodes on fixed seeds; mean return and Table IV metrics, logged."""
         config = self.config
         name = self.agent_name
+        road = RoadGeometry.from_config(self.env.config)
         returns, metrics = [], defaultdict(list)
         for k in range(config.eval_episodes):
             observations, infos = self.env.reset(seed=stream_seed(config.seed, EVAL_STREAM, k))
             total = 0.0
             while self.env.agents:
-                obs = network_inputs(observations[name], config.features)
+                obs = network_inputs(observations[name], config.features, road=road)
                 with torch.no_grad():
                     q_values = self.network(obs[None])
                 index = int(q_values.argmax(dim=-1)[0])

@@ -14,6 +14,11 @@ clears the history.
 The full model was trained with the intention slots filled by the model named in its
 checkpoint's ``config["intention_checkpoint"]`` (exposed as :attr:`intention_checkpoint`),
 or with zeros when that is None; an evaluation should attach the same model to its env.
+
+The observations are encoded for the road in each ``info`` (``lanes_count``, ``lane_width_m``;
+see :mod:`socialrow.agents.features`): a network with ``"lanes"`` inputs (all shipped ones)
+drives any road, one with ``"table1"`` inputs refuses a road of another lane count than it was
+trained on (:class:`~socialrow.agents.features.RoadMismatchError` at the first :meth:`act`).
 """
 
 from __future__ import annotations
@@ -26,10 +31,14 @@ import torch
 
 from socialrow.agents.base import Action, make_action
 from socialrow.agents.checkpoint import read_checkpoint
+from socialrow.agents.features import TRAINED_ROAD, RoadGeometry, network_inputs, road_from_info
 from socialrow.agents.sfhldm.config import VARIANTS, NetworkConfig, network_from_dict
-from socialrow.agents.sfhldm.history import ObservationHistory
+from socialrow.agents.sfhldm.history import BatchedHistory
 from socialrow.agents.sfhldm.networks import Actor, decode_action
 from socialrow.agents.sfhldm.rollout import CHECKPOINT_DIR
+
+_SLOT = np.zeros(1, dtype=np.int64)
+"""The one slot of an agent's :class:`BatchedHistory`."""
 
 
 class SFHLDMAgent:
@@ -88,34 +97,57 @@ class SFHLDMAgent:
             first = str(exc).strip().splitlines()[0]
             raise ValueError(f"{where}: weights do not fit the network config ({first})") from exc
         self.actor.eval()
-        self._history = ObservationHistory(
-            self.network.history_length, self.network.use_intention, self.network.features
-        )
+        self._history = BatchedHistory(1, self.network.history_length, self.network.observation_dim)
+        self._started = False
+        self._road: RoadGeometry = TRAINED_ROAD
+        """The road of the last :meth:`act`'s ``info``."""
         self._held: Action | None = None
         self._age = 0
         self._shape = (1 + self.network.observed_vehicles, 10)
 
     def reset(self, seed: int | None = None) -> None:
         """Start a new episode (clears the observation history; the next act decides)."""
-        self._history.reset()
+        self._started = False
         self._held = None
         self._age = 0
 
-    def action_vector(self, observation: np.ndarray) -> np.ndarray:
-        """Push ``observation`` into the history and return the actor's ``(5,)`` action vector."""
+    def action_vector(
+        self, observation: np.ndarray, road: RoadGeometry | None = None
+    ) -> np.ndarray:
+        """Push ``observation`` into the history and return the actor's ``(5,)`` action vector.
+
+        Args:
+            observation: the raw ``(1 + K, 10)`` observation.
+            road: the road it was observed on (it is encoded for it as it is); None: the road
+                of the last :meth:`act`'s ``info`` (the trained road before).
+        """
+        road = self._road if road is None else road
         obs = np.asarray(observation, dtype=np.float32)
         if obs.shape != self._shape:
             raise ValueError(f"observation must have shape {self._shape}, got {obs.shape}")
-        history = self._history.push(obs)
+        net = self.network
+        row = network_inputs(obs, net.features, net.use_intention, road).numpy()[None]
+        if self._started:  # the current observation last, as ObservationHistory.push
+            self._history.rows[0] = self._history.pushed(_SLOT, row)[0]
+        else:  # an episode starts with H copies of its first observation
+            self._history.restart(_SLOT, row)
+            self._started = True
         with torch.no_grad():
-            return self.actor(torch.from_numpy(history)).numpy()
+            return self.actor(torch.from_numpy(self._history.rows[0].copy())).numpy()
 
     def act(self, observation: np.ndarray, info: dict[str, Any]) -> Action:
-        """The hierarchical action for the Table I observation (``info`` is not used).
+        """The hierarchical action for the Table I observation on the road of ``info``.
 
         The actor decides every ``network.decision_steps`` calls (as in training) and the
-        action is held in between; call :meth:`reset` at each episode start.
+        action is held in between; call :meth:`reset` at each episode start. The observation
+        is encoded for ``info``'s ``lanes_count`` and ``lane_width_m`` (missing keys: the
+        trained road).
+
+        Raises:
+            RoadMismatchError: the network cannot drive the road of ``info`` (see the module
+                docstring).
         """
+        self._road = road_from_info(info, self.network.features)
         if self._held is None or self._age % self.network.decision_steps == 0:
             vector = torch.from_numpy(self.action_vector(observation))
             maneuver, control = decode_action(vector)

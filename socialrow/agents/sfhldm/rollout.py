@@ -2,7 +2,9 @@
 
 Used by the GA's fitness (fixed seeds, deterministic policy) and by the evaluation episodes
 during training. A *policy* maps a batch of encoded histories ``(B, H, D)`` to action vectors
-``(B, 5)`` (see :mod:`socialrow.agents.sfhldm.networks`).
+``(B, 5)`` (see :mod:`socialrow.agents.sfhldm.networks`). Observations are encoded for the
+env's road (its config's ``lanes_count`` and ``lane_width_m``), and so is the intention model
+attached to it.
 """
 
 from __future__ import annotations
@@ -16,8 +18,9 @@ from typing import Any
 import numpy as np
 import torch
 
+from socialrow.agents.features import RoadGeometry, network_inputs
 from socialrow.agents.sfhldm.config import NetworkConfig
-from socialrow.agents.sfhldm.history import BatchedHistory, ObservationHistory, encode_observation
+from socialrow.agents.sfhldm.history import BatchedHistory
 from socialrow.agents.sfhldm.networks import decode_action
 
 Policy = Callable[[np.ndarray], np.ndarray]
@@ -147,6 +150,16 @@ def attach_intention_per_world(worlds: Any, checkpoint: Path | None) -> None:
         )
 
 
+def encode(observation: np.ndarray, network: NetworkConfig, config: Any) -> np.ndarray:
+    """Raw ``(..., 1 + K, 10)`` observations as the ``(..., D)`` float32 inputs of ``network``,
+    built for the road of the env ``config`` (its ``lanes_count`` and ``lane_width_m``)."""
+    road = RoadGeometry.from_config(config)
+    out: np.ndarray = network_inputs(
+        observation, network.features, network.use_intention, road
+    ).numpy()
+    return out
+
+
 def run_episodes(
     env: Any,
     policy: Policy,
@@ -170,12 +183,12 @@ def run_episodes(
     cfg = env.config
     dt = cfg.dt_s
     results: list[EpisodeResult] = []
+    slot_of = {a: k for k, a in enumerate(env.possible_agents)}
     for seed in seeds:
         observations, infos = env.reset(seed=int(seed))
-        histories = {
-            a: ObservationHistory(network.history_length, network.use_intention, network.features)
-            for a in env.agents
-        }
+        history = BatchedHistory(
+            len(env.possible_agents), network.history_length, network.observation_dim
+        )
         stats = {a: _Tally() for a in env.agents}
         last_info = dict(infos)
         actions: dict[str, dict[str, Any]] = {}
@@ -183,7 +196,13 @@ def run_episodes(
         while env.agents:
             agents = list(env.agents)
             if step % network.decision_steps == 0:
-                batch = np.stack([histories[a].push(observations[a]) for a in agents])
+                slots = np.array([slot_of[a] for a in agents], dtype=np.int64)
+                encoded = encode(np.stack([observations[a] for a in agents]), network, cfg)
+                if step == 0:  # H copies of the first observation
+                    history.restart(slots, encoded)
+                else:
+                    history.rows[slots] = history.pushed(slots, encoded)
+                batch = history.rows[slots]
                 maneuver, control = decode_action(torch.as_tensor(policy(batch)))
                 actions = {
                     a: {"maneuver": int(maneuver[i]), "control": control[i].numpy()}
@@ -247,7 +266,7 @@ def run_episodes_batched(
     step = 0
     while running.any():
         if step % network.decision_steps == 0:
-            encoded = encode_observation(obs, network.use_intention, network.features)
+            encoded = encode(obs, network, cfg)
             flat = encoded.reshape(n_worlds * n_agents, -1)
             slots = np.flatnonzero(running)
             if step == 0:

@@ -20,7 +20,7 @@ import numpy as np
 
 from socialrow.envs.observation import build_observations
 from socialrow.envs.vectorized.kinematics import LENGTH_M, WIDTH_M, on_road
-from socialrow.envs.vectorized.world import LANE_LENGTH_M, LANE_WIDTH_M, BatchedWorld
+from socialrow.envs.vectorized.world import BatchedWorld
 from socialrow.metrics.headway import _lane_leaders, _time_headway, _time_to_collision
 from socialrow.metrics.recorder import EpisodeMetrics, EpisodeRecorder
 from socialrow.metrics.rewards import comfort_reward, row_reward, safety_reward
@@ -243,7 +243,7 @@ class WorldEpisode:
         violations = self._tracker.update_snapshot(snapshot, density)
         row_of_slot = np.full(s.shape[1], -1, dtype=np.int64)
         row_of_slot[rows] = np.arange(n)
-        road_ok = on_road(x, y, lane, LANE_WIDTH_M, LANE_LENGTH_M)
+        road_ok = on_road(x, y, lane, self.world.lane_width_m, self.world.lane_length_m)
         agent_ids = [self._agent_id[a] for a in self.agents]
         crashed = {self._agent_id[a]: bool(s.crashed[b, self._slot[a]]) for a in self.agents}
         offroad = {
@@ -336,7 +336,8 @@ class WorldEpisode:
             "ttc_s": float(state["ttc"][k]),
             "lane_index": int(s.lane[b, slot]),
             "target_lane_index": int(s.target_lane[b, slot]),
-            "lanes_count": int(self.world.config.lanes_count),
+            "lanes_count": int(self.world.lanes_count),
+            "lane_width_m": float(self.world.lane_width_m),
             "speed_mps": float(s.speed[b, slot]),
             "progress_m": self._progress(agent),
             "crashed": bool(s.crashed[b, slot]),

@@ -18,7 +18,7 @@ import numpy as np
 from socialrow.envs.observation import N_FEATURES
 from socialrow.envs.vectorized.kinematics import LENGTH_M, on_road
 from socialrow.envs.vectorized.neighbours import argsort_rows
-from socialrow.envs.vectorized.world import LANE_LENGTH_M, LANE_WIDTH_M, BatchedWorld
+from socialrow.envs.vectorized.world import BatchedWorld
 from socialrow.metrics.headway import time_headway, time_to_collision
 from socialrow.metrics.rewards import comfort_reward, safety_reward
 
@@ -130,7 +130,7 @@ class LeanOutputs:
             "accel_long": accel_long,
             "thw": thw,
             "ttc": ttc.reshape(n_worlds, n),
-            "on_road": on_road(s.x, s.y, s.lane, LANE_WIDTH_M, LANE_LENGTH_M),
+            "on_road": on_road(s.x, s.y, s.lane, w.lane_width_m, w.lane_length_m),
         }
 
     def rewards(self, arrays: dict[str, Any], active: np.ndarray) -> dict[str, np.ndarray]:
@@ -208,4 +208,5 @@ class LeanOutputs:
             "crashed": s.crashed[bw, slots].astype(np.float64),
             "offroad": (~arrays["on_road"][bw, slots]).astype(np.float64),
             "lanes_count": np.full(slots.shape, float(w.lanes_count)),
+            "lane_width_m": np.full(slots.shape, w.lane_width_m),
         }

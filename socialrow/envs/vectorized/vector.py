@@ -262,7 +262,8 @@ class VectorEnv:
         for key in _FLOAT_KEYS:
             if key in out:
                 info[key] = np.where(active, out[key], 0.0)
-        info["lanes_count"] = np.where(active, float(self.config.lanes_count), 0.0)
+        info["lanes_count"] = np.where(active, float(self.world.lanes_count), 0.0)
+        info["lane_width_m"] = np.where(active, self.world.lane_width_m, 0.0)
         done_worlds = np.array([not episode.agents for episode in self.episodes])
         if done_worlds.any():
             info["final_obs"][done_worlds] = obs[done_worlds]

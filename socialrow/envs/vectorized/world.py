@@ -22,16 +22,22 @@ and advances all of them by one step of ``dt_s``:
 Worlds are spawned with socialrow's own :func:`socialrow.envs.traffic.spawn` on a highway-env
 ``Road`` (built, read into the arrays, dropped), so a world reset with the generator of
 ``HighwayParallelEnv.reset(seed)`` starts from the very same vehicles.
+
+The road is the highway engine's (:func:`socialrow.envs.highway.make_network`): ``lanes_count``
+straight lanes of ``lane_width_m`` along +x, lane ``l``'s centre line at ``y = l · lane_width_m``,
+all :data:`~socialrow.envs.highway.ROAD_LENGTH_M` long. The kernels take the lane count, width
+and length from :class:`BatchedWorld` (read from the configuration), never from a constant.
 """
 
 from __future__ import annotations
 
 import numpy as np
-from highway_env.road.lane import AbstractLane, StraightLane
-from highway_env.road.road import Road, RoadNetwork
+from highway_env.road.lane import AbstractLane
+from highway_env.road.road import Road
 from highway_env.vehicle.behavior import IDMVehicle
 
 from socialrow.envs.config import EnvConfig
+from socialrow.envs.highway import ROAD_LENGTH_M, make_network
 from socialrow.envs.traffic import MIN_RECYCLE_GAP_M, spawn
 from socialrow.envs.vectorized import kernels
 from socialrow.envs.vectorized.kinematics import (
@@ -48,22 +54,11 @@ from socialrow.envs.vehicles import (
     AgentVehicle,
 )
 
-LANE_LENGTH_M = 1e5
-"""Length of the straight road's lanes, as socialrow's highway engine builds them [m]."""
-LANE_WIDTH_M = float(StraightLane.DEFAULT_WIDTH)
-"""Lane width of ``RoadNetwork.straight_road_network`` [m]."""
 AGENT_MIN_SPEED_MPS = float(AgentVehicle.MIN_SPEED)
 """``MIN_SPEED`` of socialrow's agents [m/s]."""
 _VEHICLE_LENGTH = float(AbstractLane.VEHICLE_LENGTH)
 DIAGONAL_M = float(np.sqrt(LENGTH_M**2 + WIDTH_M**2))
 """Vehicle diagonal, the radius term of highway-env's collision pre-check [m]."""
-
-
-def make_network(config: EnvConfig) -> RoadNetwork:
-    """The highway-env road network of socialrow's highway scenario."""
-    return RoadNetwork.straight_road_network(
-        config.lanes_count, length=LANE_LENGTH_M, speed_limit=config.speed_limit_mps
-    )
 
 
 def spawn_world(config: EnvConfig, rng: np.random.Generator) -> tuple[WorldState, IntArray]:
@@ -108,6 +103,10 @@ class BatchedWorld:
         num_worlds: B.
 
     Attributes:
+        lanes_count: lanes of the road (``config.lanes_count``).
+        lane_width_m: lane width (``config.lane_width_m``) [m]; lane ``l``'s centre is at
+            ``y = l · lane_width_m``.
+        lane_length_m: length of the lanes (:data:`~socialrow.envs.highway.ROAD_LENGTH_M`) [m].
         state: the :class:`WorldState` ``(B, N)`` with ``N = config.total_vehicles``.
         agent_slots: ``(B, A)`` slot of agent ``vehicle_a`` in each world.
         maneuver: ``(B, A)`` the agents' held maneuvers (0 left, 1 keep, 2 right).
@@ -126,6 +125,8 @@ class BatchedWorld:
         self.config = config
         self.num_worlds = num_worlds
         self.lanes_count = config.lanes_count
+        self.lane_width_m = float(config.lane_width_m)
+        self.lane_length_m = ROAD_LENGTH_M
         self.state = WorldState.empty(num_worlds, config.total_vehicles)
         self.agent_slots = np.zeros((num_worlds, config.n_agents), dtype=np.int64)
         self.maneuver = np.full((num_worlds, config.n_agents), MANEUVER_KEEP, dtype=np.int64)
@@ -183,9 +184,9 @@ class BatchedWorld:
                 highway-env's ``follow_road`` would switch lanes (not modelled here).
         """
         f = self._flat()
-        if kernels.max_alive_x(f["x"], f["alive"]) > LANE_LENGTH_M - _VEHICLE_LENGTH / 2:
+        if kernels.max_alive_x(f["x"], f["alive"]) > self.lane_length_m - _VEHICLE_LENGTH / 2:
             raise RuntimeError(
-                f"a vehicle reached the end of the {LANE_LENGTH_M / 1000:g} km road; "
+                f"a vehicle reached the end of the {self.lane_length_m / 1000:g} km road; "
                 "reset the world (shorter duration_s)"
             )
         self.act()
@@ -206,7 +207,7 @@ class BatchedWorld:
             f["x"], f["y"], f["heading"], f["speed"], f["lane"], f["target_lane"],
             f["target_speed"], f["delta"], f["timer"], f["alive"], f["is_agent"],
             f["crashed"], agents, self.maneuver.ravel(), n_worlds,
-            self.lanes_count, LANE_WIDTH_M, LANE_LENGTH_M, self.config.speed_limit_mps,
+            self.lanes_count, self.lane_width_m, self.lane_length_m, self.config.speed_limit_mps,
         )  # fmt: skip
         offset = np.empty(n_worlds * n)
         mode = kernels.decide(
@@ -217,7 +218,9 @@ class BatchedWorld:
             n_worlds,
         )  # fmt: skip
         f["target_lane"][:] = target
-        steering = steering_control(f["y"], f["heading"], f["speed"], target, LANE_WIDTH_M, offset)
+        steering = steering_control(
+            f["y"], f["heading"], f["speed"], target, self.lane_width_m, offset
+        )
         f["steering"][:] = np.where(
             mode == kernels.MODE_CONTROL,
             steering,
@@ -234,7 +237,8 @@ class BatchedWorld:
             f["x"], f["y"], f["heading"], f["speed"], f["lane"], f["steering"],
             f["acceleration"], beta, f["timer"], f["crashed"], s.impact.reshape(-1, 2),
             f["has_impact"], f["alive"], f["is_agent"], s.shape[0], self.lanes_count,
-            LANE_WIDTH_M, LANE_LENGTH_M, self.config.dt_s, MIN_SPEED_MPS, AGENT_MIN_SPEED_MPS,
+            self.lane_width_m, self.lane_length_m, self.config.dt_s, MIN_SPEED_MPS,
+            AGENT_MIN_SPEED_MPS,
             DIAGONAL_M,
         )  # fmt: skip
 
@@ -248,7 +252,7 @@ class BatchedWorld:
         moved: BoolArray = kernels.recycle(
             s.x, s.y, s.heading, s.lane, s.target_lane, s.crashed, s.alive, s.is_agent, s.ids,
             self.next_id, self.agent_slots, self.config.stretch_m, MIN_RECYCLE_GAP_M,
-            LANE_WIDTH_M, self._lane_preference,
+            self.lane_width_m, self._lane_preference,
         )  # fmt: skip
         return moved
 
@@ -260,8 +264,9 @@ class BatchedWorld:
         f = self._flat()
         out = []
         for table in kernels.neighbour_tables(
-            f["x"], f["y"], f["alive"], n_worlds, self.lanes_count, LANE_WIDTH_M, LANE_LENGTH_M
-        ):
+            f["x"], f["y"], f["alive"], n_worlds, self.lanes_count, self.lane_width_m,
+            self.lane_length_m,
+        ):  # fmt: skip
             slots = np.where(table >= 0, table % n, -1)
             out.append(np.ascontiguousarray(slots.T).reshape(n_worlds, n, self.lanes_count))
         return out[0], out[1]
@@ -325,8 +330,9 @@ class BatchedWorld:
         s = self.state
         f = self._flat()
         front, rear = kernels.neighbour_tables(
-            f["x"], f["y"], f["alive"], s.shape[0], self.lanes_count, LANE_WIDTH_M, LANE_LENGTH_M
-        )
+            f["x"], f["y"], f["alive"], s.shape[0], self.lanes_count, self.lane_width_m,
+            self.lane_length_m,
+        )  # fmt: skip
         trig, base = kernels.trig_and_base(
             f["heading"], f["speed"], f["target_speed"], self.config.speed_limit_mps
         )

@@ -202,7 +202,15 @@ def test_vector_env_without_metrics_equals_the_full_path_minus_row_terms() -> No
     obs_full, info_full = full.reset()
     obs_lean, info_lean = lean.reset()
     np.testing.assert_array_equal(obs_lean, obs_full)
-    for key in ("thw_s", "ttc_s", "speed_mps", "lane_index", "lanes_count", "progress_m"):
+    for key in (
+        "thw_s",
+        "ttc_s",
+        "speed_mps",
+        "lane_index",
+        "lanes_count",
+        "lane_width_m",
+        "progress_m",
+    ):
         np.testing.assert_array_equal(info_lean[key], info_full[key], err_msg=key)
     rng = np.random.default_rng(0)
     resets = 0
@@ -227,6 +235,7 @@ def test_vector_env_without_metrics_equals_the_full_path_minus_row_terms() -> No
             "lane_index",
             "target_lane_index",
             "lanes_count",
+            "lane_width_m",
             "progress_m",
             "crashed",
             "offroad",

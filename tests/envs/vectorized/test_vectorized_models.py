@@ -6,10 +6,13 @@ speeds, IDM exponents, MOBIL timers, a few crashed vehicles and socialrow agents
 commands — and builds it twice: as highway-env ``IDMVehicle`` / ``AgentVehicle`` objects on a
 ``Road`` and as a one-world :class:`WorldState`. The IDM accelerations, MOBIL verdicts, the
 neighbour search, one ``Road.act()`` and one ``Road.step(dt)`` (controller, bicycle model,
-timers, collisions, lanes) must agree to 1e-9.
+timers, collisions, lanes) must agree to 1e-9 — on the default road (4 lanes of 4 m) and on a
+narrower one (3 lanes of 3.5 m), where the kernels must take the lane geometry from the config.
 """
 
 from __future__ import annotations
+
+from typing import Any
 
 import numpy as np
 import pytest
@@ -18,18 +21,26 @@ from highway_env.vehicle.behavior import IDMVehicle
 
 from socialrow.envs.config import EnvConfig
 from socialrow.envs.vectorized import idm, kinematics
-from socialrow.envs.vectorized.world import LANE_WIDTH_M, BatchedWorld, make_network
+from socialrow.envs.vectorized.world import BatchedWorld, make_network
 from socialrow.envs.vehicles import AgentVehicle
 
 TOL = 1e-9
 SEEDS = range(25)
+NARROW: dict[str, Any] = {"lanes_count": 3, "lane_width_m": 3.5}
+"""A road other than the default: 3 lanes of 3.5 m."""
+CASES: list[tuple[int, dict[str, Any]]] = [(seed, {}) for seed in SEEDS] + [
+    (seed, NARROW) for seed in range(10)
+]
+"""(seed, road options): every seed on the default road, ten on the narrow one."""
 
 
-def random_road(seed: int, n: int = 40, n_agents: int = 3) -> tuple[Road, BatchedWorld]:
+def random_road(
+    seed: int, n: int = 40, n_agents: int = 3, road_options: dict | None = None
+) -> tuple[Road, BatchedWorld]:
     """A random road as highway-env objects and as a one-world BatchedWorld."""
     rng = np.random.default_rng(seed)
-    config = EnvConfig(n_agents=n_agents, density_veh_km=1000.0 * n / 400.0)
-    lanes = config.lanes_count
+    config = EnvConfig(n_agents=n_agents, density_veh_km=1000.0 * n / 400.0, **(road_options or {}))
+    lanes, width = config.lanes_count, config.lane_width_m
     road = Road(network=make_network(config), np_random=np.random.RandomState(seed))
     world = BatchedWorld(config, 1)
     s = world.state
@@ -38,7 +49,7 @@ def random_road(seed: int, n: int = 40, n_agents: int = 3) -> tuple[Road, Batche
     for k in range(n):
         lane = int(rng.integers(lanes))
         x = float(rng.uniform(200.0, 200.0 + span))
-        y = lane * LANE_WIDTH_M + float(rng.normal(0.0, 0.7))
+        y = lane * width + float(rng.normal(0.0, 0.7))
         heading = float(rng.normal(0.0, 0.08))
         speed = float(rng.choice([rng.uniform(0.0, 1.5), rng.uniform(5.0, 25.0), 41.0]))
         target = int(np.clip(lane + rng.choice([0, 0, 0, -1, 1]), 0, lanes - 1))
@@ -93,9 +104,9 @@ def state_arrays(world: BatchedWorld) -> np.ndarray:
     return np.stack([np.asarray(c[0], dtype=np.float64) for c in columns], axis=1)
 
 
-@pytest.mark.parametrize("seed", SEEDS)
-def test_neighbours_match_road_neighbour_vehicles(seed: int) -> None:
-    road, world = random_road(seed)
+@pytest.mark.parametrize(("seed", "road_options"), CASES)
+def test_neighbours_match_road_neighbour_vehicles(seed: int, road_options: dict) -> None:
+    road, world = random_road(seed, road_options=road_options)
     front, rear = world.neighbours()
     index = {id(v): k for k, v in enumerate(road.vehicles)}
     for k, v in enumerate(road.vehicles):
@@ -105,9 +116,9 @@ def test_neighbours_match_road_neighbour_vehicles(seed: int) -> None:
             assert rear[0, k, lane] == (index[id(r)] if r is not None else -1)
 
 
-@pytest.mark.parametrize("seed", SEEDS)
-def test_idm_acceleration_matches_idm_vehicle(seed: int) -> None:
-    road, world = random_road(seed)
+@pytest.mark.parametrize(("seed", "road_options"), CASES)
+def test_idm_acceleration_matches_idm_vehicle(seed: int, road_options: dict) -> None:
+    road, world = random_road(seed, road_options=road_options)
     mine = world.idm()[0]
     for k, v in enumerate(road.vehicles):
         if not isinstance(v, IDMVehicle):
@@ -117,9 +128,9 @@ def test_idm_acceleration_matches_idm_vehicle(seed: int) -> None:
         assert abs(mine[k] - expected) <= TOL * max(1.0, abs(expected))
 
 
-@pytest.mark.parametrize("seed", SEEDS)
-def test_mobil_verdicts_match_idm_vehicle(seed: int) -> None:
-    road, world = random_road(seed)
+@pytest.mark.parametrize(("seed", "road_options"), CASES)
+def test_mobil_verdicts_match_idm_vehicle(seed: int, road_options: dict) -> None:
+    road, world = random_road(seed, road_options=road_options)
     decisions = 0
     for side in (-1, 1):
         mine = world.mobil(side)[0]
@@ -152,9 +163,9 @@ def test_idm_formula_against_a_hand_value() -> None:
     assert idm.TIME_WANTED == 1.5 and idm.POLITENESS == 0.0 and idm.LANE_CHANGE_DELAY == 1.0
 
 
-@pytest.mark.parametrize("seed", SEEDS)
-def test_one_act_and_step_match_road(seed: int) -> None:
-    road, world = random_road(seed)
+@pytest.mark.parametrize(("seed", "road_options"), CASES)
+def test_one_act_and_step_match_road(seed: int, road_options: dict) -> None:
+    road, world = random_road(seed, road_options=road_options)
     dt = world.config.dt_s
     for _ in range(3):  # three consecutive steps: decisions, impacts, timers carry over
         road.act()
@@ -185,27 +196,29 @@ def test_random_steps_exercise_lane_changes_and_collisions() -> None:
 
 
 @pytest.mark.parametrize("seed", range(10))
-def test_controller_and_bicycle_model_match_vehicle(seed: int) -> None:
+@pytest.mark.parametrize("road_options", [{}, NARROW], ids=["default", "narrow"])
+def test_controller_and_bicycle_model_match_vehicle(seed: int, road_options: dict) -> None:
     """Lone vehicles (one world each, so no neighbours) over a wide range of states: the
     controller, ``Vehicle.step`` with its action clipping and the closest lane."""
     rng = np.random.default_rng(seed)
-    config = EnvConfig()
+    config = EnvConfig(**road_options)
+    lanes, width = config.lanes_count, config.lane_width_m
     road = Road(network=make_network(config), np_random=np.random.RandomState(0))
     count = 50
     world = BatchedWorld(config, count)
     s = world.state
     vehicles = []
     for b in range(count):
-        lane = int(rng.integers(4))
+        lane = int(rng.integers(lanes))
         v = IDMVehicle(
             road,
-            [rng.uniform(0, 500), lane * 4 + rng.normal(0, 1)],
+            [rng.uniform(0, 500), lane * width + rng.normal(0, 1)],
             rng.normal(0, 0.3),
             rng.uniform(-1, 45),
         )
-        target = int(rng.integers(4))
+        target = int(rng.integers(lanes))
         steering = kinematics.steering_control(
-            np.array(v.position[1]), np.array(v.heading), np.array(v.speed), np.array(target), 4.0
+            np.array(v.position[1]), np.array(v.heading), np.array(v.speed), np.array(target), width
         )
         assert abs(steering - v.steering_control(("0", "1", target))) <= TOL
         command = {"steering": rng.uniform(-1, 1), "acceleration": rng.uniform(-6, 6)}
@@ -248,3 +261,18 @@ def test_argsort_rows_is_the_stable_sort_on_finite_keys() -> None:
         finite = np.isfinite(np.take_along_axis(keys, stable, axis=1))
         assert np.array_equal(order[finite], stable[finite])
         assert np.array_equal(np.sort(order, axis=1), np.sort(stable, axis=1))
+
+
+def test_the_narrow_road_cases_need_the_configured_lane_width() -> None:
+    """The narrow-road cases can fail: kernels that kept the default 4 m lanes on the 3.5 m
+    road (the world's width put back to 4 m) drive other trajectories than highway-env."""
+    differs = 0
+    for seed in range(5):
+        road, world = random_road(seed, road_options=NARROW)
+        world.lane_width_m = 4.0  # what a module constant of 4 m would give
+        road.act()
+        road.step(world.config.dt_s)
+        world.act()
+        world.physics_step()
+        differs += not np.allclose(state_arrays(world), world_arrays(road), rtol=0, atol=TOL)
+    assert differs == 5

@@ -50,19 +50,19 @@ class LaneKeeperAgent:
         target_speed_mps: float = 14.0,
         gain_per_s: float = 0.5,
         min_time_gap_s: float = 2.0,
-        lane_width_m: float = 4.0,
     ) -> None:
         """
         Args:
             target_speed_mps: speed to hold [m/s].
             gain_per_s: proportional gain of the speed controller [1/s].
             min_time_gap_s: time gap to the leader below which it brakes [s].
-            lane_width_m: lane width, to tell which observed vehicles share the lane [m].
+
+        The lane width, to tell which observed vehicles share the lane, is read from the
+        step's ``info["lane_width_m"]`` (the road's own).
         """
         self.target_speed_mps = target_speed_mps
         self.gain_per_s = gain_per_s
         self.min_time_gap_s = min_time_gap_s
-        self.lane_width_m = lane_width_m
 
     def reset(self, seed: int | None = None) -> None:
         """Stateless: nothing to reset."""
@@ -72,7 +72,8 @@ class LaneKeeperAgent:
         obs = np.asarray(observation, dtype=np.float64)
         speed = float(obs[0, 3])
         others = obs[1:][obs[1:, 0] > 0.5]
-        same_lane = np.abs(others[:, 2]) < self.lane_width_m / 2  # lateral offset [m]
+        lane_width_m = float(info["lane_width_m"])
+        same_lane = np.abs(others[:, 2]) < lane_width_m / 2  # lateral offset [m]
         ahead = others[same_lane & (others[:, 1] > 0)]
         accel = self.gain_per_s * (self.target_speed_mps - speed)
         if len(ahead):
