@@ -11,7 +11,9 @@ file, column and row — on anything it cannot read faithfully.
 ('highd', True, 1048575)
 
 ``format="auto"`` picks the format from the columns (``.xml`` → CommonRoad) and records the
-choice in ``info.format`` / ``info.detected``; the readers never print.
+choice in ``info.format`` / ``info.detected``; the readers never print: every default assumed
+for something the file lacks (frame rate, units, sizes, headings, lanes) is one line of
+``info.warnings`` (the CLI prints them on stderr).
 """
 
 from __future__ import annotations
@@ -156,15 +158,17 @@ def read_trajectories(
         units: ``auto``, ``m`` or ``ft``: the length unit of positions, sizes and speeds
             (``auto``: feet for NGSIM's own ``Local_X``-style names, else metres, or what a
             ``(m)``/``(ft)`` suffix on the column names says).
-        frame_rate_hz: frames per second where the data has no time column (highD: 25,
-            NGSIM: 10, INTERACTION: 10, generic: 10 with a warning).
+        frame_rate_hz: frames per second where the data has no time column (else highD's
+            ``NN_recordingMeta.csv`` or 25, NGSIM: 10, INTERACTION: 10, generic: 10, each
+            with a warning).
         default_length_m: length of vehicles whose size the data lacks [m].
         default_width_m: width of vehicles whose size the data lacks [m].
         heading_window_s: span of the central difference deriving heading/speed from motion
             where the data has neither [s].
 
     Returns:
-        The canonical recording; ``info`` says what was read and done.
+        The canonical recording; ``info`` says what was read and done, and
+        ``info.warnings`` every default assumed for what the data lacks.
 
     Raises:
         TrajectoryError: on an unknown format, a missing file, a file that is not a table,

@@ -25,7 +25,8 @@ Checks and repairs (each a :class:`TrajectoryError` naming file, column and row,
 * a time column that goes backwards while frames go forwards is refused;
 * headings missing from the data come from the velocity vector, or else from the motion over
   ``heading_window_s`` (central difference); while a vehicle stands still it keeps its last
-  heading; speeds missing come from the velocity vector or the same central difference;
+  heading; speeds missing come from the velocity vector or the same central difference
+  (from the motion: a warning where the format has a column that would have given them);
   headings given outside [-π, π] are wrapped into it (the others are kept bit for bit);
 * a vehicle seen in a single frame is kept (it has no motion: speed 0 unless the data gives
   one) and listed in ``info.warnings``.
@@ -42,7 +43,7 @@ import pyarrow as pa
 from numpy.typing import NDArray
 
 from socialrow.metrics.readers.columns import RawTable
-from socialrow.metrics.readers.formats import Prepared
+from socialrow.metrics.readers.formats import FRAME_RATE_HINT, Prepared, column_of
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -84,7 +85,9 @@ class ReadInfo:
         num_vehicles: distinct vehicles.
         num_frames: distinct frames.
         notes: conversions applied (coordinate swaps, unit conversion, frame alignment …).
-        warnings: assumptions made (default sizes, single-frame vehicles …).
+        warnings: one line per default assumed for what the data lacks (frame rate, units,
+            sizes, headings or speeds from motion, lanes), naming the missing column, the
+            value assumed and how to give it; and single-frame or never-moving vehicles.
         id_labels: vehicle id → the source's text id, when ids were text.
     """
 
@@ -232,7 +235,7 @@ def finalize(
         t_v = p.t_s[order]
         same = vid_v[1:] == vid_v[:-1]
         _check_duplicates(raw, order, same & (t_v[1:] == t_v[:-1]), vid_v, t_v, "time", "time")
-        dt = _mode_step(np.diff(t_v)[same], p.frame_rate_hz)
+        dt = _mode_step(np.diff(t_v)[same], p, warnings)
         grid = (t_v - float(p.t_s.min())) / dt
         frame_v = np.round(grid).astype(np.int64)
         bad = np.flatnonzero(np.abs(grid - frame_v) > 0.25)
@@ -283,7 +286,7 @@ def finalize(
             dt = 1.0 / p.frame_rate_hz
         else:
             dframe = np.diff(frame_v)[same]
-            dt = _mode_step(np.diff(t_v)[same] / np.maximum(dframe, 1), p.frame_rate_hz)
+            dt = _mode_step(np.diff(t_v)[same] / np.maximum(dframe, 1), p, warnings)
             del dframe
     p.t_s = None
     p.vehicle_id = _EMPTY_INT
@@ -307,7 +310,7 @@ def finalize(
     else:
         with np.errstate(divide="ignore", invalid="ignore"):
             speed_v = np.where(dtt > 0, disp / np.where(dtt > 0, dtt, 1.0), 0.0)
-        notes.append(f"speed from motion (central difference over {2 * k * dt:g} s)")
+        _derived(p.format, "speed", f"central difference over {2 * k * dt:g} s", notes, warnings)
     p.speed_mps = None
     del dtt
     if p.heading_rad is not None:
@@ -323,7 +326,9 @@ def finalize(
             del vx, vy, valid_v
             notes.append("heading from the velocity vector")
         else:
-            notes.append(f"heading from motion (central difference over {2 * k * dt:g} s)")
+            _derived(
+                p.format, "heading", f"central difference over {2 * k * dt:g} s", notes, warnings
+            )
         if not valid.all():
             start, end = _segments(vid_v)
             heading_v, filled = _fill_within(heading_v, valid, start, end)
@@ -332,9 +337,11 @@ def finalize(
                 axis = _dominant_axis(heading_v[filled], np.ones(int(filled.sum())))
                 heading_v = np.where(filled, heading_v, axis)
                 still = np.unique(vid_v[~filled])
+                heading_col = column_of(p.format, "heading")
                 warnings.append(
-                    f"{still.size} vehicle(s) never move (e.g. {_shown(raw, still[0])}); "
-                    "heading set to the road's dominant direction"
+                    f"{still.size} vehicle(s) never move (e.g. {_shown(raw, still[0])}): "
+                    "heading assumed along the road's dominant direction"
+                    + (f"; give {heading_col}" if heading_col else "")
                 )
         del valid
     given = p.heading_rad is not None
@@ -438,11 +445,37 @@ def _shown(raw: RawTable, vid: int | np.integer) -> object:
     return raw.id_labels.get(int(vid), int(vid))
 
 
-def _mode_step(steps: FloatArray, rate_hz: float | None) -> float:
-    """The most common positive step [s] (the frame period), or ``1 / rate_hz``."""
+def _derived(fmt: str, what: str, how: str, notes: list[str], warnings: list[str]) -> None:
+    """Records that ``what`` (``"heading"`` or ``"speed"``) came from the motion: a warning
+    naming the columns that would have given it where the format has any, else a note."""
+    wanted = [c for c in (column_of(fmt, what),) if c]
+    vx, vy = column_of(fmt, "vx"), column_of(fmt, "vy")
+    if vx and vy:
+        wanted.append(f"{vx}/{vy}")
+    if not wanted:  # the format never gives it (NGSIM's heading): how it is done
+        notes.append(f"{what} from motion ({how})")
+        return
+    plural = "s" if len(wanted) > 1 or "/" in wanted[0] else ""
+    warnings.append(
+        f"no {' or '.join(wanted)} column{plural}: {what}s derived from the motion ({how}); "
+        f"give {' or '.join(wanted)}"
+    )
+
+
+def _mode_step(steps: FloatArray, p: Prepared, warnings: list[str]) -> float:
+    """The most common positive step [s] (the frame period), or ``1 / p.frame_rate_hz``
+    (0.1 s without a rate) where no vehicle has two rows, with a warning unless the data or
+    the caller gave that rate."""
     pos = steps[steps > 0]
     if pos.size == 0:
-        return 1.0 / rate_hz if rate_hz else 0.1
+        rate_hz = p.frame_rate_hz
+        dt = 1.0 / rate_hz if rate_hz else 0.1
+        if p.frame_rate_assumed or rate_hz is None:
+            warnings.append(
+                "no vehicle is seen in two frames, so the times do not tell the frame period: "
+                f"assumed {dt:g} s ({1.0 / dt:g} Hz); {FRAME_RATE_HINT}"
+            )
+        return dt
     rounded = np.round(pos, 6)
     # A value held by more than half of the steps is the mode, and the only one: no sort of
     # every step (np.unique's) where the frame period is that regular, as recordings are.

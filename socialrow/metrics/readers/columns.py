@@ -382,6 +382,7 @@ def read_fields(
     coder = IdCoder()
     offset = 0
     starts: list[int] = []
+    lacking: dict[str, str] = {}  # field -> the first member without its column
     for member in source.members:
         header = column_names(member)
         shown = [_renamed(h, rename) for h in header]
@@ -390,6 +391,16 @@ def read_fields(
             raw.columns, raw.units, raw.all_columns = found, units, shown
         back = dict(zip(shown, header, strict=True))
         present = [f for f in fields if f.name in found]
+        for f in fields:
+            if f.name not in found:
+                lacking.setdefault(f.name, member.label)
+        late = [f for f in present if f.name in lacking]
+        if late:  # an earlier table lacks a column this one has
+            raise TrajectoryError(
+                lacking[late[0].name],
+                f"missing column(s) {', '.join(f.aliases[0] for f in late)} "
+                "that other tables of this source have",
+            )
         src_cols = [back[found[f.name]] for f in present]
         starts.append(offset)
         raw.member_labels.append(member.label)

@@ -5,8 +5,9 @@ format                  columns (case-insensitive; a trailing ``(unit)`` is igno
 ======================  =====================================================================
 ``highd``               ``id, frame, x, y, width, height, xVelocity, yVelocity`` [, ``laneId``]
                         — x, y: upper-left corner of the bounding box [m]; width: length
-                        along x, height: width [m]; frame rate 25 Hz (``frame_rate_hz``, or
-                        ``frameRate`` of a ``NN_recordingMeta.csv`` beside the tracks file).
+                        along x, height: width [m]; frame rate ``frame_rate_hz``, or
+                        ``frameRate`` of the ``NN_recordingMeta.csv`` beside an
+                        ``NN_tracks.csv``, or 25 Hz with a warning.
 ``ngsim``               ``Vehicle_ID, Frame_ID, Local_X, Local_Y`` [, ``Global_Time`` (ms),
                         ``v_Length, v_Width, v_Vel, Lane_ID``] — Local_Y is the longitudinal
                         axis, so ``x_m = Local_Y`` and ``y_m = Local_X``; positions are the
@@ -18,6 +19,13 @@ format                  columns (case-insensitive; a trailing ``(unit)`` is igno
                         speed_mps, vx_mps, vy_mps, length_m, width_m, lane_id``] — centre
                         positions; other names via ``columns={"old": "new"}``.
 ======================  =====================================================================
+
+Where a file lacks what its format could give, the reader assumes a default and says so in
+one warning per file (``info.warnings``) naming the missing column or file, the value assumed
+and how to give the real one: the frame rate (no time column; highD without a readable
+``frameRate``), the units (NGSIM names without a unit and no lengths to check them, or lengths
+that contradict them), the sizes (:data:`DEFAULT_LENGTH_M` x :data:`DEFAULT_WIDTH_M`), headings
+and speeds from motion, and lanes.
 """
 
 from __future__ import annotations
@@ -43,8 +51,21 @@ DEFAULT_WIDTH_M = 2.0
 VULNERABLE_SIZE_M = (1.0, 0.8)
 """(length, width) assumed for INTERACTION ``pedestrian/bicycle`` agents without a size [m]."""
 HIGHD_FRAME_RATE_HZ = 25.0
+"""highD's frame rate, used where no ``NN_recordingMeta.csv`` gives one [Hz]."""
 NGSIM_FRAME_RATE_HZ = 10.0
+"""NGSIM's frame rate, used where a file has no ``Global_Time`` [Hz]."""
 INTERACTION_FRAME_RATE_HZ = 10.0
+"""INTERACTION's frame rate, used where a file has no ``timestamp_ms`` [Hz]."""
+GENERIC_FRAME_RATE_HZ = 10.0
+"""Frame rate assumed for a generic table with frames but no ``t_s`` [Hz]."""
+
+# How to give what a warning says was assumed: the options of ``read_trajectories``,
+# ``score_trajectories`` and ``score_files`` (and their ``socialrow score`` flags, where the
+# command has one), one phrase each so that every warning words it alike.
+FRAME_RATE_HINT = "pass frame_rate_hz= (--frame-rate)"
+"""How to give a frame rate the data lacks."""
+UNITS_HINT = "give units='m' or units='ft' (--units m|ft)"
+"""How to say the length unit of a file."""
 
 TABLE_FORMATS = ("highd", "ngsim", "interaction", "generic")
 ALL_FORMATS = ("auto", *TABLE_FORMATS, "commonroad")
@@ -117,6 +138,36 @@ _SIGNATURES: dict[str, tuple[frozenset[str], ...]] = {
 }
 
 
+# The datasets' own spelling of the column names that are not all lower case (for messages).
+_SPELLED: dict[str, dict[str, str]] = {
+    "highd": {"laneid": "laneId", "xvelocity": "xVelocity", "yvelocity": "yVelocity"},
+    "ngsim": {
+        "vehicle_id": "Vehicle_ID",
+        "frame_id": "Frame_ID",
+        "global_time": "Global_Time",
+        "local_x": "Local_X",
+        "local_y": "Local_Y",
+        "v_length": "v_Length",
+        "v_width": "v_Width",
+        "v_vel": "v_Vel",
+        "lane_id": "Lane_ID",
+    },
+}
+
+
+def column_of(fmt: str, name: str) -> str | None:
+    """The column a table format reads a field from, as the dataset spells it (matching
+    ignores case), or ``None`` where the format has none (NGSIM's heading, CommonRoad).
+
+    >>> column_of("highd", "lane"), column_of("ngsim", "heading")
+    ('laneId', None)
+    """
+    for f in FIELDS.get(fmt, ()):
+        if f.name == name:
+            return _SPELLED.get(fmt, {}).get(f.aliases[0], f.aliases[0])
+    return None
+
+
 def detect_table_format(names: list[str]) -> str | None:
     """The table format whose signature columns ``names`` holds, or ``None``.
 
@@ -161,6 +212,9 @@ class Prepared:
     vx_mps: FloatArray | None = None
     vy_mps: FloatArray | None = None
     frame_rate_hz: float | None = None
+    frame_rate_assumed: bool = False
+    """``frame_rate_hz`` is the format's usual rate, given neither by the data nor the caller
+    (so a frame period that the times cannot measure is an assumption worth a warning)."""
     position_reference: str = "centre"
     """``"centre"`` or ``"front"`` (NGSIM): front positions are moved back by length/2."""
     frames_from_time: bool = False
@@ -201,24 +255,40 @@ def _resolve_units(raw: RawTable, requested: str, fmt: str, label: str) -> tuple
 
     if requested == "auto":
         unit = _units_from_names(raw, ("x", "y", "speed", "length"))
+        said = "the column names' unit"
         if unit is None:
             if fmt == "ngsim":
                 # NGSIM's own files name columns Local_X … and measure in feet; re-exports
                 # in metres (e.g. the shared samples) use lower-case names.
                 col = raw.columns.get("y", "")
                 unit = "ft" if col[:1].isupper() else "m"
+                said = f"the case of {col!r}"
+                if not lengths.size:  # no vehicle lengths to check the guess against
+                    case, why = (
+                        ("upper", "NGSIM's own files are in feet")
+                        if unit == "ft"
+                        else ("lower", "re-exports in metres use lower-case names")
+                    )
+                    warnings.append(
+                        "no unit in the column names and no v_Length to check one: "
+                        f"{'feet' if unit == 'ft' else 'metres'} assumed from the {case} case "
+                        f"of {col!r} ({why}); {UNITS_HINT} or a (m)/(ft) suffix on the names"
+                    )
             else:
                 unit = "m"
+                said = f"the {fmt} format"
         median_length = median_beyond(-np.inf, 9.0) if unit == "m" else median_beyond(3.0, np.inf)
         if median_length is not None:
             if unit == "m" and median_length > 9.0:
                 warnings.append(
-                    f"median vehicle length {median_length:.1f} looks like feet; read as feet"
+                    f"median vehicle length {median_length:.1f} looks like feet, not the metres "
+                    f"{said} suggests: read as feet; {UNITS_HINT}"
                 )
                 unit = "ft"
             elif unit == "ft" and median_length < 3.0:
                 warnings.append(
-                    f"median vehicle length {median_length:.1f} looks like metres; read as metres"
+                    f"median vehicle length {median_length:.1f} looks like metres, not the feet "
+                    f"{said} suggests: read as metres; {UNITS_HINT}"
                 )
                 unit = "m"
         return unit, warnings
@@ -247,38 +317,118 @@ def _as_lane(raw: RawTable) -> IntArray:
     return v.astype(np.int64)
 
 
+def _size_warning(
+    fmt: str, missing: list[str], default: tuple[float, float], vulnerable: bool = False
+) -> str:
+    """The one warning about sizes the data lacks: which columns, what was assumed, how to
+    give them.
+
+    Args:
+        fmt: the format (for its column names).
+        missing: ``["length", "width"]`` or one of them.
+        default: (length, width) assumed for vehicles [m].
+        vulnerable: whether pedestrians and bicycles got :data:`VULNERABLE_SIZE_M` instead.
+    """
+    cols = [column_of(fmt, name) or name for name in missing]
+    pick = [0 if name == "length" else 1 for name in missing]
+
+    def shown(size: tuple[float, float]) -> str:
+        return " x ".join(f"{size[k]:g} m" for k in pick)
+
+    what = "sizes" if len(missing) == 2 else f"{missing[0]}s"
+    assumed = f"vehicle {what} assumed {shown(default)}"
+    if vulnerable:
+        assumed += f" ({shown(VULNERABLE_SIZE_M)} for pedestrians and bicycles)"
+    options = "/".join(f"default_{name}_m=" for name in missing)
+    return (
+        f"no {'/'.join(cols)} column{'s' if len(cols) > 1 else ''}: {assumed}; give "
+        f"{' and '.join(cols)}, or pass {options} to assume other {what}"
+    )
+
+
 def _sizes(
-    raw: RawTable, p_warn: list[str], default: tuple[float, float]
+    raw: RawTable, p_warn: list[str], default: tuple[float, float], fmt: str
 ) -> tuple[FloatArray, FloatArray]:
     n = raw.num_rows
     length, width = raw.get("length"), raw.get("width")
     missing = [name for name, v in (("length", length), ("width", width)) if v is None]
     if missing:
-        p_warn.append(
-            f"no vehicle {' and '.join(missing)} in the data; assumed "
-            f"{default[0]:g} m x {default[1]:g} m"
-        )
+        p_warn.append(_size_warning(fmt, missing, default))
     lo = np.full(n, default[0]) if length is None else np.asarray(length, dtype=np.float64)
     wo = np.full(n, default[1]) if width is None else np.asarray(width, dtype=np.float64)
     return lo, wo
 
 
-def _recording_meta_rate(label: str) -> float | None:
-    """``frameRate`` of highD's ``NN_recordingMeta.csv`` next to ``NN_tracks.csv``."""
+def _lane_warning(raw: RawTable, fmt: str) -> list[str]:
+    """A warning where the format has a lane column and the data lacks it."""
+    col = column_of(fmt, "lane")
+    if col is None or raw.get("lane") is not None:
+        return []
+    return [
+        f"no {col} column: lane ids unknown (-1), so scoring clusters the lateral positions "
+        f"into lanes; give {col}"
+    ]
+
+
+def _time_warning(fmt: str, rate_hz: float) -> str:
+    """The warning for a table without a time column whose frame rate was assumed."""
+    return (
+        f"no {column_of(fmt, 'time')} column: frame rate assumed {rate_hz:g} Hz; give "
+        f"{column_of(fmt, 'time')} or {FRAME_RATE_HINT}"
+    )
+
+
+def _recording_meta_rate(label: str) -> tuple[float | None, str]:
+    """``frameRate`` of highD's ``NN_recordingMeta.csv`` next to ``NN_tracks.csv``.
+
+    Args:
+        label: the tracks file (or the source's label).
+
+    Returns:
+        ``(rate [Hz], "")``, or ``(None, warning)`` where no rate could be read: the warning
+        says what was missing, that :data:`HIGHD_FRAME_RATE_HZ` was assumed and how to give
+        the rate.
+    """
+
+    def assumed(what: str, how: str) -> tuple[None, str]:
+        return None, f"{what}: frame rate assumed {HIGHD_FRAME_RATE_HZ:g} Hz; {how}"
+
     base = os.path.basename(label)
     if not base.endswith("_tracks.csv"):
-        return None
-    meta = os.path.join(os.path.dirname(label), base.replace("_tracks.csv", "_recordingMeta.csv"))
+        return assumed(
+            f"{base or label} is not a file named NN_tracks.csv, so no NN_recordingMeta.csv "
+            "gives its frame rate",
+            FRAME_RATE_HINT,
+        )
+    meta = os.path.join(os.path.dirname(label), base[: -len("_tracks.csv")] + "_recordingMeta.csv")
+    fix = f"give frameRate in {os.path.basename(meta)} or {FRAME_RATE_HINT}"
     if not os.path.isfile(meta):
-        return None
+        return assumed(f"no {meta} beside the tracks file", fix)
     import csv
 
     try:
-        with open(meta, newline="") as fh:
-            row = next(csv.DictReader(fh))
-        return float(row["frameRate"])
-    except (KeyError, ValueError, StopIteration, OSError):
-        return None
+        with open(meta, newline="", encoding="utf-8-sig") as fh:
+            reader = csv.DictReader(fh)
+            names = {str(n).strip().lower(): n for n in reader.fieldnames or ()}
+            row = next(reader, None) if "framerate" in names else None
+    except (OSError, UnicodeDecodeError, csv.Error) as exc:
+        return assumed(
+            f"{meta} unreadable ({' '.join(str(exc).split()) or type(exc).__name__})", fix
+        )
+    if not names:
+        return assumed(f"{meta} unreadable (no header line)", fix)
+    if "framerate" not in names:
+        return assumed(f"{meta} has no frameRate column", fix)
+    if row is None:
+        return assumed(f"{meta} unreadable (no data row)", fix)
+    text = row.get(names["framerate"])
+    try:
+        rate = float(str(text).strip())
+    except ValueError:
+        rate = float("nan")
+    if not (np.isfinite(rate) and rate > 0):
+        return assumed(f"{meta} unreadable (frameRate {text!r} is not a positive number)", fix)
+    return rate, ""
 
 
 def prepare(
@@ -325,6 +475,7 @@ def prepare(
     x, y = scaled("x"), scaled("y")
     assert x is not None and y is not None
     lane = _as_lane(raw)
+    warnings += _lane_warning(raw, fmt)
     frame = get("frame")
     if frame is not None:
         from socialrow.metrics.kernels import first_non_integer
@@ -334,9 +485,14 @@ def prepare(
             raise raw.error("frame", bad, f"frame {float(frame[bad])!r} is not an integer")
     vid = np.asarray(raw.values["vehicle_id"], dtype=np.int64)
     if fmt == "highd":
-        length, width = _sizes(raw, warnings, default_size_m)
+        length, width = _sizes(raw, warnings, default_size_m, fmt)
         length, width = _scale(length, scale), _scale(width, scale)
-        rate = frame_rate_hz or _recording_meta_rate(label) or HIGHD_FRAME_RATE_HZ
+        rate, why = frame_rate_hz, ""
+        if rate is None:
+            rate, why = _recording_meta_rate(label)
+            if rate is None:
+                rate = HIGHD_FRAME_RATE_HZ
+                warnings.append(why)
         assert frame is not None
         p = Prepared(
             raw,
@@ -352,11 +508,12 @@ def prepare(
             vx_mps=scaled("vx"),
             vy_mps=scaled("vy"),
             frame_rate_hz=rate,
+            frame_rate_assumed=bool(why),
             units=unit,
         )
         p.notes.append("positions moved from the bounding box's upper-left corner to its centre")
     elif fmt == "ngsim":
-        length, width = _sizes(raw, warnings, default_size_m)
+        length, width = _sizes(raw, warnings, default_size_m, fmt)
         if raw.get("length") is not None:
             length = _scale(length, scale)
         if raw.get("width") is not None:
@@ -375,6 +532,7 @@ def prepare(
             frame=frame,
             speed_mps=scaled("speed"),
             frame_rate_hz=rate,
+            frame_rate_assumed=frame_rate_hz is None,
             position_reference="front",
             units=unit,
         )
@@ -389,6 +547,8 @@ def prepare(
         else:
             assert frame is not None
             p.t_s = frame / rate
+            if frame_rate_hz is None:
+                warnings.append(_time_warning(fmt, rate))
         p.notes.append(
             "x_m = Local_Y (longitudinal), y_m = Local_X (lateral); front-centre "
             "positions moved back by half the vehicle length"
@@ -402,10 +562,9 @@ def prepare(
                 if agent is not None
                 else np.zeros(raw.num_rows, dtype=bool)
             )
+            missing = [n for n, v in (("length", given_l), ("width", given_w)) if v is None]
             warnings.append(
-                "no length/width in the data; assumed "
-                f"{VULNERABLE_SIZE_M[0]:g} m x {VULNERABLE_SIZE_M[1]:g} m for pedestrians and "
-                f"bicycles, {default_size_m[0]:g} m x {default_size_m[1]:g} m for vehicles"
+                _size_warning(fmt, missing, default_size_m, vulnerable=bool(vulnerable.any()))
             )
         if given_l is None:
             length = np.where(vulnerable, VULNERABLE_SIZE_M[0], default_size_m[0])
@@ -433,15 +592,18 @@ def prepare(
             vx_mps=scaled("vx"),
             vy_mps=scaled("vy"),
             frame_rate_hz=rate,
+            frame_rate_assumed=frame_rate_hz is None,
             units=unit,
         )
+        if ts is None and frame_rate_hz is None:
+            warnings.append(_time_warning(fmt, rate))
     elif fmt == "generic":
         if frame is None and raw.get("time") is None:
             raise TrajectoryError(
                 label,
                 f"needs a 'frame' or a 't_s' column; the file has: {', '.join(raw.all_columns)}",
             )
-        length, width = _sizes(raw, warnings, default_size_m)
+        length, width = _sizes(raw, warnings, default_size_m, fmt)
         if raw.get("length") is not None:
             length = _scale(length, scale)
         if raw.get("width") is not None:
@@ -467,11 +629,12 @@ def prepare(
             frames_from_time=frame is None,
         )
         if t is None:
-            rate = frame_rate_hz or 10.0
+            rate = frame_rate_hz or GENERIC_FRAME_RATE_HZ
             if frame_rate_hz is None:
-                warnings.append("no t_s column and no frame_rate_hz: assumed 10 Hz")
+                warnings.append(_time_warning(fmt, rate))
             assert frame is not None
             p.t_s, p.frame_rate_hz = frame / rate, rate
+            p.frame_rate_assumed = frame_rate_hz is None
     else:  # pragma: no cover - callers validate the name
         raise TrajectoryError(label, f"unknown format {fmt!r}")
     if unit == "ft":
