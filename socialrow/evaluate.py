@@ -7,12 +7,18 @@ the paper's protocol (one ego among NPC traffic) and compares models on identica
 
 Each job's seed comes from ``(seed, density index, episode)`` only, so results are identical
 whatever the number of worker processes and whichever specs are compared. Finished jobs are
-appended to ``episodes.jsonl`` (one JSON line each, flushed and fsynced) with a fingerprint of
-every agent that drove in them (:func:`agent_fingerprint`: its class, settings and network
-weights); a rerun with the same output directory skips them, and refuses to mix in episodes
-driven by agents that have since changed (a retrained checkpoint under the same name).
-Summaries (mean and Student-t 95 % confidence half-width per agent type and density) go to
-``summary.csv``, ``summary.json`` and ``summary.md``.
+appended to the journal ``episodes.jsonl`` (:class:`socialrow.journal.Journal`: a header with
+everything that determines every episode — seed, densities, ``--each``, the env options such as
+duration and engine — then one JSON line per episode, flushed and fsynced) with a fingerprint
+and the vehicle count of every agent that drove in it (:func:`agent_fingerprint`: its class,
+settings and network weights). A rerun with the same output directory skips finished episodes;
+it refuses, naming the option, a journal written with another seed, density list, duration,
+engine or ``--each``, and episodes driven by agents that have changed since (a retrained
+checkpoint under the same name). ``--episodes`` may grow (the new episodes are added) or shrink
+(the summary covers the first N), and in ``--each`` mode a new agent adds its own world. A torn
+last line (a killed run) is cut away before anything is appended; any other bad line is an error.
+Summaries (mean and Student-t 95 % confidence half-width per agent type and density, densities
+and agents in the order given) go to ``summary.csv``, ``summary.json`` and ``summary.md``.
 """
 
 from __future__ import annotations
@@ -25,8 +31,6 @@ import io
 import json
 import math
 import multiprocessing
-import os
-import tempfile
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -35,6 +39,7 @@ from typing import Any
 import numpy as np
 
 from socialrow.envs.densities import density_label, parse_density
+from socialrow.journal import Journal, JournalError, atomic_write_text
 from socialrow.metrics.summary import summarize
 
 SUMMARY_METRICS: tuple[str, ...] = (
@@ -88,21 +93,34 @@ class AgentSpec:
 
     @classmethod
     def parse(cls, text: str) -> AgentSpec:
-        """Parse ``NAME``, ``NAME=COUNT``, ``module:Class=COUNT`` or ``path.pt=COUNT``."""
-        spec, sep, count_text = text.strip().rpartition("=")
-        if not sep:
-            spec, count_text = text.strip(), "1"
+        """Parse ``NAME``, ``NAME=COUNT``, ``module:Class=COUNT`` or ``path.pt=COUNT``.
+
+        The count is what follows the last ``=`` when that is an integer; a text that names an
+        existing file is a checkpoint path as a whole (so ``runs/lr=0.1/best.pt`` works).
+        """
+        text = text.strip()
+        spec, sep, count_text = text.rpartition("=")
+        if not sep or (Path(text).is_file() and not _is_integer(count_text)):
+            spec, count_text = text, "1"
         if not spec:
             raise EvaluationError(f"--agent {text!r}: missing agent name")
-        try:
-            count = int(count_text)
-        except ValueError:
+        if not _is_integer(count_text):
             raise EvaluationError(
-                f"--agent {text!r}: count {count_text!r} is not an integer"
-            ) from None
+                f"--agent {text!r}: count {count_text!r} after '=' is not an integer "
+                "(and no such checkpoint file exists)"
+            )
+        count = int(count_text)
         if count < 1:
             raise EvaluationError(f"--agent {text!r}: count must be at least 1")
         return cls(spec=spec, count=count)
+
+
+def _is_integer(text: str) -> bool:
+    try:
+        int(text)
+    except ValueError:
+        return False
+    return True
 
 
 @dataclass(frozen=True)
@@ -120,7 +138,8 @@ class Job:
 
     @property
     def key(self) -> str:
-        """Identifies the job in ``episodes.jsonl`` (for resuming)."""
+        """Identifies the job within its journal (whose header holds seed, densities and env
+        options): ``world|density|episode``."""
         return f"{self.world}|{density_label(self.density_veh_km)}|{self.episode}"
 
 
@@ -145,6 +164,37 @@ class EvaluationPlan:
         labels = [a.label for a in self.agents]
         if len(set(labels)) != len(labels):
             raise EvaluationError(f"agent specs repeat: {labels}; use NAME=COUNT instead")
+        self.check_env_options()
+
+    def check_env_options(self) -> None:
+        """Build every world's :class:`~socialrow.envs.EnvConfig` now, so that an option the
+        env would refuse (too dense to place the cars, fewer vehicles than agents, an unknown
+        option) is one line before any episode runs.
+
+        Raises:
+            EvaluationError: naming ``--density`` (with the value) where the density is at fault.
+        """
+        from socialrow.envs import ENGINES, EnvConfig
+
+        options = dict(self.env_options)
+        engine = options.pop("engine", ENGINES[0])
+        if engine not in ENGINES:
+            raise EvaluationError(
+                f"--engine {engine!r} is unknown; use one of {', '.join(ENGINES)}"
+            )
+        counts = [a.count for a in self.agents]
+        worlds = counts if self.each else [sum(counts)]
+        for density in self.densities:
+            for n_agents in dict.fromkeys(worlds):
+                try:
+                    EnvConfig.build(density_veh_km=density, n_agents=n_agents, **options)
+                except (TypeError, ValueError) as exc:
+                    message = " ".join(str(exc).split())
+                    if "n_agents" in message:
+                        message += f" (--agent puts {n_agents} in one world)"
+                    if "density" in message:
+                        message = f"--density {density_label(density)}: {message}"
+                    raise EvaluationError(message) from None
 
     def jobs(self) -> list[Job]:
         """All jobs, in a fixed order."""
@@ -175,11 +225,16 @@ def parse_densities(text: str) -> tuple[float, ...]:
     """``low,medium,high`` or numbers → vehicles per km."""
     parts = [p for p in (s.strip() for s in text.split(",")) if p]
     if not parts:
-        raise EvaluationError("--density is empty")
-    try:
-        return tuple(parse_density(p) for p in parts)
-    except ValueError as exc:
-        raise EvaluationError(f"--density: {exc}") from None
+        raise EvaluationError(
+            f"--density {text!r}: give low, medium, high or a number of vehicles per km"
+        )
+    densities = []
+    for part in parts:
+        try:
+            densities.append(parse_density(part))
+        except ValueError as exc:
+            raise EvaluationError(f"--density {part}: {exc}") from None
+    return tuple(densities)
 
 
 def agent_fingerprint(agent: object) -> str:
@@ -249,22 +304,41 @@ def _json_number(value: Any) -> Any:
     return value
 
 
-def read_finished(path: Path) -> dict[str, dict[str, Any]]:
-    """Records already in ``episodes.jsonl``; a torn last line (a killed run) is ignored."""
-    done: dict[str, dict[str, Any]] = {}
-    if not path.exists():
-        return done
-    with path.open(encoding="utf-8") as fh:
-        for line_no, line in enumerate(fh, start=1):
-            if not line.strip():
-                continue
-            try:
-                record = json.loads(line)
-                done[record["key"]] = record
-            except (json.JSONDecodeError, KeyError, TypeError):
-                if fh.readline():  # only the final line may be torn
-                    raise EvaluationError(f"{path}:{line_no}: not an episode record") from None
-    return done
+JOURNAL_OPTIONS: dict[str, str] = {
+    "seed": "--seed",
+    "densities": "--density",
+    "each": "--each",
+    "env.duration_s": "--duration",
+    "env.engine": "--engine",
+    "env.lanes_count": "--lanes",
+    "env.lane_width_m": "--lane-width",
+    "env.scenario": "--scenario",
+}
+"""How each entry of the journal header is spelt on the command line (for refusals)."""
+
+
+def journal(plan: EvaluationPlan, path: Path) -> Journal:
+    """The journal of ``plan`` at ``path``: its header holds everything that determines every
+    episode except the agents (checked per episode, by fingerprint) and ``--episodes``."""
+    run = {
+        "seed": plan.seed,
+        "densities": [density_label(d) for d in plan.densities],
+        "each": plan.each,
+        "env": dict(sorted(plan.env_options.items())),
+    }
+    return Journal(path, kind="evaluate", run=run, options=JOURNAL_OPTIONS)
+
+
+def read_finished(path: Path, plan: EvaluationPlan) -> dict[str, dict[str, Any]]:
+    """Episodes already in the journal at ``path`` (see :class:`socialrow.journal.Journal`).
+
+    Raises:
+        EvaluationError: the journal belongs to another run or has a bad line.
+    """
+    try:
+        return journal(plan, path).open()
+    except JournalError as exc:
+        raise EvaluationError(str(exc)) from None
 
 
 def evaluate(
@@ -284,44 +358,41 @@ def evaluate(
     if workers < 1:
         raise EvaluationError(f"--workers must be at least 1, got {workers}")
     jobs = plan.jobs()
-    episodes_path = out_dir / EPISODES_FILE if out_dir is not None else None
-    if out_dir is not None:
-        out_dir.mkdir(parents=True, exist_ok=True)
-    finished = read_finished(episodes_path) if episodes_path is not None else {}
     from socialrow.agents import load
 
-    fingerprints = {a.label: agent_fingerprint(load(a.spec)) for a in plan.agents}
-    drivers = {job.key: {s.label: fingerprints[s.label] for s in job.specs} for job in jobs}
+    loaded = {a.label: load(a.spec) for a in plan.agents}
+    fingerprints = {label: agent_fingerprint(agent) for label, agent in loaded.items()}
+    drivers = {
+        job.key: {
+            s.label: {"fingerprint": fingerprints[s.label], "count": s.count} for s in job.specs
+        }
+        for job in jobs
+    }
     by_key = {job.key: job for job in jobs}
+    book: Journal | None = None
+    finished: dict[str, dict[str, Any]] = {}
+    if out_dir is not None:
+        book = journal(plan, out_dir / EPISODES_FILE)
+        try:
+            finished = book.open()
+        except JournalError as exc:
+            raise EvaluationError(str(exc)) from None
     for job in jobs:
-        recorded = finished.get(job.key, {}).get("agents", {}) if job.key in finished else None
-        if recorded is not None and finished[job.key].get("env") != dict(job.env_options):
-            raise EvaluationError(
-                f"{episodes_path}: episode {job.key} was run with env options "
-                f"{finished[job.key].get('env')}, not {dict(job.env_options)}; use another --out"
-            )
-        if recorded is not None and recorded != drivers[job.key]:
-            changed = sorted(k for k, v in drivers[job.key].items() if recorded.get(k) != v)
-            raise EvaluationError(
-                f"{episodes_path}: episode {job.key} was driven by a different "
-                f"{', '.join(changed)} than the one loaded now (retrained, or recorded before "
-                "fingerprints); use another --out or delete the file"
-            )
+        if job.key in finished:
+            _check_drivers(book, job, finished[job.key].get("agents"), drivers[job.key])
     todo = [job for job in jobs if job.key not in finished]
     if progress is not None:
         progress(len(jobs) - len(todo), len(jobs))
+    wanted = {job.key for job in jobs}
 
     def record(result: dict[str, Any]) -> None:
-        job = by_key[result["key"]]
-        result = {**result, "agents": drivers[job.key], "env": dict(job.env_options)}
-        finished[result["key"]] = result
-        if episodes_path is not None:
-            with episodes_path.open("a", encoding="utf-8") as fh:
-                fh.write(json.dumps(result) + "\n")
-                fh.flush()
-                os.fsync(fh.fileno())
+        key = result.pop("key")
+        result = {**result, "agents": drivers[key], "seed": by_key[key].seed}
+        if book is not None:
+            book.append(key, result)
+        finished[key] = result
         if progress is not None:
-            progress(len(finished.keys() & {j.key for j in jobs}), len(jobs))
+            progress(len(finished.keys() & wanted), len(jobs))
 
     if workers == 1 or len(todo) <= 1:
         for job in todo:
@@ -333,24 +404,65 @@ def evaluate(
                 record(future.result())
     rows = [row for job in jobs for row in finished[job.key]["rows"]]
     if out_dir is not None:
-        write_summaries(rows, out_dir)
+        write_summaries(rows, out_dir, plan)
     return rows
 
 
-def summary_rows(rows: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
-    """Mean and 95 % CI half-width of :data:`SUMMARY_METRICS` per (agent, density)."""
+def _check_drivers(
+    book: Journal | None, job: Job, recorded: Any, expected: dict[str, dict[str, Any]]
+) -> None:
+    """Refuse a journalled episode whose agents differ from the ones loaded now."""
+    if recorded == expected:
+        return
+    where = book.path if book is not None else EPISODES_FILE
+    if not isinstance(recorded, dict):
+        raise EvaluationError(
+            f"{where}: episode {job.key} has no agent fingerprints; use another --out"
+        )
+    changed = sorted(set(recorded) ^ set(expected))
+    if changed:
+        raise EvaluationError(
+            f"{where}: episode {job.key} was driven by --agent "
+            f"{', '.join(sorted(recorded))}, not {', '.join(sorted(expected))}; "
+            "use the same --agent list or another --out"
+        )
+    for label, now in expected.items():
+        then = recorded[label]
+        if not isinstance(then, dict) or then.get("count") != now["count"]:
+            count = then.get("count") if isinstance(then, dict) else None
+            raise EvaluationError(
+                f"{where}: episode {job.key} had --agent {label}={count}, not "
+                f"{label}={now['count']}; use the same counts or another --out"
+            )
+        if then.get("fingerprint") != now["fingerprint"]:
+            raise EvaluationError(
+                f"{where}: episode {job.key} was driven by a different --agent {label} than the "
+                "one loaded now (retrained or changed since); use another --out"
+            )
+
+
+def summary_rows(
+    rows: Sequence[dict[str, Any]], plan: EvaluationPlan | None = None
+) -> list[dict[str, Any]]:
+    """Mean and 95 % CI half-width of :data:`SUMMARY_METRICS` per (density, agent).
+
+    Groups come density by density in the order the plan gives them (else first seen in
+    ``rows``), and within a density agent by agent in the plan's order.
+    """
     clean = [
         {k: (float("nan") if v is None and k in SUMMARY_METRICS else v) for k, v in row.items()}
         for row in rows
     ]
-    return summarize(clean, group_by=("agent", "density"), metrics=list(SUMMARY_METRICS))
-
-
-def _atomic_write(path: Path, text: str) -> None:
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    with os.fdopen(fd, "w", encoding="utf-8", newline="") as fh:
-        fh.write(text)
-    os.replace(tmp, path)
+    summary = summarize(clean, group_by=("agent", "density"), metrics=list(SUMMARY_METRICS))
+    densities = list(dict.fromkeys(str(row["density"]) for row in rows))
+    agents = list(dict.fromkeys(str(row["agent"]) for row in rows))
+    if plan is not None:
+        densities = [density_label(d) for d in plan.densities]
+        agents = [a.label for a in plan.agents]
+    order = {(d, a): k for k, (d, a) in enumerate((d, a) for d in densities for a in agents)}
+    return sorted(
+        summary, key=lambda g: order.get((str(g["density"]), str(g["agent"])), len(order))
+    )
 
 
 def format_number(value: Any, digits: int = 3) -> str:
@@ -375,18 +487,20 @@ def markdown_table(summary: Iterable[dict[str, Any]]) -> str:
     return "\n".join(lines) + "\n"
 
 
-def write_summaries(rows: Sequence[dict[str, Any]], out_dir: Path) -> list[dict[str, Any]]:
+def write_summaries(
+    rows: Sequence[dict[str, Any]], out_dir: Path, plan: EvaluationPlan | None = None
+) -> list[dict[str, Any]]:
     """Write ``summary.csv``, ``summary.json`` and ``summary.md`` atomically; return the summary."""
-    summary = summary_rows(rows)
+    summary = summary_rows(rows, plan)
     buffer = io.StringIO()
     if summary:
         writer = csv.DictWriter(buffer, fieldnames=list(summary[0]))
         writer.writeheader()
         writer.writerows(summary)
-    _atomic_write(out_dir / "summary.csv", buffer.getvalue())
-    _atomic_write(
+    atomic_write_text(out_dir / "summary.csv", buffer.getvalue())
+    atomic_write_text(
         out_dir / "summary.json",
         json.dumps([{k: _json_number(v) for k, v in r.items()} for r in summary], indent=2) + "\n",
     )
-    _atomic_write(out_dir / "summary.md", markdown_table(summary))
+    atomic_write_text(out_dir / "summary.md", markdown_table(summary))
     return summary

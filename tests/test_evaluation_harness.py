@@ -14,6 +14,7 @@ from socialrow.evaluate import (
     evaluate,
     parse_densities,
     read_finished,
+    summary_rows,
 )
 
 SHORT = {"duration_s": 6.0}
@@ -31,16 +32,49 @@ def plan(**kwargs: object) -> EvaluationPlan:
     return EvaluationPlan(**base)
 
 
-def test_agent_spec_parsing() -> None:
+def test_agent_spec_parsing(tmp_path: Path) -> None:
     assert AgentSpec.parse("idm=3") == AgentSpec("idm", 3)
     assert AgentSpec.parse("pkg.mod:Cls=2") == AgentSpec("pkg.mod:Cls", 2)
     assert AgentSpec.parse("runs/best.pt").label == "best"
-    for bad in ("idm=x", "idm=0", "=2"):
+    for bad in ("idm=x", "idm=0", "=2", "idm=-1"):
         with pytest.raises(EvaluationError):
             AgentSpec.parse(bad)
+    # a checkpoint path with '=' in it: the count is only an integer after the last '='
+    ckpt = tmp_path / "lr=0.1" / "best=v2.pt"
+    ckpt.parent.mkdir()
+    ckpt.write_bytes(b"")
+    assert AgentSpec.parse(str(ckpt)) == AgentSpec(str(ckpt), 1)
+    assert AgentSpec.parse(f"{ckpt}=3") == AgentSpec(str(ckpt), 3)
+    assert AgentSpec.parse(str(ckpt)).label == "best=v2"
+    with pytest.raises(EvaluationError, match="no such checkpoint"):
+        AgentSpec.parse(str(tmp_path / "missing=v1.pt"))
     assert parse_densities("low, high,80") == (60.0, 150.0, 80.0)
     with pytest.raises(EvaluationError, match="unknown density"):
         parse_densities("low,jam")
+
+
+def test_env_config_errors_are_evaluation_errors_naming_the_density() -> None:
+    with pytest.raises(EvaluationError, match=r"^--density 1000: .*too dense"):
+        plan(densities=(1000.0,))
+    with pytest.raises(EvaluationError, match=r"^--density 0.1: .*fewer than n_agents"):
+        plan(densities=(0.1,))
+    with pytest.raises(EvaluationError, match="unknown environment option"):
+        plan(env_options={"duration_s": 1.0, "lane_count": 3})
+
+
+def test_summary_lists_densities_and_agents_in_the_order_given() -> None:
+    from socialrow.evaluate import SUMMARY_METRICS
+
+    rows = [
+        {"agent": a, "density": d, **dict.fromkeys(SUMMARY_METRICS, 1.0)}
+        for d in ("medium", "low", "high")
+        for a in ("idm", "aggressive")
+    ]
+    order = [(r["density"], r["agent"]) for r in summary_rows(rows)]  # first seen
+    assert order == [(d, a) for d in ("medium", "low", "high") for a in ("idm", "aggressive")]
+    given = plan(densities=(150.0, 60.0, 100.0), agents=(AgentSpec("aggressive"), AgentSpec("idm")))
+    order = [(r["density"], r["agent"]) for r in summary_rows(rows, given)]
+    assert order == [(d, a) for d in ("high", "low", "medium") for a in ("aggressive", "idm")]
 
 
 def test_results_do_not_depend_on_workers(tmp_path: Path) -> None:
@@ -53,17 +87,41 @@ def test_results_do_not_depend_on_workers(tmp_path: Path) -> None:
     ).read_text()
 
 
-def test_resume_skips_finished_episodes_and_survives_a_torn_line(tmp_path: Path) -> None:
+def test_resume_skips_finished_episodes_and_repairs_a_torn_line(tmp_path: Path) -> None:
     out = tmp_path / "run"
     full = evaluate(plan(episodes=3), out)
-    lines = (out / "episodes.jsonl").read_text().splitlines()
+    path = out / "episodes.jsonl"
+    whole = path.read_bytes()
+    lines = whole.splitlines(keepends=True)
+    assert len(lines) == 1 + 3  # the header, three episodes
     # keep two finished episodes and a torn third line, as if the run was killed mid-write
-    (out / "episodes.jsonl").write_text("\n".join(lines[:2]) + "\n" + lines[2][:25])
-    assert len(read_finished(out / "episodes.jsonl")) == 2
+    path.write_bytes(b"".join(lines[:3]) + lines[3][:200])
+    assert len(read_finished(path, plan(episodes=3))) == 2
+    assert path.read_bytes() == b"".join(lines[:3])  # the torn line is cut away, nothing else
     calls: list[tuple[int, int]] = []
     resumed = evaluate(plan(episodes=3), out, progress=lambda d, t: calls.append((d, t)))
     assert calls[0] == (2, 3)  # two already done when it started
     assert resumed == full
+    assert path.read_bytes() == whole  # the redone episode's line is whole and the same
+    # a bad line anywhere but the end is an error naming the file and line, never skipped
+    path.write_bytes(b"".join(lines[:2]) + b'{"key": "shared|medium|1", "ro\n' + lines[3])
+    with pytest.raises(EvaluationError, match=r"episodes.jsonl:3: not a JSON line"):
+        evaluate(plan(episodes=3), out)
+    path.write_bytes(b"".join([*lines, lines[2]]))
+    with pytest.raises(
+        EvaluationError, match=r"episodes.jsonl:5: record 'shared\|medium\|1' written twice"
+    ):
+        evaluate(plan(episodes=3), out)
+
+
+def test_more_episodes_extend_a_journal_and_fewer_summarise_a_prefix(tmp_path: Path) -> None:
+    out = tmp_path / "run"
+    three = evaluate(plan(episodes=3), out)
+    assert evaluate(plan(episodes=2), out) == three[:4]  # two vehicles an episode
+    assert len((out / "episodes.jsonl").read_text().splitlines()) == 1 + 3
+    four = evaluate(plan(episodes=4), out)
+    assert four[:6] == three
+    assert len((out / "episodes.jsonl").read_text().splitlines()) == 1 + 4
 
 
 def test_each_mode_uses_identical_traffic_seeds() -> None:
@@ -107,15 +165,19 @@ def test_resume_refuses_episodes_driven_by_a_changed_agent(tmp_path: Path) -> No
     out = tmp_path / "run"
     evaluate(plan(episodes=1), out)
     path = out / "episodes.jsonl"
-    record = json.loads(path.read_text())
+    header, line = path.read_text().splitlines()
+    record = json.loads(line)
     assert set(record["agents"]) == {"idm", "aggressive"}
-    record["agents"]["aggressive"] = "0" * 16  # as if aggressive had been retrained since
-    path.write_text(json.dumps(record) + "\n")
-    with pytest.raises(EvaluationError, match="different aggressive"):
+    record["agents"]["aggressive"]["fingerprint"] = "0" * 16  # as if retrained since
+    path.write_text(header + "\n" + json.dumps(record) + "\n")
+    with pytest.raises(EvaluationError, match="different --agent aggressive"):
         evaluate(plan(episodes=1), out)
-    del record["agents"]  # recorded by a version without fingerprints
-    path.write_text(json.dumps(record) + "\n")
-    with pytest.raises(EvaluationError, match="recorded before fingerprints"):
+    record["agents"]["aggressive"] = {**record["agents"]["idm"], "count": 2}
+    path.write_text(header + "\n" + json.dumps(record) + "\n")
+    with pytest.raises(EvaluationError, match="had --agent aggressive=2, not aggressive=1"):
+        evaluate(plan(episodes=1), out)
+    path.write_text(json.dumps(record) + "\n")  # written by a version without a header
+    with pytest.raises(EvaluationError, match="no journal header"):
         evaluate(plan(episodes=1), out)
 
 
@@ -127,5 +189,5 @@ def test_both_engines_give_the_same_episodes_and_resume_keeps_them_apart(tmp_pat
         for engine in ("highway-env", "vectorized")
     }
     assert runs["highway-env"] == runs["vectorized"]
-    with pytest.raises(EvaluationError, match="env options"):
+    with pytest.raises(EvaluationError, match="--engine vectorized there, highway-env now"):
         evaluate(plan(env_options={**SHORT, "engine": "highway-env"}), tmp_path / "vectorized")

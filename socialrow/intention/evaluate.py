@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import csv
 import dataclasses
+import io
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -23,6 +24,7 @@ from socialrow.intention.baselines import HMMConfig
 from socialrow.intention.dataset import IntentionDataset, ProgressCallback, Windows
 from socialrow.intention.features import CLASSES
 from socialrow.intention.train import MODEL_KINDS, MODEL_NAMES, Predictor, TrainConfig, train
+from socialrow.journal import atomic_write_text
 
 METRICS: tuple[str, ...] = ("precision", "recall", "f1", "accuracy")
 """Table III columns, in percent."""
@@ -210,46 +212,48 @@ def write_table(results: Sequence[RunResult], out_dir: str | Path) -> dict[str, 
     out.mkdir(parents=True, exist_ok=True)
     rows = summarize(results)
     paths = {"markdown": out / "table3.md", "summary": out / "table3.csv", "runs": out / "runs.csv"}
-    paths["markdown"].write_text(table_markdown(rows))
-    with paths["summary"].open("w", newline="") as fh:
-        writer = csv.writer(fh)
-        writer.writerow(
-            ["model", "n_seeds", *(f"{m}_mean" for m in METRICS), *(f"{m}_std" for m in METRICS)]
-        )
-        for r in rows:
-            writer.writerow(
-                [
-                    r.model,
-                    r.n_seeds,
-                    *(f"{getattr(r.mean, m):.3f}" for m in METRICS),
-                    *(f"{getattr(r.std, m):.3f}" for m in METRICS),
-                ]
-            )
-    with paths["runs"].open("w", newline="") as fh:
-        writer = csv.writer(fh)
+    atomic_write_text(paths["markdown"], table_markdown(rows))
+    summary = io.StringIO()
+    writer = csv.writer(summary)
+    writer.writerow(
+        ["model", "n_seeds", *(f"{m}_mean" for m in METRICS), *(f"{m}_std" for m in METRICS)]
+    )
+    for r in rows:
         writer.writerow(
             [
-                "model",
-                "seed",
-                "lookback_steps",
-                *METRICS,
-                "train_seconds",
-                "train_cpu_seconds",
-                "epochs",
+                r.model,
+                r.n_seeds,
+                *(f"{getattr(r.mean, m):.3f}" for m in METRICS),
+                *(f"{getattr(r.std, m):.3f}" for m in METRICS),
             ]
         )
-        for run in results:
-            writer.writerow(
-                [
-                    run.model,
-                    run.seed,
-                    run.lookback_steps,
-                    *(f"{getattr(run.scores, m):.3f}" for m in METRICS),
-                    f"{run.train_seconds:.2f}",
-                    f"{run.train_cpu_seconds:.2f}",
-                    run.epochs,
-                ]
-            )
+    atomic_write_text(paths["summary"], summary.getvalue())
+    runs = io.StringIO()
+    writer = csv.writer(runs)
+    writer.writerow(
+        [
+            "model",
+            "seed",
+            "lookback_steps",
+            *METRICS,
+            "train_seconds",
+            "train_cpu_seconds",
+            "epochs",
+        ]
+    )
+    for run in results:
+        writer.writerow(
+            [
+                run.model,
+                run.seed,
+                run.lookback_steps,
+                *(f"{getattr(run.scores, m):.3f}" for m in METRICS),
+                f"{run.train_seconds:.2f}",
+                f"{run.train_cpu_seconds:.2f}",
+                run.epochs,
+            ]
+        )
+    atomic_write_text(paths["runs"], runs.getvalue())
     return paths
 
 
@@ -358,25 +362,21 @@ def write_sweep(
     out.mkdir(parents=True, exist_ok=True)
     rows = sweep_rows(results, dt_s)
     csv_path = out / "lookback.csv"
-    with csv_path.open("w", newline="") as fh:
-        writer = csv.writer(fh)
+    text = io.StringIO()
+    writer = csv.writer(text)
+    writer.writerow(
+        ["lookback_s", "n_seeds", *(f"{m}_mean" for m in METRICS), *(f"{m}_std" for m in METRICS)]
+    )
+    for lb, r in rows:
         writer.writerow(
             [
-                "lookback_s",
-                "n_seeds",
-                *(f"{m}_mean" for m in METRICS),
-                *(f"{m}_std" for m in METRICS),
+                f"{lb:g}",
+                r.n_seeds,
+                *(f"{getattr(r.mean, m):.3f}" for m in METRICS),
+                *(f"{getattr(r.std, m):.3f}" for m in METRICS),
             ]
         )
-        for lb, r in rows:
-            writer.writerow(
-                [
-                    f"{lb:g}",
-                    r.n_seeds,
-                    *(f"{getattr(r.mean, m):.3f}" for m in METRICS),
-                    *(f"{getattr(r.std, m):.3f}" for m in METRICS),
-                ]
-            )
+    atomic_write_text(csv_path, text.getvalue())
     fig, ax = plt.subplots(figsize=(5, 3.4), dpi=150)
     xs = [lb for lb, _ in rows]
     for metric, label, marker in (

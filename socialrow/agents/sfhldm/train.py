@@ -59,6 +59,7 @@ from socialrow.agents.sfhldm.rollout import (
     run_episodes,
 )
 from socialrow.agents.sfhldm.td3 import TD3
+from socialrow.journal import repair_tail
 
 ProgressCallback = Callable[[str, int, int], None]
 """``progress(stage, done, total)`` with stage ``"ga"`` (generations) or ``"td3"`` (steps)."""
@@ -114,12 +115,18 @@ def agent_checkpoint_config(config: TrainConfig, intention: Path | None) -> dict
 
 
 class _CsvLog:
-    """Append rows to a CSV file (header written once)."""
+    """Append rows to a CSV file (header written once).
+
+    A resumed run appends to the log of the run it resumes; a last row torn by a killed run is
+    cut away first (:func:`socialrow.journal.repair_tail`) so that the next row starts on a
+    line of its own (the torn row's step is redone after the checkpoint anyway).
+    """
 
     def __init__(self, path: Path, columns: tuple[str, ...]) -> None:
         self.path = path
         self.columns = columns
-        if not path.exists():
+        repair_tail(path)
+        if not path.exists() or path.stat().st_size == 0:
             with path.open("w", newline="") as f:
                 csv.writer(f).writerow(columns)
 
