@@ -12,11 +12,32 @@ from typing import Annotated
 import typer
 from rich.console import Console
 from rich.markup import escape
-from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+from rich.progress import (
+    BarColumn,
+    MofNCompleteColumn,
+    Progress,
+    TaskID,
+    TextColumn,
+    TimeElapsedColumn,
+)
 from rich.table import Table
 
 from socialrow.allocator import keep_freed_memory
-from socialrow.cli_support import err_console, fail, run_app
+from socialrow.cli_support import (
+    THREADS_MAX,
+    about,
+    bad,
+    check_choice,
+    check_float,
+    check_input,
+    check_int,
+    check_output,
+    check_seed,
+    err_console,
+    fail,
+    run_app,
+)
+from socialrow.envs.config import VEHICLE_WIDTH_M, EnvConfig
 
 app = typer.Typer(
     name="socialrow",
@@ -68,6 +89,16 @@ def _progress() -> Progress:
     )
 
 
+MAX_EPISODES = 1_000_000
+"""Largest ``evaluate --episodes`` (the job list is built whole)."""
+MAX_DURATION_S = 3600.0
+"""Longest ``evaluate --duration`` [s] (an episode ends on arrival after ~30 s anyway)."""
+MAX_LANES = 12
+"""Largest ``evaluate --lanes`` (the widest motorways have 6 a direction)."""
+MAX_LANE_WIDTH_M = 10.0
+"""Widest ``evaluate --lane-width`` [m]."""
+
+
 @app.command()
 def evaluate(
     agent: Annotated[
@@ -104,6 +135,10 @@ def evaluate(
             "on NumPy arrays; same episodes, ~2x faster)."
         ),
     ] = "highway-env",
+    lanes: Annotated[int, typer.Option(help="Lanes of the highway.")] = EnvConfig.lanes_count,
+    lane_width: Annotated[
+        float, typer.Option(help="Width of every lane (m); at least a vehicle's width.")
+    ] = EnvConfig.lane_width_m,
     out: Annotated[
         Path | None,
         typer.Option(help="Output directory: episodes.jsonl (resumable) and summary.csv/json/md."),
@@ -112,49 +147,67 @@ def evaluate(
 ) -> None:
     """Evaluate agents on ROW compliance, safety, efficiency and comfort (Table IV/V)."""
     from socialrow.agents import AgentLoadError, load
+    from socialrow.envs import ENGINES
     from socialrow.evaluate import (
         AgentSpec,
         EvaluationError,
         EvaluationPlan,
         parse_densities,
         summary_rows,
-        write_summaries,
     )
     from socialrow.evaluate import evaluate as run
 
     if backend != "local":
-        raise fail(f"--backend {backend!r} is not available; use 'local'")
-    if duration <= 0:
-        raise fail(f"--duration must be positive, got {duration}")
-    from socialrow.envs import ENGINES
-
-    if engine not in ENGINES:
-        raise fail(f"--engine {engine!r} is unknown; use one of {', '.join(ENGINES)}")
-    try:
-        specs = tuple(AgentSpec.parse(a) for a in agent)
-        for spec in specs:
-            load(spec.spec)  # fail fast on unknown or unimportable agents
+        raise bad("--backend", backend, "not available; use 'local'")
+    check_int("--episodes", episodes, 1, MAX_EPISODES)
+    check_seed("--seed", seed)
+    check_int("--workers", workers, 1, THREADS_MAX)
+    check_float("--duration", duration, MAX_DURATION_S)
+    check_choice("--engine", engine, ENGINES)
+    check_int("--lanes", lanes, 1, MAX_LANES)
+    check_float(
+        "--lane-width", lane_width, MAX_LANE_WIDTH_M, low=VEHICLE_WIDTH_M, low_inclusive=True
+    )
+    specs: list[AgentSpec] = []
+    for text in agent:
+        try:
+            specs.append(AgentSpec.parse(text))
+            load(specs[-1].spec)  # fail fast on unknown or unimportable agents
+        except (AgentLoadError, EvaluationError) as exc:
+            raise about("--agent", text, str(exc)) from None
+    try:  # the plan builds every world's EnvConfig: a density it refuses is one line here
         plan = EvaluationPlan(
-            agents=specs,
+            agents=tuple(specs),
             densities=parse_densities(density),
             episodes=episodes,
             seed=seed,
             each=each,
-            env_options={"duration_s": duration, "engine": engine},
+            env_options={
+                "duration_s": duration,
+                "engine": engine,
+                "lanes_count": lanes,
+                "lane_width_m": lane_width,
+            },
         )
-        if out is not None and out.exists() and not out.is_dir():
-            raise EvaluationError(f"--out {out} exists and is not a directory")
+    except EvaluationError as exc:
+        raise fail(str(exc)) from None
+    if out is not None:
+        check_output("--out", out, kind="dir")
+    try:
         with _progress() as bar:
-            task = bar.add_task("episodes", total=len(plan.jobs()))
-            rows = run(
-                plan,
-                out_dir=out,
-                workers=workers,
-                progress=lambda done, total: bar.update(task, completed=done, total=total),
-            )
+            tasks: list[TaskID] = []
+
+            def report(done: int, total: int) -> None:
+                # The bar appears with the first report, i.e. after the journal was checked:
+                # a refused resume prints its one line and no bar.
+                if not tasks:
+                    tasks.append(bar.add_task("episodes", total=total))
+                bar.update(tasks[0], completed=done, total=total)
+
+            rows = run(plan, out_dir=out, workers=workers, progress=report)
     except (AgentLoadError, EvaluationError) as exc:
         raise fail(str(exc)) from None
-    summary = write_summaries(rows, out) if out is not None else summary_rows(rows)
+    summary = summary_rows(rows, plan)  # evaluate() wrote the same summary files to --out
     _print_summary(summary)
     if out is not None:
         console.print(f"wrote {out}/episodes.jsonl, summary.csv, summary.json, summary.md")
@@ -197,6 +250,49 @@ def _print_summary(summary: list[dict]) -> None:
     console.print(table)
 
 
+SCORE_UNITS: tuple[str, ...] = ("auto", "m", "ft")
+"""``score --units``."""
+SCORE_OUTPUTS: tuple[str, ...] = (".csv", ".parquet", ".pq", ".json")
+"""File types ``score --out`` and ``--events`` write."""
+MAX_SCORE_DENSITY = 10_000.0
+"""Largest ``score --density`` [veh/km, all lanes]: no road is denser."""
+MAX_FRAME_RATE_HZ = 1000.0
+"""Largest ``score --frame-rate`` [Hz] (drone and loop recordings run at 10–30 Hz)."""
+
+
+def _check_score_options(
+    files: list[Path],
+    format: str,
+    columns: str | None,
+    units: str,
+    density: str,
+    out: Path | None,
+    events: Path | None,
+) -> None:
+    """Every ``score`` option, before any file is read."""
+    from socialrow.metrics.readers import ALL_FORMATS, TrajectoryError, parse_columns
+    from socialrow.metrics.scoring import parse_density
+
+    check_choice("--format", format, ALL_FORMATS)
+    check_choice("--units", units, SCORE_UNITS)
+    try:
+        parse_columns(columns)
+        rho = parse_density(density)
+    except TrajectoryError as exc:
+        option = exc.file
+        value = columns if option == "--columns" else density
+        raise bad(option, value, str(exc).removeprefix(f"{option}: ")) from None
+    if isinstance(rho, float):
+        check_float("--density", rho, MAX_SCORE_DENSITY, low_inclusive=True)
+    for path in files:
+        check_input("FILES", path, kind="any")
+    for option, target in (("--out", out), ("--events", events)):
+        if target is not None:
+            check_output(option, target, kind="file", suffixes=SCORE_OUTPUTS)
+    if out is not None and events is not None and out.resolve() == events.resolve():
+        raise bad("--events", events, "is the --out file too; give another name")
+
+
 @app.command()
 def score(
     files: Annotated[
@@ -227,14 +323,33 @@ def score(
         Path | None,
         typer.Option("--events", help="Every ROW violation event: .csv, .parquet or .json."),
     ] = None,
+    frame_rate: Annotated[
+        float | None,
+        typer.Option(
+            "--frame-rate",
+            help="Frames per second (Hz) of files that do not say (no time column, no highD "
+            "recordingMeta); without it such files assume their format's rate, with a warning.",
+        ),
+    ] = None,
 ) -> None:
     """Score recorded trajectories for ROW violations, THW, TTC, comfort and lane changes."""
     from socialrow.metrics.readers import TrajectoryError
     from socialrow.metrics.scoring import score_files
 
+    _check_score_options(files, format, columns, units, density, out, events)
+    if frame_rate is not None:
+        check_float("--frame-rate", frame_rate, MAX_FRAME_RATE_HZ)
     try:
         with _progress() as bar:
-            task = bar.add_task("frames", total=None)
+            tasks: list[TaskID] = []
+
+            def report(done: int, total: int) -> None:
+                # The bar appears once the first file has been read: a file that is not a
+                # recording ends in its one line and no bar.
+                if not tasks:
+                    tasks.append(bar.add_task("frames", total=total))
+                bar.update(tasks[0], completed=done, total=total)
+
             results = score_files(
                 files,
                 format=format,
@@ -243,10 +358,13 @@ def score(
                 density=density,
                 out=out,
                 events_out=events,
-                progress=lambda done, total: bar.update(task, completed=done, total=total),
+                progress=report,
+                frame_rate_hz=frame_rate,
             )
     except (TrajectoryError, ValueError, OSError) as exc:
-        raise fail(" ".join(str(exc).split())) from None
+        if isinstance(exc, TrajectoryError) and exc.file in {str(f) for f in files}:
+            raise fail(f"FILES {exc}") from None  # the recording at fault
+        raise fail(str(exc)) from None
     table = Table(title="socialrow score")
     for column in (
         "file",
@@ -271,7 +389,9 @@ def score(
         )
         for warning in result.info.warnings:
             err_console.print(
-                f"[yellow]warning:[/] {escape(f'{path}: {warning}')}", highlight=False
+                f"[yellow]warning:[/] {escape(f'{path}: {warning}')}",
+                highlight=False,
+                soft_wrap=True,  # one line, never folded at 80 columns or cropped
             )
     console.print(table)
     for written in (out, events):

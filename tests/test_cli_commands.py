@@ -15,10 +15,10 @@ from socialrow.cli import main
         (["evaluate", "--agent", "nobody"], "unknown agent 'nobody'"),
         (["evaluate", "--agent", "no_mod_xyz:Agent"], "cannot import module 'no_mod_xyz'"),
         (["evaluate", "--density", "jam"], "unknown density 'jam'"),
-        (["evaluate", "--episodes", "0"], "--episodes must be at least 1"),
+        (["evaluate", "--episodes", "0"], "--episodes 0: must be at least 1"),
         (["evaluate", "--episodes", "many"], "--episodes"),
-        (["evaluate", "--workers", "0"], "--workers must be at least 1"),
-        (["evaluate", "--engine", "carla"], "--engine 'carla' is unknown"),
+        (["evaluate", "--workers", "0"], "--workers 0: must be at least 1"),
+        (["evaluate", "--engine", "carla"], "--engine carla: unknown"),
         (["evaluate", "--no-such-flag"], "no-such-flag"),
         # square brackets in the user's input are printed, not taken for rich markup
         (["evaluate", "--agent", "no_mod_xyz[s]:Agent"], "no_mod_xyz[s]"),

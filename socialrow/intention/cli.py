@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import json
 import logging
+import math
 import shlex
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
@@ -28,7 +29,22 @@ from rich.progress import (
 )
 from rich.table import Table
 
-from socialrow.cli_support import err_console, fail, run_app
+from socialrow.cli_support import (
+    SEED_MAX,
+    THREADS_MAX,
+    about,
+    bad,
+    check_choice,
+    check_float,
+    check_fraction,
+    check_input,
+    check_int,
+    check_output,
+    check_seed,
+    err_console,
+    fail,
+    run_app,
+)
 
 if TYPE_CHECKING:
     from socialrow.intention.dataset import IntentionDataset
@@ -77,42 +93,97 @@ def _bars() -> Iterator[Callable[[str, int, int], None]]:
         hmm_log.setLevel(level)
 
 
+MAX_TOTAL_S = 100_000.0
+"""Longest ``dataset --total-s`` [s] (10x the paper's 10,000 s; the recording is held whole)."""
+MAX_EPISODES = 10_000
+"""Most episodes of one ``dataset`` (a density's episodes run as the worlds of one vector env)."""
+MAX_EPISODE_S = 3600.0
+"""Longest ``dataset --episode-s`` [s]."""
+MAX_WINDOW_S = 60.0
+"""Longest look-back, label horizon and stride [s] (the paper's look-back is 4 s)."""
+MAX_EPOCHS = 10_000
+"""Largest ``--max-epochs``."""
+MAX_BATCH = 1_000_000
+"""Largest ``--batch-size`` [windows]."""
+MAX_WINDOWS = 1_000_000_000
+"""Largest ``--max-train-windows``."""
+
+
 def _floats(text: str, name: str) -> list[float]:
+    """Comma-separated finite numbers (at least one)."""
     try:
         values = [float(v) for v in text.split(",") if v.strip()]
     except ValueError:
-        raise fail(f"{name} must be comma-separated numbers, got {text!r}") from None
+        raise bad(name, text, "must be comma-separated numbers") from None
     if not values:
-        raise fail(f"{name} is empty")
+        raise bad(name, text, "is empty")
+    if not all(math.isfinite(v) for v in values):
+        raise bad(name, text, "must be finite numbers")
     return values
 
 
 def _ints(text: str, name: str) -> list[int]:
     values = _floats(text, name)
     if any(v != int(v) for v in values):
-        raise fail(f"{name} must be integers, got {text!r}")
+        raise bad(name, text, "must be integers")
     return [int(v) for v in values]
 
 
-def _load(path: Path) -> IntentionDataset:
+def _seeds(text: str) -> list[int]:
+    """``--seeds``: distinct seeds in [0, SEED_MAX]."""
+    seeds = _ints(text, "--seeds")
+    for seed in seeds:
+        if not 0 <= seed <= SEED_MAX:
+            raise bad("--seeds", text, f"seed {seed} is outside [0, {SEED_MAX}]")
+    if len(set(seeds)) != len(seeds):
+        raise bad("--seeds", text, "a seed repeats")
+    return seeds
+
+
+def _check_training(max_epochs: int, batch_size: int, max_train_windows: int, threads: int) -> None:
+    """The training options every command shares."""
+    check_int("--max-epochs", max_epochs, 1, MAX_EPOCHS)
+    check_int("--batch-size", batch_size, 1, MAX_BATCH)
+    check_int("--max-train-windows", max_train_windows, 0, MAX_WINDOWS)
+    check_int("--threads", threads, 1, THREADS_MAX)
+
+
+def _check_window(option: str, value: float) -> float:
+    """A window length [s]: positive, at most MAX_WINDOW_S, a whole number of 0.1 s steps."""
+    from socialrow.intention.dataset import WindowConfig
+
+    dt = WindowConfig().dt_s
+    check_float(option, value, MAX_WINDOW_S)
+    if abs(value / dt - round(value / dt)) > 1e-6:
+        raise bad(option, value, f"must be a multiple of the {dt:g} s step")
+    return value
+
+
+def _load(path: Path, option: str = "DATA") -> IntentionDataset:
     from socialrow.intention.dataset import DatasetError, IntentionDataset
 
+    check_input(option, path)
     try:
         return IntentionDataset.load(path)
     except DatasetError as exc:
-        raise fail(str(exc)) from None
+        raise about(option, path, str(exc)) from None
 
 
-def _crop(ds: IntentionDataset, lookback_s: float | None) -> IntentionDataset:
-    """The dataset with its windows cut to their last ``lookback_s`` (None: as stored)."""
+def _crop(
+    ds: IntentionDataset, lookback_s: float | None, option: str = "--lookback-s"
+) -> IntentionDataset:
+    """The dataset with its windows cut to their last ``lookback_s`` (None: as stored); a
+    look-back the dataset cannot give is a one-line error naming ``option``."""
     if lookback_s is None:
         return ds
     dt = float(ds.metadata.get("layout", {}).get("dt_s", 0.1))
+    check_float(option, lookback_s, MAX_WINDOW_S)
     steps = round(lookback_s / dt)
     if not 1 <= steps <= ds.lookback_steps or abs(steps * dt - lookback_s) > 1e-6:
-        raise fail(
-            f"--lookback-s must be a multiple of {dt:g} s up to the dataset's "
-            f"{ds.lookback_steps * dt:g} s, got {lookback_s:g}"
+        raise bad(
+            option,
+            f"{lookback_s:g}",
+            f"must be a multiple of {dt:g} s up to the dataset's {ds.lookback_steps * dt:g} s",
         )
     return ds.crop(steps)
 
@@ -125,8 +196,7 @@ def _train_config(
 
     from socialrow.intention.train import TrainConfig
 
-    if threads < 1:
-        raise fail(f"--threads must be >= 1, got {threads}")
+    check_int("--threads", threads, 1, THREADS_MAX)
     torch.set_num_threads(threads)
 
     try:
@@ -137,40 +207,61 @@ def _train_config(
         raise fail(str(exc)) from None
 
 
+JOURNAL_OPTIONS: dict[str, str] = {
+    "data_sha256": "DATA (its contents)",
+    "lookback_s": "--lookback-s",
+    "threads": "--threads",
+    "train.max_epochs": "--max-epochs",
+    "train.batch_size": "--batch-size",
+    "train.max_train_windows": "--max-train-windows",
+}
+"""How each entry of the runs journal's header is spelt on the command line (for refusals)."""
+
+
 def _journal(
     command: str, out: Path, data: Path, lookback_s: float | None, cfg: TrainConfig
 ) -> tuple[list[RunResult], Callable[[RunResult], None]]:
-    """Runs already in ``out/runs.jsonl`` for the same data and settings, and an appender.
+    """Runs already in the journal (``out/runs.jsonl`` for ``evaluate``,
+    ``out/lookback_runs.jsonl`` for ``sweep``, so both can share a folder), and an appender.
 
-    Re-running an interrupted ``evaluate`` or ``sweep`` with the same arguments resumes it:
-    finished (model, seed, look-back) runs are read back instead of trained again.
+    The journal's header (:class:`socialrow.journal.Journal`) holds what determines every run:
+    the dataset's contents (SHA-256), the look-back cut, the training settings and torch's
+    thread count. Re-running an interrupted ``evaluate`` or ``sweep`` with the same arguments
+    resumes it: finished (model, seed, look-back) runs are read back instead of trained again;
+    other ``--models``/``--seeds``/``--lookbacks`` add runs under their own keys; any other
+    changed option is refused in one line, and so is a damaged line.
     """
+    import hashlib
     from dataclasses import asdict
 
-    from socialrow.intention.evaluate import run_from_dict, run_to_dict
+    import torch
 
-    out.mkdir(parents=True, exist_ok=True)
-    journal = out / "runs.jsonl"
-    key = {
-        "command": command,
-        "data": str(data.resolve()),
-        "data_bytes": data.stat().st_size,
+    from socialrow.intention.evaluate import run_from_dict, run_to_dict
+    from socialrow.journal import Journal, JournalError
+
+    digest = hashlib.sha256()
+    with data.open("rb") as fh:
+        for block in iter(lambda: fh.read(1 << 20), b""):
+            digest.update(block)
+    run = {
+        "data_sha256": digest.hexdigest(),
         "lookback_s": lookback_s,
+        "threads": torch.get_num_threads(),
         "train": asdict(cfg),
     }
-    done: list[RunResult] = []
-    if journal.exists():
-        for line in journal.read_text().splitlines():
-            try:
-                entry = json.loads(line)
-                if entry.get("key") == key:
-                    done.append(run_from_dict(entry["run"]))
-            except (json.JSONDecodeError, KeyError, TypeError):
-                continue  # a line cut short by an interruption
+    name = "runs.jsonl" if command == "evaluate" else "lookback_runs.jsonl"
+    journal = Journal(out / name, kind=f"intention {command}", run=run, options=JOURNAL_OPTIONS)
+    try:
+        records = journal.open()
+        done = [run_from_dict(record["run"]) for record in records.values()]
+    except JournalError as exc:
+        raise fail(str(exc)) from None
+    except (KeyError, TypeError, ValueError) as exc:
+        raise fail(f"{journal.path}: a record is not a finished run ({exc!r})") from None
 
-    def append(run: RunResult) -> None:
-        with journal.open("a") as fh:
-            fh.write(json.dumps({"key": key, "run": run_to_dict(run)}) + "\n")
+    def append(result: RunResult) -> None:
+        key = f"{result.model}|{result.seed}|{result.lookback_steps}"
+        journal.append(key, {"run": run_to_dict(result)})
 
     return done, append
 
@@ -183,6 +274,72 @@ def _counts_table(title: str, counts: dict[str, dict[str, int]]) -> Table:
     for split, row in counts.items():
         table.add_row(split, *(str(row[c]) for c in ("left", "keep", "right")))
     return table
+
+
+SOURCES: tuple[str, ...] = ("env", "ngsim-us101")
+"""``dataset --source``."""
+
+
+def _check_dataset_options(
+    *,
+    out: Path,
+    source: str,
+    data: Path | None,
+    total_s: float,
+    episode_s: float,
+    density: str,
+    seed: int,
+    windows_s: dict[str, float],
+    test_fraction: float,
+    engine: str,
+) -> None:
+    """Every ``dataset`` option, before any traffic is simulated or any file read."""
+    from socialrow.envs import ENGINES, EnvConfig, parse_density
+    from socialrow.intention.dataset import DatasetConfig
+
+    check_choice("--source", source, SOURCES)
+    check_choice("--engine", engine, ENGINES)
+    for option, value in windows_s.items():
+        _check_window(option, value)
+    check_seed("--seed", seed)
+    check_fraction("--test-fraction", test_fraction)
+    if source == "ngsim-us101":
+        if data is None:
+            raise fail("--source ngsim-us101 needs --data PATH (the tar.gz of per-vehicle CSVs)")
+        check_input("--data", data, kind="any")
+    else:
+        if data is not None:
+            raise bad("--data", data, "is read with --source ngsim-us101 only")
+        check_float("--total-s", total_s, MAX_TOTAL_S)
+        check_float("--episode-s", episode_s, MAX_EPISODE_S)
+        window = windows_s["--lookback-s"] + windows_s["--horizon-s"]
+        if episode_s <= window:
+            raise bad(
+                "--episode-s", episode_s, f"must exceed --lookback-s + --horizon-s ({window:g} s)"
+            )
+        episodes = math.ceil(total_s / episode_s - 1e-9)
+        if episodes > MAX_EPISODES:
+            raise bad(
+                "--total-s",
+                total_s,
+                f"{episodes:,} episodes of --episode-s {episode_s:g}; at most {MAX_EPISODES:,}",
+            )
+        parts = [p.strip() for p in density.split(",") if p.strip()]
+        if not parts:
+            raise bad("--density", density, "is empty")
+        for part in parts:
+            try:
+                value = parse_density(part)
+                EnvConfig.build(
+                    density_veh_km=value,
+                    n_agents=1,
+                    duration_s=episode_s,
+                    route_length_m=1e9,
+                    lanes_count=DatasetConfig().lanes_count,
+                )
+            except (TypeError, ValueError) as exc:
+                raise bad("--density", part, str(exc)) from None
+    check_output("--out", out, kind="file", suffixes=(".parquet",))
 
 
 @app.command()
@@ -219,6 +376,18 @@ def dataset(
     from socialrow.intention.dataset import DatasetConfig, DatasetError, WindowConfig, build_dataset
     from socialrow.intention.recordings import build_recorded_dataset
 
+    _check_dataset_options(
+        out=out,
+        source=source,
+        data=data,
+        total_s=total_s,
+        episode_s=episode_s,
+        density=density,
+        seed=seed,
+        windows_s={"--lookback-s": lookback_s, "--horizon-s": horizon_s, "--stride-s": stride_s},
+        test_fraction=test_fraction,
+        engine=engine,
+    )
     try:
         windows = WindowConfig(lookback_s=lookback_s, horizon_s=horizon_s, stride_s=stride_s)
         if source == "env":
@@ -238,10 +407,6 @@ def dataset(
                 test_fraction=test_fraction,
                 engine=engine,
             )
-            from socialrow.envs import parse_density
-
-            for d in densities:
-                parse_density(d)
             with _bars() as bar:
                 result = build_dataset(cfg, bar)
         elif source == "ngsim-us101":
@@ -256,6 +421,8 @@ def dataset(
         else:
             raise fail(f"--source must be 'env' or 'ngsim-us101', got {source!r}")
     except (DatasetError, ValueError) as exc:
+        if data is not None and str(exc).startswith(f"{data}:"):
+            raise about("--data", data, str(exc)) from None
         raise fail(str(exc)) from None
     path = result.save(out)
     for split, classes in result.metadata.get("missing_classes", {}).items():
@@ -294,9 +461,10 @@ def train(
     from socialrow.intention.train import train as fit
 
     if model not in NEURAL_KINDS:
-        raise fail(f"--model must be one of {', '.join(NEURAL_KINDS)}, got {model!r}")
-    if out.suffix != ".pt":
-        raise fail(f"--out must end in .pt, got {out}")
+        raise bad("--model", model, f"use one of {', '.join(NEURAL_KINDS)} (the neural models)")
+    check_seed("--seed", seed)
+    _check_training(max_epochs, batch_size, max_train_windows, threads)
+    check_output("--out", out, kind="file", suffixes=(".pt",))
     ds = _crop(_load(data), lookback_s)
     cfg = _train_config(max_epochs, batch_size, max_train_windows, threads)
     with _bars() as bar:
@@ -394,8 +562,12 @@ def evaluate(
     kinds = [m.strip() for m in models.split(",") if m.strip()]
     unknown = [m for m in kinds if m not in MODEL_KINDS]
     if unknown or not kinds:
-        raise fail(f"--models must name some of {', '.join(MODEL_KINDS)}; got {models!r}")
-    seed_list = _ints(seeds, "--seeds")
+        raise bad("--models", models, f"name some of {', '.join(MODEL_KINDS)}")
+    if len(set(kinds)) != len(kinds):
+        raise bad("--models", models, "a model repeats")
+    seed_list = _seeds(seeds)
+    _check_training(max_epochs, batch_size, max_train_windows, threads)
+    check_output("--out", out, kind="dir")
     ds = _crop(_load(data), lookback_s)
     if len(ds.test) == 0:
         raise fail(f"{data}: the dataset has no test windows")
@@ -447,10 +619,16 @@ def sweep(
     from socialrow.intention.evaluate import lookback_sweep, write_sweep
     from socialrow.intention.train import MODEL_KINDS
 
-    if model not in MODEL_KINDS:
-        raise fail(f"--model must be one of {', '.join(MODEL_KINDS)}, got {model!r}")
+    check_choice("--model", model, MODEL_KINDS)
     values = _floats(lookbacks, "--lookbacks")
+    for value in values:
+        check_float("--lookbacks", value, MAX_WINDOW_S)
+    _seeds(seeds)
+    _check_training(max_epochs, batch_size, max_train_windows, threads)
+    check_output("--out", out, kind="dir")
     ds = _load(data)
+    for value in values:
+        _crop(ds, value, "--lookbacks")  # each look-back fits the dataset
     cfg = _train_config(max_epochs, batch_size, max_train_windows, threads)
     dt = float(ds.metadata.get("layout", {}).get("dt_s", 0.1))
     done, append = _journal("sweep", out, data, None, cfg)
@@ -470,16 +648,18 @@ def info(
     path: Annotated[Path, typer.Argument(help="A dataset .parquet or a checkpoint .pt.")],
 ) -> None:
     """Describe a dataset (counts, config) or a checkpoint (kind, config, how it was trained)."""
-    from socialrow.intention.train import CheckpointError, read_checkpoint_config
+    from socialrow.intention.train import CheckpointError, load_checkpoint, read_checkpoint_config
 
+    check_input("PATH", path)
     if path.suffix == ".pt":
         try:
+            load_checkpoint(path)  # the weights fit the config
             meta = read_checkpoint_config(path)
         except CheckpointError as exc:
-            raise fail(str(exc)) from None
+            raise about("PATH", path, str(exc)) from None
         console.print_json(json.dumps(meta))
         return
-    ds = _load(path)
+    ds = _load(path, "PATH")
     console.print(
         _counts_table(str(path), {"train": ds.train.class_counts(), "test": ds.test.class_counts()})
     )

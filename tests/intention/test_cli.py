@@ -96,13 +96,13 @@ def test_evaluate_resumes_from_its_journal(data: Path, tmp_path: Path) -> None:
     argv = ["evaluate", str(data), "--out", str(out), "--models", "hmm-bf", "--seeds", "0,1"]
     assert runner.invoke(app, argv).exit_code == 0
     first = (out / "table3.md").read_text()
-    assert len((out / "runs.jsonl").read_text().splitlines()) == 2
+    assert len((out / "runs.jsonl").read_text().splitlines()) == 1 + 2  # header, two runs
     assert runner.invoke(app, argv).exit_code == 0  # nothing left to train
-    assert len((out / "runs.jsonl").read_text().splitlines()) == 2
+    assert len((out / "runs.jsonl").read_text().splitlines()) == 1 + 2
     assert (out / "table3.md").read_text() == first
     other = [*argv[:-1], "0,1,2"]
     assert runner.invoke(app, other).exit_code == 0  # only seed 2 is new
-    assert len((out / "runs.jsonl").read_text().splitlines()) == 3
+    assert len((out / "runs.jsonl").read_text().splitlines()) == 1 + 3
 
 
 def test_dataset_from_the_env(tmp_path: Path) -> None:

@@ -27,7 +27,17 @@ from rich.progress import (
 )
 
 from socialrow.agents.baselines.config import ALGORITHMS, BCD3QNConfig, DQfDConfig, DQNConfig
-from socialrow.cli_support import err_console, fail, run_app
+from socialrow.cli_support import (
+    THREADS_MAX,
+    about,
+    bad,
+    check_int,
+    check_output,
+    check_seed,
+    err_console,
+    fail,
+    run_app,
+)
 
 console = Console()
 
@@ -87,15 +97,71 @@ def _command_line(algo: str, options: dict[str, Any]) -> str:
     return shlex.join(parts)
 
 
+MAX_STEPS = 1_000_000_000
+"""Largest ``--steps``, ``--eval-every``, ``--checkpoint-every`` and ``--pretrain-updates``."""
+MAX_DEMO_STEPS = 1_000_000
+"""Largest ``--demo-steps`` (the demonstrations are held in memory whole)."""
+LIMITS: dict[str, tuple[int, int]] = {
+    "steps": (0, MAX_STEPS),
+    "eval_every": (1, MAX_STEPS),
+    "checkpoint_every": (1, MAX_STEPS),
+    "demo_steps": (1, MAX_DEMO_STEPS),
+    "pretrain_updates": (0, MAX_STEPS),
+}
+"""Allowed range of each integer option (by its keyword name)."""
+
+
+def _check_options(threads: int, options: dict[str, Any]) -> None:
+    """Every option on its own: numbers in range, a known density (one line each)."""
+    from socialrow.envs.densities import parse_density
+
+    try:
+        parse_density(options["density"])
+    except ValueError as exc:
+        raise bad("--density", options["density"], str(exc)) from None
+    check_seed("--seed", options["seed"])
+    check_int("--threads", threads, 1, THREADS_MAX)
+    for name, (low, high) in LIMITS.items():
+        if options.get(name) is not None:
+            check_int("--" + name.replace("_", "-"), options[name], low, high)
+
+
+def _check_env(config: DQNConfig, density: str) -> None:
+    """The training world at ``--density`` leaves room for the traffic (one line)."""
+    from socialrow.envs import EnvConfig
+
+    try:
+        EnvConfig.build(
+            density_veh_km=config.density_veh_km, n_agents=1, duration_s=config.duration_s
+        )
+    except (TypeError, ValueError) as exc:
+        raise bad("--density", density, str(exc)) from None
+
+
+def _check_out(out: Path, resume: bool) -> None:
+    """``--out`` can be written; with ``--resume`` it holds a readable checkpoint to resume."""
+    from socialrow.agents.baselines.training import latest_checkpoint
+
+    check_output("--out", out, kind="dir")
+    if not resume:
+        return
+    last = latest_checkpoint(out) if out.is_dir() else None
+    if last is None:
+        raise bad("--resume", out, "no checkpoint to resume from in this --out")
+    from socialrow.agents.registry import AgentLoadError, load_checkpoint
+
+    try:
+        load_checkpoint(last)
+    except AgentLoadError as exc:
+        raise about("--resume", last, str(exc)) from None
+
+
 def _run(algo: str, *, quick: bool, threads: int, options: dict[str, Any]) -> None:
     import torch
 
     from socialrow.agents.baselines.training import TrainingError, train
 
-    if threads < 1:
-        raise fail(f"--threads must be at least 1, got {threads}")
-    torch.set_num_threads(threads)
-    logging.getLogger("torchrl").setLevel(logging.WARNING)
+    _check_options(threads, options)
     config_cls = ALGORITHMS[algo].config
     out = options.pop("out") or Path("runs") / algo
     resume = options.pop("resume")
@@ -120,6 +186,11 @@ def _run(algo: str, *, quick: bool, threads: int, options: dict[str, Any]) -> No
             config = config_cls.quick(**given) if quick else config_cls.build(**given)
     except (TypeError, ValueError) as exc:
         raise fail(str(exc)) from None
+    if config is not None:
+        _check_env(config, options["density"])
+    _check_out(out, resume)
+    torch.set_num_threads(threads)
+    logging.getLogger("torchrl").setLevel(logging.WARNING)
     progress = Progress(
         TextColumn("[progress.description]{task.description}"),
         BarColumn(),

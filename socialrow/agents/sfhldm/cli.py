@@ -8,6 +8,7 @@ Bad input ends with a one-line reason and exit code 2.
 from __future__ import annotations
 
 import dataclasses
+import importlib.util
 import sys
 from pathlib import Path
 from typing import Annotated, Any
@@ -17,7 +18,18 @@ from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
 from socialrow.agents.sfhldm.config import VARIANTS, TrainConfig, quick, table_ii, to_dict
-from socialrow.cli_support import err_console, fail, run_app
+from socialrow.cli_support import (
+    THREADS_MAX,
+    about,
+    bad,
+    check_input,
+    check_int,
+    check_output,
+    check_seed,
+    err_console,
+    fail,
+    run_app,
+)
 
 console = Console()
 
@@ -75,6 +87,88 @@ def build_config(
     )
 
 
+MAX_STEPS = 1_000_000_000
+"""Largest ``--steps`` and ``--erl-period`` [agent decisions]."""
+MAX_GENERATIONS = 100_000
+"""Largest ``--generations``."""
+MAX_POPULATION = 10_000
+"""Largest ``--population`` (the genomes are held in memory together)."""
+MAX_FITNESS_EPISODES = 1_000
+"""Largest ``--fitness-episodes``."""
+
+
+def _check_options(
+    *,
+    density: str,
+    steps: int | None,
+    generations: int | None,
+    population: int | None,
+    fitness_episodes: int | None,
+    seed: int,
+    ga_workers: int,
+    erl_period: int,
+    intention: str | None,
+    threads: int,
+) -> None:
+    """Every option that needs no configuration, in one line each (exit code 2)."""
+    from socialrow.envs.densities import parse_density
+
+    try:
+        parse_density(density)
+    except ValueError as exc:
+        raise bad("--density", density, str(exc)) from None
+    for option, value, low, high in (
+        ("--steps", steps, 0, MAX_STEPS),
+        ("--generations", generations, 0, MAX_GENERATIONS),
+        ("--population", population, 2, MAX_POPULATION),
+        ("--fitness-episodes", fitness_episodes, 1, MAX_FITNESS_EPISODES),
+        ("--ga-workers", ga_workers, 0, THREADS_MAX),
+        ("--erl-period", erl_period, 0, MAX_STEPS),
+        ("--threads", threads, 1, THREADS_MAX),
+    ):
+        if value is not None:
+            check_int(option, value, low, high)
+    check_seed("--seed", seed)
+    if ga_workers > 0 and importlib.util.find_spec("ray") is None:
+        raise bad("--ga-workers", ga_workers, "needs ray (pip install 'socialrow[ray]')")
+    if intention not in (None, "none", "auto"):
+        from socialrow.intention.train import CheckpointError, load_checkpoint
+
+        path = check_input("--intention", Path(intention), suffixes=(".pt",))
+        try:
+            load_checkpoint(path)
+        except CheckpointError as exc:
+            raise about("--intention", intention, str(exc)) from None
+
+
+def _check_env(config: TrainConfig, density: str) -> None:
+    """The training worlds' :class:`~socialrow.envs.EnvConfig`: ``--density`` with ``--agents``
+    controlled vehicles must leave room for the traffic (one line naming both)."""
+    from socialrow.envs import EnvConfig
+
+    try:
+        EnvConfig.build(**config.env_options())
+    except (TypeError, ValueError) as exc:
+        raise bad("--density", density, f"{exc} (--agents {config.n_agents})") from None
+
+
+def _check_out(out_dir: Path, resume: bool) -> None:
+    """``--out`` is a folder that can be written; with ``--resume`` its ``last.pt`` (if any)
+    is a readable checkpoint, without it there is none to overwrite."""
+    check_output("--out", out_dir, kind="dir")
+    last = out_dir / "last.pt"
+    if not last.exists():
+        return
+    if not resume:
+        raise bad("--out", out_dir, "holds a run already: pass --resume or another --out")
+    from socialrow.agents.registry import AgentLoadError, load_checkpoint
+
+    try:
+        load_checkpoint(last)
+    except AgentLoadError as exc:
+        raise about("--resume", last, str(exc)) from None
+
+
 def _command(variant: str) -> Any:
     def command(
         density: Annotated[
@@ -126,6 +220,18 @@ def _command(variant: str) -> Any:
 
         from socialrow.agents.sfhldm.train import TrainingError, train
 
+        _check_options(
+            density=density,
+            steps=steps,
+            generations=generations,
+            population=population,
+            fitness_episodes=fitness_episodes,
+            seed=seed,
+            ga_workers=ga_workers,
+            erl_period=erl_period,
+            intention=intention,
+            threads=threads,
+        )
         try:
             config = build_config(
                 variant,
@@ -143,11 +249,9 @@ def _command(variant: str) -> Any:
             )
         except (ValueError, TypeError) as exc:
             raise fail(str(exc)) from None
+        _check_env(config, density)
         out_dir = out if out is not None else Path("runs") / variant
-        if out_dir.exists() and not out_dir.is_dir():
-            raise fail(f"--out {out_dir} exists and is not a directory")
-        if (out_dir / "last.pt").exists() and not resume:
-            raise fail(f"{out_dir} holds a run already: pass --resume or another --out")
+        _check_out(out_dir, resume)
         torch.set_num_threads(threads)
         progress = Progress(
             TextColumn("[progress.description]{task.description}"),

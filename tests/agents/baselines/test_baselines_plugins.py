@@ -56,11 +56,10 @@ def broken_plugin(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
 def test_builtin_baselines_resolve_through_the_installed_entry_points() -> None:
     entries = registered()
     missing = [name for name in ALGORITHMS if name not in entries]
-    if missing:
-        pytest.skip(
-            f"entry points {missing} not installed yet: add them to pyproject.toml's "
-            '[project.entry-points."socialrow.agents"] and reinstall (pip install -e .)'
-        )
+    assert not missing, (
+        f"entry points {missing} are not in the installed metadata: pyproject.toml's "
+        '[project.entry-points."socialrow.agents"] lists them; reinstall (pip install -e .)'
+    )
     for name, cls in AGENT_CLASSES.items():
         assert entries[name].target == f"socialrow.agents.baselines:{cls.__name__}"
         assert entries[name].distribution.startswith("socialrow ")

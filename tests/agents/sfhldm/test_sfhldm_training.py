@@ -23,9 +23,8 @@ from socialrow.agents.sfhldm.train import TrainingError, train
 from socialrow.envs import parallel_env
 
 
-def test_quick_training_end_to_end_under_a_minute(quick_run: tuple[Path, float, str]) -> None:
-    out, elapsed, output = quick_run
-    assert elapsed < 60.0, f"--quick took {elapsed:.1f} s"
+def test_quick_training_end_to_end(quick_run: tuple[Path, float, str]) -> None:
+    out, _, output = quick_run
     assert "wrote" in output
     for name in ("sf-hldm.pt", "last.pt", "config.json", "episodes.csv", "generations.csv"):
         assert (out / name).is_file(), name
@@ -37,10 +36,15 @@ def test_quick_training_end_to_end_under_a_minute(quick_run: tuple[Path, float, 
     assert best[1] >= best[0]
     with (out / "episodes.csv").open() as f:
         assert len(list(csv.DictReader(f))) >= 3
+    # --quick is the tiny quick() budget (not a wall time: timings belong to bench/), and the
+    # run stops at it: one round of the two worlds' decisions past 300 at most
     config = json.loads((out / "config.json").read_text())
+    assert config == to_dict(quick("sf-hldm", seed=3))
     assert config["td3"]["steps"] == 300 and config["seed"] == 3
     checkpoint = read_checkpoint(out / "sf-hldm.pt")
-    assert checkpoint["agent"] == "sf-hldm" and checkpoint["steps"] >= 300
+    assert checkpoint["agent"] == "sf-hldm"
+    worlds = config["num_worlds"] * config["n_agents"]
+    assert 300 <= checkpoint["steps"] < 300 + worlds
     assert checkpoint["generations"] == 2
 
 
