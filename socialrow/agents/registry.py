@@ -135,18 +135,41 @@ def load_checkpoint(path: Path) -> Agent:
     return _instantiate(agent, str(path), {})
 
 
+def load_sb3(path: str) -> Agent:
+    """Build a :class:`~socialrow.agents.sb3.SB3Agent` from a stable-baselines3 model zip.
+
+    Raises:
+        AgentLoadError: with a one-line reason (missing file, not an SB3 model, wrong action).
+    """
+    try:
+        from socialrow.agents.sb3 import SB3Agent, SB3ModelError
+    except ImportError as exc:
+        raise AgentLoadError(f"agent 'sb3:{path}' needs stable-baselines3: {exc}") from exc
+    try:
+        return SB3Agent(path)
+    except SB3ModelError as exc:
+        raise AgentLoadError(str(exc)) from exc
+    except Exception as exc:
+        reason = str(exc).strip().splitlines()[0] if str(exc).strip() else ""
+        message = f"cannot build agent 'sb3:{path}': {type(exc).__name__}: {reason}"
+        raise AgentLoadError(message) from exc
+
+
 def load(spec: str, **kwargs: Any) -> Agent:
     """Build an agent from a registered name, ``module:Class`` or a checkpoint path.
 
     Args:
         spec: ``idm``, ``aggressive``, any name in the ``socialrow.agents`` entry-point group,
-            ``package.module:ClassName``, or a path to a ``.pt`` checkpoint.
+            ``package.module:ClassName``, a path to a ``.pt`` checkpoint, or
+            ``sb3:path/to/model.zip`` (a stable-baselines3 model of the flat action).
         **kwargs: keyword arguments for the agent's constructor.
 
     Raises:
         AgentLoadError: with a one-line reason.
     """
     spec = spec.strip()
+    if spec.startswith("sb3:"):
+        return load_sb3(spec.removeprefix("sb3:"))
     path = Path(spec)
     if path.suffix in {".pt", ".pth", ".ckpt"} or (path.exists() and path.is_file()):
         if not path.is_file():

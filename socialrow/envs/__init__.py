@@ -18,9 +18,11 @@ from pettingzoo.utils.env import AECEnv
 
 from socialrow.envs.config import SCENARIOS, EnvConfig
 from socialrow.envs.densities import DENSITY_PRESETS, density_label, parse_density
+from socialrow.envs.gymnasium_env import SocialRowEnv, flat_to_action, register_envs
 from socialrow.envs.highway import HighwayParallelEnv
 
 if TYPE_CHECKING:
+    from socialrow.envs.torchrl_batched import SocialRowTorchEnv, torchrl_env
     from socialrow.envs.vectorized import VectorEnv
 
 ENGINES: tuple[str, ...] = ("highway-env", "vectorized")
@@ -95,15 +97,34 @@ def env(**kwargs: Any) -> AECEnv:
     return parallel_to_aec(parallel_env(**kwargs))
 
 
+def __getattr__(name: str) -> Any:
+    """``torchrl_env`` and ``SocialRowTorchEnv`` import torch and torchrl on first use only."""
+    if name in ("torchrl_env", "SocialRowTorchEnv"):
+        import importlib
+
+        module = importlib.import_module("socialrow.envs.torchrl_batched")
+        globals().update(torchrl_env=module.torchrl_env, SocialRowTorchEnv=module.SocialRowTorchEnv)
+        return globals()[name]
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+register_envs()  # gymnasium ids socialrow/<scenario>-v0 (gymnasium >= 1.0 reads no entry points)
+
+
 __all__ = [
     "DENSITY_PRESETS",
     "ENGINES",
     "SCENARIOS",
     "EnvConfig",
     "HighwayParallelEnv",
+    "SocialRowEnv",
+    "SocialRowTorchEnv",
     "density_label",
     "env",
+    "flat_to_action",
     "parallel_env",
     "parse_density",
+    "register_envs",
+    "torchrl_env",
     "vector_env",
 ]
