@@ -7,7 +7,9 @@ the simulated environments and by the scorer of recorded trajectories:
 * :mod:`~socialrow.metrics.arow` — A_ROW boxes (paper eq. 5–7);
 * :mod:`~socialrow.metrics.overlap` — broad phase, intersection area, penetration depth;
 * :mod:`~socialrow.metrics.violations` — violation events and their attribution;
-* :mod:`~socialrow.metrics.headway` — same-lane leaders, THW, TTC;
+* :mod:`~socialrow.metrics.headway` — leaders along a lane (and a path of lanes), THW, TTC;
+* :mod:`~socialrow.metrics.pet` — conflict zones of crossing lanes, post-encroachment time;
+* :mod:`~socialrow.metrics.priority` — who had priority in an event, yield failures;
 * :mod:`~socialrow.metrics.kinematics` — yaw rate, lane changes, finite differences;
 * :mod:`~socialrow.metrics.recorder` — per-episode accumulation into :class:`EpisodeMetrics`;
 * :mod:`~socialrow.metrics.rewards` — the SCE reward terms (eq. 9–13);

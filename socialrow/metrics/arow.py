@@ -126,6 +126,33 @@ def _arow_length(v: FloatArray, rho: FloatArray, a_max: float, k_rho: float) -> 
     return out
 
 
+def local_density(x: ArrayLike, y: ArrayLike, radius_m: float) -> FloatArray:
+    """Road density ρ around each vehicle, for eq. (7) where the road stretch is not known.
+
+    Counts the vehicles (itself included) whose centres lie within ``radius_m`` of each
+    vehicle, all lanes and directions together, per km of a stretch ``2 · radius_m`` long:
+    ``ρ_j = count_j / (2 radius_m / 1000)``. Euclidean distances: rotation invariant.
+
+    Args:
+        x: ``(N,)`` centre x [m]; ``y``: ``(N,)`` centre y [m].
+        radius_m: half the stretch [m], > 0.
+
+    Returns:
+        ``(N,)`` ρ [vehicles/km].
+
+    Raises:
+        ValueError: on mismatched shapes, NaN/inf or a non-positive radius.
+    """
+    n = _common_length(x=x, y=y)
+    xs, ys = _as_vector("x", x, n), _as_vector("y", y, n)
+    if not (np.isfinite(radius_m) and radius_m > 0):
+        raise ValueError(f"radius_m must be finite and > 0, got {radius_m}")
+    d2 = (xs[:, None] - xs[None, :]) ** 2 + (ys[:, None] - ys[None, :]) ** 2
+    count = (d2 <= radius_m * radius_m).sum(axis=1)
+    out: FloatArray = count / (2.0 * radius_m / 1000.0)
+    return out
+
+
 def arow_boxes(
     x: ArrayLike,
     y: ArrayLike,

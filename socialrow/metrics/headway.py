@@ -58,6 +58,78 @@ def _lane_leaders(lane: IntArray, s: FloatArray, length: FloatArray) -> tuple[In
     return leader, gap
 
 
+def path_leaders(
+    path_lanes: ArrayLike,
+    path_offsets_m: ArrayLike,
+    lane: ArrayLike,
+    s_m: ArrayLike,
+    length_m: ArrayLike,
+) -> tuple[IntArray, FloatArray]:
+    """The nearest vehicle ahead along each vehicle's path, and the bumper gap to it.
+
+    A path is the vehicle's own lane followed by the lanes it will drive next (its route
+    through a lane graph), so leaders are found along a lane and its successors, never across
+    lanes that merely cross the path. Lane codes are unique per lane of the map (unlike the
+    lane ids of :func:`lane_leaders`, which number the lanes across one road).
+
+    Args:
+        path_lanes: ``(N, H)`` int lane codes of each vehicle's path, its current lane first
+            (``path_lanes[:, 0] == lane``), padded with -1.
+        path_offsets_m: ``(N, H)`` distance along the path from the start of the current
+            lane to the start of each path lane [m] (0 for the first; any value for padding).
+        lane: ``(N,)`` int lane code of each vehicle; negative = unknown (no leader, leads
+            nobody).
+        s_m: ``(N,)`` longitudinal coordinate of the centre along its lane [m].
+        length_m: ``(N,)`` (or scalar) vehicle lengths [m], > 0.
+
+    Returns:
+        ``(leader_idx, gap_m)`` as :func:`lane_leaders`: ``(N,)`` row of the nearest vehicle
+        whose centre is ahead on the path (-1 for none; equal positions: the later row is
+        ahead) and ``(N,)`` gap ``(pos_l − len_l/2) − (s_f + len_f/2)`` [m] (inf for none).
+        With ``H = 1`` (every path its own lane) this is :func:`lane_leaders`.
+
+    Raises:
+        ValueError: on bad shapes, NaN/inf or non-positive lengths.
+    """
+    ln = _as_int_vector("lane", lane)
+    n = ln.shape[0]
+    s = _as_vector("s_m", s_m, n)
+    length = _as_vector("length_m", length_m, n, strictly_positive=True)
+    lanes = np.asarray(path_lanes, dtype=np.int64)
+    offsets = np.asarray(path_offsets_m, dtype=np.float64)
+    if lanes.ndim != 2 or lanes.shape[0] != n or offsets.shape != lanes.shape:
+        raise ValueError(
+            f"path_lanes {lanes.shape} and path_offsets_m {offsets.shape} must be (N={n}, H)"
+        )
+    if not np.isfinite(offsets[lanes >= 0]).all():
+        raise ValueError("path_offsets_m must be finite on the path lanes")
+    return _path_leaders(lanes, offsets, ln, s, length)
+
+
+def _path_leaders(
+    lanes: IntArray, offsets: FloatArray, lane: IntArray, s: FloatArray, length: FloatArray
+) -> tuple[IntArray, FloatArray]:
+    """:func:`path_leaders` on validated arrays: an ``(N, N, H)`` comparison."""
+    n = lane.shape[0]
+    leader = np.full(n, -1, dtype=np.int64)
+    gap = np.full(n, np.inf)
+    if n < 2:
+        return leader, gap
+    on = (lanes[:, None, :] == lane[None, :, None]) & (lane[None, :, None] >= 0)  # (F, K, H)
+    pos = np.where(on, offsets[:, None, :] + s[None, :, None], np.inf).min(axis=2)  # (F, K)
+    rows = np.arange(n)
+    ahead = (pos > s[:, None]) | ((pos == s[:, None]) & (rows[None, :] > rows[:, None]))
+    ahead &= np.isfinite(pos) & (rows[None, :] != rows[:, None]) & (lane[:, None] >= 0)
+    key = np.where(ahead, pos, np.inf)
+    # nearest ahead; among equal positions the lowest later row (lane_leaders' stable order)
+    best = np.lexsort((np.broadcast_to(rows, (n, n)), key), axis=1)[:, 0]
+    has = ahead[rows, best]
+    fol, lead = rows[has], best[has]
+    leader[fol] = lead
+    gap[fol] = (pos[fol, lead] - 0.5 * length[lead]) - (s[fol] + 0.5 * length[fol])
+    return leader, gap
+
+
 def time_headway(gap_m: ArrayLike, speed_mps: ArrayLike) -> FloatArray:
     """Time headway THW = gap / own speed.
 
