@@ -119,7 +119,11 @@ def evaluate(
     episodes: Annotated[int, typer.Option(help="Episodes per density (and per world).")] = 10,
     seed: Annotated[int, typer.Option(help="Evaluation seed; traffic seeds derive from it.")] = 0,
     workers: Annotated[
-        int, typer.Option(help="Worker processes (results do not depend on it).")
+        int,
+        typer.Option(
+            help="Worker processes, or with --backend ray the CPUs of the local Ray it starts "
+            "(results do not depend on it)."
+        ),
     ] = 1,
     each: Annotated[
         bool,
@@ -143,22 +147,44 @@ def evaluate(
         Path | None,
         typer.Option(help="Output directory: episodes.jsonl (resumable) and summary.csv/json/md."),
     ] = None,
-    backend: Annotated[str, typer.Option(help="Where jobs run: 'local' processes.")] = "local",
+    backend: Annotated[
+        str,
+        typer.Option(
+            help="Where episodes run: 'local' (--workers processes) or 'ray' (one Ray task "
+            "each; pip install 'socialrow[ray]'). Same results either way."
+        ),
+    ] = "local",
+    address: Annotated[
+        str | None,
+        typer.Option(
+            help="With --backend ray: the cluster to join (auto, ray://host:port or "
+            "host:port); without it a local Ray with --workers CPUs is started."
+        ),
+    ] = None,
 ) -> None:
     """Evaluate agents on ROW compliance, safety, efficiency and comfort (Table IV/V)."""
     from socialrow.agents import AgentLoadError, load
     from socialrow.envs import ENGINES
     from socialrow.evaluate import (
+        BACKENDS,
         AgentSpec,
         EvaluationError,
         EvaluationPlan,
+        check_ray_address,
+        import_ray,
         parse_densities,
         summary_rows,
     )
     from socialrow.evaluate import evaluate as run
 
-    if backend != "local":
-        raise bad("--backend", backend, "not available; use 'local'")
+    check_choice("--backend", backend, BACKENDS)
+    if address is not None:
+        if backend != "ray":
+            raise bad("--address", address, "needs --backend ray")
+        try:
+            check_ray_address(address)
+        except EvaluationError as exc:
+            raise fail(str(exc)) from None
     check_int("--episodes", episodes, 1, MAX_EPISODES)
     check_seed("--seed", seed)
     check_int("--workers", workers, 1, THREADS_MAX)
@@ -193,6 +219,11 @@ def evaluate(
         raise fail(str(exc)) from None
     if out is not None:
         check_output("--out", out, kind="dir")
+    if backend == "ray":
+        try:
+            import_ray()
+        except EvaluationError as exc:
+            raise fail(str(exc)) from None
     try:
         with _progress() as bar:
             tasks: list[TaskID] = []
@@ -204,7 +235,14 @@ def evaluate(
                     tasks.append(bar.add_task("episodes", total=total))
                 bar.update(tasks[0], completed=done, total=total)
 
-            rows = run(plan, out_dir=out, workers=workers, progress=report)
+            rows = run(
+                plan,
+                out_dir=out,
+                workers=workers,
+                progress=report,
+                backend=backend,
+                address=address,
+            )
     except (AgentLoadError, EvaluationError) as exc:
         raise fail(str(exc)) from None
     summary = summary_rows(rows, plan)  # evaluate() wrote the same summary files to --out

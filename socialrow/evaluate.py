@@ -17,20 +17,27 @@ engine or ``--each``, and episodes driven by agents that have changed since (a r
 checkpoint under the same name). ``--episodes`` may grow (the new episodes are added) or shrink
 (the summary covers the first N), and in ``--each`` mode a new agent adds its own world. A torn
 last line (a killed run) is cut away before anything is appended; any other bad line is an error.
+With ``backend="ray"`` every episode is a Ray task (:func:`run_on_ray`: on a local Ray
+with ``workers`` CPUs, or on a cluster at ``address``); its results go through the same journal
+and summaries, identical to the local backend's for the same seed, and a task whose worker dies
+is run again without an episode being lost or written twice.
 Summaries (mean and Student-t 95 % confidence half-width per agent type and density, densities
 and agents in the order given) go to ``summary.csv``, ``summary.json`` and ``summary.md``.
 """
 
 from __future__ import annotations
 
+import collections
 import concurrent.futures
 import csv
 import dataclasses
 import hashlib
 import io
+import itertools
 import json
 import math
 import multiprocessing
+import socket
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -244,12 +251,16 @@ def agent_fingerprint(agent: object) -> str:
     ``state_dict`` of every module attribute (network weights), so a retrained checkpoint
     under the same name gets a new fingerprint.
     """
+    import torch
+
     digest = hashlib.sha256(f"{type(agent).__module__}:{type(agent).__qualname__}".encode())
     for name, value in sorted(vars(agent).items()):
-        state_dict = getattr(value, "state_dict", None)
-        if callable(state_dict) and type(value).__module__.startswith("torch"):
+        # Any torch module, socialrow's own networks (e.g. SF-HLDM's Actor) included: matching
+        # on the class's module name ("torch.*") missed them, so a retrained SF-HLDM
+        # checkpoint kept its fingerprint.
+        if isinstance(value, torch.nn.Module):
             digest.update(name.encode())
-            for key, tensor in state_dict().items():
+            for key, tensor in value.state_dict().items():
                 digest.update(key.encode())
                 digest.update(tensor.detach().cpu().contiguous().numpy().tobytes())
         elif dataclasses.is_dataclass(value) or isinstance(
@@ -346,17 +357,34 @@ def evaluate(
     out_dir: Path | None = None,
     workers: int = 1,
     progress: Callable[[int, int], None] | None = None,
+    backend: str = "local",
+    address: str | None = None,
 ) -> list[dict[str, Any]]:
     """Run (or resume) an evaluation and return every per-vehicle row, in job order.
 
     Args:
         plan: what to evaluate.
         out_dir: where ``episodes.jsonl`` and the summaries go (None: nothing written).
-        workers: processes running jobs; the results do not depend on it.
+        workers: processes running jobs (``local``), or the CPUs of the Ray instance started
+            for the run (``ray`` without ``address``); the results do not depend on it.
         progress: called with (finished jobs, all jobs) as jobs finish.
+        backend: ``local`` (processes on this machine) or ``ray`` (one Ray task per episode,
+            see :func:`run_on_ray`); the results do not depend on it.
+        address: the Ray cluster to connect to (``auto``, ``ray://host:port``); None starts a
+            local Ray with ``workers`` CPUs. Only with ``backend="ray"``.
+
+    Raises:
+        EvaluationError: bad input, a journal of another run, or ``backend="ray"`` without Ray.
     """
     if workers < 1:
         raise EvaluationError(f"--workers must be at least 1, got {workers}")
+    if backend not in BACKENDS:
+        raise EvaluationError(f"--backend {backend!r} is unknown; use one of {', '.join(BACKENDS)}")
+    if address is not None and backend != "ray":
+        raise EvaluationError("--address needs --backend ray")
+    if address is not None:
+        check_ray_address(address)
+    ray = import_ray() if backend == "ray" else None
     jobs = plan.jobs()
     from socialrow.agents import load
 
@@ -387,6 +415,8 @@ def evaluate(
 
     def record(result: dict[str, Any]) -> None:
         key = result.pop("key")
+        if key in finished:  # a retried task's second result: the first one counts
+            return
         result = {**result, "agents": drivers[key], "seed": by_key[key].seed}
         if book is not None:
             book.append(key, result)
@@ -394,18 +424,209 @@ def evaluate(
         if progress is not None:
             progress(len(finished.keys() & wanted), len(jobs))
 
-    if workers == 1 or len(todo) <= 1:
+    if ray is not None:
+        run_on_ray(ray, todo, record, workers=workers, address=address)
+    elif workers == 1 or len(todo) <= 1:
         for job in todo:
             record(run_job(job))
     else:
-        context = multiprocessing.get_context("spawn")
-        with concurrent.futures.ProcessPoolExecutor(workers, mp_context=context) as pool:
-            for future in concurrent.futures.as_completed([pool.submit(run_job, j) for j in todo]):
-                record(future.result())
+        run_local(todo, record, workers)
     rows = [row for job in jobs for row in finished[job.key]["rows"]]
     if out_dir is not None:
         write_summaries(rows, out_dir, plan)
     return rows
+
+
+def run_local(todo: Sequence[Job], record: Callable[[dict[str, Any]], None], workers: int) -> None:
+    """Run ``todo`` on ``workers`` local workers: this process and ``workers − 1`` others.
+
+    The others are forked from this process where the platform forks (Linux), so they start
+    with socialrow already imported instead of importing it again (~5 s a process when
+    spawned); they are forked before this process starts its own worker thread. This process
+    (in that thread) works on jobs too, so a spawned pool's start-up is not idle time either.
+    Every worker holds one job at a time, handed out as each finishes, so none sits on a
+    backlog at the end. ``record`` is called in this thread as results come, in completion
+    order (the results do not depend on it: every job seeds all it uses).
+    """
+    pending = collections.deque(todo)
+    method = "fork" if "fork" in multiprocessing.get_all_start_methods() else "spawn"
+    context = multiprocessing.get_context(method)
+    with (
+        concurrent.futures.ThreadPoolExecutor(1) as here,
+        concurrent.futures.ProcessPoolExecutor(workers - 1, mp_context=context) as pool,
+    ):
+        owners: dict[concurrent.futures.Future[dict[str, Any]], concurrent.futures.Executor] = {}
+
+        def feed(executor: concurrent.futures.Executor, slots: int) -> None:
+            busy = sum(1 for owner in owners.values() if owner is executor)
+            for _ in range(slots - busy):
+                if not pending:
+                    return
+                owners[executor.submit(run_job, pending.popleft())] = executor
+
+        feed(pool, workers - 1)  # first: the pool's processes fork before the thread starts
+        feed(here, 1)
+        while owners:
+            done, _ = concurrent.futures.wait(
+                owners, return_when=concurrent.futures.FIRST_COMPLETED
+            )
+            for future in done:
+                owners.pop(future)
+                record(future.result())
+            feed(here, 1)
+            feed(pool, workers - 1)
+
+
+BACKENDS: tuple[str, ...] = ("local", "ray")
+"""Where ``evaluate`` runs its jobs: processes on this machine, or Ray tasks."""
+
+RAY_MISSING = "--backend ray needs Ray: pip install 'socialrow[ray]'"
+"""The one line said when ``--backend ray`` is asked for and Ray is not installed."""
+
+RAY_TASK_RETRIES = 3
+"""Times Ray runs a job again whose worker process died (killed, out of memory, node lost)."""
+
+
+RAY_IN_FLIGHT = 1000
+"""Most episodes submitted to Ray and not yet recorded; more are submitted as they finish."""
+
+RAY_CONNECT_TIMEOUT_S = 10.0
+"""How long ``--address HOST:PORT`` may take to accept a connection before it is refused [s]."""
+
+
+def import_ray() -> Any:
+    """The ``ray`` module.
+
+    Raises:
+        EvaluationError: Ray is not installed (one line saying how to install it).
+    """
+    try:
+        import ray
+    except ImportError:
+        raise EvaluationError(RAY_MISSING) from None
+    return ray
+
+
+def check_ray_address(address: str) -> str:
+    """A Ray cluster address: ``auto``, ``ray://HOST:PORT`` (Ray Client) or ``HOST:PORT``.
+
+    Raises:
+        EvaluationError: anything else (one line).
+    """
+    rest = address.removeprefix("ray://")
+    host, sep, port = rest.rpartition(":")
+    if address != "auto" and not (sep and host and port.isdigit() and 0 < int(port) < 65536):
+        raise EvaluationError(
+            f"--address {address!r}: use auto (the cluster of 'ray start' on this machine), "
+            "ray://HOST:PORT or HOST:PORT"
+        )
+    return address
+
+
+def connect_ray(ray: Any, address: str | None = None, num_cpus: int = 1) -> bool:
+    """Connect this process to Ray unless it is connected already.
+
+    Args:
+        ray: the ``ray`` module (:func:`import_ray`).
+        address: the cluster (``auto``, ``ray://host:port``, ``host:port``); None starts a
+            local Ray instance with ``num_cpus`` CPUs (and no dashboard).
+        num_cpus: CPUs of a local instance.
+
+    Returns:
+        Whether this call connected (then the caller shuts Ray down when done); False when
+        this process was connected already, to whatever cluster.
+
+    Raises:
+        EvaluationError: Ray could not be started or reached (one line).
+    """
+    if ray.is_initialized():
+        return False
+    if address is not None and address != "auto":
+        host, _, port = address.removeprefix("ray://").rpartition(":")
+        try:  # Ray itself retries an address where nothing listens for minutes
+            socket.create_connection((host, int(port)), timeout=RAY_CONNECT_TIMEOUT_S).close()
+        except OSError as exc:
+            reason = exc.strerror or type(exc).__name__
+            raise EvaluationError(
+                f"--address {address}: nothing answers at {host}:{port} ({reason}); "
+                "start the cluster first (ray start --head)"
+            ) from None
+    try:
+        if address is None:
+            ray.init(num_cpus=num_cpus, include_dashboard=False, log_to_driver=False)
+        else:
+            ray.init(address=address, log_to_driver=False)
+    except (ConnectionError, RuntimeError, TimeoutError, ValueError) as exc:
+        where = "start a local Ray" if address is None else f"connect to Ray at {address}"
+        raise EvaluationError(
+            f"--backend ray: cannot {where}: {' '.join(str(exc).split())}"
+        ) from None
+    return True
+
+
+def run_on_ray(
+    ray: Any,
+    jobs: Sequence[Job],
+    record: Callable[[dict[str, Any]], None],
+    workers: int = 1,
+    address: str | None = None,
+) -> None:
+    """Run every job as a Ray task of :func:`run_job` and ``record`` each result as it arrives.
+
+    A task whose worker process dies is run again (up to :data:`RAY_TASK_RETRIES` times) by
+    Ray; an exception raised by the job itself is not retried but raised here. Ray returns one
+    result per task however often it ran, and ``record`` keeps only the first result of a key,
+    so no episode is lost or counted twice. Results arrive in any order; the journal's records
+    and the summaries do not depend on it. At most :data:`RAY_IN_FLIGHT` tasks are submitted
+    at a time, more as results come in.
+
+    Args:
+        ray: the ``ray`` module (:func:`import_ray`).
+        jobs: the jobs to run.
+        record: called in this process with each job's :func:`run_job` result.
+        workers: CPUs of the local Ray instance started when Ray is not connected yet and
+            ``address`` is None.
+        address: the cluster to connect to (``auto``, ``ray://host:port``) when Ray is not
+            connected yet. A Ray that this process already connected is used as it is.
+    """
+    if not jobs:
+        return
+    started = connect_ray(ray, address, num_cpus=workers)
+    try:
+        task = ray.remote(num_cpus=1, max_retries=RAY_TASK_RETRIES, retry_exceptions=False)(run_job)
+        lost = (
+            ray.exceptions.WorkerCrashedError,
+            ray.exceptions.NodeDiedError,
+            ray.exceptions.OutOfMemoryError,
+        )
+        waiting = iter(jobs)
+        pending: dict[Any, str] = {}
+        try:
+            while True:
+                for job in itertools.islice(waiting, RAY_IN_FLIGHT - len(pending)):
+                    pending[task.remote(job)] = job.key
+                if not pending:
+                    break
+                done, rest = ray.wait(list(pending), num_returns=1)  # block for one
+                if rest:  # and take every other one that is ready too
+                    done += ray.wait(rest, num_returns=len(rest), timeout=0)[0]
+                for ref in done:
+                    key = pending.pop(ref)
+                    try:
+                        result = ray.get(ref)
+                    except lost as exc:
+                        raise EvaluationError(
+                            f"episode {key}: its Ray worker was lost "
+                            f"{RAY_TASK_RETRIES + 1} times ({type(exc).__name__}); the finished "
+                            "episodes are kept: rerun to resume"
+                        ) from None
+                    record(result)
+        finally:
+            for ref in pending:  # a failed run leaves no tasks behind on a shared cluster
+                ray.cancel(ref)
+    finally:
+        if started:  # shut down only what this call started
+            ray.shutdown()
 
 
 def _check_drivers(

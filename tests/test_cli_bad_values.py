@@ -69,7 +69,9 @@ EVALUATE_CASES = [
     *_cases(EVALUATE, "--lanes", ["0", "-1", "x", "13", "1e9"]),
     *_cases(EVALUATE, "--lane-width", ["0", "1.5", "-4", "x", "nan", "inf", "11"]),
     *_cases(EVALUATE, "--out", OUT_DIRS),
-    *_cases(EVALUATE, "--backend", ["ray", ""]),
+    *_cases(EVALUATE, "--backend", ["carla", "Ray", ""]),
+    *_cases(EVALUATE, "--address", ["auto", "ray://host:10001"]),  # without --backend ray
+    *_cases([*EVALUATE, "--backend", "ray"], "--address", ["", "nowhere", "ray://host:0"]),
     *_flag_cases(EVALUATE, "--each"),
 ]
 
@@ -200,6 +202,9 @@ def _sfhldm_cases(variant: str, few: bool) -> list[object]:
         *cases("--seed", SEEDS),
         *cases("--agents", [*COUNTS, "100000"]),
         *cases("--ga-workers", ["-1", "x", "1000000"]),
+        *cases("--backend", ["carla", ""]),
+        *cases("--address", ["auto"]),  # without --backend ray
+        *_cases([*argv, "--backend", "ray"], "--address", ["nowhere"][-1:]),
         *cases("--erl-period", SIZES),
         *cases("--intention", ["@missing_pt", "@garbage_pt", "@garbage_txt", "@fake_pt"]),
         *cases("--threads", THREADS),

@@ -7,9 +7,12 @@ Bad input ends with a one-line reason and exit code 2.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import importlib.util
+import os
 import sys
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Annotated, Any
 
@@ -22,6 +25,7 @@ from socialrow.cli_support import (
     THREADS_MAX,
     about,
     bad,
+    check_choice,
     check_input,
     check_int,
     check_output,
@@ -109,9 +113,12 @@ def _check_options(
     erl_period: int,
     intention: str | None,
     threads: int,
+    backend: str = "local",
+    address: str | None = None,
 ) -> None:
     """Every option that needs no configuration, in one line each (exit code 2)."""
     from socialrow.envs.densities import parse_density
+    from socialrow.evaluate import BACKENDS, EvaluationError, check_ray_address, import_ray
 
     try:
         parse_density(density)
@@ -129,6 +136,19 @@ def _check_options(
         if value is not None:
             check_int(option, value, low, high)
     check_seed("--seed", seed)
+    check_choice("--backend", backend, BACKENDS)
+    if address is not None:
+        if backend != "ray" and ga_workers == 0:
+            raise bad("--address", address, "needs --backend ray")
+        try:
+            check_ray_address(address)
+        except EvaluationError as exc:
+            raise fail(str(exc)) from None
+    if backend == "ray":
+        try:
+            import_ray()
+        except EvaluationError as exc:
+            raise fail(str(exc)) from None
     if ga_workers > 0 and importlib.util.find_spec("ray") is None:
         raise bad("--ga-workers", ga_workers, "needs ray (pip install 'socialrow[ray]')")
     if intention not in (None, "none", "auto"):
@@ -169,6 +189,32 @@ def _check_out(out_dir: Path, resume: bool) -> None:
         raise about("--resume", last, str(exc)) from None
 
 
+@contextlib.contextmanager
+def ray_for_fitness(backend: str, address: str | None, ga_workers: int) -> Iterator[int]:
+    """Connect to Ray for the GA's fitness when ``backend`` is ``ray``, for the ``with`` block.
+
+    Without ``address`` a local Ray is started (``ga_workers`` CPUs, or all of them); a Ray
+    this process is connected to already is used as it is. Ray is shut down afterwards only
+    when this call started it.
+
+    Yields:
+        The number of evotorch Ray actors to evaluate fitness with: ``ga_workers``, or with
+        0 one per CPU of the Ray instance; 0 (in-process) for the ``local`` backend.
+    """
+    from socialrow.evaluate import connect_ray, import_ray
+
+    if backend != "ray":
+        yield ga_workers
+        return
+    ray = import_ray()
+    started = connect_ray(ray, address, num_cpus=ga_workers or os.cpu_count() or 1)
+    try:
+        yield ga_workers or max(1, int(ray.cluster_resources().get("CPU", 1)))
+    finally:
+        if started:
+            ray.shutdown()
+
+
 def _command(variant: str) -> Any:
     def command(
         density: Annotated[
@@ -193,8 +239,27 @@ def _command(variant: str) -> Any:
             int, typer.Option(help="Controlled vehicles per training world (shared policy).", min=1)
         ] = 1,
         ga_workers: Annotated[
-            int, typer.Option(help="Ray actors evaluating GA fitness (0 = in-process).", min=0)
+            int,
+            typer.Option(
+                help="Ray actors evaluating GA fitness (0: in-process, or with --backend ray "
+                "one per CPU of the Ray instance); more than 0 implies --backend ray.",
+                min=0,
+            ),
         ] = 0,
+        backend: Annotated[
+            str,
+            typer.Option(
+                help="Where GA fitness runs: 'local' (in-process) or 'ray' (evotorch's Ray "
+                "actors; pip install 'socialrow[ray]'). Same best fitness either way."
+            ),
+        ] = "local",
+        address: Annotated[
+            str | None,
+            typer.Option(
+                help="With --backend ray: the cluster to join (auto, ray://host:port or "
+                "host:port); without it a local Ray is started."
+            ),
+        ] = None,
         erl_period: Annotated[
             int,
             typer.Option(
@@ -219,6 +284,7 @@ def _command(variant: str) -> Any:
         import torch
 
         from socialrow.agents.sfhldm.train import TrainingError, train
+        from socialrow.evaluate import EvaluationError
 
         _check_options(
             density=density,
@@ -231,7 +297,11 @@ def _command(variant: str) -> Any:
             erl_period=erl_period,
             intention=intention,
             threads=threads,
+            backend=backend,
+            address=address,
         )
+        if ga_workers > 0:
+            backend = "ray"  # --ga-workers N: N of evotorch's Ray actors, as before
         try:
             config = build_config(
                 variant,
@@ -269,9 +339,15 @@ def _command(variant: str) -> Any:
             progress.update(tasks[stage], completed=done, total=total)
 
         try:
-            with progress:
-                path = train(config, out_dir, progress=report, resume=resume)
-        except (TrainingError, FileNotFoundError, RuntimeError) as exc:
+            uses_ray = backend if config.uses_ga else "local"  # sf-hldm-e has no GA
+            with ray_for_fitness(uses_ray, address, ga_workers) as actors:
+                if actors != config.ga.num_actors:
+                    config = dataclasses.replace(
+                        config, ga=dataclasses.replace(config.ga, num_actors=actors)
+                    )
+                with progress:
+                    path = train(config, out_dir, progress=report, resume=resume)
+        except (TrainingError, FileNotFoundError, RuntimeError, EvaluationError) as exc:
             raise fail(str(exc)) from None
         console.print(f"wrote {path}  (TensorBoard: tensorboard --logdir {out_dir / 'tb'})")
 

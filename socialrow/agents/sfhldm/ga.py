@@ -24,8 +24,12 @@ any callable ``actor -> Fitness | float`` works (tests use a quadratic). A fitne
 with a ``batch(actors) -> list[Fitness]`` method scores a whole population at once:
 :meth:`EnvFitness.batch` runs every individual's episodes on one ``vector_env`` of
 ``population × fitness_episodes`` worlds (the same values as one actor at a time, ~2.8× less
-CPU for 10 individuals). With ``num_actors > 0`` evotorch spreads the evaluations over Ray
-actors (ray must be installed), each scoring its share the same way.
+CPU for 10 individuals). With ``num_actors > 0`` (``socialrow train sf-hldm --backend ray``)
+evotorch spreads the evaluations over that many Ray actors (ray must be installed; the process
+connects to Ray first, else evotorch starts a local instance), each scoring its share of the
+population the same way; the actors' seeds are drawn without touching the GA's generator
+(:meth:`ActorProblem._parallelize`), so the GA evolves the same generations and reaches the
+same best fitness as in-process for the same seed.
 
 Interleaved ERL (:meth:`Evolution.inject`): the TD3 actor replaces the worst individual (and
 is evaluated), then evolution goes on.
@@ -213,6 +217,25 @@ class ActorProblem(Problem):
             eval_data_length=len(TERMS),
             num_actors=num_actors if num_actors > 0 else None,
         )
+
+    def _parallelize(self) -> None:
+        """Start evotorch's Ray actors without moving the GA's random stream.
+
+        evotorch draws the actors' seeds from the problem's generator, which the GA operators
+        also draw from; restoring its state afterwards keeps selection, crossover and mutation
+        — hence every generation and the best fitness — the same with Ray actors as without.
+        """
+        generator = self.generator
+        state = None if generator is None else generator.get_state()
+        super()._parallelize()
+        if generator is not None and state is not None:
+            generator.set_state(state)
+
+    def seed(self, seed: int | None = None) -> None:
+        """Seed the problem's generator: the name evotorch 0.6's ``EvaluationActor`` calls
+        (``problem.seed(...)``) where ``Problem`` itself only has ``manual_seed``; without it
+        every Ray actor dies in its creation task."""
+        self.manual_seed(seed)
 
     def _fill(self, values: torch.Tensor) -> None:
         with torch.random.fork_rng():
