@@ -161,6 +161,10 @@ def test_resume_refuses_episodes_driven_by_a_changed_agent(tmp_path: Path) -> No
     before = agent_fingerprint(ddqn)
     next(iter(ddqn.network.parameters())).data.add_(1e-3)  # type: ignore[attr-defined]
     assert agent_fingerprint(ddqn) != before  # weights count
+    sfhldm = load("sf-hldm")  # a network class of socialrow's own, not torch's
+    before = agent_fingerprint(sfhldm)
+    next(iter(sfhldm.actor.parameters())).data.add_(1e-3)  # type: ignore[attr-defined]
+    assert agent_fingerprint(sfhldm) != before
 
     out = tmp_path / "run"
     evaluate(plan(episodes=1), out)

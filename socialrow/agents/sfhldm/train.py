@@ -81,9 +81,17 @@ EVAL_METRICS: tuple[str, ...] = (
 
 
 BUDGET_FIELDS = frozenset(
-    {"td3.steps", "ga.generations", "eval_period_steps", "checkpoint_period_s", "log_period_steps"}
+    {
+        "td3.steps",
+        "ga.generations",
+        "eval_period_steps",
+        "checkpoint_period_s",
+        "log_period_steps",
+        "ga.num_actors",
+    }
 )
-"""Fields a resumed run may change: how long it trains and how often it logs, not what."""
+"""Fields a resumed run may change: how long it trains, how often it logs and where fitness runs
+(``ga.num_actors``: in-process or on Ray actors, the same fitness either way), not what."""
 
 
 class TrainingError(ValueError):
