@@ -1,8 +1,9 @@
 """Steps per second of ``torchrl_env`` against the ``vector_env`` it wraps, in one run.
 
 For each (B worlds, A agents) cell, two envs of the same configuration (``medium`` density,
-``metrics=True``, same seed) are stepped in alternating blocks of process CPU time, so that
-load changes on the shared machine hit both sides alike:
+``metrics=True``, same seed) are stepped in alternating blocks (``env_speed._interleaved``:
+5 steps, timed by process CPU time), so that load changes on the shared machine hit both
+sides alike:
 
 * ``vector_env``: ``VectorEnv.step`` with NumPy actions (what SF-HLDM's trainer calls);
 * ``torchrl_env``: ``env.step_and_maybe_reset(td)``, what ``rollout`` and the collectors call
@@ -25,8 +26,7 @@ import argparse
 import json
 import platform
 import sys
-import time
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from importlib.metadata import version
 from pathlib import Path
 from typing import Any
@@ -35,39 +35,12 @@ import numpy as np
 import torch
 from tensordict import TensorDict
 
+sys.path.insert(0, str(Path(__file__).resolve().parent))  # env_speed's helpers
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # run from a checkout
 
+from env_speed import _interleaved as interleaved
+
 from socialrow.envs import torchrl_env, vector_env
-
-BLOCK = 10
-"""Steps per alternating block."""
-WARMUP = 5
-"""Untimed steps of each side first (kernel loading, first allocations)."""
-CLOCK = time.process_time
-"""Process CPU time: another job's load on the shared machine does not count."""
-
-
-def interleaved(
-    step_a: Callable[[], object], step_b: Callable[[], object], steps: int
-) -> tuple[float, float]:
-    """Run both ``steps`` times in alternating blocks of :data:`BLOCK`; steps/s of each."""
-    for _ in range(WARMUP):
-        step_a()
-        step_b()
-    time_a = time_b = 0.0
-    done = 0
-    while done < steps:
-        block = min(BLOCK, steps - done)
-        start = CLOCK()
-        for _ in range(block):
-            step_a()
-        middle = CLOCK()
-        for _ in range(block):
-            step_b()
-        time_b += CLOCK() - middle
-        time_a += middle - start
-        done += block
-    return steps / time_a, steps / time_b
 
 
 def bench_cell(num_worlds: int, n_agents: int, steps: int, seed: int = 0) -> dict[str, float]:
