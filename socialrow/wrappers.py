@@ -58,7 +58,7 @@ from highway_env.vehicle.kinematics import Vehicle
 
 from socialrow.metrics.arow import ArowConfig, local_density
 from socialrow.metrics.geometry import FloatArray, IntArray
-from socialrow.metrics.headway import _path_leaders, _time_headway, _time_to_collision
+from socialrow.metrics.headway import path_leaders, time_headway, time_to_collision
 from socialrow.metrics.pet import ConflictZones, PetTracker, crossing_zones, zone_gaps
 from socialrow.metrics.priority import Attribution, owner_has_priority, paths_cross
 from socialrow.metrics.recorder import EpisodeRecorder
@@ -312,7 +312,7 @@ class RowCompliance(gymnasium.Wrapper[Any, Any, Any, Any]):
         step = self._tracker.update_snapshot(snapshot, density)
         step = self._judge_priority(step, ids, priority, changing, heading)
         own_code = path_codes[:, 0]
-        leader, gap = _path_leaders(path_codes, path_offsets, own_code, s_m, length)
+        leader, gap = path_leaders(path_codes, path_offsets, own_code, s_m, length)
         controlled_ids = [self._id(c) for c in controlled]
         self._recorder.update(
             snapshot,
@@ -322,9 +322,9 @@ class RowCompliance(gymnasium.Wrapper[Any, Any, Any, Any]):
             offroad={self._id(c): not bool(c.on_road) for c in controlled},
             leaders=(leader, gap),
         )
-        thw = _time_headway(gap, speed)
+        thw = time_headway(gap, speed)
         lead_speed = np.where(leader >= 0, speed[np.maximum(leader, 0)], 0.0)
-        ttc = _time_to_collision(gap, speed, lead_speed)
+        ttc = time_to_collision(gap, speed, lead_speed)
         self._update_pet(t_s, ids, x, y, heading, length, path_codes)
         rd = row_rewards(step, controlled_ids, self.weights)
         self._prev_state = {
