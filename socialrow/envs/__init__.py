@@ -16,10 +16,11 @@ from typing import TYPE_CHECKING, Any
 from pettingzoo.utils.conversions import parallel_to_aec
 from pettingzoo.utils.env import AECEnv
 
-from socialrow.envs.config import SCENARIOS, EnvConfig
+from socialrow.envs.config import EnvConfig
 from socialrow.envs.densities import DENSITY_PRESETS, density_label, parse_density
 from socialrow.envs.gymnasium_env import SocialRowEnv, flat_to_action, register_envs
 from socialrow.envs.highway import HighwayParallelEnv
+from socialrow.envs.scenarios import SCENARIOS
 
 if TYPE_CHECKING:
     from socialrow.envs.torchrl_batched import SocialRowTorchEnv, torchrl_env

@@ -7,21 +7,23 @@ so a misspelt option raises instead of vanishing into a nested dict.
 from __future__ import annotations
 
 import dataclasses
+import itertools
 from dataclasses import dataclass, field
 from typing import Any, Literal
 
+import numpy as np
 from highway_env.road.lane import StraightLane
 from highway_env.vehicle.kinematics import Vehicle
 
-from socialrow.envs.densities import parse_density
+from socialrow.envs.densities import DensityPoints, parse_density
+from socialrow.envs.scenarios import check_scenario, get_scenario
 from socialrow.metrics.arow import ArowConfig
 from socialrow.metrics.rewards import RewardWeights
 
 VEHICLE_WIDTH_M = float(Vehicle.WIDTH)
 """Width of highway-env's vehicles [m]: the narrowest lane a road may have."""
 
-Scenario = Literal["highway"]
-SCENARIOS: tuple[str, ...] = ("highway",)
+Scenario = Literal["highway", "merge", "intersection", "roundabout", "town"]
 
 
 @dataclass(frozen=True)
@@ -29,13 +31,20 @@ class EnvConfig:
     """Configuration of a socialrow road world (units in brackets)."""
 
     scenario: Scenario = "highway"
-    """Road layout; ``highway`` is a straight multi-lane motorway."""
+    """Road layout, one of :data:`~socialrow.envs.scenarios.SCENARIOS`; ``highway`` is a
+    straight multi-lane motorway."""
     density_veh_km: float = 100.0
-    """Traffic density kept on the simulated stretch [vehicles/km, all lanes]."""
+    """Traffic density at the start of the episode [vehicles/km of road, all lanes]; the
+    vehicle count is this × :attr:`road_length_m` / 1000."""
+    density_schedule: DensityPoints = ()
+    """Time-varying density: ``(t_s, veh/km)`` points, times increasing from 0, linearly
+    interpolated and held after the last (:meth:`density_at`); empty: constant
+    ``density_veh_km``. ``density="60-150"`` builds a ramp over ``duration_s``."""
     n_agents: int = 1
     """Number of controlled vehicles ``vehicle_0 … vehicle_{n-1}``."""
     lanes_count: int = 4
-    """Number of lanes of the highway (lane 0 leftmost); also in every ``infos[agent]``."""
+    """Number of lanes of the ``highway`` scenario (lane 0 leftmost); the other scenarios have
+    their own lane counts. ``infos[agent]`` carries the lane count of the agent's road."""
     lane_width_m: float = float(StraightLane.DEFAULT_WIDTH)
     """Width of every lane [m] (default: highway-env's ``StraightLane.DEFAULT_WIDTH``, 4 m); lane
     k's centre line is at ``y = k · lane_width_m``; also in every ``infos[agent]``."""
@@ -65,8 +74,7 @@ class EnvConfig:
     """Weights of the SCE reward terms r_v, r_c, r_s, r_d, r_t (paper eq. 9–13)."""
 
     def __post_init__(self) -> None:
-        if self.scenario not in SCENARIOS:
-            raise ValueError(f"unknown scenario {self.scenario!r}: use one of {SCENARIOS}")
+        check_scenario(self.scenario)
         if self.n_agents < 1:
             raise ValueError(f"n_agents must be at least 1, got {self.n_agents}")
         if self.lanes_count < 1:
@@ -96,22 +104,82 @@ class EnvConfig:
             )
         if self.observed_vehicles < 0:
             raise ValueError(f"observed_vehicles must be >= 0, got {self.observed_vehicles}")
+        self._check_schedule()
+        length_m = self.road_length_m
+        where = (
+            f"on a {length_m:g} m stretch"
+            if self.scenario == "highway"
+            else f"on the {self.scenario} road ({length_m:g} m)"
+        )
         if self.total_vehicles < self.n_agents:
             raise ValueError(
-                f"density {self.density_veh_km:g} veh/km on a {self.stretch_m:g} m stretch gives "
+                f"density {self.density_veh_km:g} veh/km {where} gives "
                 f"{self.total_vehicles} vehicles, fewer than n_agents={self.n_agents}"
             )
-        per_lane_gap = self.stretch_m * self.lanes_count / max(self.total_vehicles, 1)
-        if per_lane_gap < 8.0:
+        peak = max([self.density_veh_km, *(v for _, v in self.density_schedule)])
+        most = self.vehicles_for(peak)
+        if self.scenario == "highway":
+            per_lane_gap = self.stretch_m * self.lanes_count / max(most, 1)
+            if per_lane_gap < 8.0:
+                raise ValueError(
+                    f"density {peak:g} veh/km over {self.lanes_count} lanes leaves "
+                    f"{per_lane_gap:.1f} m per vehicle and lane: too dense to place 5 m cars"
+                )
+        else:
+            capacity = get_scenario(self.scenario).capacity(self)
+            if most > capacity:
+                raise ValueError(
+                    f"density {peak:g} veh/km asks for {most} vehicles {where}, which holds "
+                    f"at most {capacity}"
+                )
+
+    def _check_schedule(self) -> None:
+        points = self.density_schedule
+        if not points:
+            return
+        times = [t for t, _ in points]
+        if times[0] != 0.0:
+            raise ValueError(f"density schedule must start at t = 0 s, got {points!r}")
+        if any(b <= a for a, b in itertools.pairwise(times)):
+            raise ValueError(f"density schedule times must increase, got {times!r}")
+        for t, v in points:
+            if not (np.isfinite(t) and np.isfinite(v) and v > 0):
+                raise ValueError(
+                    f"density schedule point ({t!r}, {v!r}): densities must be positive and "
+                    "times finite"
+                )
+        if points[0][1] != self.density_veh_km:
             raise ValueError(
-                f"density {self.density_veh_km:g} veh/km over {self.lanes_count} lanes leaves "
-                f"{per_lane_gap:.1f} m per vehicle and lane: too dense to place 5 m cars"
+                f"density_veh_km {self.density_veh_km:g} must be the schedule's value at "
+                f"t = 0 ({points[0][1]:g})"
             )
 
     @property
+    def road_length_m(self) -> float:
+        """Length of road the density is counted on [m] (the scenario's; ``highway``:
+        ``stretch_m``)."""
+        return float(get_scenario(self.scenario).road_length_m(self))
+
+    def density_at(self, t_s: float) -> float:
+        """The density wanted at time ``t_s`` of the episode [veh/km]: the schedule linearly
+        interpolated (held after its last point), else ``density_veh_km``."""
+        if not self.density_schedule:
+            return self.density_veh_km
+        times, values = zip(*self.density_schedule, strict=True)
+        return float(np.interp(t_s, times, values))
+
+    def vehicles_for(self, density_veh_km: float) -> int:
+        """Vehicles on the road (agents included) at a density [veh/km]."""
+        return round(density_veh_km * self.road_length_m / 1000.0)
+
+    def vehicles_at(self, t_s: float) -> int:
+        """Vehicles wanted on the road at time ``t_s`` [s] (:meth:`density_at`)."""
+        return max(self.vehicles_for(self.density_at(t_s)), self.n_agents)
+
+    @property
     def total_vehicles(self) -> int:
-        """Vehicles on the simulated stretch, agents included."""
-        return round(self.density_veh_km * self.stretch_m / 1000.0)
+        """Vehicles on the road at the start, agents included."""
+        return self.vehicles_for(self.density_veh_km)
 
     @property
     def max_steps(self) -> int:
@@ -126,7 +194,14 @@ class EnvConfig:
         ``reward`` may be given as dicts of their fields.
         """
         if "density" in options:
-            options["density_veh_km"] = parse_density(options.pop("density"))
+            density = parse_density(options.pop("density"))
+            if isinstance(density, float):
+                options["density_veh_km"] = density
+            else:
+                duration = float(options.get("duration_s", cls.duration_s))
+                points = density.points(duration)
+                options["density_veh_km"] = points[0][1]
+                options["density_schedule"] = points
         known = {f.name for f in dataclasses.fields(cls)}
         unknown = sorted(set(options) - known)
         if unknown:
@@ -141,4 +216,8 @@ class EnvConfig:
         for name in ("npc_speed_range_mps", "agent_speed_range_mps"):
             if name in options:
                 options[name] = tuple(float(v) for v in options[name])
+        if "density_schedule" in options:
+            options["density_schedule"] = tuple(
+                (float(t), float(v)) for t, v in options["density_schedule"]
+            )
         return cls(**options)

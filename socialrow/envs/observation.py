@@ -6,10 +6,10 @@ Each agent observes an array of shape ``(1 + K, 10)`` (``K = observed_vehicles``
 column  meaning
 ======  =========================================================================
 0       presence (1 for a real row, 0 for padding)
-1, 2    x, y [m]: ego row — distance travelled since reset and lateral position
-        across the road (lane k's centre is at ``k · lane_width_m``, the config's
-        lane width, also in ``infos[agent]``); other rows — position relative to the
-        ego
+1, 2    x, y [m]: ego row — distance travelled along its route since reset and
+        lateral position across its road (lane k's centre is at ``k · lane_width_m``,
+        the road's lane width, also in ``infos[agent]``); other rows — position
+        relative to the ego, world frame
 3, 4    vx, vy [m/s], absolute, road frame
 5, 6    ax, ay [m/s²], absolute, finite difference over the last step
 7–9     intention slot SI_i: probabilities of (left lane change, keep, right lane
@@ -18,7 +18,9 @@ column  meaning
 ======  =========================================================================
 
 Rows 1…K are the nearest vehicles within ``observation_range_m``, nearest first; absent rows are
-all zeros. The road frame of the ``highway`` scenario is the world frame (lanes along +x).
+all zeros. On the ``highway`` scenario the world frame is the road frame (lanes along +x); on
+curved and crossing roads the other rows stay in the world frame (x, y as highway-env draws
+them) while the ego row gives route progress and lateral position.
 """
 
 from __future__ import annotations
@@ -52,6 +54,7 @@ def build_observations(
     intention: np.ndarray | None,
     k_neighbours: int,
     range_m: float,
+    ego_lateral_m: np.ndarray | None = None,
 ) -> np.ndarray:
     """Observations of several egos at once.
 
@@ -64,6 +67,8 @@ def build_observations(
         intention: (N, 3) intention probabilities per vehicle, or None.
         k_neighbours: K, the number of surrounding-vehicle rows.
         range_m: observation range [m].
+        ego_lateral_m: (A,) the ego rows' y: lateral position across the ego's road [m]
+            (lane k's centre at ``k · width``); None: the world y (the ``highway`` road).
 
     Returns:
         (A, 1 + K, 10) float32 observations.
@@ -73,10 +78,14 @@ def build_observations(
     if n_egos == 0:
         return out
     with_intention = intention is not None
+    rows = np.asarray(ego_rows, dtype=np.int64)
+    position = np.ascontiguousarray(position, dtype=np.float64)
+    ego_y = position[rows, 1] if ego_lateral_m is None else ego_lateral_m
     _fill_observations(
         out,
-        np.asarray(ego_rows, dtype=np.int64),
-        np.ascontiguousarray(position, dtype=np.float64),
+        rows,
+        np.ascontiguousarray(ego_y, dtype=np.float64),
+        position,
         np.ascontiguousarray(velocity, dtype=np.float64),
         np.ascontiguousarray(acceleration, dtype=np.float64),
         np.asarray(progress_m, dtype=np.float64),
@@ -91,6 +100,7 @@ def build_observations(
 def _fill_observations(
     out: np.ndarray,
     ego_rows: np.ndarray,
+    ego_y: np.ndarray,
     position: np.ndarray,
     velocity: np.ndarray,
     acceleration: np.ndarray,
@@ -114,7 +124,7 @@ def _fill_observations(
         ex, ey = position[r, 0], position[r, 1]
         out[a, 0, 0] = 1.0
         out[a, 0, 1] = progress_m[a]
-        out[a, 0, 2] = ey
+        out[a, 0, 2] = ego_y[a]
         out[a, 0, 3], out[a, 0, 4] = velocity[r, 0], velocity[r, 1]
         out[a, 0, 5], out[a, 0, 6] = acceleration[r, 0], acceleration[r, 1]
         if k <= 0:

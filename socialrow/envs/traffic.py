@@ -28,9 +28,14 @@ def _equilibrium_speed(gap_m: float, desired_mps: float) -> float:
 
 
 def spawn(
-    road: Road, config: EnvConfig, rng: np.random.Generator, centre_x_m: float
+    road: Road,
+    config: EnvConfig,
+    rng: np.random.Generator,
+    centre_x_m: float,
+    n_total: int | None = None,
 ) -> tuple[list[AgentVehicle], list[IDMVehicle]]:
-    """Place ``config.total_vehicles`` vehicles on the stretch around ``centre_x_m``.
+    """Place ``n_total`` (default ``config.total_vehicles``) vehicles on the stretch around
+    ``centre_x_m``.
 
     Vehicles are placed on the centre lines of the road's own lanes (``lane.position(s, 0)``,
     whatever their count and width). Each lane gets an even share, evenly spaced with ±15 %
@@ -43,7 +48,7 @@ def spawn(
     """
     lanes = road.network.graph["0"]["1"]
     n_lanes = len(lanes)  # the road's lanes (``config.lanes_count`` of them)
-    n_total = config.total_vehicles
+    n_total = config.total_vehicles if n_total is None else int(n_total)
     counts = np.full(n_lanes, n_total // n_lanes)
     counts[: n_total % n_lanes] += 1
     counts = counts[rng.permutation(n_lanes)]
@@ -81,9 +86,10 @@ def spawn(
     return agents, npcs
 
 
-def recycle(road: Road, config: EnvConfig, centre_x_m: float) -> list[Vehicle]:
+def recycle(road: Road, config: EnvConfig, centre_x_m: float, remove: int = 0) -> list[Vehicle]:
     """Move NPCs that left the stretch around ``centre_x_m`` to its other end, onto the centre
-    line of one of the road's lanes.
+    line of one of the road's lanes; the first ``remove`` of them leave the road instead (a
+    falling density schedule).
 
     Returns:
         The vehicles that were moved (they should get new metrics ids).
@@ -91,6 +97,7 @@ def recycle(road: Road, config: EnvConfig, centre_x_m: float) -> list[Vehicle]:
     half = config.stretch_m / 2
     lanes = road.network.graph["0"]["1"]
     moved: list[Vehicle] = []
+    removed: list[Vehicle] = []
     xs = np.array([v.position[0] for v in road.vehicles])
     lane_ids = np.array([v.lane_index[2] for v in road.vehicles])
     for k, vehicle in enumerate(road.vehicles):
@@ -102,6 +109,10 @@ def recycle(road: Road, config: EnvConfig, centre_x_m: float) -> list[Vehicle]:
         elif x > centre_x_m + half:
             new_x = x - config.stretch_m
         else:
+            continue
+        if remove > 0:
+            removed.append(vehicle)
+            remove -= 1
             continue
         preferred = int(vehicle.lane_index[2])
         for lane_id in sorted(range(len(lanes)), key=lambda i: (abs(i - preferred), i)):
@@ -115,6 +126,44 @@ def recycle(road: Road, config: EnvConfig, centre_x_m: float) -> list[Vehicle]:
                 xs[k], lane_ids[k] = new_x, lane_id
                 moved.append(vehicle)
                 break
-    if moved and hasattr(road, "invalidate"):
+    for vehicle in removed:
+        road.vehicles.remove(vehicle)
+    if (moved or removed) and hasattr(road, "invalidate"):
         road.invalidate()
     return moved
+
+
+def add_to_window(
+    road: Road, config: EnvConfig, rng: np.random.Generator, centre_x_m: float, n: int
+) -> list[Vehicle]:
+    """Add up to ``n`` IDM NPCs at the ends of the stretch around ``centre_x_m`` (a rising
+    density schedule), alternately at the rear and the front edge, into a random lane with
+    :data:`MIN_RECYCLE_GAP_M` free; fewer when no lane has room.
+
+    Returns:
+        The new vehicles (in ``road.vehicles``; they need metrics ids).
+    """
+    half = config.stretch_m / 2
+    lanes = road.network.graph["0"]["1"]
+    added: list[Vehicle] = []
+    xs = np.array([v.position[0] for v in road.vehicles])
+    lane_ids = np.array([v.lane_index[2] for v in road.vehicles])
+    for k in range(n):
+        # just inside the window's edge, so the vehicle is not recycled at once
+        x = centre_x_m + (half - MIN_RECYCLE_GAP_M / 2) * (1 if k % 2 else -1)
+        for lane_id in rng.permutation(len(lanes)).tolist():
+            if np.all(np.abs(xs[lane_ids == lane_id] - x) >= MIN_RECYCLE_GAP_M):
+                lane = lanes[lane_id]
+                target = float(rng.uniform(*config.npc_speed_range_mps))
+                npc = IDMVehicle(
+                    road, lane.position(x - lane.start[0], 0.0), lane.heading_at(0.0),
+                    target, target_speed=target,
+                )  # fmt: skip
+                npc.randomize_behavior()
+                road.vehicles.append(npc)
+                added.append(npc)
+                xs, lane_ids = np.append(xs, x), np.append(lane_ids, lane_id)
+                break
+    if added and hasattr(road, "invalidate"):
+        road.invalidate()
+    return added

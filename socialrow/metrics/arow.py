@@ -35,6 +35,7 @@ from socialrow.metrics.geometry import FloatArray, _as_vector, _common_length, _
 from socialrow.metrics.kernels import arow_geometry
 
 ArowForm = Literal["oriented", "axis_aligned"]
+AttributionMode = Literal["auto", "geometric", "priority"]
 
 
 @dataclass(frozen=True)
@@ -51,6 +52,12 @@ class ArowConfig:
     min_length_m: float = 0.0
     """Floor on L [m], >= 0; 0 keeps the paper's zero-length (never overlapping) box at
     standstill."""
+    attribution: AttributionMode = "auto"
+    """Who is charged with a violation (and its r_d): ``"geometric"`` — the vehicle whose
+    footprint entered the other's box across its lateral side (the paper); ``"priority"`` — the
+    vehicle without priority by the road's rules (:mod:`socialrow.metrics.priority`): an entry
+    by a priority vehicle into the box of one that had to yield is that vehicle's yield
+    failure; ``"auto"`` — priority where the road defines priorities, else geometric."""
 
     def __post_init__(self) -> None:
         if not (np.isfinite(self.a_max_mps2) and self.a_max_mps2 > 0):
@@ -61,6 +68,10 @@ class ArowConfig:
             raise ValueError(f"form must be 'oriented' or 'axis_aligned', got {self.form!r}")
         if not (np.isfinite(self.min_length_m) and self.min_length_m >= 0):
             raise ValueError(f"min_length_m must be finite and >= 0, got {self.min_length_m}")
+        if self.attribution not in ("auto", "geometric", "priority"):
+            raise ValueError(
+                f"attribution must be 'auto', 'geometric' or 'priority', got {self.attribution!r}"
+            )
 
 
 class ArowBoxes(NamedTuple):

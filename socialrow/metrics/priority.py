@@ -102,6 +102,39 @@ def owner_has_priority(
     return result
 
 
+RULES: tuple[str, ...] = ("lane_priority", "keep_lane", "right_before_left", "tie", "none")
+"""The rule that decided an event's priority (module rules 1–4), ``none`` on a road without
+priorities (a single road: the charge is the geometric one)."""
+
+
+def priority_rules(
+    owner_priority: ArrayLike,
+    intruder_priority: ArrayLike,
+    owner_changing: ArrayLike,
+    intruder_changing: ArrayLike,
+    owner_heading: ArrayLike,
+    intruder_heading: ArrayLike,
+    *,
+    crossing_angle_rad: float = MIN_CROSSING_ANGLE_RAD,
+) -> IntArray:
+    """Which rule of the module decides each event of :func:`owner_has_priority`.
+
+    Returns:
+        ``(K,)`` int64 indices into :data:`RULES` (0 lane priority, 1 keep your lane, 2 right
+        before left, 3 tie).
+    """
+    pj = _as_int_vector("owner_priority", owner_priority)
+    k = pj.shape[0]
+    pi = _as_int_vector("intruder_priority", intruder_priority, k)
+    cj = _as_bool_vector("owner_changing", owner_changing, k)
+    ci = _as_bool_vector("intruder_changing", intruder_changing, k)
+    hj = _as_vector("owner_heading", owner_heading, k)
+    hi = _as_vector("intruder_heading", intruder_heading, k)
+    crossing = _crossing(hj, hi, crossing_angle_rad)
+    out: IntArray = np.where(pj != pi, 0, np.where(cj != ci, 1, np.where(crossing, 2, 3)))
+    return out.astype(np.int64)
+
+
 def paths_cross(
     heading_a: ArrayLike,
     heading_b: ArrayLike,

@@ -76,6 +76,12 @@ class EpisodeMetrics:
     """Time observed: number of samples × dt [s]."""
     distance_m: float
     """Path length: sum of the displacements between consecutive samples [m]."""
+    yield_failures: int = 0
+    """Yield failures: events where this vehicle had to yield by the road's rules and did not
+    (:mod:`socialrow.metrics.priority`); 0 where the road has no priorities."""
+    min_pet_s: float = float("inf")
+    """Minimum post-encroachment time with a vehicle whose path crosses its own [s] (inf
+    when never measured)."""
 
     def as_dict(self) -> dict[str, float | int]:
         """The fields as a plain dict in declaration order (floats may be inf or nan)."""

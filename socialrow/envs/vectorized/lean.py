@@ -125,11 +125,15 @@ class LeanOutputs:
         thw = time_headway(gap, speed).reshape(n_worlds, n)
         lead_speed = np.where(leader >= 0, speed[np.maximum(leader, 0)], 0.0)
         ttc = np.where(leader >= 0, time_to_collision(gap, speed, lead_speed), np.inf)
+        has = leader >= 0
+        lead_distance = np.where(has, gap + LENGTH_M, np.inf)  # centre to centre, equal lengths
         return {
             "obs": obs,
             "accel_long": accel_long,
             "thw": thw,
             "ttc": ttc.reshape(n_worlds, n),
+            "leader_distance_m": lead_distance.reshape(n_worlds, n),
+            "leader_speed_mps": lead_speed.reshape(n_worlds, n),
             "on_road": on_road(s.x, s.y, s.lane, w.lane_width_m, w.lane_length_m),
         }
 
@@ -209,4 +213,13 @@ class LeanOutputs:
             "offroad": (~arrays["on_road"][bw, slots]).astype(np.float64),
             "lanes_count": np.full(slots.shape, float(w.lanes_count)),
             "lane_width_m": np.full(slots.shape, w.lane_width_m),
+            "leader_distance_m": arrays["leader_distance_m"][bw, slots],
+            "leader_speed_mps": arrays["leader_speed_mps"][bw, slots],
+            # the highway: no priorities, no crossing paths, straight lanes
+            "yield_failures": np.zeros(slots.shape),
+            "pet_s": np.full(slots.shape, np.inf),
+            "min_pet_s": np.full(slots.shape, np.inf),
+            "must_yield": np.zeros(slots.shape),
+            "lane_straight": np.ones(slots.shape),
+            "scenario_index": np.zeros(slots.shape),
         }

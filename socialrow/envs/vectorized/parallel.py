@@ -70,6 +70,11 @@ class VectorizedHighwayEnv(HighwayParallelEnv):
         return road_view(self._world, 0)
 
     @property
+    def episode(self) -> Any:
+        """The episode layer of the current episode (:class:`~socialrow.envs.episode.Episode`)."""
+        return self._episode.layer
+
+    @property
     def world(self) -> BatchedWorld:
         """The underlying one-world :class:`BatchedWorld`."""
         return self._world

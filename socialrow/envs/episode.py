@@ -1,0 +1,537 @@
+"""The episode layer: observation, SCE reward, A_ROW tracking, recording, termination and infos.
+
+Written once, against lane-graph coordinates (:class:`~socialrow.envs.lane_graph.LaneFrame`:
+lane id across the road, ``s`` along the lane, the path of lanes ahead, the lane's priority),
+and used by every scenario and by both engines: ``HighwayParallelEnv`` feeds it one frame of
+highway-env's vehicles per step, the vectorized engine's ``WorldEpisode`` one frame of its
+arrays. Per step, :meth:`Episode.observe` runs the metrics layer on the frame — the A_ROW
+boxes and violation events (:class:`~socialrow.metrics.violations.ViolationTracker`), the rule
+verdict of each event where the road defines priorities (:mod:`socialrow.metrics.priority`),
+post-encroachment times where paths cross (:mod:`socialrow.metrics.pet`), THW and TTC to the
+leader along the path, the :class:`~socialrow.metrics.recorder.EpisodeRecorder` — and
+:meth:`Episode.outputs` turns it into the agents' observations (Table I), SCE rewards
+(eq. 9–13), terminations and ``infos``.
+
+Attribution (``ArowConfig.attribution``): ``geometric`` charges the vehicle that entered the
+other's box (the paper); ``priority`` charges the vehicle without priority: an entry by a
+vehicle that had priority into the box of one that had to yield is the yielding vehicle's
+*yield failure*, not the intruder's violation. ``auto`` is ``priority`` where the road defines
+priorities and ``geometric`` elsewhere; on a road without priorities both agree. Yield failures
+are counted (and reported) under either charge; r_d follows the chosen one.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from socialrow.envs.lane_graph import LaneFrame
+from socialrow.envs.observation import build_observations
+from socialrow.metrics.geometry import FloatArray, IntArray
+from socialrow.metrics.headway import (
+    _lane_leaders,
+    _path_leaders,
+    _time_headway,
+    _time_to_collision,
+)
+from socialrow.metrics.pet import MIN_CROSSING_ANGLE_RAD as _ANGLE
+from socialrow.metrics.pet import ConflictZones, PetTracker, zone_gaps
+from socialrow.metrics.priority import RULES, _crossing, owner_has_priority, priority_rules
+from socialrow.metrics.recorder import EpisodeMetrics, EpisodeRecorder
+from socialrow.metrics.rewards import comfort_reward, row_reward, safety_reward
+from socialrow.metrics.snapshot import Snapshot
+from socialrow.metrics.violations import StepViolations, ViolationTracker
+
+if TYPE_CHECKING:
+    from collections.abc import Callable
+
+    from socialrow.envs.config import EnvConfig
+
+    IntentionModel = Callable[[Snapshot], np.ndarray]
+
+TERM_NAMES = {"speed": "r_v", "comfort": "r_c", "safety": "r_s", "row": "r_d", "terminal": "r_t"}
+"""Info keys of the SCE reward terms (paper eq. 9–13)."""
+
+INFO_KEYS: tuple[str, ...] = (
+    "arow_box",
+    "arow_length_m",
+    "row_violations",
+    "row_violations_suffered",
+    "headway_intrusions",
+    "yield_failures",
+    "thw_s",
+    "ttc_s",
+    "pet_s",
+    "min_pet_s",
+    "leader_distance_m",
+    "leader_speed_mps",
+    "must_yield",
+    "lane_index",
+    "target_lane_index",
+    "lanes_count",
+    "lane_width_m",
+    "lane_straight",
+    "scenario_index",
+    "speed_mps",
+    "progress_m",
+    "crashed",
+    "offroad",
+    "arrived",
+    "r_v",
+    "r_c",
+    "r_s",
+    "r_d",
+    "r_t",
+)
+"""Keys of every ``infos[agent]``, all numeric (see :meth:`Episode.outputs`)."""
+
+
+@dataclass(frozen=True)
+class PriorityRecord:
+    """Who had priority in one event (started at ``start_s``): a violation, or a headway
+    intrusion between crossing paths."""
+
+    kind: str
+    """The event's geometric kind, ``"violation"`` or ``"headway_intrusion"``."""
+    owner_id: int
+    """Vehicle j whose A_ROW was entered."""
+    intruder_id: int
+    """Vehicle i that entered it (charged with a violation under geometric attribution)."""
+    start_s: float
+    """Time of the event's first step [s]."""
+    priority_id: int
+    """The vehicle that had priority."""
+    yield_failure_id: int
+    """The vehicle without priority (charged under priority attribution)."""
+    rule: str
+    """The rule that decided it (:data:`socialrow.metrics.priority.RULES`)."""
+
+
+@dataclass(frozen=True)
+class AgentStatus:
+    """What the engine knows of its live agents this step, ``(A,)`` arrays in agent order."""
+
+    crashed: np.ndarray
+    offroad: np.ndarray
+    arrived: np.ndarray
+    progress_m: FloatArray
+    """Distance along the route since reset [m] (the ego row's x)."""
+    lateral_m: FloatArray
+    """Lateral position across the road [m] (the ego row's y)."""
+    lane_index: IntArray
+    target_lane_index: IntArray
+    lanes_count: IntArray
+    lane_width_m: FloatArray
+    lane_straight: np.ndarray
+    speed_mps: FloatArray
+    must_yield: np.ndarray
+    """Whether the road's rules make the agent yield now (highway-env ``RegulatedRoad``)."""
+
+
+class Episode:
+    """Episode state of one world's agents (module docstring).
+
+    Args:
+        config: the env's configuration.
+        agent_names: ``vehicle_0 …``.
+        priorities: whether the road defines priorities (judge every event's rule).
+        zones: the conflict zones of the road's lanes (PET), or an empty set.
+        scenario_index: the scenario's index in ``SCENARIOS`` (an ``infos`` key).
+    """
+
+    def __init__(
+        self,
+        config: EnvConfig,
+        agent_names: list[str],
+        *,
+        priorities: bool = False,
+        zones: ConflictZones | None = None,
+        scenario_index: int = 0,
+    ) -> None:
+        self.config = config
+        self.possible_agents = list(agent_names)
+        self.priorities = bool(priorities)
+        self.zones = zones
+        self.scenario_index = int(scenario_index)
+        mode = config.arow.attribution
+        self.attribution = (
+            ("priority" if self.priorities else "geometric") if mode == "auto" else mode
+        )
+        self.intention: IntentionModel | None = None
+        self.agents: list[str] = []
+        self.episode_metrics: dict[str, EpisodeMetrics] = {}
+        self.priority_records: list[PriorityRecord] = []
+        self.last: dict[str, Any] = {}
+
+    # ------------------------------------------------------------------ lifecycle
+    def start(self, agent_ids: dict[str, int]) -> None:
+        """A new episode of the agents with these metrics ids (``possible_agents`` order)."""
+        cfg = self.config
+        self.agents = list(self.possible_agents)
+        self.agent_id = dict(agent_ids)
+        self.steps = 0
+        self.tracker = ViolationTracker(cfg.arow)
+        self.recorder = EpisodeRecorder(cfg.dt_s)
+        self.pet = PetTracker(self.zones.lanes.shape[0] if self.zones is not None else 0)
+        self._speed_weighted = np.zeros(len(self.possible_agents))
+        self._prev_accel = np.zeros(len(self.possible_agents))
+        self._prev_velocity: tuple[IntArray, FloatArray] = (np.zeros(0, np.int64), np.zeros((0, 2)))
+        self._prev_changing: dict[int, tuple[bool, int, tuple[str, str]]] = {}
+        self._charged: dict[tuple[int, int], int] = {}  # active (owner, intruder) -> charged
+        self._yield_failures: dict[int, int] = {}
+        self._exempt: dict[int, int] = {}  # violations not committed under priority charge
+        self.priority_records = []
+        self.episode_metrics = {}
+
+    def observe(
+        self,
+        t_s: float,
+        ids: IntArray,
+        frame: LaneFrame,
+        density_veh_km: float,
+        crashed: dict[int, bool],
+        offroad: dict[int, bool],
+    ) -> dict[str, Any]:
+        """Run the metrics layer on one frame of the road's vehicles (after a reset or step).
+
+        Args:
+            t_s: time since reset [s].
+            ids: ``(N,)`` metrics ids of the frame's vehicles.
+            frame: the vehicles in lane-graph coordinates.
+            density_veh_km: the live density ρ of eq. (7) [veh/km].
+            crashed: metrics id -> crashed, of the live agents.
+            offroad: metrics id -> off the road, of the live agents.
+
+        Returns:
+            The step's state (snapshot, kinematics, violations, boxes, THW, TTC, …).
+        """
+        cfg = self.config
+        n = ids.shape[0]
+        heading, speed, length = frame.heading, frame.speed, frame.length
+        snapshot = Snapshot.trusted(  # arrays built by the engine: float64/int64, finite
+            t_s,
+            ids=ids,
+            x=frame.x,
+            y=frame.y,
+            heading=heading,
+            speed=speed,
+            length=length,
+            width=frame.width,
+            lane=frame.lane,
+            s=frame.s,
+        )
+        position = np.stack([frame.x, frame.y], axis=1)
+        direction = np.stack([np.cos(heading), np.sin(heading)], axis=1)
+        velocity = speed[:, None] * direction
+        # Acceleration from the previous step's velocity of the same id (0 for new ids).
+        prev_ids, prev_velocity = self._prev_velocity
+        acceleration = np.zeros_like(velocity)
+        if prev_ids.size and n:
+            at = np.minimum(np.searchsorted(prev_ids, ids), prev_ids.size - 1)
+            seen = prev_ids[at] == ids
+            acceleration[seen] = (velocity[seen] - prev_velocity[at[seen]]) / cfg.dt_s
+        by_id = np.argsort(ids)
+        self._prev_velocity = (ids[by_id], velocity[by_id])
+        accel_long = np.einsum("ij,ij->i", acceleration, direction)
+
+        violations: StepViolations = self.tracker.update_snapshot(snapshot, density_veh_km)
+        if self.priorities:
+            violations = self._judge_priority(violations, ids, frame)
+        agent_ids = [self.agent_id[a] for a in self.agents]
+        if frame.path_codes.shape[1] == 1:
+            leader, gap = _lane_leaders(frame.path_codes[:, 0], frame.s, length)
+        else:
+            leader, gap = _path_leaders(
+                frame.path_codes, frame.path_offsets, frame.path_codes[:, 0], frame.s, length
+            )
+        self.recorder.update(
+            snapshot, violations, agent_ids, crashed=crashed, offroad=offroad, leaders=(leader, gap)
+        )
+        thw = _time_headway(gap, speed)
+        lead_speed = np.where(leader >= 0, speed[np.maximum(leader, 0)], 0.0)
+        ttc = np.where(leader >= 0, _time_to_collision(gap, speed, lead_speed), np.inf)
+        if self.zones is not None and self.zones.lanes.shape[0]:
+            self._update_pet(t_s, ids, frame)
+        self.last = {
+            "snapshot": snapshot,
+            "position": position,
+            "velocity": velocity,
+            "acceleration": acceleration,
+            "accel_long": accel_long,
+            "row_of": {int(vid): k for k, vid in enumerate(ids.tolist())},
+            "leader": leader,
+            "gap": gap,
+            "thw": thw,
+            "ttc": ttc,
+            "boxes": self.tracker.boxes,
+            "violations": violations,
+        }
+        return self.last
+
+    def counts(self, ids: IntArray) -> tuple[IntArray, IntArray, IntArray, IntArray]:
+        """Committed violations (under the episode's charge), suffered ones, headway
+        intrusions and yield failures so far of the vehicles ``ids``."""
+        committed, suffered, headway = self.tracker.count_arrays(ids)
+        if self.attribution == "priority" and self._exempt:
+            committed = committed - np.array([self._exempt.get(int(v), 0) for v in ids])
+        failures = np.array([self._yield_failures.get(int(v), 0) for v in ids], dtype=np.int64)
+        return committed, suffered, headway, failures
+
+    def reward_terms(
+        self, state: dict[str, Any], status: AgentStatus
+    ) -> tuple[dict[str, FloatArray], FloatArray]:
+        """The SCE terms (eq. 9–13) of the live agents, ``(A,)`` each, and their sum.
+
+        With the very operations of :class:`~socialrow.metrics.rewards.SpeedTerm` and
+        :func:`~socialrow.metrics.rewards.sce_reward`, for all agents at once.
+        """
+        w = self.config.reward
+        idx = self._agent_index()
+        rows = self._rows(state)
+        accel = state["accel_long"][rows]
+        r_v = self._speed_reward(state["snapshot"].speed[rows], idx)
+        r_c = comfort_reward(accel, self._prev_accel[idx], self.config.dt_s, w)
+        r_s = safety_reward(state["ttc"][rows], w)
+        r_d = self.row_rewards(state["violations"])
+        r_t = np.where(
+            status.crashed,
+            w.terminal * w.collision,
+            np.where(
+                status.offroad,
+                w.terminal * w.offroad,
+                np.where(status.arrived, w.terminal * w.arrived, 0.0),
+            ),
+        )
+        total = 0 + r_v + r_c + r_s + r_d + r_t  # sum(parts.values()), in sce_reward's order
+        self._prev_accel[idx] = accel
+        return {"r_v": r_v, "r_c": r_c, "r_s": r_s, "r_d": r_d, "r_t": r_t}, total
+
+    def outputs(
+        self, state: dict[str, Any], status: AgentStatus
+    ) -> tuple[
+        dict[str, np.ndarray],
+        dict[str, float],
+        dict[str, bool],
+        dict[str, bool],
+        dict[str, dict[str, Any]],
+    ]:
+        """Observations, rewards, terminations, truncations and infos of a step (the
+        PettingZoo ``step`` return), for the live agents of :meth:`observe`'s frame."""
+        self.steps += 1
+        terms, total = self.reward_terms(state, status)
+        done = status.crashed | status.offroad | status.arrived
+        infos = self.infos(state, status, terms)
+        rewards, terminations, truncations = {}, {}, {}
+        for i, agent in enumerate(self.agents):
+            rewards[agent] = float(total[i])
+            terminations[agent] = bool(done[i])
+            truncations[agent] = self.steps >= self.config.max_steps and not terminations[agent]
+        observations = self.observations(state, status)
+        return observations, rewards, terminations, truncations, infos
+
+    def infos(
+        self,
+        state: dict[str, Any],
+        status: AgentStatus,
+        terms: dict[str, FloatArray] | None = None,
+    ) -> dict[str, dict[str, Any]]:
+        """``infos`` of the live agents (keys :data:`INFO_KEYS`; zero reward terms when
+        ``terms`` is None, as after a reset)."""
+        rows = self._rows(state)
+        ids = np.array([self.agent_id[a] for a in self.agents], dtype=np.int64)
+        committed, suffered, headway, failures = self.counts(ids)
+        boxes = state["boxes"]
+        leader, gap = state["leader"], state["gap"]
+        length = state["snapshot"].length
+        speed = state["snapshot"].speed
+        out: dict[str, dict[str, Any]] = {}
+        for i, agent in enumerate(self.agents):
+            k, vid = rows[i], int(ids[i])
+            lead = int(leader[k])
+            out[agent] = {
+                "arow_box": boxes.corners[k].astype(np.float32),
+                "arow_length_m": float(boxes.length_m[k]),
+                "row_violations": int(committed[i]),
+                "row_violations_suffered": int(suffered[i]),
+                "headway_intrusions": int(headway[i]),
+                "yield_failures": int(failures[i]),
+                "thw_s": float(state["thw"][k]),
+                "ttc_s": float(state["ttc"][k]),
+                "pet_s": _inf_if_none(self.pet.last_pet(vid)),
+                "min_pet_s": float(self.pet.min_pet(vid)),
+                "leader_distance_m": (
+                    float(gap[k] + 0.5 * (length[k] + length[lead])) if lead >= 0 else np.inf
+                ),
+                "leader_speed_mps": float(speed[lead]) if lead >= 0 else 0.0,
+                "must_yield": bool(status.must_yield[i]),
+                "lane_index": int(status.lane_index[i]),
+                "target_lane_index": int(status.target_lane_index[i]),
+                "lanes_count": int(status.lanes_count[i]),
+                "lane_width_m": float(status.lane_width_m[i]),
+                "lane_straight": bool(status.lane_straight[i]),
+                "scenario_index": self.scenario_index,
+                "speed_mps": float(status.speed_mps[i]),
+                "progress_m": float(status.progress_m[i]),
+                "crashed": bool(status.crashed[i]),
+                "offroad": bool(status.offroad[i]),
+                "arrived": bool(status.arrived[i]),
+                **{
+                    key: float(terms[key][i]) if terms is not None else 0.0
+                    for key in ("r_v", "r_c", "r_s", "r_d", "r_t")
+                },
+            }
+        return out
+
+    def observations(self, state: dict[str, Any], status: AgentStatus) -> dict[str, np.ndarray]:
+        """The Table I observation of every live agent."""
+        cfg = self.config
+        intention = self.intention(state["snapshot"]) if self.intention is not None else None
+        obs = build_observations(
+            self._rows(state),
+            state["position"],
+            state["velocity"],
+            state["acceleration"],
+            status.progress_m,
+            intention,
+            cfg.observed_vehicles,
+            cfg.observation_range_m,
+            ego_lateral_m=None if self.scenario_index == 0 else status.lateral_m,
+        )
+        return {a: obs[i] for i, a in enumerate(self.agents)}
+
+    def finish(self, arrived: dict[str, bool]) -> list[str]:
+        """Close the episodes of the agents in ``arrived`` (agent -> whether it arrived):
+        their :class:`EpisodeMetrics` go to :attr:`episode_metrics`; they leave
+        :attr:`agents`. Returns the finished agents."""
+        if not arrived:
+            return []
+        metrics = self.recorder.finish(arrived={self.agent_id[a]: v for a, v in arrived.items()})
+        for agent in arrived:
+            vid = self.agent_id[agent]
+            m = metrics[vid]
+            exempt = self._exempt.get(vid, 0) if self.attribution == "priority" else 0
+            self.episode_metrics[agent] = dataclasses.replace(
+                m,
+                row_violations=m.row_violations - exempt,
+                yield_failures=self._yield_failures.get(vid, 0),
+                min_pet_s=float(self.pet.min_pet(vid)),
+            )
+        self.agents = [a for a in self.agents if a not in arrived]
+        return list(arrived)
+
+    def row_rewards(self, violations: StepViolations) -> FloatArray:
+        """r_d (eq. 12) of every live agent from this step's violations (episode's charge)."""
+        w = self.config.reward
+        r_d = np.zeros(len(self.agents))
+        if len(violations):
+            for i, agent in enumerate(self.agents):
+                mask = violations.responsible_mask(self.agent_id[agent])
+                r_d[i] = row_reward(violations.delta_area_m2[mask], violations.age_s[mask], w)
+        return r_d
+
+    # ------------------------------------------------------------------ internals
+    def _agent_index(self) -> IntArray:
+        return np.array([self.possible_agents.index(a) for a in self.agents], dtype=np.int64)
+
+    def _rows(self, state: dict[str, Any]) -> IntArray:
+        row_of = state["row_of"]
+        return np.array([row_of[self.agent_id[a]] for a in self.agents], dtype=np.int64)
+
+    def _speed_reward(self, speed: FloatArray, idx: IntArray) -> FloatArray:
+        """``SpeedTerm.update`` (eq. 9) of the live agents (all started at step 0): the
+        time-weighted mean of |v − v_ref|."""
+        w = self.config.reward
+        dev = np.abs(speed - w.v_ref_mps)
+        k = self.steps - 1
+        if k == 0:
+            out: FloatArray = -w.speed * dev
+            self._speed_weighted[idx] = 0.0
+        else:
+            self._speed_weighted[idx] = self._speed_weighted[idx] + k * dev
+            out = -w.speed * self._speed_weighted[idx] / (k * (k + 1) / 2.0)
+        return out
+
+    def _judge_priority(
+        self, step: StepViolations, ids: IntArray, frame: LaneFrame
+    ) -> StepViolations:
+        """Judge who had priority in each started violation (and headway intrusion between
+        crossing paths); count yield failures; under the priority charge re-charge the step's
+        rows of those events (for r_d)."""
+        heading = frame.heading
+        # changing at the previous step, or a lane change completed since, counts too
+        changing = frame.changing.copy()
+        for k, vid in enumerate(ids.tolist()):
+            prev = self._prev_changing.get(vid)
+            if prev is not None and (
+                prev[0] or (prev[2] == frame.road[k] and prev[1] != frame.lane[k])
+            ):
+                changing[k] = True
+        self._prev_changing = {
+            vid: (bool(frame.changing[k]), int(frame.lane[k]), frame.road[k])
+            for k, vid in enumerate(ids.tolist())
+        }
+        for ev in step.ended:
+            self._charged.pop((ev.owner_id, ev.intruder_id), None)
+        row_of = {vid: k for k, vid in enumerate(ids.tolist())}
+        started = [
+            ev
+            for ev in step.started
+            if ev.kind == "violation"
+            or bool(
+                _crossing(
+                    heading[[row_of[ev.owner_id]]], heading[[row_of[ev.intruder_id]]], _ANGLE
+                )[0]
+            )
+        ]
+        if started:
+            j = np.array([row_of[ev.owner_id] for ev in started], dtype=np.int64)
+            i = np.array([row_of[ev.intruder_id] for ev in started], dtype=np.int64)
+            args = (
+                frame.priority[j], frame.priority[i], changing[j], changing[i], heading[j],
+                heading[i],
+            )  # fmt: skip
+            owner_first = owner_has_priority(*args)
+            rules = priority_rules(*args)
+            for ev, first, rule in zip(started, owner_first.tolist(), rules.tolist(), strict=True):
+                holder, charged = (
+                    (ev.owner_id, ev.intruder_id) if first else (ev.intruder_id, ev.owner_id)
+                )
+                self.priority_records.append(
+                    PriorityRecord(
+                        ev.kind, ev.owner_id, ev.intruder_id, ev.start_s, holder, charged,
+                        RULES[rule],
+                    )
+                )  # fmt: skip
+                if ev.kind == "headway_intrusion" or charged == ev.owner_id:
+                    self._yield_failures[charged] = self._yield_failures.get(charged, 0) + 1
+                if ev.kind == "violation" and charged == ev.owner_id:
+                    self._exempt[ev.intruder_id] = self._exempt.get(ev.intruder_id, 0) + 1
+                self._charged[(ev.owner_id, ev.intruder_id)] = charged
+        if self.attribution == "geometric" or len(step) == 0:
+            return step
+        responsible = step.responsible_id.copy()
+        for r in range(len(step)):
+            key = (int(step.owner_id[r]), int(step.intruder_id[r]))
+            responsible[r] = self._charged.get(key, int(responsible[r]))
+        return dataclasses.replace(step, responsible_id=responsible)
+
+    def _update_pet(self, t_s: float, ids: IntArray, frame: LaneFrame) -> None:
+        """Feed the PET tracker: zone gaps and which zone lane each vehicle's path takes."""
+        zones = self.zones
+        assert zones is not None
+        entry, exit_ = zone_gaps(frame.x, frame.y, frame.heading, frame.length, zones.corners)
+        codes = frame.path_codes
+        on_a = (codes[:, :, None] == zones.lanes[None, None, :, 0]).any(axis=1)
+        on_b = (codes[:, :, None] == zones.lanes[None, None, :, 1]).any(axis=1)
+        side = np.where(on_a, 0, np.where(on_b, 1, -1))
+        self.pet.update(t_s, ids, entry, exit_, side)
+
+
+def _inf_if_none(value: float | None) -> float:
+    return float("inf") if value is None else float(value)
+
+
+__all__ = ["INFO_KEYS", "TERM_NAMES", "AgentStatus", "Episode", "PriorityRecord"]
