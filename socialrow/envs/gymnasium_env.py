@@ -35,7 +35,7 @@ import numpy as np
 from gymnasium import spaces
 
 from socialrow.agents.base import Action, make_action
-from socialrow.envs.config import SCENARIOS
+from socialrow.envs.scenarios import SCENARIOS
 from socialrow.envs.vehicles import ACCELERATION_BOUND_MPS2, STEERING_BOUND_RAD
 
 ACTION_KINDS: tuple[str, ...] = ("hierarchical", "flat")
