@@ -159,8 +159,18 @@ def road_from_info(info: Mapping[str, Any], features: Features) -> RoadGeometry:
     accepted it for a network with ``features`` inputs trained on :data:`TRAINED_ROAD`.
 
     Raises:
-        RoadMismatchError: the network cannot drive that road.
+        RoadMismatchError: the network cannot drive that road (another lane count for
+            ``table1`` inputs, or a scenario other than ``highway``).
     """
+    scenario = int(info.get("scenario_index", 0))
+    if scenario > 0:
+        from socialrow.envs.scenarios import SCENARIOS
+
+        raise RoadMismatchError(
+            f"this network was trained on the highway scenario and cannot drive "
+            f"{SCENARIOS[scenario]!r}: its inputs take x along one straight road and y across "
+            "it, which curved and crossing roads do not have"
+        )
     road = RoadGeometry.from_info(info)
     check_road(features, road)
     return road

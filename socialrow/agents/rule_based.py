@@ -10,6 +10,15 @@ highway-env's vehicle objects because an agent sees the world only through its o
 * ``idm`` — polite (MOBIL politeness 0.5): weighs the braking it imposes on others.
 * ``aggressive`` — short headway (T = 0.6 s, d₀ = 7 m), politeness 0, accepts any gain and
   any braking it imposes, decides every 0.5 s: it cuts in.
+
+On the conflict scenarios (``info["scenario_index"] > 0``: merge, intersection, roundabout,
+town) the road is not one straight frame, so both follow the leader along their route
+(``info["leader_distance_m"]``, ``info["leader_speed_mps"]``: the env's lane-graph leader,
+across lane boundaries) instead of the observation's rows, consider MOBIL lane changes only on
+straight lanes, and steer along their route as highway-env's ``ControlledVehicle`` does. ``idm``
+yields as highway-env's ``RegulatedRoad`` makes its vehicles yield: while the road's rules make
+it yield (``info["must_yield"]``: a conflicting vehicle with priority within 3 s) its desired
+speed is 0, so it brakes to a stop before the conflict. ``aggressive`` does not yield.
 """
 
 from __future__ import annotations
@@ -60,6 +69,8 @@ class IDMAgent:
     """IDM longitudinal control plus MOBIL lane changes (polite by default)."""
 
     default_parameters = IDMParameters()
+    yields = True
+    """Whether it yields where the road's rules say so (``info["must_yield"]``)."""
 
     def __init__(
         self,
@@ -102,6 +113,8 @@ class IDMAgent:
         return float(acc)
 
     def act(self, observation: np.ndarray, info: dict[str, Any]) -> Action:
+        if int(info.get("scenario_index", 0)) > 0:
+            return self._act_on_route(np.asarray(observation, dtype=np.float64), info)
         p = self.params
         obs = np.asarray(observation, dtype=np.float64)
         ego_y, ego_v = obs[0, 2], obs[0, 3]
@@ -148,6 +161,31 @@ class IDMAgent:
                     accel, self._idm(ego_v, self.desired_speed_mps, dx[t_front], vx[t_front])
                 )
         return make_action(maneuver, 0.0, float(np.clip(accel, -5.0, 5.0)))
+
+    def _act_on_route(self, obs: np.ndarray, info: dict[str, Any]) -> Action:
+        """The conflict scenarios' driving (module docstring): IDM behind the route's leader,
+        a stop while yielding, MOBIL on straight lanes only."""
+        ego_v = float(info.get("speed_mps", obs[0, 3] if obs.size else 0.0))
+        distance = float(info.get("leader_distance_m", np.inf))
+        leader = np.isfinite(distance)
+        desired = 0.0 if (self.yields and bool(info.get("must_yield", False))) else None
+        accel = self._idm(
+            ego_v,
+            self.desired_speed_mps if desired is None else 1e-3,
+            distance if leader else None,
+            float(info.get("leader_speed_mps", 0.0)) if leader else None,
+        )
+        if bool(info.get("lane_straight", False)) and int(info.get("lanes_count", 1)) > 1:
+            lane_action = self._highway_maneuver(obs, info)
+        else:
+            lane_action = 1
+        return make_action(lane_action, 0.0, float(np.clip(accel, -5.0, 5.0)))
+
+    def _highway_maneuver(self, obs: np.ndarray, info: dict[str, Any]) -> int:
+        """The maneuver the straight-road logic of :meth:`act` would pick (MOBIL)."""
+        highway_info = {**info, "scenario_index": 0}
+        action = self.act(obs, highway_info)
+        return int(np.asarray(action["maneuver"]).reshape(()))
 
     def _mobil(
         self,
@@ -209,7 +247,10 @@ class IDMAgent:
 
 
 class AggressiveAgent(IDMAgent):
-    """Short headway, MOBIL politeness 0, no safety criterion: cuts in and tailgates."""
+    """Short headway, MOBIL politeness 0, no safety criterion: cuts in and tailgates; does not
+    yield at conflicts."""
+
+    yields = False
 
     default_parameters = IDMParameters(
         distance_wanted_m=7.0,

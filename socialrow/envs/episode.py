@@ -16,8 +16,15 @@ Attribution (``ArowConfig.attribution``): ``geometric`` charges the vehicle that
 other's box (the paper); ``priority`` charges the vehicle without priority: an entry by a
 vehicle that had priority into the box of one that had to yield is the yielding vehicle's
 *yield failure*, not the intruder's violation. ``auto`` is ``priority`` where the road defines
-priorities and ``geometric`` elsewhere; on a road without priorities both agree. Yield failures
-are counted (and reported) under either charge; r_d follows the chosen one.
+priorities and ``geometric`` elsewhere; on a road without priorities both agree.
+
+Where the road has priorities every violation event (and every headway intrusion between
+crossing paths) is judged: its rule (:data:`socialrow.metrics.priority.RULES`) and who had
+priority are kept in :attr:`RoadMetrics.priority_records`, and the vehicle without priority
+gets a **yield failure** — an intruder that entered without priority (it also committed the
+violation) or an owner that had to yield and was entered by the vehicle with priority (it
+approached too fast; under the priority charge the entrant committed nothing). Yield failures
+are counted under either charge; ``row_violations`` and r_d follow the chosen one.
 """
 
 from __future__ import annotations
@@ -30,6 +37,7 @@ import numpy as np
 
 from socialrow.envs.lane_graph import LaneFrame
 from socialrow.envs.observation import build_observations
+from socialrow.metrics.arow import ArowConfig
 from socialrow.metrics.geometry import FloatArray, IntArray
 from socialrow.metrics.headway import (
     _lane_leaders,
@@ -41,7 +49,7 @@ from socialrow.metrics.pet import MIN_CROSSING_ANGLE_RAD as _ANGLE
 from socialrow.metrics.pet import ConflictZones, PetTracker, zone_gaps
 from socialrow.metrics.priority import RULES, _crossing, owner_has_priority, priority_rules
 from socialrow.metrics.recorder import EpisodeMetrics, EpisodeRecorder
-from socialrow.metrics.rewards import comfort_reward, row_reward, safety_reward
+from socialrow.metrics.rewards import RewardWeights, comfort_reward, row_reward, safety_reward
 from socialrow.metrics.snapshot import Snapshot
 from socialrow.metrics.violations import StepViolations, ViolationTracker
 
@@ -131,6 +139,232 @@ class AgentStatus:
     """Whether the road's rules make the agent yield now (highway-env ``RegulatedRoad``)."""
 
 
+class RoadMetrics:
+    """The metrics layer on lane-graph frames, for every vehicle on the road (module docstring).
+
+    Shared by :class:`Episode` (socialrow's envs) and :class:`socialrow.wrappers.RowCompliance`
+    (highway-env's own envs): A_ROW boxes and violation events, the rule verdict of each event
+    where the road has priorities, yield failures, PET where paths cross, leaders along the
+    path, and the :class:`EpisodeRecorder` of the tracked vehicles.
+
+    Args:
+        arow: how A_ROW boxes are built.
+        dt_s: the step [s].
+        priorities: whether to judge every event's priority (:mod:`socialrow.metrics.priority`).
+        zones: the conflict zones of the road's lanes (PET); ``None`` or empty for none.
+        attribution: ``"geometric"`` or ``"priority"`` (module docstring).
+    """
+
+    def __init__(
+        self,
+        arow: ArowConfig,
+        dt_s: float,
+        *,
+        priorities: bool,
+        zones: ConflictZones | None,
+        attribution: str,
+    ) -> None:
+        if attribution not in ("geometric", "priority"):
+            raise ValueError(f"attribution must be 'geometric' or 'priority', got {attribution!r}")
+        self.arow = arow
+        self.dt_s = float(dt_s)
+        self.priorities = bool(priorities)
+        self.zones = zones if zones is not None and zones.lanes.shape[0] else None
+        self.attribution = attribution
+        self.start()
+
+    def start(self) -> None:
+        """Forget everything: a new episode."""
+        self.tracker = ViolationTracker(self.arow)
+        self.recorder = EpisodeRecorder(self.dt_s)
+        self.pet = PetTracker(self.zones.lanes.shape[0] if self.zones is not None else 0)
+        self.priority_records: list[PriorityRecord] = []
+        """Who had priority in each judged event, in start order."""
+        self._prev_changing: dict[int, tuple[bool, int, tuple[str, str]]] = {}
+        self._charged: dict[tuple[int, int], int] = {}  # active (owner, intruder) -> charged
+        self._yield_failures: dict[int, int] = {}
+        self._exempt: dict[int, int] = {}  # violations not committed under priority charge
+        self._lane_keys: dict[int, tuple[tuple[str, str], int, int]] = {}
+
+    def observe(
+        self,
+        snapshot: Snapshot,
+        frame: LaneFrame,
+        density_veh_km: float | FloatArray,
+        tracked: list[int],
+        crashed: dict[int, bool],
+        offroad: dict[int, bool],
+    ) -> dict[str, Any]:
+        """One step: the tracker, the priority verdicts, the leaders, the recorder and PET.
+
+        Args:
+            snapshot: the frame's vehicles as a :class:`Snapshot` (ids, time).
+            frame: the same vehicles in lane-graph coordinates.
+            density_veh_km: ρ of eq. (7) [veh/km], one value or one per vehicle.
+            tracked: metrics ids whose episode is recorded.
+            crashed: metrics id -> crashed (tracked vehicles).
+            offroad: metrics id -> off the road (tracked vehicles).
+
+        Returns:
+            ``violations`` (this step's, under the chosen charge), ``boxes``, ``leader``,
+            ``gap`` (bumper gap along the path [m]), ``thw`` and ``ttc`` [s], all in frame order.
+        """
+        ids, speed, length = snapshot.ids, frame.speed, frame.length
+        violations: StepViolations = self.tracker.update_snapshot(snapshot, density_veh_km)
+        if self.priorities:
+            violations = self._judge_priority(violations, ids, frame)
+        recorded = snapshot
+        if frame.path_codes.shape[1] == 1:
+            leader, gap = _lane_leaders(frame.path_codes[:, 0], frame.s, length)
+        else:
+            leader, gap = _path_leaders(
+                frame.path_codes, frame.path_offsets, frame.path_codes[:, 0], frame.s, length
+            )
+            # a lane graph: only moves between lanes of one road are lane changes
+            recorded = dataclasses.replace(snapshot, lane=self._lane_change_keys(ids, frame))
+        self.recorder.update(
+            recorded, violations, tracked, crashed=crashed, offroad=offroad, leaders=(leader, gap)
+        )
+        thw = _time_headway(gap, speed)
+        lead_speed = np.where(leader >= 0, speed[np.maximum(leader, 0)], 0.0)
+        ttc = np.where(leader >= 0, _time_to_collision(gap, speed, lead_speed), np.inf)
+        if self.zones is not None:
+            self._update_pet(snapshot.t_s, ids, frame)
+        return {
+            "violations": violations,
+            "boxes": self.tracker.boxes,
+            "leader": leader,
+            "gap": gap,
+            "thw": thw,
+            "ttc": ttc,
+        }
+
+    def counts(self, ids: IntArray) -> tuple[IntArray, IntArray, IntArray, IntArray]:
+        """Committed violations (under the chosen charge), suffered ones, headway intrusions
+        and yield failures so far of the vehicles ``ids``."""
+        committed, suffered, headway = self.tracker.count_arrays(ids)
+        if self.attribution == "priority" and self._exempt:
+            committed = committed - np.array([self._exempt.get(int(v), 0) for v in ids])
+        failures = np.array([self._yield_failures.get(int(v), 0) for v in ids], dtype=np.int64)
+        return committed, suffered, headway, failures
+
+    def finish(self, arrived: dict[int, bool]) -> dict[int, EpisodeMetrics]:
+        """The :class:`EpisodeMetrics` of the vehicles in ``arrived`` (id -> arrived), with
+        their yield failures, minimum PET and (priority charge) committed violations."""
+        metrics = self.recorder.finish(arrived=arrived)
+        out = {}
+        for vid in arrived:
+            m = metrics[vid]
+            exempt = self._exempt.get(vid, 0) if self.attribution == "priority" else 0
+            out[vid] = dataclasses.replace(
+                m,
+                row_violations=m.row_violations - exempt,
+                yield_failures=self._yield_failures.get(vid, 0),
+                min_pet_s=float(self.pet.min_pet(vid)),
+            )
+        return out
+
+    def row_rewards(
+        self, violations: StepViolations, ids: list[int], w: RewardWeights
+    ) -> FloatArray:
+        """r_d (eq. 12) of the vehicles ``ids`` from this step's violations."""
+        r_d = np.zeros(len(ids))
+        if len(violations):
+            for i, vid in enumerate(ids):
+                mask = violations.responsible_mask(vid)
+                r_d[i] = row_reward(violations.delta_area_m2[mask], violations.age_s[mask], w)
+        return r_d
+
+    def _lane_change_keys(self, ids: IntArray, frame: LaneFrame) -> IntArray:
+        """Per vehicle, the number of lane changes so far — a move to another lane id on the
+        same road ``(from, to)``; following the route onto the next road (a turn, a ramp
+        joining, entering a roundabout) is none — as the recorder's lane ids, so that it
+        counts exactly those moves."""
+        keys = np.empty(ids.shape[0], dtype=np.int64)
+        seen = self._lane_keys
+        for k, vid in enumerate(ids.tolist()):
+            road, lane = frame.road[k], int(frame.lane[k])
+            prev = seen.get(vid)
+            key = 0 if prev is None else prev[2] + (prev[0] == road and prev[1] != lane)
+            seen[vid] = (road, lane, key)
+            keys[k] = key
+        return keys
+
+    def _judge_priority(
+        self, step: StepViolations, ids: IntArray, frame: LaneFrame
+    ) -> StepViolations:
+        """Judge who had priority in each started violation (and headway intrusion between
+        crossing paths); count yield failures; under the priority charge re-charge the step's
+        rows of those events (for r_d)."""
+        heading = frame.heading
+        # changing at the previous step, or a lane change completed since, counts too
+        changing = frame.changing.copy()
+        for k, vid in enumerate(ids.tolist()):
+            prev = self._prev_changing.get(vid)
+            if prev is not None and (
+                prev[0] or (prev[2] == frame.road[k] and prev[1] != frame.lane[k])
+            ):
+                changing[k] = True
+        self._prev_changing = {
+            vid: (bool(frame.changing[k]), int(frame.lane[k]), frame.road[k])
+            for k, vid in enumerate(ids.tolist())
+        }
+        for ev in step.ended:
+            self._charged.pop((ev.owner_id, ev.intruder_id), None)
+        row_of = {vid: k for k, vid in enumerate(ids.tolist())}
+        started = [
+            ev
+            for ev in step.started
+            if ev.kind == "violation"
+            or bool(
+                _crossing(
+                    heading[[row_of[ev.owner_id]]], heading[[row_of[ev.intruder_id]]], _ANGLE
+                )[0]
+            )
+        ]
+        if started:
+            j = np.array([row_of[ev.owner_id] for ev in started], dtype=np.int64)
+            i = np.array([row_of[ev.intruder_id] for ev in started], dtype=np.int64)
+            args = (
+                frame.priority[j], frame.priority[i], changing[j], changing[i], heading[j],
+                heading[i],
+            )  # fmt: skip
+            owner_first = owner_has_priority(*args)
+            rules = priority_rules(*args)
+            for ev, first, rule in zip(started, owner_first.tolist(), rules.tolist(), strict=True):
+                holder, charged = (
+                    (ev.owner_id, ev.intruder_id) if first else (ev.intruder_id, ev.owner_id)
+                )
+                self.priority_records.append(
+                    PriorityRecord(
+                        ev.kind, ev.owner_id, ev.intruder_id, ev.start_s, holder, charged,
+                        RULES[rule],
+                    )
+                )  # fmt: skip
+                self._yield_failures[charged] = self._yield_failures.get(charged, 0) + 1
+                if ev.kind == "violation" and charged == ev.owner_id:
+                    self._exempt[ev.intruder_id] = self._exempt.get(ev.intruder_id, 0) + 1
+                self._charged[(ev.owner_id, ev.intruder_id)] = charged
+        if self.attribution == "geometric" or len(step) == 0:
+            return step
+        responsible = step.responsible_id.copy()
+        for r in range(len(step)):
+            key = (int(step.owner_id[r]), int(step.intruder_id[r]))
+            responsible[r] = self._charged.get(key, int(responsible[r]))
+        return dataclasses.replace(step, responsible_id=responsible)
+
+    def _update_pet(self, t_s: float, ids: IntArray, frame: LaneFrame) -> None:
+        """Feed the PET tracker: zone gaps and which zone lane each vehicle's path takes."""
+        zones = self.zones
+        assert zones is not None
+        entry, exit_ = zone_gaps(frame.x, frame.y, frame.heading, frame.length, zones.corners)
+        codes = frame.path_codes
+        on_a = (codes[:, :, None] == zones.lanes[None, None, :, 0]).any(axis=1)
+        on_b = (codes[:, :, None] == zones.lanes[None, None, :, 1]).any(axis=1)
+        side = np.where(on_a, 0, np.where(on_b, 1, -1))
+        self.pet.update(t_s, ids, entry, exit_, side)
+
+
 class Episode:
     """Episode state of one world's agents (module docstring).
 
@@ -163,27 +397,45 @@ class Episode:
         self.intention: IntentionModel | None = None
         self.agents: list[str] = []
         self.episode_metrics: dict[str, EpisodeMetrics] = {}
-        self.priority_records: list[PriorityRecord] = []
         self.last: dict[str, Any] = {}
+        self.metrics = RoadMetrics(
+            config.arow,
+            config.dt_s,
+            priorities=self.priorities,
+            zones=zones,
+            attribution=self.attribution,
+        )
+
+    @property
+    def tracker(self) -> ViolationTracker:
+        """The episode's violation tracker (every vehicle's events, NPCs included)."""
+        return self.metrics.tracker
+
+    @property
+    def recorder(self) -> EpisodeRecorder:
+        """The episode's recorder."""
+        return self.metrics.recorder
+
+    @property
+    def pet(self) -> PetTracker:
+        """The episode's PET tracker."""
+        return self.metrics.pet
+
+    @property
+    def priority_records(self) -> list[PriorityRecord]:
+        """Who had priority in each judged event of the episode, in start order."""
+        return self.metrics.priority_records
 
     # ------------------------------------------------------------------ lifecycle
     def start(self, agent_ids: dict[str, int]) -> None:
         """A new episode of the agents with these metrics ids (``possible_agents`` order)."""
-        cfg = self.config
         self.agents = list(self.possible_agents)
         self.agent_id = dict(agent_ids)
         self.steps = 0
-        self.tracker = ViolationTracker(cfg.arow)
-        self.recorder = EpisodeRecorder(cfg.dt_s)
-        self.pet = PetTracker(self.zones.lanes.shape[0] if self.zones is not None else 0)
+        self.metrics.start()
         self._speed_weighted = np.zeros(len(self.possible_agents))
         self._prev_accel = np.zeros(len(self.possible_agents))
         self._prev_velocity: tuple[IntArray, FloatArray] = (np.zeros(0, np.int64), np.zeros((0, 2)))
-        self._prev_changing: dict[int, tuple[bool, int, tuple[str, str]]] = {}
-        self._charged: dict[tuple[int, int], int] = {}  # active (owner, intruder) -> charged
-        self._yield_failures: dict[int, int] = {}
-        self._exempt: dict[int, int] = {}  # violations not committed under priority charge
-        self.priority_records = []
         self.episode_metrics = {}
 
     def observe(
@@ -210,7 +462,7 @@ class Episode:
         """
         cfg = self.config
         n = ids.shape[0]
-        heading, speed, length = frame.heading, frame.speed, frame.length
+        heading, speed = frame.heading, frame.speed
         snapshot = Snapshot.trusted(  # arrays built by the engine: float64/int64, finite
             t_s,
             ids=ids,
@@ -218,7 +470,7 @@ class Episode:
             y=frame.y,
             heading=heading,
             speed=speed,
-            length=length,
+            length=frame.length,
             width=frame.width,
             lane=frame.lane,
             s=frame.s,
@@ -236,25 +488,8 @@ class Episode:
         by_id = np.argsort(ids)
         self._prev_velocity = (ids[by_id], velocity[by_id])
         accel_long = np.einsum("ij,ij->i", acceleration, direction)
-
-        violations: StepViolations = self.tracker.update_snapshot(snapshot, density_veh_km)
-        if self.priorities:
-            violations = self._judge_priority(violations, ids, frame)
-        agent_ids = [self.agent_id[a] for a in self.agents]
-        if frame.path_codes.shape[1] == 1:
-            leader, gap = _lane_leaders(frame.path_codes[:, 0], frame.s, length)
-        else:
-            leader, gap = _path_leaders(
-                frame.path_codes, frame.path_offsets, frame.path_codes[:, 0], frame.s, length
-            )
-        self.recorder.update(
-            snapshot, violations, agent_ids, crashed=crashed, offroad=offroad, leaders=(leader, gap)
-        )
-        thw = _time_headway(gap, speed)
-        lead_speed = np.where(leader >= 0, speed[np.maximum(leader, 0)], 0.0)
-        ttc = np.where(leader >= 0, _time_to_collision(gap, speed, lead_speed), np.inf)
-        if self.zones is not None and self.zones.lanes.shape[0]:
-            self._update_pet(t_s, ids, frame)
+        tracked = [self.agent_id[a] for a in self.agents]
+        metrics = self.metrics.observe(snapshot, frame, density_veh_km, tracked, crashed, offroad)
         self.last = {
             "snapshot": snapshot,
             "position": position,
@@ -262,23 +497,14 @@ class Episode:
             "acceleration": acceleration,
             "accel_long": accel_long,
             "row_of": {int(vid): k for k, vid in enumerate(ids.tolist())},
-            "leader": leader,
-            "gap": gap,
-            "thw": thw,
-            "ttc": ttc,
-            "boxes": self.tracker.boxes,
-            "violations": violations,
+            **metrics,
         }
         return self.last
 
     def counts(self, ids: IntArray) -> tuple[IntArray, IntArray, IntArray, IntArray]:
         """Committed violations (under the episode's charge), suffered ones, headway
         intrusions and yield failures so far of the vehicles ``ids``."""
-        committed, suffered, headway = self.tracker.count_arrays(ids)
-        if self.attribution == "priority" and self._exempt:
-            committed = committed - np.array([self._exempt.get(int(v), 0) for v in ids])
-        failures = np.array([self._yield_failures.get(int(v), 0) for v in ids], dtype=np.int64)
-        return committed, suffered, headway, failures
+        return self.metrics.counts(ids)
 
     def reward_terms(
         self, state: dict[str, Any], status: AgentStatus
@@ -408,29 +634,16 @@ class Episode:
         :attr:`agents`. Returns the finished agents."""
         if not arrived:
             return []
-        metrics = self.recorder.finish(arrived={self.agent_id[a]: v for a, v in arrived.items()})
+        metrics = self.metrics.finish({self.agent_id[a]: v for a, v in arrived.items()})
         for agent in arrived:
-            vid = self.agent_id[agent]
-            m = metrics[vid]
-            exempt = self._exempt.get(vid, 0) if self.attribution == "priority" else 0
-            self.episode_metrics[agent] = dataclasses.replace(
-                m,
-                row_violations=m.row_violations - exempt,
-                yield_failures=self._yield_failures.get(vid, 0),
-                min_pet_s=float(self.pet.min_pet(vid)),
-            )
+            self.episode_metrics[agent] = metrics[self.agent_id[agent]]
         self.agents = [a for a in self.agents if a not in arrived]
         return list(arrived)
 
     def row_rewards(self, violations: StepViolations) -> FloatArray:
         """r_d (eq. 12) of every live agent from this step's violations (episode's charge)."""
-        w = self.config.reward
-        r_d = np.zeros(len(self.agents))
-        if len(violations):
-            for i, agent in enumerate(self.agents):
-                mask = violations.responsible_mask(self.agent_id[agent])
-                r_d[i] = row_reward(violations.delta_area_m2[mask], violations.age_s[mask], w)
-        return r_d
+        ids = [self.agent_id[a] for a in self.agents]
+        return self.metrics.row_rewards(violations, ids, self.config.reward)
 
     # ------------------------------------------------------------------ internals
     def _agent_index(self) -> IntArray:
@@ -453,81 +666,6 @@ class Episode:
             self._speed_weighted[idx] = self._speed_weighted[idx] + k * dev
             out = -w.speed * self._speed_weighted[idx] / (k * (k + 1) / 2.0)
         return out
-
-    def _judge_priority(
-        self, step: StepViolations, ids: IntArray, frame: LaneFrame
-    ) -> StepViolations:
-        """Judge who had priority in each started violation (and headway intrusion between
-        crossing paths); count yield failures; under the priority charge re-charge the step's
-        rows of those events (for r_d)."""
-        heading = frame.heading
-        # changing at the previous step, or a lane change completed since, counts too
-        changing = frame.changing.copy()
-        for k, vid in enumerate(ids.tolist()):
-            prev = self._prev_changing.get(vid)
-            if prev is not None and (
-                prev[0] or (prev[2] == frame.road[k] and prev[1] != frame.lane[k])
-            ):
-                changing[k] = True
-        self._prev_changing = {
-            vid: (bool(frame.changing[k]), int(frame.lane[k]), frame.road[k])
-            for k, vid in enumerate(ids.tolist())
-        }
-        for ev in step.ended:
-            self._charged.pop((ev.owner_id, ev.intruder_id), None)
-        row_of = {vid: k for k, vid in enumerate(ids.tolist())}
-        started = [
-            ev
-            for ev in step.started
-            if ev.kind == "violation"
-            or bool(
-                _crossing(
-                    heading[[row_of[ev.owner_id]]], heading[[row_of[ev.intruder_id]]], _ANGLE
-                )[0]
-            )
-        ]
-        if started:
-            j = np.array([row_of[ev.owner_id] for ev in started], dtype=np.int64)
-            i = np.array([row_of[ev.intruder_id] for ev in started], dtype=np.int64)
-            args = (
-                frame.priority[j], frame.priority[i], changing[j], changing[i], heading[j],
-                heading[i],
-            )  # fmt: skip
-            owner_first = owner_has_priority(*args)
-            rules = priority_rules(*args)
-            for ev, first, rule in zip(started, owner_first.tolist(), rules.tolist(), strict=True):
-                holder, charged = (
-                    (ev.owner_id, ev.intruder_id) if first else (ev.intruder_id, ev.owner_id)
-                )
-                self.priority_records.append(
-                    PriorityRecord(
-                        ev.kind, ev.owner_id, ev.intruder_id, ev.start_s, holder, charged,
-                        RULES[rule],
-                    )
-                )  # fmt: skip
-                if ev.kind == "headway_intrusion" or charged == ev.owner_id:
-                    self._yield_failures[charged] = self._yield_failures.get(charged, 0) + 1
-                if ev.kind == "violation" and charged == ev.owner_id:
-                    self._exempt[ev.intruder_id] = self._exempt.get(ev.intruder_id, 0) + 1
-                self._charged[(ev.owner_id, ev.intruder_id)] = charged
-        if self.attribution == "geometric" or len(step) == 0:
-            return step
-        responsible = step.responsible_id.copy()
-        for r in range(len(step)):
-            key = (int(step.owner_id[r]), int(step.intruder_id[r]))
-            responsible[r] = self._charged.get(key, int(responsible[r]))
-        return dataclasses.replace(step, responsible_id=responsible)
-
-    def _update_pet(self, t_s: float, ids: IntArray, frame: LaneFrame) -> None:
-        """Feed the PET tracker: zone gaps and which zone lane each vehicle's path takes."""
-        zones = self.zones
-        assert zones is not None
-        entry, exit_ = zone_gaps(frame.x, frame.y, frame.heading, frame.length, zones.corners)
-        codes = frame.path_codes
-        on_a = (codes[:, :, None] == zones.lanes[None, None, :, 0]).any(axis=1)
-        on_b = (codes[:, :, None] == zones.lanes[None, None, :, 1]).any(axis=1)
-        side = np.where(on_a, 0, np.where(on_b, 1, -1))
-        self.pet.update(t_s, ids, entry, exit_, side)
 
 
 def _inf_if_none(value: float | None) -> float:
