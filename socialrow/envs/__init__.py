@@ -17,7 +17,7 @@ from pettingzoo.utils.conversions import parallel_to_aec
 from pettingzoo.utils.env import AECEnv
 
 from socialrow.envs.config import EnvConfig
-from socialrow.envs.densities import DENSITY_PRESETS, density_label, parse_density
+from socialrow.envs.densities import DENSITY_PRESETS, DensitySpec, density_label, parse_density
 from socialrow.envs.gymnasium_env import SocialRowEnv, flat_to_action, register_envs
 from socialrow.envs.highway import HighwayParallelEnv
 from socialrow.envs.scenarios import SCENARIOS
@@ -32,7 +32,7 @@ ENGINES: tuple[str, ...] = ("highway-env", "vectorized")
 
 def parallel_env(
     scenario: str = "highway",
-    density: str | float = "medium",
+    density: DensitySpec = "medium",
     n_agents: int = 1,
     render_mode: str | None = None,
     seed: int | None = None,
@@ -43,8 +43,8 @@ def parallel_env(
 
     Args:
         scenario: road layout; one of :data:`SCENARIOS`.
-        density: ``low``/``medium``/``high`` (60/100/150 vehicles/km, all lanes) or a number
-            of vehicles per km.
+        density: ``low``/``medium``/``high`` (60/100/150 vehicles/km, all lanes), a number
+            of vehicles per km, or a schedule (``"60-150"`` or ``(t_s, veh/km)`` points).
         n_agents: controlled vehicles ``vehicle_0 …``.
         render_mode: ``None`` or ``"rgb_array"``.
         seed: default seed of the first ``reset()`` without one.
@@ -67,7 +67,7 @@ def parallel_env(
 def vector_env(
     num_worlds: int,
     n_agents: int = 1,
-    density: str | float = "medium",
+    density: DensitySpec = "medium",
     seed: int | None = None,
     scenario: str = "highway",
     metrics: bool = True,
@@ -80,7 +80,8 @@ def vector_env(
     Args:
         num_worlds: B, the number of worlds.
         n_agents: controlled vehicles per world.
-        density: ``low``/``medium``/``high`` or vehicles per km (all lanes).
+        density: ``low``/``medium``/``high`` or vehicles per km (all lanes); constant on the
+            vectorized engine.
         seed: world b is seeded with ``seed + b`` (None: fresh entropy).
         scenario: road layout (the vectorized engine runs ``highway``).
         metrics: True: the whole metrics layer per world, exactly as ``parallel_env``; False:

@@ -15,7 +15,7 @@ import numpy as np
 from highway_env.road.lane import StraightLane
 from highway_env.vehicle.kinematics import Vehicle
 
-from socialrow.envs.densities import DensityPoints, parse_density
+from socialrow.envs.densities import DensityPoints, density_fields
 from socialrow.envs.scenarios import check_scenario, get_scenario
 from socialrow.metrics.arow import ArowConfig
 from socialrow.metrics.rewards import RewardWeights
@@ -154,6 +154,27 @@ class EnvConfig:
                 f"t = 0 ({points[0][1]:g})"
             )
 
+    def check_engine(self, engine: str) -> None:
+        """Whether ``engine`` can run this configuration.
+
+        Raises:
+            ValueError: the vectorized engine runs the ``highway`` scenario at a constant
+                density only (its world keeps a fixed vehicle count); everything runs on
+                ``highway-env``.
+        """
+        if engine != "vectorized":
+            return
+        if self.scenario != "highway":
+            raise ValueError(
+                f"the vectorized engine runs the highway scenario only, not {self.scenario!r} "
+                "(use the highway-env engine)"
+            )
+        if self.density_schedule:
+            raise ValueError(
+                "the vectorized engine holds a constant density: a density schedule needs the "
+                "highway-env engine"
+            )
+
     @property
     def road_length_m(self) -> float:
         """Length of road the density is counted on [m] (the scenario's; ``highway``:
@@ -194,14 +215,8 @@ class EnvConfig:
         ``reward`` may be given as dicts of their fields.
         """
         if "density" in options:
-            density = parse_density(options.pop("density"))
-            if isinstance(density, float):
-                options["density_veh_km"] = density
-            else:
-                duration = float(options.get("duration_s", cls.duration_s))
-                points = density.points(duration)
-                options["density_veh_km"] = points[0][1]
-                options["density_schedule"] = points
+            duration = float(options.get("duration_s", cls.duration_s))
+            options.update(density_fields(options.pop("density"), duration))
         known = {f.name for f in dataclasses.fields(cls)}
         unknown = sorted(set(options) - known)
         if unknown:

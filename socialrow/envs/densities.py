@@ -39,6 +39,11 @@ class DensitySchedule:
         return ((0.0, self.start_veh_km), (float(duration_s), self.end_veh_km))
 
 
+DensitySpec = str | float | int | Sequence[Sequence[float]] | DensitySchedule
+"""What ``density=`` takes: a preset name, veh/km, a ramp ``"A-B"``, ``(t_s, veh/km)`` points or
+a :class:`DensitySchedule`."""
+
+
 def _value(text: str, whole: object) -> float:
     key = text.strip().lower()
     if key in DENSITY_PRESETS:
@@ -55,9 +60,7 @@ def _value(text: str, whole: object) -> float:
     return value
 
 
-def parse_density(
-    density: str | float | int | Sequence[Sequence[float]] | DensitySchedule,
-) -> float | DensitySchedule:
+def parse_density(density: DensitySpec) -> float | DensitySchedule:
     """Turn a preset name, a number or a schedule into vehicles per km.
 
     Args:
@@ -108,6 +111,20 @@ def parse_density(
                 f"density schedule point ({t:g} s, {v:g} veh/km): densities must be positive"
             )
     return DensitySchedule(explicit=points)
+
+
+def density_fields(density: DensitySpec, duration_s: float) -> dict[str, object]:
+    """The configuration fields of a ``density=`` option: ``density_veh_km`` (the value at
+    t = 0) and, for a schedule, ``density_schedule`` (its points; a ramp spans ``duration_s``).
+
+    Raises:
+        ValueError: as :func:`parse_density`.
+    """
+    parsed = parse_density(density)
+    if isinstance(parsed, float):
+        return {"density_veh_km": parsed}
+    points = parsed.points(float(duration_s))
+    return {"density_veh_km": points[0][1], "density_schedule": points}
 
 
 def density_label(density_veh_km: float) -> str:

@@ -39,15 +39,9 @@ from socialrow.envs.lane_graph import LaneFrame
 from socialrow.envs.observation import build_observations
 from socialrow.metrics.arow import ArowConfig
 from socialrow.metrics.geometry import FloatArray, IntArray
-from socialrow.metrics.headway import (
-    _lane_leaders,
-    _path_leaders,
-    _time_headway,
-    _time_to_collision,
-)
-from socialrow.metrics.pet import MIN_CROSSING_ANGLE_RAD as _ANGLE
+from socialrow.metrics.headway import lane_leaders, path_leaders, time_headway, time_to_collision
 from socialrow.metrics.pet import ConflictZones, PetTracker, zone_gaps
-from socialrow.metrics.priority import RULES, _crossing, owner_has_priority, priority_rules
+from socialrow.metrics.priority import RULES, owner_has_priority, paths_cross, priority_rules
 from socialrow.metrics.recorder import EpisodeMetrics, EpisodeRecorder
 from socialrow.metrics.rewards import RewardWeights, comfort_reward, row_reward, safety_reward
 from socialrow.metrics.snapshot import Snapshot
@@ -215,9 +209,9 @@ class RoadMetrics:
             violations = self._judge_priority(violations, ids, frame)
         recorded = snapshot
         if frame.path_codes.shape[1] == 1:
-            leader, gap = _lane_leaders(frame.path_codes[:, 0], frame.s, length)
+            leader, gap = lane_leaders(frame.path_codes[:, 0], frame.s, length)
         else:
-            leader, gap = _path_leaders(
+            leader, gap = path_leaders(
                 frame.path_codes, frame.path_offsets, frame.path_codes[:, 0], frame.s, length
             )
             # a lane graph: only moves between lanes of one road are lane changes
@@ -225,9 +219,9 @@ class RoadMetrics:
         self.recorder.update(
             recorded, violations, tracked, crashed=crashed, offroad=offroad, leaders=(leader, gap)
         )
-        thw = _time_headway(gap, speed)
+        thw = time_headway(gap, speed)
         lead_speed = np.where(leader >= 0, speed[np.maximum(leader, 0)], 0.0)
-        ttc = np.where(leader >= 0, _time_to_collision(gap, speed, lead_speed), np.inf)
+        ttc = np.where(leader >= 0, time_to_collision(gap, speed, lead_speed), np.inf)
         if self.zones is not None:
             self._update_pet(snapshot.t_s, ids, frame)
         return {
@@ -317,9 +311,7 @@ class RoadMetrics:
             for ev in step.started
             if ev.kind == "violation"
             or bool(
-                _crossing(
-                    heading[[row_of[ev.owner_id]]], heading[[row_of[ev.intruder_id]]], _ANGLE
-                )[0]
+                paths_cross(heading[[row_of[ev.owner_id]]], heading[[row_of[ev.intruder_id]]])[0]
             )
         ]
         if started:

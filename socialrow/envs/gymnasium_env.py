@@ -35,6 +35,7 @@ import numpy as np
 from gymnasium import spaces
 
 from socialrow.agents.base import Action, make_action
+from socialrow.envs.densities import DensitySpec
 from socialrow.envs.scenarios import SCENARIOS
 from socialrow.envs.vehicles import ACCELERATION_BOUND_MPS2, STEERING_BOUND_RAD
 
@@ -105,7 +106,7 @@ class SocialRowEnv(gymnasium.Env[np.ndarray, Any]):
     def __init__(
         self,
         scenario: str = "highway",
-        density: str | float = "medium",
+        density: DensitySpec = "medium",
         action: str = "hierarchical",
         render_mode: str | None = None,
         engine: str = "highway-env",

@@ -180,7 +180,7 @@ class HighwayParallelEnv(ParallelEnv[str, np.ndarray, dict[str, Any]]):
         for agent, action in actions.items():
             if agent not in self.agents:
                 continue  # actions for finished agents are ignored (torchrl sends them)
-            maneuver, steering, acceleration = _parse_action(agent, action)
+            maneuver, steering, acceleration = parse_action(agent, action)
             self._agent_vehicle[agent].command(maneuver, steering, acceleration)
         # highway-env's AbstractEnv._simulate with one frame per decision:
         self._road.act()
@@ -285,7 +285,14 @@ class HighwayParallelEnv(ParallelEnv[str, np.ndarray, dict[str, Any]]):
             else np.mean([v.position for v in self.road.vehicles], axis=0)
         )
         agent_rows = {state["row_of"][self._agent_vehicle[a].metrics_id] for a in self.agents}
-        return self._viewer.render(self.road, centre, state["boxes"].corners, agent_rows)
+        return self._viewer.render(
+            self.road,
+            centre,
+            state["boxes"].corners,
+            agent_rows,
+            scenario=self.config.scenario,
+            events=state["violations"],
+        )
 
     def close(self) -> None:
         if self._viewer is not None:
@@ -318,7 +325,7 @@ def _lane_graph(scenario: Scenario, road: Road) -> LaneGraph:
     return graph
 
 
-def _parse_action(agent: str, action: Any) -> tuple[int, float, float]:
+def parse_action(agent: str, action: Any) -> tuple[int, float, float]:
     """Read ``{"maneuver", "control"}`` (or a flat ``[maneuver, steering, acceleration]``)."""
     if isinstance(action, dict):
         try:
@@ -356,4 +363,5 @@ __all__ = [
     "LaneFrame",
     "RoadParallelEnv",
     "make_network",
+    "parse_action",
 ]

@@ -67,7 +67,8 @@ from torchrl.data import Bounded, Categorical, Composite, Unbounded
 from torchrl.envs import EnvBase
 
 from socialrow.envs.config import EnvConfig
-from socialrow.envs.highway import INFO_KEYS
+from socialrow.envs.densities import DensitySpec
+from socialrow.envs.episode import INFO_KEYS
 from socialrow.envs.vectorized import VectorEnv
 from socialrow.envs.vehicles import ACCELERATION_BOUND_MPS2, STEERING_BOUND_RAD
 
@@ -312,7 +313,7 @@ class SocialRowTorchEnv(EnvBase):
 def torchrl_env(
     num_worlds: int,
     n_agents: int = 1,
-    density: str | float = "medium",
+    density: DensitySpec = "medium",
     seed: int | None = None,
     metrics: bool = True,
     device: str | torch.device = "cpu",
@@ -327,7 +328,8 @@ def torchrl_env(
     Args:
         num_worlds: B, the number of worlds.
         n_agents: controlled vehicles per world (the ``"agents"`` group's second dimension).
-        density: ``low``/``medium``/``high`` or vehicles per km (all lanes).
+        density: ``low``/``medium``/``high`` or vehicles per km (all lanes); constant on the
+            vectorized engine.
         seed: world b of the first reset is seeded with ``seed + b`` (None: fresh entropy).
         metrics: True: the whole metrics layer (A_ROW, violation counts, r_d); False: batched
             without the A_ROW layer.

@@ -9,6 +9,8 @@ a new metrics id: to the metrics layer they are new vehicles.
 
 from __future__ import annotations
 
+import itertools
+
 import numpy as np
 from highway_env.road.road import Road
 from highway_env.vehicle.behavior import IDMVehicle
@@ -133,37 +135,58 @@ def recycle(road: Road, config: EnvConfig, centre_x_m: float, remove: int = 0) -
     return moved
 
 
+MIN_INSERT_GAP_M = 12.0
+"""Centre-to-centre distance a vehicle added by a rising density schedule keeps to the vehicles
+ahead of and behind it in its lane [m] (a 5 m car, 7 m of bumper gap)."""
+
+
 def add_to_window(
     road: Road, config: EnvConfig, rng: np.random.Generator, centre_x_m: float, n: int
 ) -> list[Vehicle]:
-    """Add up to ``n`` IDM NPCs at the ends of the stretch around ``centre_x_m`` (a rising
-    density schedule), alternately at the rear and the front edge, into a random lane with
-    :data:`MIN_RECYCLE_GAP_M` free; fewer when no lane has room.
+    """Add up to ``n`` IDM NPCs in the outer halves of the stretch around ``centre_x_m`` (a
+    rising density schedule): each into the middle of the largest free gap of any lane whose
+    middle lies more than a quarter stretch from the centre (away from the agents), if it
+    leaves :data:`MIN_INSERT_GAP_M` to both neighbours; its speed is the IDM equilibrium speed
+    of the gap ahead (at most a drawn target speed). Fewer when no gap is large enough.
 
     Returns:
         The new vehicles (in ``road.vehicles``; they need metrics ids).
     """
     half = config.stretch_m / 2
+    lo, hi = centre_x_m - half, centre_x_m + half
     lanes = road.network.graph["0"]["1"]
     added: list[Vehicle] = []
-    xs = np.array([v.position[0] for v in road.vehicles])
-    lane_ids = np.array([v.lane_index[2] for v in road.vehicles])
-    for k in range(n):
-        # just inside the window's edge, so the vehicle is not recycled at once
-        x = centre_x_m + (half - MIN_RECYCLE_GAP_M / 2) * (1 if k % 2 else -1)
+    xs = [float(v.position[0]) for v in road.vehicles]
+    lane_of = [int(v.lane_index[2]) for v in road.vehicles]
+    per_lane = [
+        sorted(x for x, k in zip(xs, lane_of, strict=True) if k == lane)
+        for lane in range(len(lanes))
+    ]
+    for _ in range(n):
+        best: tuple[float, int, float, float] | None = None  # (gap, lane, x, gap ahead)
         for lane_id in rng.permutation(len(lanes)).tolist():
-            if np.all(np.abs(xs[lane_ids == lane_id] - x) >= MIN_RECYCLE_GAP_M):
-                lane = lanes[lane_id]
-                target = float(rng.uniform(*config.npc_speed_range_mps))
-                npc = IDMVehicle(
-                    road, lane.position(x - lane.start[0], 0.0), lane.heading_at(0.0),
-                    target, target_speed=target,
-                )  # fmt: skip
-                npc.randomize_behavior()
-                road.vehicles.append(npc)
-                added.append(npc)
-                xs, lane_ids = np.append(xs, x), np.append(lane_ids, lane_id)
-                break
+            # the window's edges count as free road beyond them
+            points = [lo - MIN_INSERT_GAP_M, *per_lane[lane_id], hi + MIN_INSERT_GAP_M]
+            for a, b in itertools.pairwise(points):
+                mid = 0.5 * (a + b)
+                if abs(mid - centre_x_m) <= half / 2 or not lo <= mid <= hi:
+                    continue
+                if b - a >= 2 * MIN_INSERT_GAP_M and (best is None or b - a > best[0]):
+                    best = (b - a, lane_id, mid, b - mid - Vehicle.LENGTH)
+        if best is None:
+            break
+        _, lane_id, x, gap_ahead = best
+        lane = lanes[lane_id]
+        target = float(rng.uniform(*config.npc_speed_range_mps))
+        speed = _equilibrium_speed(gap_ahead, target)
+        npc = IDMVehicle(
+            road, lane.position(x - lane.start[0], 0.0), lane.heading_at(0.0), speed,
+            target_speed=target,
+        )  # fmt: skip
+        npc.randomize_behavior()
+        road.vehicles.append(npc)
+        added.append(npc)
+        per_lane[lane_id] = sorted([*per_lane[lane_id], x])
     if added and hasattr(road, "invalidate"):
         road.invalidate()
     return added

@@ -643,7 +643,8 @@ class BatchEpisodeRecorder:
             ``{vehicle_id: EpisodeMetrics}``.
         """
         cols = self.columns(tracker)
-        names = [f.name for f in fields(EpisodeMetrics)]
+        # yield failures and PET need a road's rules and conflict zones: their defaults here
+        names = [f.name for f in fields(EpisodeMetrics) if f.name in cols]
         values = [cols[c].tolist() for c in names]
         return {
             vid: EpisodeMetrics(**dict(zip(names, row, strict=True)))

@@ -33,6 +33,8 @@ PUBLIC_FIELDS = (
     "arrived",
     "duration_s",
     "distance_m",
+    "yield_failures",
+    "min_pet_s",
 )
 
 

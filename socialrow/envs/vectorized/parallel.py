@@ -20,7 +20,7 @@ from highway_env.road.road import Road
 from highway_env.vehicle.behavior import IDMVehicle
 
 from socialrow.envs.config import EnvConfig
-from socialrow.envs.highway import HighwayParallelEnv, IntentionModel, _parse_action
+from socialrow.envs.highway import HighwayParallelEnv, IntentionModel, parse_action
 from socialrow.envs.vectorized.episode import WorldEpisode
 from socialrow.envs.vectorized.world import BatchedWorld, make_network
 from socialrow.envs.vehicles import AgentVehicle
@@ -59,7 +59,7 @@ class VectorizedHighwayEnv(HighwayParallelEnv):
     ) -> None:
         super().__init__(config, render_mode=render_mode, seed=seed)
         self._world = BatchedWorld(self.config, 1)
-        self._episode = WorldEpisode(self._world, 0, self.possible_agents)
+        self._world_episode = WorldEpisode(self._world, 0, self.possible_agents)
         self._started = False
 
     @property
@@ -72,7 +72,7 @@ class VectorizedHighwayEnv(HighwayParallelEnv):
     @property
     def episode(self) -> Any:
         """The episode layer of the current episode (:class:`~socialrow.envs.episode.Episode`)."""
-        return self._episode.layer
+        return self._world_episode.layer
 
     @property
     def world(self) -> BatchedWorld:
@@ -82,12 +82,12 @@ class VectorizedHighwayEnv(HighwayParallelEnv):
     @property
     def time_s(self) -> float:
         """Simulated time since reset [s]."""
-        return self._episode.steps * self.config.dt_s if self._started else 0.0
+        return self._world_episode.steps * self.config.dt_s if self._started else 0.0
 
     def set_intention_model(self, model: IntentionModel | None) -> None:
         """Attach a model that fills every observation's intention slots SI_i (None detaches)."""
         self._intention = model
-        self._episode.intention = model
+        self._world_episode.intention = model
 
     def reset(
         self, seed: int | None = None, options: dict | None = None
@@ -99,9 +99,9 @@ class VectorizedHighwayEnv(HighwayParallelEnv):
         assert self._rng is not None
         self._world.reset_world(0, self._rng)
         self._started = True
-        observations, infos = self._episode.reset()
-        self.agents = list(self._episode.agents)
-        self.episode_metrics = self._episode.episode_metrics
+        observations, infos = self._world_episode.reset()
+        self.agents = list(self._world_episode.agents)
+        self.episode_metrics = self._world_episode.episode_metrics
         return observations, infos
 
     def step(
@@ -123,12 +123,12 @@ class VectorizedHighwayEnv(HighwayParallelEnv):
             if agent not in self.agents:
                 continue  # actions for finished agents are ignored (torchrl sends them)
             i = self.possible_agents.index(agent)
-            maneuver[0, i], steering[0, i], acceleration[0, i] = _parse_action(agent, action)
+            maneuver[0, i], steering[0, i], acceleration[0, i] = parse_action(agent, action)
         world.command(maneuver, steering, acceleration)
         world.step()
-        out = self._episode.after_step()
-        self.agents = list(self._episode.agents)
-        self.episode_metrics = self._episode.episode_metrics
+        out = self._world_episode.after_step()
+        self.agents = list(self._world_episode.agents)
+        self.episode_metrics = self._world_episode.episode_metrics
         return out
 
     def render(self) -> np.ndarray | None:
@@ -139,8 +139,8 @@ class VectorizedHighwayEnv(HighwayParallelEnv):
         if self._viewer is None:
             return None
         road = self.road
-        last = self._episode.last
-        live = [self._episode._slot[a] for a in self.agents]
+        last = self._world_episode.last
+        live = [self._world_episode._slot[a] for a in self.agents]
         s = self._world.state
         if live:
             centre = np.array([s.x[0, live].mean(), s.y[0, live].mean()])

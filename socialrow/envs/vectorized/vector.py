@@ -54,7 +54,7 @@ import numpy as np
 from gymnasium import spaces
 
 from socialrow.envs.config import EnvConfig
-from socialrow.envs.highway import INFO_KEYS
+from socialrow.envs.episode import INFO_KEYS
 from socialrow.envs.observation import N_FEATURES
 from socialrow.envs.vectorized.episode import IntentionModel, WorldEpisode
 from socialrow.envs.vectorized.lean import LeanOutputs

@@ -37,7 +37,7 @@ from highway_env.road.road import Road
 from highway_env.vehicle.behavior import IDMVehicle
 
 from socialrow.envs.config import EnvConfig
-from socialrow.envs.highway import ROAD_LENGTH_M, make_network
+from socialrow.envs.scenarios.highway import ROAD_LENGTH_M, make_network
 from socialrow.envs.traffic import MIN_RECYCLE_GAP_M, spawn
 from socialrow.envs.vectorized import kernels
 from socialrow.envs.vectorized.kinematics import (
@@ -116,10 +116,7 @@ class BatchedWorld:
     """
 
     def __init__(self, config: EnvConfig, num_worlds: int) -> None:
-        if config.scenario != "highway":
-            raise ValueError(
-                f"the vectorized engine runs the highway scenario, not {config.scenario!r}"
-            )
+        config.check_engine("vectorized")
         if num_worlds < 1:
             raise ValueError(f"num_worlds must be at least 1, got {num_worlds}")
         self.config = config
