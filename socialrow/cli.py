@@ -32,6 +32,7 @@ from socialrow.cli_support import (
     check_input,
     check_int,
     check_output,
+    check_scenario,
     check_seed,
     err_console,
     fail,
@@ -113,9 +114,15 @@ def evaluate(
     density: Annotated[
         str,
         typer.Option(
-            help="Comma-separated densities: low, medium, high (60/100/150 veh/km) or numbers."
+            help="Comma-separated densities: low, medium, high (60/100/150 veh/km), numbers, "
+            "ramps over the episode (60-150, low-high) or points T:V/T:V (0:60/20:150/40:80, "
+            "seconds:veh/km)."
         ),
     ] = "medium",
+    scenario: Annotated[
+        str,
+        typer.Option(help="Road: highway, merge, intersection, roundabout or town."),
+    ] = "highway",
     episodes: Annotated[int, typer.Option(help="Episodes per density (and per world).")] = 10,
     seed: Annotated[int, typer.Option(help="Evaluation seed; traffic seeds derive from it.")] = 0,
     workers: Annotated[
@@ -177,6 +184,7 @@ def evaluate(
     )
     from socialrow.evaluate import evaluate as run
 
+    check_scenario("--scenario", scenario)
     check_choice("--backend", backend, BACKENDS)
     if address is not None:
         if backend != "ray":
@@ -213,6 +221,9 @@ def evaluate(
                 "engine": engine,
                 "lanes_count": lanes,
                 "lane_width_m": lane_width,
+                # highway, the default, is what a journal from before --scenario drove on:
+                # its header (and so a resume of it) stays the same
+                **({} if scenario == "highway" else {"scenario": scenario}),
             },
         )
     except EvaluationError as exc:
@@ -259,6 +270,8 @@ SHORT_TITLES = {
     "row_violations": "ROW viol.",
     "lane_changes": "lane chg.",
     "collisions": "collisions",
+    "yield_failures": "yield fail.",
+    "min_pet_s": "min PET s",
 }
 
 
@@ -271,18 +284,19 @@ def format_number(value: object, digits: int = 3) -> str:
 
 def _print_summary(summary: list[dict]) -> None:
     """The Table IV/V summary as a rich table (mean ± 95 % CI half-width)."""
-    from socialrow.evaluate import TABLE_COLUMNS
+    from socialrow.evaluate import table_columns
 
+    columns = table_columns(summary)
     table = Table(title="socialrow evaluation: mean ± 95% CI over episodes")
     table.add_column("density", no_wrap=True)
     table.add_column("agent", no_wrap=True)
-    for metric, _ in TABLE_COLUMNS:
+    for metric, _ in columns:
         table.add_column(SHORT_TITLES.get(metric, metric), justify="right", no_wrap=True)
     table.add_column("n", justify="right")
     for row in summary:
         cells = [
             f"{format_number(row[f'{m}_mean'], 2)}±{format_number(row[f'{m}_ci95'], 2)}"
-            for m, _ in TABLE_COLUMNS
+            for m, _ in columns
         ]
         table.add_row(str(row["density"]), str(row["agent"]), *cells, str(row.get("n", "")))
     console.print(table)

@@ -196,3 +196,60 @@ def run_app(app: typer.Typer, argv: list[str] | None, prog_name: str) -> int:
         fail(_usage_line(exc))
         return int(getattr(exc, "exit_code", 2))
     return 0
+
+
+DensityOption = str | tuple[tuple[float, float], ...]
+"""One ``--density`` as :meth:`~socialrow.envs.EnvConfig.build` takes it: a preset, a number or
+a ramp ``"60-150"`` as text, or the ``(t_s, veh/km)`` points of ``0:60/20:150/40:80``."""
+
+
+def density_option(text: str) -> DensityOption:
+    """One density as typed on the command line, in the form ``EnvConfig.build(density=…)``
+    takes: a preset (``low``), a number (``80``) or a ramp (``60-150``, ``low-high``) stays text;
+    explicit points ``T:V/T:V/…`` (``t_s:veh/km``, ``/`` between points, times increasing from
+    0) become ``(t_s, veh/km)`` pairs.
+
+    Raises:
+        ValueError: a malformed density (one line naming what is wrong).
+    """
+    from socialrow.envs.densities import DENSITY_PRESETS, parse_density
+
+    text = text.strip()
+    if ":" not in text and "/" not in text:
+        parse_density(text)
+        return text
+    points: list[tuple[float, float]] = []
+    for point in text.split("/"):
+        t_text, sep, v_text = point.strip().partition(":")
+        try:
+            if not sep:
+                raise ValueError
+            t_s = float(t_text)
+            key = v_text.strip().lower()
+            v = DENSITY_PRESETS[key] if key in DENSITY_PRESETS else float(key)
+        except ValueError:
+            raise ValueError(
+                f"density point {point.strip()!r} is not T:V (seconds:veh/km); write a schedule "
+                "as 0:60/20:150/40:80"
+            ) from None
+        points.append((t_s, v))
+    parse_density(points)  # start at 0, times increasing, densities positive
+    return tuple(points)
+
+
+def check_density(option: str, text: str) -> DensityOption:
+    """One density (:func:`density_option`), or the one-line exit naming ``option`` and it."""
+    try:
+        return density_option(text)
+    except ValueError as exc:
+        raise bad(option, text, str(exc)) from None
+
+
+def check_scenario(option: str, name: str) -> str:
+    """A scenario name (:data:`socialrow.envs.scenarios.SCENARIOS`)."""
+    from socialrow.envs.scenarios import check_scenario as known
+
+    try:
+        return known(name)
+    except ValueError as exc:
+        raise bad(option, name, str(exc)) from None

@@ -37,6 +37,7 @@ import itertools
 import json
 import math
 import multiprocessing
+import re
 import socket
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
@@ -45,6 +46,7 @@ from typing import Any
 
 import numpy as np
 
+from socialrow.cli_support import density_option
 from socialrow.envs.densities import density_label, parse_density
 from socialrow.journal import Journal, JournalError, atomic_write_text
 from socialrow.metrics.summary import summarize
@@ -62,8 +64,11 @@ SUMMARY_METRICS: tuple[str, ...] = (
     "collisions",
     "offroad",
     "arrived",
+    "yield_failures",
+    "min_pet_s",
 )
-"""Metrics summarised per agent type and density (the paper's Table IV columns first)."""
+"""Metrics summarised per agent type and density (the paper's Table IV columns first; yield
+failures and PET come from roads with priorities and crossing paths)."""
 
 TABLE_COLUMNS: tuple[tuple[str, str], ...] = (
     ("avg_speed_mps", "Average velocity (m/s)"),
@@ -76,7 +81,41 @@ TABLE_COLUMNS: tuple[tuple[str, str], ...] = (
 )
 """Columns of the printed / Markdown table, shaped like the paper's Table IV/V."""
 
+CONFLICT_COLUMNS: tuple[tuple[str, str], ...] = (
+    ("yield_failures", "Yield failures"),
+    ("min_pet_s", "Minimum PET (s)"),
+)
+"""Columns added to the table when an episode measured them (roads with priorities or crossing
+paths: the conflict scenarios)."""
+
+
+def table_columns(summary: Iterable[dict[str, Any]]) -> tuple[tuple[str, str], ...]:
+    """:data:`TABLE_COLUMNS`, plus :data:`CONFLICT_COLUMNS` when any group has a yield failure
+    or a measured PET (never on the highway, so its tables stay the paper's)."""
+    conflict = any(
+        (row.get("yield_failures_mean") or 0) > 0 or (row.get("min_pet_s_n") or 0) > 0
+        for row in summary
+    )
+    return TABLE_COLUMNS + CONFLICT_COLUMNS if conflict else TABLE_COLUMNS
+
+
 EPISODES_FILE = "episodes.jsonl"
+
+Density = float | str
+"""One density of an evaluation: vehicles per km, or a schedule as typed (``"60-150"``,
+``"low-high"``, ``"0:60/20:150/40:80"``; see :func:`socialrow.cli_support.density_option`)."""
+
+
+def density_name(density: Density) -> str:
+    """The label of a density in journal keys, rows and tables: a preset name or number
+    (:func:`~socialrow.envs.densities.density_label`), or a schedule's text (``"60-150"``)."""
+    return density_label(density) if isinstance(density, float) else density
+
+
+def env_density(density: Density) -> float | str | tuple[tuple[float, float], ...]:
+    """A density as :meth:`~socialrow.envs.EnvConfig.build` and ``parallel_env`` take it (a
+    schedule's ``T:V/…`` points become ``(t_s, veh/km)`` pairs)."""
+    return density if isinstance(density, float) else density_option(density)
 
 
 class EvaluationError(ValueError):
@@ -137,7 +176,8 @@ class Job:
     world: str
     """``shared`` (all specs on one road) or the label of the spec driving alone."""
     specs: tuple[AgentSpec, ...]
-    density_veh_km: float
+    density: Density
+    """Vehicles per km, or a schedule as typed (:data:`Density`)."""
     density_index: int
     episode: int
     seed: int
@@ -147,7 +187,7 @@ class Job:
     def key(self) -> str:
         """Identifies the job within its journal (whose header holds seed, densities and env
         options): ``world|density|episode``."""
-        return f"{self.world}|{density_label(self.density_veh_km)}|{self.episode}"
+        return f"{self.world}|{density_name(self.density)}|{self.episode}"
 
 
 @dataclass(frozen=True)
@@ -155,7 +195,7 @@ class EvaluationPlan:
     """What to evaluate: agents, densities, episodes, seed, layout."""
 
     agents: tuple[AgentSpec, ...]
-    densities: tuple[float, ...] = (100.0,)
+    densities: tuple[Density, ...] = (100.0,)
     episodes: int = 10
     seed: int = 0
     each: bool = False
@@ -179,7 +219,8 @@ class EvaluationPlan:
         option) is one line before any episode runs.
 
         Raises:
-            EvaluationError: naming ``--density`` (with the value) where the density is at fault.
+            EvaluationError: naming ``--density`` (with the value) where the density is at
+                fault, ``--scenario`` where the scenario cannot be loaded.
         """
         from socialrow.envs import ENGINES, EnvConfig
 
@@ -194,14 +235,32 @@ class EvaluationPlan:
         for density in self.densities:
             for n_agents in dict.fromkeys(worlds):
                 try:
-                    EnvConfig.build(density_veh_km=density, n_agents=n_agents, **options)
+                    if isinstance(density, float):
+                        cfg = EnvConfig.build(density_veh_km=density, n_agents=n_agents, **options)
+                    else:
+                        density_given = env_density(density)
+                        cfg = EnvConfig.build(density=density_given, n_agents=n_agents, **options)
+                except ImportError as exc:  # a scenario whose road module is missing
+                    scenario = options.get("scenario", "highway")
+                    raise EvaluationError(
+                        f"--scenario {scenario}: cannot load its road ({exc})"
+                    ) from None
                 except (TypeError, ValueError) as exc:
                     message = " ".join(str(exc).split())
                     if "n_agents" in message:
                         message += f" (--agent puts {n_agents} in one world)"
                     if "density" in message:
-                        message = f"--density {density_label(density)}: {message}"
+                        message = f"--density {density_name(density)}: {message}"
                     raise EvaluationError(message) from None
+                try:
+                    cfg.check_engine(engine)
+                except ValueError as exc:
+                    option, value = (
+                        ("--scenario", cfg.scenario)
+                        if cfg.scenario != "highway"
+                        else ("--density", density_name(density))
+                    )
+                    raise EvaluationError(f"{option} {value}: {exc}") from None
 
     def jobs(self) -> list[Job]:
         """All jobs, in a fixed order."""
@@ -228,19 +287,26 @@ def episode_seed(seed: int, density_index: int, episode: int) -> int:
     return int(np.random.SeedSequence([seed, density_index, episode]).generate_state(1)[0])
 
 
-def parse_densities(text: str) -> tuple[float, ...]:
-    """``low,medium,high`` or numbers → vehicles per km."""
+def parse_densities(text: str) -> tuple[Density, ...]:
+    """``low,medium,high``, numbers or schedules → densities.
+
+    A preset or number becomes vehicles per km (a float); a schedule — a ramp ``60-150`` /
+    ``low-high`` or points ``0:60/20:150/40:80`` — stays as typed (:data:`Density`), its text
+    the label of its episodes and summary rows.
+    """
     parts = [p for p in (s.strip() for s in text.split(",")) if p]
     if not parts:
         raise EvaluationError(
             f"--density {text!r}: give low, medium, high or a number of vehicles per km"
         )
-    densities = []
+    densities: list[Density] = []
     for part in parts:
         try:
-            densities.append(parse_density(part))
+            given = density_option(part)
+            value = parse_density(given)
         except ValueError as exc:
             raise EvaluationError(f"--density {part}: {exc}") from None
+        densities.append(value if isinstance(value, float) else part)
     return tuple(densities)
 
 
@@ -276,7 +342,7 @@ def run_job(job: Job) -> dict[str, Any]:
     from socialrow.envs import parallel_env
 
     n_agents = sum(s.count for s in job.specs)
-    env = parallel_env(density=job.density_veh_km, n_agents=n_agents, **dict(job.env_options))
+    env = parallel_env(density=env_density(job.density), n_agents=n_agents, **dict(job.env_options))
     owners: list[AgentSpec] = [spec for spec in job.specs for _ in range(spec.count)]
     agents = {}
     for k, (name, spec) in enumerate(zip(env.possible_agents, owners, strict=True)):
@@ -295,8 +361,12 @@ def run_job(job: Job) -> dict[str, Any]:
                 "agent": spec.label,
                 "vehicle": name,
                 "world": job.world,
-                "density": density_label(job.density_veh_km),
-                "density_veh_km": job.density_veh_km,
+                "density": density_name(job.density),
+                "density_veh_km": (
+                    job.density
+                    if isinstance(job.density, float)
+                    else float(env.config.density_veh_km)  # a schedule: its value at t = 0
+                ),
                 "episode": job.episode,
                 "seed": job.seed,
                 **{k: _json_number(v) for k, v in metrics.items()},
@@ -333,11 +403,18 @@ def journal(plan: EvaluationPlan, path: Path) -> Journal:
     episode except the agents (checked per episode, by fingerprint) and ``--episodes``."""
     run = {
         "seed": plan.seed,
-        "densities": [density_label(d) for d in plan.densities],
+        "densities": [density_name(d) for d in plan.densities],
         "each": plan.each,
         "env": dict(sorted(plan.env_options.items())),
     }
     return Journal(path, kind="evaluate", run=run, options=JOURNAL_OPTIONS)
+
+
+def _journal_message(exc: JournalError) -> str:
+    """A journal's refusal, where a header without a scenario (``highway``, the default, is
+    left out of it) is said as ``--scenario highway``."""
+    message = str(exc).replace("--scenario <absent>", "--scenario highway")
+    return re.sub(r"(--scenario \S+ there, )<absent>( now)", r"\1highway\2", message)
 
 
 def read_finished(path: Path, plan: EvaluationPlan) -> dict[str, dict[str, Any]]:
@@ -349,7 +426,7 @@ def read_finished(path: Path, plan: EvaluationPlan) -> dict[str, dict[str, Any]]
     try:
         return journal(plan, path).open()
     except JournalError as exc:
-        raise EvaluationError(str(exc)) from None
+        raise EvaluationError(_journal_message(exc)) from None
 
 
 def evaluate(
@@ -404,7 +481,7 @@ def evaluate(
         try:
             finished = book.open()
         except JournalError as exc:
-            raise EvaluationError(str(exc)) from None
+            raise EvaluationError(_journal_message(exc)) from None
     for job in jobs:
         if job.key in finished:
             _check_drivers(book, job, finished[job.key].get("agents"), drivers[job.key])
@@ -678,7 +755,7 @@ def summary_rows(
     densities = list(dict.fromkeys(str(row["density"]) for row in rows))
     agents = list(dict.fromkeys(str(row["agent"]) for row in rows))
     if plan is not None:
-        densities = [density_label(d) for d in plan.densities]
+        densities = [density_name(d) for d in plan.densities]
         agents = [a.label for a in plan.agents]
     order = {(d, a): k for k, (d, a) in enumerate((d, a) for d in densities for a in agents)}
     return sorted(
@@ -695,11 +772,13 @@ def format_number(value: Any, digits: int = 3) -> str:
 
 def markdown_table(summary: Iterable[dict[str, Any]]) -> str:
     """The summary as a Markdown table shaped like the paper's Table IV/V (mean ± CI95)."""
-    header = ["Density", "Agent", *[title for _, title in TABLE_COLUMNS], "n"]
+    summary = list(summary)
+    columns = table_columns(summary)
+    header = ["Density", "Agent", *[title for _, title in columns], "n"]
     lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
     for row in summary:
         cells = [str(row["density"]), str(row["agent"])]
-        for metric, _ in TABLE_COLUMNS:
+        for metric, _ in columns:
             cells.append(
                 f"{format_number(row[f'{metric}_mean'])} ± {format_number(row[f'{metric}_ci95'])}"
             )

@@ -28,6 +28,9 @@ SIZES = ["-1", "x", HUGE]  # a count that may be 0
 SEEDS = ["-1", "x", "1.5", "4294967296"]
 THREADS = ["0", "-1", "x", "100000"]
 SECONDS = ["0", "-1", "x", "nan", "inf", "1e12"]
+SCENARIOS = ["nope", "", "Highway"]
+SCHEDULES = ["150-", "60-x", "0:60/20:100/10:80", "5:60/20:100", "0:60/20:-5", "0:60/x", "60-5000"]
+"""Malformed density schedules (and one no road holds)."""
 
 
 def _case(argv: list[str], option: str, value: str | None = None) -> object:
@@ -66,6 +69,10 @@ EVALUATE_CASES = [
     *_cases(EVALUATE, "--workers", THREADS),
     *_cases(EVALUATE, "--duration", SECONDS),
     *_cases(EVALUATE, "--engine", ["carla", ""]),
+    *_cases(EVALUATE, "--scenario", SCENARIOS),
+    *_cases(EVALUATE, "--density", SCHEDULES),
+    *_cases([*EVALUATE, "--engine", "vectorized"], "--density", ["60-150"]),
+    *_cases([*EVALUATE, "--engine", "vectorized"], "--scenario", ["merge"]),
     *_cases(EVALUATE, "--lanes", ["0", "-1", "x", "13", "1e9"]),
     *_cases(EVALUATE, "--lane-width", ["0", "1.5", "-4", "x", "nan", "inf", "11"]),
     *_cases(EVALUATE, "--out", OUT_DIRS),
@@ -118,6 +125,8 @@ DATASET_CASES = [
     *_cases(DATASET, "--stride-s", WINDOWS),
     *_cases(DATASET, "--test-fraction", ["0", "1", "-0.5", "1.5", "x", "nan"]),
     *_cases(DATASET, "--engine", ["carla", ""]),
+    *_cases(DATASET, "--scenario", SCENARIOS),
+    *_cases(DATASET, "--density", SCHEDULES),
 ]
 
 TRAINING_OPTIONS = [
@@ -194,7 +203,8 @@ def _sfhldm_cases(variant: str, few: bool) -> list[object]:
         return _cases(argv, option, values[-1:] if few else values)
 
     return [
-        *cases("--density", ["0", "-1", "jam", "1000", "nan", "", "0.1"]),
+        *cases("--density", ["0", "-1", "jam", "1000", "nan", "", "0.1", *SCHEDULES, "60-150"]),
+        *cases("--scenario", [*SCENARIOS, "merge"]),  # merge: not on the vectorized engine
         *cases("--steps", SIZES),
         *cases("--generations", SIZES),
         *cases("--population", ["1", *COUNTS]),
@@ -226,7 +236,8 @@ def _baseline_cases(algo: str, demos: bool, few: bool) -> list[object]:
         return _cases(argv, option, values[-1:] if few else values)
 
     found = [
-        *cases("--density", ["0", "-1", "jam", "1000", "nan", "", "0.1"]),
+        *cases("--density", ["0", "-1", "jam", "1000", "nan", "", "0.1", *SCHEDULES, "60-150"]),
+        *cases("--scenario", [*SCENARIOS, "merge"]),
         *cases("--steps", SIZES),
         *cases("--seed", SEEDS),
         *cases("--out", OUT_DIRS),

@@ -154,22 +154,24 @@ def check_road(
         )
 
 
-def road_from_info(info: Mapping[str, Any], features: Features) -> RoadGeometry:
+def road_from_info(
+    info: Mapping[str, Any], features: Features, trained_scenario: str = "highway"
+) -> RoadGeometry:
     """The road of ``info`` (:meth:`RoadGeometry.from_info`), once :func:`check_road` has
     accepted it for a network with ``features`` inputs trained on :data:`TRAINED_ROAD`.
 
     Raises:
         RoadMismatchError: the network cannot drive that road (another lane count for
-            ``table1`` inputs, or a scenario other than ``highway``).
+            ``table1`` inputs, or another scenario than ``trained_scenario``).
     """
-    scenario = int(info.get("scenario_index", 0))
-    if scenario > 0:
-        from socialrow.envs.scenarios import SCENARIOS
+    from socialrow.envs.scenarios import SCENARIOS
 
+    scenario = SCENARIOS[int(info.get("scenario_index", 0))]
+    if scenario != trained_scenario:
         raise RoadMismatchError(
-            f"this network was trained on the highway scenario and cannot drive "
-            f"{SCENARIOS[scenario]!r}: its inputs take x along one straight road and y across "
-            "it, which curved and crossing roads do not have"
+            f"this network was trained on the {trained_scenario} scenario and cannot drive "
+            f"{scenario!r}: its inputs are positions and motions on the trained road "
+            f"(train one with --scenario {scenario})"
         )
     road = RoadGeometry.from_info(info)
     check_road(features, road)

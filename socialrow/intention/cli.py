@@ -35,12 +35,15 @@ from socialrow.cli_support import (
     about,
     bad,
     check_choice,
+    check_density,
     check_float,
     check_fraction,
     check_input,
     check_int,
     check_output,
+    check_scenario,
     check_seed,
+    density_option,
     err_console,
     fail,
     run_app,
@@ -292,13 +295,15 @@ def _check_dataset_options(
     windows_s: dict[str, float],
     test_fraction: float,
     engine: str,
+    scenario: str = "highway",
 ) -> None:
     """Every ``dataset`` option, before any traffic is simulated or any file read."""
-    from socialrow.envs import ENGINES, EnvConfig, parse_density
+    from socialrow.envs import ENGINES, EnvConfig
     from socialrow.intention.dataset import DatasetConfig
 
+    check_scenario("--scenario", scenario)
     check_choice("--source", source, SOURCES)
-    check_choice("--engine", engine, ENGINES)
+    check_choice("--engine", engine, ("auto", *ENGINES))
     for option, value in windows_s.items():
         _check_window(option, value)
     check_seed("--seed", seed)
@@ -328,17 +333,25 @@ def _check_dataset_options(
         if not parts:
             raise bad("--density", density, "is empty")
         for part in parts:
+            given = check_density("--density", part)
             try:
-                value = parse_density(part)
-                EnvConfig.build(
-                    density_veh_km=value,
+                env_config = EnvConfig.build(
+                    scenario=scenario,
+                    density=given,
                     n_agents=1,
                     duration_s=episode_s,
                     route_length_m=1e9,
                     lanes_count=DatasetConfig().lanes_count,
                 )
+            except ImportError as exc:  # a scenario whose road module is missing
+                raise bad("--scenario", scenario, f"cannot load its road ({exc})") from None
             except (TypeError, ValueError) as exc:
                 raise bad("--density", part, str(exc)) from None
+            if engine != "auto":
+                try:
+                    env_config.check_engine(engine)
+                except ValueError as exc:
+                    raise bad("--engine", engine, str(exc)) from None
     check_output("--out", out, kind="file", suffixes=(".parquet",))
 
 
@@ -357,8 +370,16 @@ def dataset(
     ] = 10_000.0,
     episode_s: Annotated[float, typer.Option(help="Length of one episode (s).")] = 100.0,
     density: Annotated[
-        str, typer.Option(help="Comma-separated densities, cycled over episodes.")
+        str,
+        typer.Option(
+            help="Comma-separated densities, cycled over episodes: presets, veh/km, ramps over "
+            "the episode (60-150) or points T:V/T:V (0:60/50:150/100:80)."
+        ),
     ] = "low,medium,high",
+    scenario: Annotated[
+        str,
+        typer.Option(help="Road of --source env: highway, merge, intersection, roundabout, town."),
+    ] = "highway",
     seed: Annotated[int, typer.Option(help="Env seeds start here; split and balancing too.")] = 0,
     lookback_s: Annotated[float, typer.Option(help="Window length (s).")] = 4.0,
     horizon_s: Annotated[float, typer.Option(help="Label horizon after the window (s).")] = 2.0,
@@ -368,11 +389,13 @@ def dataset(
         str,
         typer.Option(
             help="Traffic engine for --source env: vectorized (all episodes of a density at "
-            "once) or highway-env (one after the other; the same rows)."
+            "once) or highway-env (one after the other; the same rows); auto: vectorized "
+            "where it runs (highway, constant densities), else highway-env."
         ),
-    ] = "vectorized",
+    ] = "auto",
 ) -> None:
     """Record traffic, cut labelled windows, split 8:2 by episode, balance, write Parquet."""
+    from socialrow.envs.densities import parse_density
     from socialrow.intention.dataset import DatasetConfig, DatasetError, WindowConfig, build_dataset
     from socialrow.intention.recordings import build_recorded_dataset
 
@@ -387,18 +410,25 @@ def dataset(
         windows_s={"--lookback-s": lookback_s, "--horizon-s": horizon_s, "--stride-s": stride_s},
         test_fraction=test_fraction,
         engine=engine,
+        scenario=scenario,
     )
     try:
         windows = WindowConfig(lookback_s=lookback_s, horizon_s=horizon_s, stride_s=stride_s)
         if source == "env":
-            densities: list[str | float] = []
+            densities: list[str | float | tuple[tuple[float, float], ...]] = []
             for name in density.split(","):
                 name = name.strip()
                 try:
                     densities.append(float(name))
                 except ValueError:
-                    densities.append(name)
+                    densities.append(density_option(name))  # a schedule's points as pairs
+            if engine == "auto":
+                constant = all(
+                    isinstance(parse_density(d), float) for d in densities
+                )  # presets and numbers
+                engine = "vectorized" if scenario == "highway" and constant else "highway-env"
             cfg = DatasetConfig(
+                scenario=scenario,
                 total_s=total_s,
                 episode_s=episode_s,
                 densities=tuple(densities),

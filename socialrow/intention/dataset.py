@@ -36,12 +36,16 @@ import math
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Protocol, TypeVar
+from typing import TYPE_CHECKING, Any, Protocol, TypeVar
 
 import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 from numpy.typing import NDArray
+
+if TYPE_CHECKING:
+    from socialrow.envs.config import EnvConfig
+    from socialrow.envs.densities import DensityPoints
 
 from socialrow.intention.features import (
     CLASSES,
@@ -120,8 +124,14 @@ class DatasetConfig:
     """Simulated time over all episodes [s] (paper: 10,000 s)."""
     episode_s: float = 100.0
     """Length of one episode [s]; episodes cycle through ``densities``."""
-    densities: tuple[str | float, ...] = ("low", "medium", "high")
-    """Traffic densities: presets ``low``/``medium``/``high`` or vehicles per km."""
+    densities: tuple[str | float | DensityPoints, ...] = ("low", "medium", "high")
+    """Traffic densities: presets ``low``/``medium``/``high``, vehicles per km, ramps over the
+    episode (``"60-150"``) or ``(t_s, veh/km)`` points; a window's ``density_veh_km`` is the
+    density of the step its window ends at."""
+    scenario: str = "highway"
+    """Road the traffic is recorded on, one of :data:`socialrow.envs.scenarios.SCENARIOS`
+    (:func:`config_to_dict` leaves the default out: a highway dataset's metadata is the one
+    of a dataset from before the field)."""
     seed: int = 0
     """Episode ``k`` runs with env seed ``seed + k``; split and balancing draw from ``seed``."""
     lanes_count: int = 4
@@ -144,6 +154,11 @@ class DatasetConfig:
     one ``parallel_env`` episode after the other."""
 
     def __post_init__(self) -> None:
+        densities = tuple(
+            tuple((float(t), float(v)) for t, v in d) if isinstance(d, list | tuple) else d
+            for d in self.densities
+        )
+        object.__setattr__(self, "densities", densities)  # points, also as JSON lists
         if not self.total_s > 0 or not self.episode_s > 0:
             raise ValueError("total_s and episode_s must be positive")
         if not self.densities:
@@ -185,8 +200,12 @@ class DatasetConfig:
 
 
 def config_to_dict(config: Any) -> dict[str, Any]:
-    """A (nested) config dataclass as a JSON-ready dict."""
-    return json.loads(json.dumps(dataclasses.asdict(config)))
+    """A (nested) config dataclass as a JSON-ready dict (a :class:`DatasetConfig` on the
+    default ``highway`` scenario without its ``scenario`` entry, as before the field)."""
+    data = dataclasses.asdict(config)
+    if isinstance(config, DatasetConfig) and config.scenario == "highway":
+        del data["scenario"]
+    return json.loads(json.dumps(data))
 
 
 # ---------------------------------------------------------------------------- frames
@@ -815,7 +834,7 @@ def record_env(config: DatasetConfig, progress: ProgressCallback | None = None) 
         density = config.densities[k % len(config.densities)]
         seed = config.seed + k
         env = parallel_env(
-            scenario="highway",
+            scenario=config.scenario,
             density=density,
             n_agents=1,
             seed=seed,
@@ -827,7 +846,7 @@ def record_env(config: DatasetConfig, progress: ProgressCallback | None = None) 
         agent = load(config.agent)
         observations, infos = env.reset(seed=seed)
         agent.reset(seed)
-        recorder = _EpisodeRecorder.for_episode(config, k, density, env.config.lane_width_m)
+        recorder = _EpisodeRecorder.for_episode(config, k, env.config)
         recorder.record(env.road.vehicles)
         while env.agents:
             actions = {a: agent.act(observations[a], infos[a]) for a in env.agents}
@@ -847,7 +866,7 @@ def _record_vectorized(config: DatasetConfig, progress: ProgressCallback | None)
     before its auto-reset). Vehicles are followed by their world slot, as by object identity
     on the highway-env engine."""
     total = config.episodes
-    by_density: dict[str | float, list[int]] = {}
+    by_density: dict[str | float | DensityPoints, list[int]] = {}
     for k in range(total):
         by_density.setdefault(config.densities[k % len(config.densities)], []).append(k)
     parts: dict[int, Frames] = {}
@@ -877,7 +896,7 @@ def _world_rows(state: Any, b: int) -> _Rows:
 
 
 def _record_worlds(
-    config: DatasetConfig, density: str | float, episodes: list[int]
+    config: DatasetConfig, density: str | float | DensityPoints, episodes: list[int]
 ) -> Iterator[tuple[int, Frames]]:
     """The episodes ``episodes`` (all at ``density``) on one ``vector_env``; yields
     ``(episode, frames)`` as each world finishes."""
@@ -888,6 +907,7 @@ def _record_worlds(
     worlds = vector_env(
         n,
         n_agents=1,
+        scenario=config.scenario,
         density=density,
         metrics=False,
         duration_s=config.episode_s,
@@ -903,7 +923,7 @@ def _record_worlds(
     recorders = []
     for b, k in enumerate(episodes):
         agents[b].reset(config.seed + k)
-        recorder = _EpisodeRecorder.for_episode(config, k, density, worlds.config.lane_width_m)
+        recorder = _EpisodeRecorder.for_episode(config, k, worlds.config)
         recorder.record_arrays(*_world_rows(state, b))
         recorders.append(recorder)
     running = np.ones(n, dtype=bool)
@@ -939,10 +959,13 @@ class _EpisodeRecorder:
         teleport_m: float,
         density_veh_km: float,
         agent_type: type,
+        density_at: Callable[[float], float] | None = None,
     ) -> None:
         self.episode, self.dt_s, self.lane_width_m = episode, dt_s, lane_width_m
         self.lanes_count, self.teleport_m, self.density = lanes_count, teleport_m, density_veh_km
         self.agent_type = agent_type
+        self.density_at = density_at
+        """The density at a time of the episode [s → veh/km] where it varies, else None."""
         self._step = 0
         self._next_track = 0
         self._last: dict[int, tuple[int, float, float, float]] = {}  # id -> track, x, y, speed
@@ -950,20 +973,21 @@ class _EpisodeRecorder:
 
     @classmethod
     def for_episode(
-        cls, config: DatasetConfig, episode: int, density: str | float, lane_width_m: float
+        cls, config: DatasetConfig, episode: int, env_config: EnvConfig
     ) -> _EpisodeRecorder:
-        """The recorder of :func:`record_env`'s episode ``episode`` at ``density``."""
-        from socialrow.envs import parse_density
+        """The recorder of :func:`record_env`'s episode ``episode`` on the road of
+        ``env_config`` (its lane width and density, a schedule's at each step)."""
         from socialrow.envs.vehicles import AgentVehicle
 
         return cls(
             episode=episode,
             dt_s=config.windows.dt_s,
-            lane_width_m=lane_width_m,
+            lane_width_m=env_config.lane_width_m,
             lanes_count=config.lanes_count,
             teleport_m=config.teleport_m,
-            density_veh_km=float(parse_density(density)),
+            density_veh_km=float(env_config.density_veh_km),
             agent_type=AgentVehicle,
+            density_at=env_config.density_at if env_config.density_schedule else None,
         )
 
     def record(self, vehicles: list[Any]) -> None:
@@ -1046,7 +1070,11 @@ class _EpisodeRecorder:
             lateral_offset=rows[:, 3] - lane * self.lane_width_m,
             lanes_count=np.full(n, self.lanes_count, np.int64),
             target=rows[:, 8] > 0.5,
-            density_veh_km=np.full(n, self.density),
+            density_veh_km=(
+                np.full(n, self.density)
+                if self.density_at is None
+                else np.array([self.density_at(t) for t in rows[:, 0] * self.dt_s], np.float64)
+            ),
         )
 
 

@@ -150,7 +150,7 @@ class DQNAgent:
             RoadMismatchError: the network cannot drive the road of ``info`` (see the module
                 docstring).
         """
-        self._road = road_from_info(info, self.config.features)
+        self._road = road_from_info(info, self.config.features, self.config.scenario)
         if self._held is None or self._age % self.config.decision_steps == 0:
             self._held = self.actions.decode(int(np.argmax(self.q_values(observation))))
         self._age += 1

@@ -31,9 +31,12 @@ from socialrow.cli_support import (
     THREADS_MAX,
     about,
     bad,
+    check_density,
     check_int,
     check_output,
+    check_scenario,
     check_seed,
+    density_option,
     err_console,
     fail,
     run_app,
@@ -42,7 +45,14 @@ from socialrow.cli_support import (
 console = Console()
 
 Density = Annotated[
-    str, typer.Option(help="Training density: low, medium, high (60/100/150 veh/km) or a number.")
+    str,
+    typer.Option(
+        help="Training density: low, medium, high (60/100/150 veh/km), a number, a ramp over "
+        "the episode (60-150, low-high) or points T:V/T:V (0:60/20:150/40:80)."
+    ),
+]
+Scenario = Annotated[
+    str, typer.Option(help="Road: highway, merge, intersection, roundabout or town.")
 ]
 Steps = Annotated[
     int | None,
@@ -111,14 +121,36 @@ LIMITS: dict[str, tuple[int, int]] = {
 """Allowed range of each integer option (by its keyword name)."""
 
 
+BASELINE_SCENARIOS: tuple[str, ...] = ("highway",)
+"""Scenarios the baseline trainer can collect on: it steps ``num_worlds`` worlds of the
+vectorized engine, which runs the ``highway`` scenario only (lane graphs on that engine are the
+next step); another ``--scenario`` is refused rather than trained on the highway."""
+
+
 def _check_options(threads: int, options: dict[str, Any]) -> None:
-    """Every option on its own: numbers in range, a known density (one line each)."""
+    """Every option on its own: numbers in range, a known scenario and density (one line
+    each)."""
+
+    scenario = options.get("scenario")
+    scenario = "highway" if scenario is None else scenario  # None: the default, left out
+    check_scenario("--scenario", scenario)
+    if scenario not in BASELINE_SCENARIOS:
+        raise bad(
+            "--scenario",
+            scenario,
+            "the DQN-family trainers collect on the vectorized engine, which runs "
+            f"{', '.join(BASELINE_SCENARIOS)} only so far",
+        )
     from socialrow.envs.densities import parse_density
 
-    try:
-        parse_density(options["density"])
-    except ValueError as exc:
-        raise bad("--density", options["density"], str(exc)) from None
+    density = options["density"]
+    if not isinstance(parse_density(check_density("--density", density)), float):
+        raise bad(
+            "--density",
+            density,
+            "the DQN-family trainers collect on the vectorized engine, which holds a constant "
+            "density so far",
+        )
     check_seed("--seed", options["seed"])
     check_int("--threads", threads, 1, THREADS_MAX)
     for name, (low, high) in LIMITS.items():
@@ -127,13 +159,14 @@ def _check_options(threads: int, options: dict[str, Any]) -> None:
 
 
 def _check_env(config: DQNConfig, density: str) -> None:
-    """The training world at ``--density`` leaves room for the traffic (one line)."""
+    """The training world at ``--density`` leaves room for the traffic on the ``--scenario``
+    road (one line)."""
     from socialrow.envs import EnvConfig
 
     try:
-        EnvConfig.build(
-            density_veh_km=config.density_veh_km, n_agents=1, duration_s=config.duration_s
-        )
+        EnvConfig.build(n_agents=1, **config.env_options())
+    except ImportError as exc:  # a scenario whose road module is missing
+        raise bad("--scenario", config.scenario, f"cannot load its road ({exc})") from None
     except (TypeError, ValueError) as exc:
         raise bad("--density", density, str(exc)) from None
 
@@ -167,6 +200,7 @@ def _run(algo: str, *, quick: bool, threads: int, options: dict[str, Any]) -> No
     resume = options.pop("resume")
     tensorboard = options.pop("tensorboard")
     given = {k: v for k, v in options.items() if v is not None}
+    given["density"] = density_option(given["density"])  # schedule points as pairs
     command = _command_line(
         algo,
         {
@@ -225,6 +259,7 @@ def _run(algo: str, *, quick: bool, threads: int, options: dict[str, Any]) -> No
 def _plain_command(algo: str) -> Any:
     def command(
         density: Density = "medium",
+        scenario: Scenario = "highway",
         steps: Steps = None,
         seed: Seed = 0,
         out: Out = None,
@@ -241,6 +276,8 @@ def _plain_command(algo: str) -> Any:
             threads=threads,
             options={
                 "density": density,
+                # None: left out of the command line and the config at the default
+                "scenario": None if scenario == "highway" else scenario,
                 "steps": steps,
                 "seed": seed,
                 "eval_every": eval_every,
@@ -257,6 +294,7 @@ def _plain_command(algo: str) -> Any:
 def _demo_command(algo: str) -> Any:
     def command(
         density: Density = "medium",
+        scenario: Scenario = "highway",
         steps: Steps = None,
         seed: Seed = 0,
         out: Out = None,
@@ -275,6 +313,8 @@ def _demo_command(algo: str) -> Any:
             threads=threads,
             options={
                 "density": density,
+                # None: left out of the command line and the config at the default
+                "scenario": None if scenario == "highway" else scenario,
                 "steps": steps,
                 "seed": seed,
                 "demo_steps": demo_steps,

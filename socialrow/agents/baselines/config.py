@@ -41,7 +41,13 @@ class DQNConfig:
     """Double DQN training (``ddqn`` and ``dueling-dqn``); the base of the other two."""
 
     density_veh_km: float = 100.0
-    """Traffic density of the training road [vehicles/km, all lanes] (100 = ``medium``)."""
+    """Traffic density of the training road [vehicles/km, all lanes] (100 = ``medium``); with
+    a :attr:`density_schedule`, its value at t = 0."""
+    density_schedule: tuple[tuple[float, float], ...] = ()
+    """Time-varying density: ``(t_s, veh/km)`` points (``build(density="60-150")`` makes a ramp
+    over ``duration_s``); empty: constant ``density_veh_km``."""
+    scenario: str = "highway"
+    """Road of the training worlds, one of :data:`socialrow.envs.scenarios.SCENARIOS`."""
     duration_s: float = 40.0
     """Training episode duration [s]."""
     seed: int = 0
@@ -126,6 +132,13 @@ class DQNConfig:
     }
 
     def __post_init__(self) -> None:
+        points = tuple((float(t), float(v)) for t, v in self.density_schedule)
+        object.__setattr__(self, "density_schedule", points)  # JSON lists become pairs
+        if points and points[0][1] != self.density_veh_km:
+            raise ValueError(
+                f"density_veh_km {self.density_veh_km:g} must be the schedule's value at t = 0 "
+                f"({points[0][1]:g})"
+            )
         positive = ("density_veh_km", "duration_s", "learning_rate", "reward_scale")
         for name in positive:
             if not getattr(self, name) > 0:
@@ -180,11 +193,13 @@ class DQNConfig:
 
     @classmethod
     def build(cls, **options: Any) -> Self:
-        """Build from keyword options, refusing unknown names; ``density`` may be a preset."""
+        """Build from keyword options, refusing unknown names; ``density`` may be a preset, a
+        number, a ramp ``"60-150"`` or ``(t_s, veh/km)`` points."""
         if "density" in options:
-            from socialrow.envs.densities import parse_density  # importing envs loads highway-env
+            from socialrow.envs.densities import density_fields  # importing envs loads highway-env
 
-            options["density_veh_km"] = parse_density(options.pop("density"))
+            duration = float(options.get("duration_s", cls.duration_s))
+            options.update(density_fields(options.pop("density"), duration))
         known = {f.name for f in fields(cls)}
         unknown = sorted(set(options) - known)
         if unknown:
@@ -195,8 +210,24 @@ class DQNConfig:
         return cls(**options)
 
     def to_dict(self) -> dict[str, Any]:
-        """Plain JSON-like values (what a checkpoint stores)."""
-        return dataclasses.asdict(self)
+        """Plain JSON-like values (what a checkpoint stores); ``scenario`` and
+        ``density_schedule`` are left out at their defaults (``highway``, constant), so a
+        default run's record is the one of a run from before those fields."""
+        data = dataclasses.asdict(self)
+        if self.scenario == "highway":
+            del data["scenario"]
+        if not self.density_schedule:
+            del data["density_schedule"]
+        return data
+
+    def env_options(self) -> dict[str, Any]:
+        """Keyword options of :func:`socialrow.envs.parallel_env` / ``vector_env`` for the
+        training road: scenario, density (its schedule, if any) and episode duration."""
+        return {
+            "scenario": self.scenario,
+            "density": self.density_schedule or self.density_veh_km,
+            "duration_s": self.duration_s,
+        }
 
     @classmethod
     def from_dict(cls, values: dict[str, Any]) -> Self:

@@ -198,9 +198,7 @@ class _Run:
         self.actions: DiscreteActionSet = (
             LANE_ACTIONS if config.lane_change_levels == "hold" else ACTIONS
         )
-        self.env = parallel_env(
-            density=config.density_veh_km, n_agents=1, duration_s=config.duration_s
-        )
+        self.env = parallel_env(n_agents=1, **config.env_options())
         (self.agent_name,) = self.env.possible_agents
         self.observation_shape: tuple[int, ...] = tuple(
             self.env.observation_space(self.agent_name).shape or ()
@@ -302,8 +300,7 @@ class _Run:
             progress=lambda done, total: self._report("demonstrations", done, total),
             decision_steps=config.decision_steps,
             features=config.features,
-            density=config.density_veh_km,
-            duration_s=config.duration_s,
+            **config.env_options(),
         )
         if self.demo_replay is not None:
             self.demo_replay.extend(demos)
@@ -335,8 +332,7 @@ class _Run:
         self.worlds = vector_env(
             num_worlds=config.num_worlds,
             n_agents=1,
-            density=config.density_veh_km,
-            duration_s=config.duration_s,
+            **config.env_options(),
             seed=seed,
         )
         observations, _ = self.worlds.reset()

@@ -26,10 +26,13 @@ from socialrow.cli_support import (
     about,
     bad,
     check_choice,
+    check_density,
     check_input,
     check_int,
     check_output,
+    check_scenario,
     check_seed,
+    density_option,
     err_console,
     fail,
     run_app,
@@ -61,12 +64,18 @@ def build_config(
     ga_workers: int,
     erl_period: int,
     intention: str | None,
+    scenario: str = "highway",
 ) -> TrainConfig:
-    """The run's configuration: Table II (or ``quick``) with the command-line overrides."""
+    """The run's configuration: Table II (or ``quick``) with the command-line overrides.
+
+    ``density`` is as typed (:func:`~socialrow.cli_support.density_option`): a preset name is
+    kept as the name, a number becomes veh/km, a ramp stays text and points become pairs.
+    """
     from socialrow.envs.densities import parse_density
 
     try:
-        parsed = parse_density(density)
+        given = density_option(density)
+        parsed = parse_density(given)
     except (ValueError, KeyError) as exc:
         raise ValueError(f"--density {density!r}: {exc}") from None
     base = quick(variant) if quick_run else table_ii(variant)
@@ -82,7 +91,12 @@ def build_config(
     ga = dataclasses.replace(base.ga, **ga_changes)
     return dataclasses.replace(
         base,
-        density=density if density in ("low", "medium", "high") else parsed,
+        density=(
+            given
+            if not isinstance(parsed, float) or density in ("low", "medium", "high")
+            else parsed
+        ),
+        scenario=scenario,
         seed=seed,
         n_agents=n_agents,
         td3=td3,
@@ -115,15 +129,13 @@ def _check_options(
     threads: int,
     backend: str = "local",
     address: str | None = None,
+    scenario: str = "highway",
 ) -> None:
     """Every option that needs no configuration, in one line each (exit code 2)."""
-    from socialrow.envs.densities import parse_density
     from socialrow.evaluate import BACKENDS, EvaluationError, check_ray_address, import_ray
 
-    try:
-        parse_density(density)
-    except ValueError as exc:
-        raise bad("--density", density, str(exc)) from None
+    check_scenario("--scenario", scenario)
+    check_density("--density", density)
     for option, value, low, high in (
         ("--steps", steps, 0, MAX_STEPS),
         ("--generations", generations, 0, MAX_GENERATIONS),
@@ -163,13 +175,26 @@ def _check_options(
 
 def _check_env(config: TrainConfig, density: str) -> None:
     """The training worlds' :class:`~socialrow.envs.EnvConfig`: ``--density`` with ``--agents``
-    controlled vehicles must leave room for the traffic (one line naming both)."""
+    controlled vehicles must leave room for the traffic on the ``--scenario`` road (one line
+    naming both)."""
     from socialrow.envs import EnvConfig
 
     try:
-        EnvConfig.build(**config.env_options())
+        env = EnvConfig.build(**config.env_options())
+    except ImportError as exc:  # a scenario whose road module is missing
+        raise bad("--scenario", config.scenario, f"cannot load its road ({exc})") from None
     except (TypeError, ValueError) as exc:
         raise bad("--density", density, f"{exc} (--agents {config.n_agents})") from None
+    # TD3 and the GA's fitness collect on the vectorized engine's worlds
+    try:
+        env.check_engine("vectorized")
+    except ValueError as exc:
+        option, value = (
+            ("--scenario", config.scenario)
+            if config.scenario != "highway"
+            else ("--density", density)
+        )
+        raise bad(option, value, f"SF-HLDM trains on the vectorized engine: {exc}") from None
 
 
 def _check_out(out_dir: Path, resume: bool) -> None:
@@ -219,8 +244,15 @@ def _command(variant: str) -> Any:
     def command(
         density: Annotated[
             str,
-            typer.Option(help="Training density: low, medium, high (60/100/150 veh/km) or veh/km."),
+            typer.Option(
+                help="Training density: low, medium, high (60/100/150 veh/km), veh/km, a ramp "
+                "over the episode (60-150, low-high) or points T:V/T:V (0:60/20:150/40:80)."
+            ),
         ] = "medium",
+        scenario: Annotated[
+            str,
+            typer.Option(help="Road: highway, merge, intersection, roundabout or town."),
+        ] = "highway",
         steps: Annotated[
             int | None,
             typer.Option(help="TD3 agent decisions, 0.5 s each (default 100000).", min=0),
@@ -299,6 +331,7 @@ def _command(variant: str) -> Any:
             threads=threads,
             backend=backend,
             address=address,
+            scenario=scenario,
         )
         if ga_workers > 0:
             backend = "ray"  # --ga-workers N: N of evotorch's Ray actors, as before
@@ -316,6 +349,7 @@ def _command(variant: str) -> Any:
                 ga_workers=ga_workers,
                 erl_period=erl_period,
                 intention=None if intention in (None, "none") else intention,
+                scenario=scenario,
             )
         except (ValueError, TypeError) as exc:
             raise fail(str(exc)) from None

@@ -235,8 +235,13 @@ class TrainConfig:
     variant: Variant = "sf-hldm"
     """``sf-hldm`` (GA + TD3, LSTM history, intention), ``sf-hldm-s`` (no situation awareness:
     MLP on the current observation, intention zeroed) or ``sf-hldm-e`` (no GA)."""
-    density: float | str = "medium"
-    """Traffic density: ``low``/``medium``/``high`` (60/100/150 veh/km) or veh/km."""
+    density: float | str | tuple[tuple[float, float], ...] = "medium"
+    """Traffic density: ``low``/``medium``/``high`` (60/100/150 veh/km), veh/km, a ramp over
+    the episode (``"60-150"``, ``"low-high"``) or ``(t_s, veh/km)`` points."""
+    scenario: str = "highway"
+    """Road of the training worlds, one of :data:`socialrow.envs.scenarios.SCENARIOS`
+    (:func:`to_dict` leaves the default out: a run from before the field has the same
+    identity)."""
     n_agents: int = 1
     """Controlled vehicles per training world (one shared policy)."""
     duration_s: float = 40.0
@@ -267,6 +272,9 @@ class TrainConfig:
     """Training steps between TensorBoard loss scalars."""
 
     def __post_init__(self) -> None:
+        if isinstance(self.density, list | tuple):  # points, also as JSON lists
+            points = tuple((float(t), float(v)) for t, v in self.density)
+            object.__setattr__(self, "density", points)
         if self.variant not in VARIANTS:
             raise ValueError(f"variant must be one of {VARIANTS}, got {self.variant!r}")
         if self.n_agents < 1 or self.duration_s <= 0 or self.num_worlds < 1:
@@ -289,6 +297,7 @@ class TrainConfig:
     def env_options(self, duration_s: float | None = None) -> dict[str, Any]:
         """Keyword options of :func:`socialrow.envs.parallel_env` for this run."""
         return {
+            "scenario": self.scenario,
             "density": self.density,
             "n_agents": self.n_agents,
             "duration_s": self.duration_s if duration_s is None else duration_s,
@@ -338,8 +347,16 @@ def quick(variant: str = "sf-hldm", **overrides: Any) -> TrainConfig:
 
 
 def to_dict(config: Any) -> dict[str, Any]:
-    """A (nested) config dataclass as plain JSON-like values."""
-    return dataclasses.asdict(config)
+    """A (nested) config dataclass as plain JSON-like values.
+
+    A :class:`TrainConfig` on the default ``highway`` scenario has no ``scenario`` entry, so
+    its dict (``config.json``, a checkpoint's run identity) is the one of a run from before the
+    field: such a run resumes, and a resume with another ``--scenario`` differs in it.
+    """
+    data = dataclasses.asdict(config)
+    if isinstance(config, TrainConfig) and config.scenario == "highway":
+        del data["scenario"]
+    return data
 
 
 _NESTED = {"network": NetworkConfig, "td3": TD3Config, "ga": GAConfig, "weights": FitnessWeights}
