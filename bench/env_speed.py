@@ -21,6 +21,12 @@ Usage::
     python bench/env_speed.py                 # full grid, 100 steps per measurement
     python bench/env_speed.py --quick         # 2 x 2 cells, 20 steps: a smoke run
     python bench/env_speed.py --steps 200 --json bench/results/env_speed.json
+    python bench/env_speed.py --skip-grid --scenarios merge,roundabout   # conflict rows only
+
+Conflict scenarios (``--scenarios``, default all): socialrow's env on ``merge``,
+``intersection`` and ``roundabout`` against stock ``merge-v0``, ``intersection-v0`` and
+``roundabout-v0`` (10 Hz), the stock road topped up to as many vehicles (:func:`bench_scenario`);
+``--json PATH`` writes those rows to ``<stem>_scenarios.json`` beside ``PATH``.
 """
 
 from __future__ import annotations
@@ -31,6 +37,7 @@ import os
 import platform
 import sys
 import time
+import warnings
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass
 from importlib.metadata import version
@@ -179,18 +186,41 @@ def bench_full(n_vehicles: int, n_agents: int, steps: int, seed: int = 0) -> tup
 # ------------------------------------------------------------------------------------------------
 # socialrow's own PettingZoo env, stepped in alternating blocks with stock highway-env.
 # ------------------------------------------------------------------------------------------------
+def _timer(times: list[float]) -> Callable[[Callable[..., Any], int], Callable[..., Any]]:
+    """``timed_into(method, k)``: ``method`` adding its ``CLOCK`` time to ``times[k]``."""
+
+    def timed_into(method: Callable[..., Any], k: int) -> Callable[..., Any]:
+        def wrapper(*args: Any, **kwargs: Any) -> Any:
+            start = CLOCK()
+            try:
+                return method(*args, **kwargs)
+            finally:
+                times[k] += CLOCK() - start
+
+        return wrapper
+
+    return timed_into
+
+
 def socialrow_stepper(
-    n_vehicles: int, n_agents: int, density: str | float | None = None
+    n_vehicles: int,
+    n_agents: int,
+    density: str | float | None = None,
+    scenario: str = "highway",
+    counts: list[int] | None = None,
 ) -> tuple[Callable[[], None], list[float]] | None:
     """A step function of ``socialrow.envs.parallel_env`` driven by ``idm`` agents.
 
     The density is chosen so that the env's simulated stretch holds ``n_vehicles`` vehicles
     (agents included): ``density = 1000 · n_vehicles / stretch_m`` [vehicles/km], unless a
-    preset is given. The returned list accumulates ``[env.step time, metrics time]`` [s] of
+    preset is given. The returned list accumulates ``[env.step time, metrics time, world time]``
+    [s] of
     the calls (``CLOCK``): the metrics are ``ViolationTracker.update_snapshot`` (A_ROW boxes and
-    violation events of every vehicle) and ``EpisodeRecorder.update`` (THW, TTC, lanes). The
+    violation events of every vehicle) and ``EpisodeRecorder.update`` (THW, TTC, lanes), the
+    world highway-env's ``road.act()`` and ``road.step(dt)``. The
     agents' own decisions and resets are not timed. ``None`` when the cell is outside the
-    env's valid configurations.
+    env's valid configurations. ``scenario`` picks the road (then give ``density``);
+    ``counts``, when given, gets the number of vehicles on the road after every step.
     """
     from socialrow.agents import load
     from socialrow.envs import parallel_env
@@ -199,7 +229,7 @@ def socialrow_stepper(
     stretch_m = EnvConfig().stretch_m
     try:
         env = parallel_env(
-            scenario="highway",
+            scenario=scenario,
             density=density if density is not None else 1000.0 * n_vehicles / stretch_m,
             n_agents=n_agents,
             seed=0,
@@ -208,7 +238,8 @@ def socialrow_stepper(
     except (ValueError, TypeError):
         return None
     drivers = {a: load("idm") for a in env.possible_agents}
-    times = [0.0, 0.0]
+    times = [0.0, 0.0, 0.0]
+    timed_into = _timer(times)
 
     def timed(method: Callable[..., Any]) -> Callable[..., Any]:
         def wrapper(*args: Any, **kwargs: Any) -> Any:
@@ -227,8 +258,12 @@ def socialrow_stepper(
             driver.reset(seed=k)
         out = env.reset(seed=episode[0])
         episode[0] += 1
-        env._tracker.update_snapshot = timed(env._tracker.update_snapshot)  # type: ignore[method-assign]
-        env._recorder.update = timed(env._recorder.update)  # type: ignore[method-assign]
+        tracker, recorder = env.episode.tracker, env.episode.recorder  # new ones per episode
+        tracker.update_snapshot = timed(tracker.update_snapshot)  # type: ignore[method-assign]
+        recorder.update = timed(recorder.update)  # type: ignore[method-assign]
+        road = env.road  # a new one per episode: its world step is timed apart
+        road.act = timed_into(road.act, 2)  # type: ignore[method-assign]
+        road.step = timed_into(road.step, 2)  # type: ignore[method-assign]
         return out
 
     state = list(reset())
@@ -242,7 +277,10 @@ def socialrow_stepper(
         out = env.step(actions)
         times[0] += CLOCK() - start
         state[:] = [out[0], out[4]]
+        if counts is not None:
+            counts.append(len(env.road.vehicles))
 
+    step.env = env  # type: ignore[attr-defined]
     return step, times
 
 
@@ -359,6 +397,256 @@ def run_presets(agents: Sequence[int], steps: int) -> list[dict[str, Any]]:
     return rows
 
 
+# ------------------------------------------------------------------------------------------------
+# Conflict scenarios: socialrow's env against stock highway-env's env of the same road.
+# ------------------------------------------------------------------------------------------------
+STOCK_IDS: dict[str, str] = {
+    "merge": "merge-v0",
+    "intersection": "intersection-v0",
+    "roundabout": "roundabout-v0",
+}
+"""The stock highway-env env of each conflict scenario's road."""
+SCENARIO_NAMES: tuple[str, ...] = tuple(STOCK_IDS)
+SCENARIO_DENSITY = "medium"
+"""socialrow's density in the scenario rows; the stock road is filled to as many vehicles."""
+SPAWN_GAP_M = 12.0
+"""Least distance of a vehicle added to a stock road from every other vehicle [m]."""
+
+
+@dataclass
+class ScenarioRow:
+    """One conflict scenario: socialrow's env and stock highway-env's, interleaved."""
+
+    scenario: str
+    stock_id: str
+    agents: int
+    steps: int
+    target_vehicles: int
+    """Vehicles (agents included) socialrow's density asks for; the stock road is topped up to
+    this many before each step (untimed)."""
+    vehicles_stock: float
+    """Mean number of vehicles on stock highway-env's road over the timed steps."""
+    vehicles_socialrow: float
+    """Mean number of vehicles on socialrow's road over the timed steps."""
+    stock: float
+    """Stock ``env.step``, steps/s."""
+    socialrow: float
+    """socialrow's ``env.step`` (metrics on), steps/s."""
+    ratio: float
+    """socialrow / stock (> 1: socialrow is faster)."""
+    metrics_share: float
+    """Share of socialrow's step spent in the tracker and the recorder."""
+    world_stock_ms: float = 0.0
+    """Stock's world step (``road.act()`` + ``road.step(dt)``) per env step [ms]."""
+    world_socialrow_ms: float = 0.0
+    """socialrow's world step per env step [ms]: highway-env's ``RegulatedRoad`` (priorities
+    enforced; merge-v0 and roundabout-v0 use a plain ``Road``, nobody yields there)."""
+    rest_stock_ms: float = 0.0
+    """The rest of stock's ``env.step`` [ms]: its Kinematics observation, reward, info."""
+    rest_socialrow_ms: float = 0.0
+    """The rest of socialrow's ``env.step`` [ms]: the episode layer (lane-graph frame,
+    observation, A_ROW, priorities, PET, recorder, reward, infos) and traffic upkeep."""
+
+
+def stock_config(scenario: str) -> dict[str, Any]:
+    """Stock env config: 10 Hz simulation and policy, no time limit, stock traffic spawning off
+    (the bench tops the road up itself), everything else the env's default."""
+    config: dict[str, Any] = {
+        "simulation_frequency": 10,  # [Hz]
+        "policy_frequency": 10,  # [Hz]
+        "duration": 10_000,  # [s], never truncates here
+    }
+    if scenario == "intersection":
+        config["spawn_probability"] = 0.0  # the top-up below replaces it
+    return config
+
+
+STOCK_DESTINATIONS: dict[str, tuple[str, ...]] = {
+    "intersection": ("o0", "o1", "o2", "o3"),
+}
+"""Exits a vehicle added to a stock road is routed to (intersection-v0 removes vehicles without
+a route); elsewhere they get none and take random turns."""
+
+
+def top_up(
+    road: Any,
+    n_vehicles: int,
+    rng: np.random.Generator,
+    destinations: Sequence[str] = (),
+    tries: int = 50,
+) -> None:
+    """Add highway-env ``IDMVehicle`` s on random lanes of ``road`` (uniform along the network's
+    length, at least :data:`SPAWN_GAP_M` from every vehicle, routed to a random one of
+    ``destinations``, or with no route) until it holds ``n_vehicles``."""
+    from highway_env.vehicle.behavior import IDMVehicle
+
+    network = road.network
+    lanes = [
+        (index_from, index_to, k, lane)
+        for index_from, tos in network.graph.items()
+        for index_to, lanes in tos.items()
+        for k, lane in enumerate(lanes)
+        if lane.length > 15.0
+    ]
+    weights = np.array([lane.length for *_, lane in lanes])
+    weights = weights / weights.sum()
+    for _ in range(tries):
+        if len(road.vehicles) >= n_vehicles:
+            return
+        index_from, index_to, k, lane = lanes[int(rng.choice(len(lanes), p=weights))]
+        s = float(rng.uniform(0.0, lane.length - 10.0))
+        position = lane.position(s, 0.0)
+        if any(np.linalg.norm(v.position - position) < SPAWN_GAP_M for v in road.vehicles):
+            continue
+        speed = float(min(lane.speed_limit or 10.0, 10.0))
+        vehicle = IDMVehicle.make_on_lane(
+            road, (index_from, index_to, k), longitudinal=s, speed=speed
+        )
+        if destinations:
+            vehicle.plan_route_to(destinations[int(rng.integers(len(destinations)))])
+            if not vehicle.route:
+                continue
+        road.vehicles.append(vehicle)
+
+
+def stock_stepper(
+    scenario: str, n_vehicles: int, counts: list[int], seed: int = 0
+) -> tuple[Callable[[], None], list[float]]:
+    """A step function of stock highway-env's env of ``scenario`` (``gymnasium.make``,
+    unwrapped), ``IDLE`` for its ego vehicle; the road is topped up to ``n_vehicles`` before
+    every step (untimed). The returned list accumulates the ``env.step`` time and its world
+    part (``road.act()``, ``road.step(dt)``) [s]."""
+    import gymnasium
+    import highway_env  # noqa: F401  (registers the ids)
+
+    with warnings.catch_warnings():  # "merge-v0 is out of date": v0 is the road we mean
+        warnings.simplefilter("ignore", DeprecationWarning)
+        env = gymnasium.make(STOCK_IDS[scenario], config=stock_config(scenario)).unwrapped
+    env.reset(seed=seed)
+    rng = np.random.default_rng(seed)
+    times = [0.0, 0.0]
+    timed_into = _timer(times)
+    env.road.act = timed_into(env.road.act, 1)
+    env.road.step = timed_into(env.road.step, 1)
+
+    def step() -> None:
+        top_up(env.road, n_vehicles, rng, STOCK_DESTINATIONS.get(scenario, ()))
+        start = CLOCK()
+        env.step(IDLE)
+        times[0] += CLOCK() - start
+        counts.append(len(env.road.vehicles))
+
+    return step, times
+
+
+def bench_scenario(scenario: str, steps: int, n_agents: int = 1) -> ScenarioRow:
+    """socialrow's ``parallel_env(scenario=…, engine="highway-env")`` (``idm`` agents, metrics
+    on) against stock highway-env's env of that road with as many vehicles, in alternating
+    blocks of ``BLOCK`` steps; only ``env.step`` is timed on either side."""
+    from socialrow.envs.config import EnvConfig
+
+    target = EnvConfig.build(
+        scenario=scenario, density=SCENARIO_DENSITY, n_agents=n_agents
+    ).total_vehicles
+    counts_socialrow: list[int] = []
+    counts_stock: list[int] = []
+    made = socialrow_stepper(target, n_agents, SCENARIO_DENSITY, scenario, counts_socialrow)
+    if made is None:
+        raise ValueError(f"socialrow rejects scenario {scenario!r}")
+    step_socialrow, times_socialrow = made
+    step_stock, times_stock = stock_stepper(scenario, target, counts_stock)
+
+    def restart() -> None:  # the warm-up steps do not count
+        times_socialrow[:] = [0.0] * len(times_socialrow)
+        times_stock[:] = [0.0] * len(times_stock)
+        counts_socialrow.clear()
+        counts_stock.clear()
+
+    _interleaved(step_stock, step_socialrow, steps, on_start=restart)
+    stock, socialrow = steps / times_stock[0], steps / times_socialrow[0]
+    return ScenarioRow(
+        scenario=scenario,
+        stock_id=STOCK_IDS[scenario],
+        agents=n_agents,
+        steps=steps,
+        target_vehicles=target,
+        vehicles_stock=float(np.mean(counts_stock)),
+        vehicles_socialrow=float(np.mean(counts_socialrow)),
+        stock=stock,
+        socialrow=socialrow,
+        ratio=socialrow / stock,
+        metrics_share=times_socialrow[1] / times_socialrow[0],
+        world_stock_ms=1e3 * times_stock[1] / steps,
+        world_socialrow_ms=1e3 * times_socialrow[2] / steps,
+        rest_stock_ms=1e3 * (times_stock[0] - times_stock[1]) / steps,
+        rest_socialrow_ms=1e3 * (times_socialrow[0] - times_socialrow[2]) / steps,
+    )
+
+
+SCENARIO_HEADER = (
+    f"{'scenario':>12} {'stock env':>15} | {'vehicles stock':>14} {'socialrow':>9} | "
+    f"{'stock':>7} {'socialrow':>9} {'ratio':>6} {'metrics':>7} | "
+    f"{'world ms stock':>14} {'socialrow':>9} | {'rest ms stock':>13} {'socialrow':>9} "
+    f"{'ratio':>6}"
+)
+
+
+def format_scenario_row(row: ScenarioRow) -> str:
+    """One row of the scenario table; rates in steps/s."""
+    return (
+        f"{row.scenario:>12} {row.stock_id:>15} | {row.vehicles_stock:14.1f} "
+        f"{row.vehicles_socialrow:9.1f} | {row.stock:7.1f} {row.socialrow:9.1f} "
+        f"{row.ratio:5.2f}x {100 * row.metrics_share:6.1f}% | {row.world_stock_ms:14.2f} "
+        f"{row.world_socialrow_ms:9.2f} | {row.rest_stock_ms:13.2f} "
+        f"{row.rest_socialrow_ms:9.2f} {row.rest_stock_ms / row.rest_socialrow_ms:5.2f}x"
+    )
+
+
+def run_scenarios(scenarios: Sequence[str], steps: int) -> list[ScenarioRow]:
+    """One row per conflict scenario, printed as it is measured."""
+    print(
+        f"\nconflict scenarios ({SCENARIO_DENSITY} density, 1 agent): socialrow env vs stock "
+        "highway-env env of the same road, same vehicle count"
+    )
+    print(SCENARIO_HEADER)
+    rows = []
+    for scenario in scenarios:
+        row = bench_scenario(scenario, steps)
+        rows.append(row)
+        print(format_scenario_row(row), flush=True)
+    return rows
+
+
+def parse_scenarios(text: str) -> list[str]:
+    """``--scenarios``: ``all``, ``none`` or a comma-separated list of :data:`SCENARIO_NAMES`."""
+    if text == "all":
+        return list(SCENARIO_NAMES)
+    if text == "none":
+        return []
+    names = [name.strip() for name in text.split(",") if name.strip()]
+    unknown = [name for name in names if name not in STOCK_IDS]
+    if unknown:
+        raise argparse.ArgumentTypeError(
+            f"unknown scenario(s) {', '.join(unknown)}: use {', '.join(SCENARIO_NAMES)}, "
+            "all or none"
+        )
+    return names
+
+
+def _meta(steps: int, clock: str) -> dict[str, Any]:
+    return {
+        "steps": steps,
+        "clock": clock,
+        "python": platform.python_version(),
+        "highway_env": version("highway-env"),
+        "numpy": np.__version__,
+        "machine": platform.machine(),
+        "processor": platform.processor() or platform.machine(),
+        "cpu_count": os.cpu_count(),
+        "load_average": list(os.getloadavg()) if hasattr(os, "getloadavg") else None,
+    }
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the benchmark; print the table and optionally write JSON. Returns the exit status."""
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
@@ -368,32 +656,47 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument(
         "--clock", choices=("cpu", "wall"), default="cpu", help="process CPU time or wall time"
     )
+    parser.add_argument(
+        "--scenarios",
+        type=parse_scenarios,
+        default=list(SCENARIO_NAMES),
+        help="conflict scenarios to bench against stock highway-env: all (default), none, or "
+        f"a comma-separated list of {', '.join(SCENARIO_NAMES)}",
+    )
+    parser.add_argument(
+        "--skip-grid",
+        action="store_true",
+        help="skip the highway grid and the density presets (run the scenario rows only)",
+    )
     args = parser.parse_args(argv)
     global CLOCK
     CLOCK = time.process_time if args.clock == "cpu" else time.perf_counter
     steps = args.steps or (20 if args.quick else 100)
     vehicles, agents = (QUICK_VEHICLES, QUICK_AGENTS) if args.quick else (VEHICLES, AGENTS)
     print(f"steps/s ({args.clock} time), {steps} timed steps per measurement, 10 Hz, one process")
-    print(HEADER)
-    cells = run(vehicles, agents, steps)
-    presets = run_presets(agents, steps)
+    cells: list[Cell] = []
+    if not args.skip_grid:
+        print(HEADER)
+        cells = run(vehicles, agents, steps)
+        presets = run_presets(agents, steps)
+    scenario_steps = args.steps or (30 if args.quick else 300)
+    rows = run_scenarios(args.scenarios, scenario_steps) if args.scenarios else []
     if args.json is not None:
-        payload = {
-            "meta": {
-                "steps": steps,
-                "clock": args.clock,
-                "python": platform.python_version(),
-                "highway_env": version("highway-env"),
-                "numpy": np.__version__,
-                "machine": platform.machine(),
-                "processor": platform.processor() or platform.machine(),
-                "cpu_count": os.cpu_count(),
-            },
-            "cells": [asdict(cell) for cell in cells],
-            "presets": presets,
-        }
         args.json.parent.mkdir(parents=True, exist_ok=True)
-        args.json.write_text(json.dumps(payload, indent=2) + "\n")
+        if not args.skip_grid:
+            payload = {
+                "meta": _meta(steps, args.clock),
+                "cells": [asdict(cell) for cell in cells],
+                "presets": presets,
+            }
+            args.json.write_text(json.dumps(payload, indent=2) + "\n")
+        if rows:
+            path = args.json.with_name(f"{args.json.stem}_scenarios.json")
+            payload = {
+                "meta": {**_meta(scenario_steps, args.clock), "density": SCENARIO_DENSITY},
+                "rows": [asdict(row) for row in rows],
+            }
+            path.write_text(json.dumps(payload, indent=2) + "\n")
     return 0 if all(cell.identical for cell in cells) else 1
 
 
