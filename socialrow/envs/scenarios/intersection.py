@@ -11,7 +11,8 @@ so highway-env's ``next_lane`` turns a vehicle at the end of its route back into
 lane, against the traffic there; socialrow ends it at its own dead-end node.) Right of way:
 intersection-v0's own lane priorities — 3 for the horizontal (west–east, major) road straight
 and right, 2 for its left turns, 1 for the vertical (minor) road straight and right, 0 for its
-left turns.
+left turns — except on the outgoing lanes, which all get the top priority (3): traffic that has
+left the junction yields to nobody (intersection-v0 gives them 1 or 3 by construction order).
 
 Routes: every entry to every other arm (right, straight, left): 12. Density counts the four arms
 (a street's two directions once, the junction's connectors not): 4 × 60 m = 240 m, so low /
@@ -30,6 +31,7 @@ from socialrow.envs.scenarios.network import (
     Route,
     highway_env_network,
     replace_lane,
+    set_priority,
     shortest_route,
     trimmed,
 )
@@ -49,7 +51,17 @@ def make_network(arm_m: float = ARM_M) -> RoadNetwork:
         replace_lane(network, incoming, trimmed(lane, lane.length - arm_m, lane.length))
         outgoing = network.graph[f"il{corner}"].pop(f"o{corner}")
         network.graph[f"il{corner}"][f"x{corner}"] = [trimmed(outgoing[0], 0.0, arm_m)]
+    # Leaving traffic never yields: intersection-v0 gives an outgoing lane the priority of the
+    # arm its loop iteration builds next (1 or 3), so a car that has crossed onto a minor
+    # road's exit "yields" there to crossing traffic behind it and stops (and is rear-ended).
+    top = max(lane.priority for tos in network.graph.values() for ls in tos.values() for lane in ls)
+    set_priority(network, exits(), top)
     return network
+
+
+def exits(prefix: str = "") -> tuple[tuple[str, str], ...]:
+    """The outgoing road of each arm (``il*`` → ``x*``)."""
+    return tuple((f"{prefix}il{c}", f"{prefix}x{c}") for c in range(CORNERS))
 
 
 def make_routes(network: RoadNetwork, prefix: str = "") -> tuple[Route, ...]:
@@ -101,6 +113,7 @@ __all__ = [
     "IntersectionScenario",
     "arms",
     "connectors",
+    "exits",
     "make_network",
     "make_routes",
 ]

@@ -7,7 +7,8 @@ arm a 17 m sine entry lane into the ring's outer lane and a 17 m sine exit lane 
 and feeding a straight road; 20 m/s limit), with the arms' straight roads cut from 127.5 m to
 their first :data:`ARM_M` next to the ring. Nodes: ``ser → ses → se`` the south entry,
 ``sx → sxs → sxr`` the south exit, likewise ``e``, ``n``, ``w``. Right of way: the ring's lanes
-have priority 1, the arms' lanes 0, so entering vehicles yield to circulating ones.
+and the exits have priority 1, the entry lanes 0, so entering vehicles yield to circulating ones
+(and a vehicle that has left the ring does not yield to those still on it).
 
 Routes: every entry to the exit of every other arm (first, second or third exit): 12. Density
 counts the ring (its two lanes once: the inner lane, 125.7 m) and the four arms' straight roads
@@ -50,15 +51,25 @@ def ring_roads(prefix: str = "") -> tuple[tuple[str, str], ...]:
 
 def arm_roads(prefix: str = "") -> tuple[tuple[str, str], ...]:
     """Every arm's entry and exit roads (straight and sine)."""
-    roads: list[tuple[str, str]] = []
-    for a in ARMS:
-        roads += [
-            (f"{a}er", f"{a}es"),
-            (f"{a}es", f"{a}e"),
-            (f"{a}x", f"{a}xs"),
-            (f"{a}xs", f"{a}xr"),
-        ]
-    return tuple((prefix + f, prefix + t) for f, t in roads)
+    return entry_roads(prefix) + exit_roads(prefix)
+
+
+def entry_roads(prefix: str = "") -> tuple[tuple[str, str], ...]:
+    """Every arm's entry roads (straight and sine), the ones that yield to the ring."""
+    return tuple(
+        (prefix + f, prefix + t)
+        for a in ARMS
+        for f, t in ((f"{a}er", f"{a}es"), (f"{a}es", f"{a}e"))
+    )
+
+
+def exit_roads(prefix: str = "") -> tuple[tuple[str, str], ...]:
+    """Every arm's exit roads (sine and straight): leaving traffic keeps the ring's priority."""
+    return tuple(
+        (prefix + f, prefix + t)
+        for a in ARMS
+        for f, t in ((f"{a}x", f"{a}xs"), (f"{a}xs", f"{a}xr"))
+    )
 
 
 def make_network(arm_m: float = ARM_M) -> RoadNetwork:
@@ -70,8 +81,8 @@ def make_network(arm_m: float = ARM_M) -> RoadNetwork:
         replace_lane(network, entry, trimmed(lane, lane.length - arm_m, lane.length))
         exit_ = (f"{a}xs", f"{a}xr", 0)
         replace_lane(network, exit_, trimmed(network.get_lane(exit_), 0.0, arm_m))
-    set_priority(network, ring_roads(), RING_PRIORITY)
-    set_priority(network, arm_roads(), ARM_PRIORITY)
+    set_priority(network, ring_roads() + exit_roads(), RING_PRIORITY)
+    set_priority(network, entry_roads(), ARM_PRIORITY)
     return network
 
 
@@ -116,6 +127,8 @@ __all__ = [
     "RoundaboutScenario",
     "arm_roads",
     "carriageways",
+    "entry_roads",
+    "exit_roads",
     "make_network",
     "make_routes",
     "ring_roads",

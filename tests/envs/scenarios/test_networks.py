@@ -179,6 +179,7 @@ def test_priorities() -> None:
     assert major == [3, 3] and minor == [1, 1]
     assert net.get_lane(("ir1", "il2", 0)).priority == 2  # major left turn
     assert net.get_lane(("ir0", "il1", 0)).priority == 0  # minor left turn
+    assert [net.get_lane((f"il{c}", f"x{c}", 0)).priority for c in range(4)] == [3] * 4  # exits
     net = _scenario("merge").network
     mainline = [("a", "b", 0), ("a", "b", 1), ("b", "c", 0), ("b", "c", 1), ("c", "d", 1)]
     ramp = [("j", "k", 0), ("k", "b", 0), ("b", "c", 2)]
@@ -189,6 +190,8 @@ def test_priorities() -> None:
     ring = [net.get_lane(("se", "ex", k)).priority for k in (0, 1)]
     entries = [net.get_lane((f"{a}es", f"{a}e", 0)).priority for a in "senw"]
     assert min(ring) > max(entries)
+    exits = [net.get_lane((f"{a}x", f"{a}xs", 0)).priority for a in "senw"]
+    assert exits == [min(ring)] * 4  # leaving traffic yields to nobody on the ring
     town = _scenario("town").network
     assert (
         town.get_lane(("I:o1", "I:ir1", 0)).priority > town.get_lane(("I:o0", "I:ir0", 0)).priority
