@@ -30,6 +30,7 @@ are counted under either charge; ``row_violations`` and r_d follow the chosen on
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
@@ -43,16 +44,22 @@ from socialrow.metrics.headway import lane_leaders, path_leaders, time_headway, 
 from socialrow.metrics.pet import ConflictZones, PetTracker, zone_gaps
 from socialrow.metrics.priority import RULES, owner_has_priority, paths_cross, priority_rules
 from socialrow.metrics.recorder import EpisodeMetrics, EpisodeRecorder
-from socialrow.metrics.rewards import RewardWeights, comfort_reward, row_reward, safety_reward
+from socialrow.metrics.rewards import (
+    RewardWeights,
+    comfort_reward,
+    row_reward,
+    running_speed_reward,
+    safety_reward,
+    terminal_rewards,
+)
 from socialrow.metrics.snapshot import Snapshot
 from socialrow.metrics.violations import StepViolations, ViolationTracker
 
 if TYPE_CHECKING:
-    from collections.abc import Callable
-
     from socialrow.envs.config import EnvConfig
 
-    IntentionModel = Callable[[Snapshot], np.ndarray]
+IntentionModel = Callable[[Snapshot], np.ndarray]
+"""Maps a snapshot of N vehicles to (N, 3) probabilities of (left, keep, right)."""
 
 TERM_NAMES = {"speed": "r_v", "comfort": "r_c", "safety": "r_s", "row": "r_d", "terminal": "r_t"}
 """Info keys of the SCE reward terms (paper eq. 9–13)."""
@@ -510,19 +517,13 @@ class Episode:
         idx = self._agent_index()
         rows = self._rows(state)
         accel = state["accel_long"][rows]
-        r_v = self._speed_reward(state["snapshot"].speed[rows], idx)
+        r_v, self._speed_weighted[idx] = running_speed_reward(
+            state["snapshot"].speed[rows], self._speed_weighted[idx], self.steps - 1, w
+        )
         r_c = comfort_reward(accel, self._prev_accel[idx], self.config.dt_s, w)
         r_s = safety_reward(state["ttc"][rows], w)
         r_d = self.row_rewards(state["violations"])
-        r_t = np.where(
-            status.crashed,
-            w.terminal * w.collision,
-            np.where(
-                status.offroad,
-                w.terminal * w.offroad,
-                np.where(status.arrived, w.terminal * w.arrived, 0.0),
-            ),
-        )
+        r_t = terminal_rewards(status.arrived, status.crashed, status.offroad, w)
         total = 0 + r_v + r_c + r_s + r_d + r_t  # sum(parts.values()), in sce_reward's order
         self._prev_accel[idx] = accel
         return {"r_v": r_v, "r_c": r_c, "r_s": r_s, "r_d": r_d, "r_t": r_t}, total
@@ -645,23 +646,17 @@ class Episode:
         row_of = state["row_of"]
         return np.array([row_of[self.agent_id[a]] for a in self.agents], dtype=np.int64)
 
-    def _speed_reward(self, speed: FloatArray, idx: IntArray) -> FloatArray:
-        """``SpeedTerm.update`` (eq. 9) of the live agents (all started at step 0): the
-        time-weighted mean of |v − v_ref|."""
-        w = self.config.reward
-        dev = np.abs(speed - w.v_ref_mps)
-        k = self.steps - 1
-        if k == 0:
-            out: FloatArray = -w.speed * dev
-            self._speed_weighted[idx] = 0.0
-        else:
-            self._speed_weighted[idx] = self._speed_weighted[idx] + k * dev
-            out = -w.speed * self._speed_weighted[idx] / (k * (k + 1) / 2.0)
-        return out
-
 
 def _inf_if_none(value: float | None) -> float:
     return float("inf") if value is None else float(value)
 
 
-__all__ = ["INFO_KEYS", "TERM_NAMES", "AgentStatus", "Episode", "PriorityRecord"]
+__all__ = [
+    "INFO_KEYS",
+    "TERM_NAMES",
+    "AgentStatus",
+    "Episode",
+    "IntentionModel",
+    "PriorityRecord",
+    "RoadMetrics",
+]

@@ -34,7 +34,6 @@ speed, progress and the reward terms. The Table IV summary of a finished agent i
 from __future__ import annotations
 
 import functools
-from collections.abc import Callable
 from typing import Any, ClassVar
 
 import gymnasium
@@ -46,7 +45,7 @@ from highway_env.vehicle.kinematics import Vehicle
 from pettingzoo import ParallelEnv
 
 from socialrow.envs.config import EnvConfig
-from socialrow.envs.episode import INFO_KEYS, TERM_NAMES, AgentStatus, Episode
+from socialrow.envs.episode import INFO_KEYS, TERM_NAMES, AgentStatus, Episode, IntentionModel
 from socialrow.envs.lane_graph import LaneFrame, LaneGraph
 from socialrow.envs.observation import N_FEATURES
 from socialrow.envs.scenarios import SCENARIOS, get_scenario
@@ -54,10 +53,6 @@ from socialrow.envs.scenarios.base import Scenario
 from socialrow.envs.scenarios.highway import ROAD_LENGTH_M, make_network
 from socialrow.envs.vehicles import ACCELERATION_BOUND_MPS2, STEERING_BOUND_RAD, AgentVehicle
 from socialrow.metrics.recorder import EpisodeMetrics
-from socialrow.metrics.snapshot import Snapshot
-
-IntentionModel = Callable[[Snapshot], np.ndarray]
-"""Maps a snapshot of N vehicles to (N, 3) probabilities of (left, keep, right)."""
 
 
 class HighwayParallelEnv(ParallelEnv[str, np.ndarray, dict[str, Any]]):
@@ -127,6 +122,8 @@ class HighwayParallelEnv(ParallelEnv[str, np.ndarray, dict[str, Any]]):
     def set_intention_model(self, model: IntentionModel | None) -> None:
         """Attach a model that fills every observation's intention slots SI_i (None detaches)."""
         self._intention = model
+        if hasattr(self, "_episode"):
+            self._episode.intention = model
 
     # ------------------------------------------------------------------ reset / step
     def reset(
@@ -193,9 +190,7 @@ class HighwayParallelEnv(ParallelEnv[str, np.ndarray, dict[str, Any]]):
         for vehicle in self.scenario.maintain(self._road, cfg, self._rng, live, wanted):
             self._assign_id(vehicle)
         state = self._observe_world()
-        status = self._status(state)
-        self._episode.intention = self._intention
-        out = self._episode.outputs(state, status)
+        out = self._episode.outputs(state, self._status(state))
         _, _, terminations, truncations, infos = out
         finished = [a for a in self.agents if terminations[a] or truncations[a]]
         if finished:

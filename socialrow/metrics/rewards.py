@@ -142,6 +142,44 @@ class SpeedTerm:
         return float(out) if out.ndim == 0 else out
 
 
+def running_speed_reward(
+    speed_mps: ArrayLike, weighted: ArrayLike, step: ArrayLike, w: RewardWeights
+) -> tuple[FloatArray, FloatArray]:
+    """One :meth:`SpeedTerm.update` of many vehicles at once, each at its own step index.
+
+    The batched form of :class:`SpeedTerm` for engines that keep the running sums themselves
+    (one episode layer, many worlds): the same operations, so the same floats.
+
+    Args:
+        speed_mps: speeds now [m/s], any shape.
+        weighted: the running ``Σ k·|v_k − v_ref|`` before this step, broadcastable.
+        step: the step index k of each vehicle's episode (0 at its first update), broadcastable.
+        w: weights.
+
+    Returns:
+        ``(r_v, weighted)``: r_v (eq. 9) now and the updated running sums.
+    """
+    dev = np.abs(np.asarray(speed_mps, dtype=np.float64) - w.v_ref_mps)
+    k = np.asarray(step)
+    first = k == 0
+    weighted = np.where(first, 0.0, weighted + k * dev)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        r_v = np.where(first, -w.speed * dev, -w.speed * weighted / (k * (k + 1) / 2.0))
+    return r_v, weighted
+
+
+def terminal_rewards(
+    arrived: ArrayLike, collided: ArrayLike, offroad: ArrayLike, w: RewardWeights
+) -> FloatArray:
+    """:func:`terminal_reward` of many vehicles at once (flags of one shape)."""
+    out: FloatArray = np.where(
+        collided,
+        w.terminal * w.collision,
+        np.where(offroad, w.terminal * w.offroad, np.where(arrived, w.terminal * w.arrived, 0.0)),
+    )
+    return out
+
+
 def comfort_reward(a_t: ArrayLike, a_prev: ArrayLike, dt_s: float, w: RewardWeights) -> FloatArray:
     """r_c (eq. 10): ``−ω_c |a_t − a_{t−1}| / dt``.
 

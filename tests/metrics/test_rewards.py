@@ -123,3 +123,32 @@ def test_sce_reward_sums_the_terms() -> None:
 def test_weights_validate(kwargs: dict[str, float], match: str) -> None:
     with pytest.raises(ValueError, match=match):
         RewardWeights(**kwargs)
+
+
+def test_running_speed_reward_is_speed_term_for_many_vehicles_at_their_own_steps() -> None:
+    """The batched form gives SpeedTerm's floats, bit for bit, vehicle by vehicle, whatever
+    step each vehicle's episode is at."""
+    from socialrow.metrics.rewards import SpeedTerm, running_speed_reward
+
+    w = RewardWeights()
+    rng = np.random.default_rng(3)
+    speeds = rng.uniform(0.0, 25.0, size=(30, 4))
+    starts = [0, 3, 7, 12]  # vehicle j's episode starts at step starts[j]
+    terms = [SpeedTerm(w) for _ in starts]
+    weighted = np.zeros(4)
+    for t in range(speeds.shape[0]):
+        step = np.array([t - s for s in starts])
+        live = step >= 0
+        r_v, new = running_speed_reward(speeds[t], weighted, np.maximum(step, 0), w)
+        weighted = np.where(live, new, weighted)
+        for j in np.flatnonzero(live):
+            assert r_v[j] == terms[j].update(speeds[t, j])
+
+
+def test_terminal_rewards_rank_collision_offroad_arrival() -> None:
+    from socialrow.metrics.rewards import terminal_reward, terminal_rewards
+
+    w = RewardWeights()
+    flags = np.array([(a, c, o) for a in (0, 1) for c in (0, 1) for o in (0, 1)], dtype=bool)
+    got = terminal_rewards(flags[:, 0], flags[:, 1], flags[:, 2], w)
+    assert got.tolist() == [terminal_reward(bool(a), bool(c), bool(o), w) for a, c, o in flags]

@@ -12,20 +12,15 @@ finished agents are taken off the road (their slot is marked dead).
 
 from __future__ import annotations
 
-from collections.abc import Callable
 from typing import Any
 
 import numpy as np
 
-from socialrow.envs.episode import TERM_NAMES, AgentStatus, Episode
+from socialrow.envs.episode import TERM_NAMES, AgentStatus, Episode, IntentionModel
 from socialrow.envs.lane_graph import LaneFrame
 from socialrow.envs.vectorized.kinematics import LENGTH_M, WIDTH_M, on_road
 from socialrow.envs.vectorized.world import BatchedWorld
 from socialrow.metrics.recorder import EpisodeMetrics
-from socialrow.metrics.snapshot import Snapshot
-
-IntentionModel = Callable[[Snapshot], np.ndarray]
-"""Maps a snapshot of N vehicles to (N, 3) probabilities of (left, keep, right)."""
 
 
 class WorldEpisode:

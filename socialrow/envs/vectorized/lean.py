@@ -20,7 +20,12 @@ from socialrow.envs.vectorized.kinematics import LENGTH_M, on_road
 from socialrow.envs.vectorized.neighbours import argsort_rows
 from socialrow.envs.vectorized.world import BatchedWorld
 from socialrow.metrics.headway import time_headway, time_to_collision
-from socialrow.metrics.rewards import comfort_reward, safety_reward
+from socialrow.metrics.rewards import (
+    comfort_reward,
+    running_speed_reward,
+    safety_reward,
+    terminal_rewards,
+)
 
 
 class LeanOutputs:
@@ -155,30 +160,13 @@ class LeanOutputs:
         accel = arrays["accel_long"][bw, slots]
         speed = s.speed[bw, slots]
         # SpeedTerm.update with the step index k of each world
-        dev = np.abs(speed - weights.v_ref_mps)
-        k = (self.steps - 1)[:, None].astype(np.float64)
-        first = k == 0
-        self.speed_weighted = np.where(
-            active, np.where(first, 0.0, self.speed_weighted + k * dev), self.speed_weighted
-        )
-        with np.errstate(divide="ignore", invalid="ignore"):
-            r_v = np.where(
-                first,
-                -weights.speed * dev,
-                -weights.speed * self.speed_weighted / (k * (k + 1) / 2.0),
-            )
+        k = (self.steps - 1)[:, None]
+        r_v, weighted = running_speed_reward(speed, self.speed_weighted, k, weights)
+        self.speed_weighted = np.where(active, weighted, self.speed_weighted)
         r_c = comfort_reward(accel, self.prev_accel, cfg.dt_s, weights)
         r_s = safety_reward(arrays["ttc"][bw, slots], weights)
         r_d = np.zeros_like(r_v)
-        r_t = np.where(
-            crashed,
-            weights.terminal * weights.collision,
-            np.where(
-                offroad,
-                weights.terminal * weights.offroad,
-                np.where(arrived, weights.terminal * weights.arrived, 0.0),
-            ),
-        )
+        r_t = terminal_rewards(arrived, crashed, offroad, weights)
         total = 0 + r_v + r_c + r_s + r_d + r_t  # sce_reward's order
         self.prev_accel = np.where(active, accel, self.prev_accel)
         terminated = active & (crashed | offroad | arrived)
