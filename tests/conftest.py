@@ -35,3 +35,20 @@ def _no_global_rng_use() -> Iterator[None]:
         and (np_state[2:] == after[2:])
     ), "the test used numpy's global random generator"
     assert random.getstate() == py_state, "the test used Python's global random generator"
+
+
+@pytest.fixture(autouse=True)
+def _restore_idm_class_attributes() -> Iterator[None]:
+    """highway-env's ``IntersectionEnv._make_vehicles`` rewrites ``IDMVehicle``'s class
+    attributes (``DISTANCE_WANTED = 7``, ``COMFORT_ACC_MAX = 6``, ``COMFORT_ACC_MIN = -3``) for
+    the whole process: a test that resets ``intersection-v0`` would change every later test's
+    traffic. Restore them after each test."""
+    from highway_env.vehicle.behavior import IDMVehicle
+
+    names = [n for n in vars(IDMVehicle) if n.isupper()]
+    saved = {n: getattr(IDMVehicle, n) for n in names}
+    yield
+    for name, value in saved.items():
+        setattr(IDMVehicle, name, value)
+    for name in [n for n in vars(IDMVehicle) if n.isupper() and n not in saved]:
+        delattr(IDMVehicle, name)

@@ -219,7 +219,12 @@ class RoadMetrics:
             leader, gap = lane_leaders(frame.path_codes[:, 0], frame.s, length)
         else:
             leader, gap = path_leaders(
-                frame.path_codes, frame.path_offsets, frame.path_codes[:, 0], frame.s, length
+                frame.path_codes,
+                frame.path_offsets,
+                frame.path_codes[:, 0],
+                frame.s,
+                length,
+                frame.path_max_s,
             )
             # a lane graph: only moves between lanes of one road are lane changes
             recorded = dataclasses.replace(snapshot, lane=self._lane_change_keys(ids, frame))
@@ -357,7 +362,8 @@ class RoadMetrics:
         zones = self.zones
         assert zones is not None
         entry, exit_ = zone_gaps(frame.x, frame.y, frame.heading, frame.length, zones.corners)
-        codes = frame.path_codes
+        # the lanes the vehicle will drive (not those diverging from them)
+        codes = np.where(np.isinf(frame.path_max_s), frame.path_codes, -1)
         on_a = (codes[:, :, None] == zones.lanes[None, None, :, 0]).any(axis=1)
         on_b = (codes[:, :, None] == zones.lanes[None, None, :, 1]).any(axis=1)
         side = np.where(on_a, 0, np.where(on_b, 1, -1))

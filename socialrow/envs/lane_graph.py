@@ -60,6 +60,10 @@ class LaneFrame:
     """``(N, H)`` lane codes of the path (current lane first), padded with -1."""
     path_offsets: FloatArray
     """``(N, H)`` distance from the start of the current lane to each path lane's start [m]."""
+    path_max_s: FloatArray
+    """``(N, H)`` a vehicle on path lane h counts as on the path while its ``s`` is at most this
+    [m]: inf for the path's own lanes, the shared first metres for a lane that diverges from
+    it (:attr:`LaneGraph.diverging`)."""
     road: list[tuple[str, str]]
     """Each vehicle's road ``(from, to)``."""
 
@@ -87,6 +91,11 @@ class LaneGraph:
                     self.codes[(_from, _to, k)] = len(self.lanes)
                     self.lanes.append(lane)
         self.zones: ConflictZones = conflict_zones(self.lanes) if zones else crossing_zones([], [])
+        self.diverging: dict[int, list[tuple[int, float]]] = _diverging(network, self.codes)
+        """Lane code -> ``(code, s)`` of the lanes that leave the same node for another road
+        and overlap it for their first ``s`` metres (the start of a junction's connectors:
+        a car that has just entered the right-turn connector is still ahead of one going
+        straight)."""
 
     def frame(self, vehicles: Sequence[Vehicle]) -> LaneFrame:
         """The lane-graph table of ``vehicles`` (one pass over the objects)."""
@@ -94,8 +103,7 @@ class LaneGraph:
         n = len(vehicles)
         table = np.zeros((n, 9))
         changing = np.zeros(n, dtype=bool)
-        codes = np.full((n, self.path_lanes), -1, dtype=np.int64)
-        offsets = np.zeros((n, self.path_lanes))
+        paths = []
         roads: list[tuple[str, str]] = []
         for k, v in enumerate(vehicles):
             index = v.lane_index
@@ -107,10 +115,16 @@ class LaneGraph:
             )  # fmt: skip
             target = getattr(v, "target_lane_index", None)
             changing[k] = target is not None and target[:2] == index[:2] and target[2] != index[2]
-            path, starts = self.path(v, index, lane)
-            codes[k, : len(path)] = path
-            offsets[k, : len(starts)] = starts
+            paths.append(self._with_diverging(*self.path(v, index, lane)))
             roads.append(index[:2])
+        width = max([self.path_lanes, *(len(p[0]) for p in paths)])
+        codes = np.full((n, width), -1, dtype=np.int64)
+        offsets = np.zeros((n, width))
+        max_s = np.full((n, width), np.inf)
+        for k, (path, starts, limits) in enumerate(paths):
+            codes[k, : len(path)] = path
+            offsets[k, : len(path)] = starts
+            max_s[k, : len(path)] = limits
         return LaneFrame(
             x=table[:, 0],
             y=table[:, 1],
@@ -124,8 +138,24 @@ class LaneGraph:
             changing=changing,
             path_codes=codes,
             path_offsets=offsets,
+            path_max_s=max_s,
             road=roads,
         )
+
+    def _with_diverging(
+        self, codes: list[int], starts: list[float]
+    ) -> tuple[list[int], list[float], list[float]]:
+        """A path with the lanes diverging from each of its lanes appended (same start, their
+        shared length as the limit); the path's own lanes have no limit."""
+        limits = [np.inf] * len(codes)
+        out, at = list(codes), list(starts)
+        for code, start in zip(codes, starts, strict=True):
+            for other, shared in self.diverging.get(code, ()):
+                if other not in codes:
+                    out.append(other)
+                    at.append(start)
+                    limits.append(shared)
+        return out, at, limits
 
     def path(
         self, vehicle: Vehicle, index: LaneIndex, lane: AbstractLane
@@ -187,6 +217,42 @@ def next_lane(
         range(len(lanes)), key=lambda k: float(np.hypot(*(lanes[k].position(0.0, 0.0) - end)))
     )
     return (_to, next_to, nearest)
+
+
+def _diverging(
+    network: RoadNetwork, codes: dict[LaneIndex, int]
+) -> dict[int, list[tuple[int, float]]]:
+    """For every lane, the lanes leaving its start node for another road, with the length over
+    which their centre line stays within the lane (sampled every :data:`SAMPLE_STEP_M`)."""
+    out: dict[int, list[tuple[int, float]]] = {}
+    for _from, tos in network.graph.items():
+        if len(tos) < 2:
+            continue
+        for _to, lanes in tos.items():
+            for k, lane in enumerate(lanes):
+                half = 0.5 * float(lane.width_at(0.0))
+                for other_to, others in tos.items():
+                    if other_to == _to:
+                        continue
+                    for j, other in enumerate(others):
+                        shared = _shared_length(lane, other, half)
+                        if shared > 0.0:
+                            out.setdefault(codes[(_from, _to, k)], []).append(
+                                (codes[(_from, other_to, j)], shared)
+                            )
+    return out
+
+
+def _shared_length(lane: AbstractLane, other: AbstractLane, half_width_m: float) -> float:
+    """How far along ``other`` its centre line stays within ``half_width_m`` of ``lane``'s
+    centre line [m] (0 when it starts elsewhere)."""
+    s = 0.0
+    while s <= float(other.length):
+        along, lat = lane.local_coordinates(other.position(s, 0.0))
+        if abs(lat) > half_width_m or along < -half_width_m:  # beside it, or behind its start
+            return s
+        s += SAMPLE_STEP_M
+    return float(other.length)
 
 
 def conflict_zones(lanes: Sequence[AbstractLane]) -> ConflictZones:

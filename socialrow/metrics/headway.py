@@ -64,6 +64,7 @@ def path_leaders(
     lane: ArrayLike,
     s_m: ArrayLike,
     length_m: ArrayLike,
+    path_max_s_m: ArrayLike | None = None,
 ) -> tuple[IntArray, FloatArray]:
     """The nearest vehicle ahead along each vehicle's path, and the bumper gap to it.
 
@@ -81,6 +82,10 @@ def path_leaders(
             nobody).
         s_m: ``(N,)`` longitudinal coordinate of the centre along its lane [m].
         length_m: ``(N,)`` (or scalar) vehicle lengths [m], > 0.
+        path_max_s_m: ``(N, H)`` a vehicle on path lane h is on the path only while its ``s``
+            is at most this [m] (a lane that diverges from the path at its start: a vehicle
+            still in the shared first metres is ahead, one that has turned away is not);
+            ``None``: no limit.
 
     Returns:
         ``(leader_idx, gap_m)`` as :func:`lane_leaders`: ``(N,)`` row of the nearest vehicle
@@ -103,11 +108,21 @@ def path_leaders(
         )
     if not np.isfinite(offsets[lanes >= 0]).all():
         raise ValueError("path_offsets_m must be finite on the path lanes")
-    return _path_leaders(lanes, offsets, ln, s, length)
+    max_s = None
+    if path_max_s_m is not None:
+        max_s = np.asarray(path_max_s_m, dtype=np.float64)
+        if max_s.shape != lanes.shape or np.isnan(max_s).any():
+            raise ValueError(f"path_max_s_m {max_s.shape} must be (N={n}, H) without NaN")
+    return _path_leaders(lanes, offsets, ln, s, length, max_s)
 
 
 def _path_leaders(
-    lanes: IntArray, offsets: FloatArray, lane: IntArray, s: FloatArray, length: FloatArray
+    lanes: IntArray,
+    offsets: FloatArray,
+    lane: IntArray,
+    s: FloatArray,
+    length: FloatArray,
+    max_s: FloatArray | None = None,
 ) -> tuple[IntArray, FloatArray]:
     """:func:`path_leaders` on validated arrays: an ``(N, N, H)`` comparison."""
     n = lane.shape[0]
@@ -116,6 +131,8 @@ def _path_leaders(
     if n < 2:
         return leader, gap
     on = (lanes[:, None, :] == lane[None, :, None]) & (lane[None, :, None] >= 0)  # (F, K, H)
+    if max_s is not None:
+        on &= s[None, :, None] <= max_s[:, None, :]
     pos = np.where(on, offsets[:, None, :] + s[None, :, None], np.inf).min(axis=2)  # (F, K)
     rows = np.arange(n)
     ahead = (pos > s[:, None]) | ((pos == s[:, None]) & (rows[None, :] > rows[:, None]))

@@ -155,25 +155,40 @@ def test_frame_against_hand_values(net: RoadNetwork, graph: LaneGraph) -> None:
     assert frame.priority.tolist() == [1, 1, 1, 2, 1, 1]
     assert frame.changing.tolist() == [False, False, False, False, True, False]
     assert frame.road == [("a", "b"), ("a", "b"), ("a", "b"), ("e", "f"), ("b", "c"), ("b", "c")]
+    # b → d leaves b beside b → c lane 1 and stays within that lane for its first 3 m (its
+    # centre line is 2 m, half a lane, off lane 1's at s = 2 m; sampled every metre): each is
+    # the other's diverging lane, on the path while a vehicle on it is at s <= 3 m
+    bd, bc1 = c[("b", "d", 0)], c[("b", "c", 1)]
+    assert graph.diverging[bc1] == [(bd, 3.0)] and graph.diverging[bd] == [(bc1, 3.0)]
+    assert c[("b", "c", 0)] not in graph.diverging  # b → d starts 4 m off lane 0
     assert frame.path_codes.tolist() == [
-        [c[("a", "b", 0)], -1, -1],
-        [c[("a", "b", 1)], c[("b", "c", 1)], c[("c", "e", 2)]],
-        [c[("a", "b", 1)], c[("b", "d", 0)], -1],
-        [c[("e", "f", 0)], -1, -1],
-        [c[("b", "c", 0)], c[("c", "e", 1)], c[("e", "f", 0)]],
-        [c[("b", "c", 1)], c[("c", "e", 2)], c[("e", "f", 0)]],
+        [c[("a", "b", 0)], -1, -1, -1],
+        [c[("a", "b", 1)], bc1, c[("c", "e", 2)], bd],
+        [c[("a", "b", 1)], bd, bc1, -1],
+        [c[("e", "f", 0)], -1, -1, -1],
+        [c[("b", "c", 0)], c[("c", "e", 1)], c[("e", "f", 0)], -1],
+        [bc1, c[("c", "e", 2)], c[("e", "f", 0)], bd],
     ]
     np.testing.assert_allclose(
         frame.path_offsets,
         [
-            [0.0, 0.0, 0.0],
-            [0.0, 100.0, 200.0],
-            [0.0, 100.0, 0.0],
-            [0.0, 0.0, 0.0],
-            [0.0, 100.0, 200.0],
-            [0.0, 100.0, 200.0],
+            [0.0, 0.0, 0.0, 0.0],
+            [0.0, 100.0, 200.0, 100.0],
+            [0.0, 100.0, 100.0, 0.0],
+            [0.0, 0.0, 0.0, 0.0],
+            [0.0, 100.0, 200.0, 0.0],
+            [0.0, 100.0, 200.0, 0.0],
         ],
     )
+    inf = math.inf
+    assert frame.path_max_s.tolist() == [
+        [inf] * 4,
+        [inf, inf, inf, 3.0],
+        [inf, inf, 3.0, inf],
+        [inf] * 4,
+        [inf] * 4,
+        [inf, inf, inf, 3.0],
+    ]
 
 
 def test_path_lanes_bounds_the_path(net: RoadNetwork) -> None:
@@ -181,7 +196,7 @@ def test_path_lanes_bounds_the_path(net: RoadNetwork) -> None:
     one = LaneGraph(net, path_lanes=1, zones=False).frame([v])
     four = LaneGraph(net, path_lanes=4, zones=False).frame([v])
     assert one.path_codes.shape == (1, 1)
-    assert four.path_codes.shape == (1, 4)
+    assert four.path_codes.shape == (1, 4)  # lane 0 of b → c: no lane diverges from it
     assert four.path_codes[0, 3] == -1  # the network ends after e → f
     np.testing.assert_allclose(four.path_offsets[0, :3], [0.0, 100.0, 200.0])
     with pytest.raises(ValueError, match="path_lanes"):

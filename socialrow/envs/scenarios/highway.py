@@ -99,6 +99,7 @@ class HighwayScenario(Scenario):
             changing=np.zeros(n, dtype=bool),
             path_codes=lane[:, None],
             path_offsets=np.zeros((n, 1)),
+            path_max_s=np.full((n, 1), np.inf),
             road=[("0", "1")] * n,
         )
 

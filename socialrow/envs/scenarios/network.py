@@ -631,12 +631,11 @@ class NetworkScenario(Scenario):
             npc = self._spawn_at(road, config, rng, entries[i])
             if npc is not None:
                 added.append(npc)
-        if len(road.vehicles) < n_target and len(added) < SPAWNS_PER_STEP:
+        room = min(n_target - len(road.vehicles), SPAWNS_PER_STEP - len(added))
+        if room > 0:
             # the entries are blocked (queues reach back to them) or cannot keep up with a
             # rising schedule: place the rest on free slots out of the agents' sight
-            added += self._spawn_in_slots(
-                road, config, rng, agents, min(n_target - len(road.vehicles), SPAWNS_PER_STEP)
-            )
+            added += self._spawn_in_slots(road, config, rng, agents, room)
         if (added or gone) and hasattr(road, "invalidate"):
             road.invalidate()
         return added

@@ -149,6 +149,7 @@ class WorldEpisode:
             changing=np.zeros(n, dtype=bool),
             path_codes=lane[:, None],
             path_offsets=np.zeros((n, 1)),
+            path_max_s=np.full((n, 1), np.inf),
             road=[("0", "1")] * n,
         )
         row_of_slot = np.full(s.shape[1], -1, dtype=np.int64)
