@@ -19,8 +19,8 @@ from socialrow.envs.scenarios import get_scenario
 from socialrow.envs.scenarios.network import (
     CHORD_TOLERANCE_M,
     CRASH_CLEAR_S,
-    MIN_SPACING_M,
     HIDDEN_SPAWN_M,
+    MIN_SPACING_M,
     SPAWNS_PER_STEP,
     NetworkScenario,
     boxes_overlap,
