@@ -216,7 +216,7 @@ class RoadMetrics:
             violations = self._judge_priority(violations, ids, frame)
         recorded = snapshot
         if frame.path_codes.shape[1] == 1:
-            leader, gap = lane_leaders(frame.path_codes[:, 0], frame.s, length)
+            leader, gap = lane_leaders(frame.path_codes[:, 0], frame.s, length, check=False)
         else:
             leader, gap = path_leaders(
                 frame.path_codes,
@@ -225,15 +225,16 @@ class RoadMetrics:
                 frame.s,
                 length,
                 frame.path_max_s,
+                check=False,
             )
             # a lane graph: only moves between lanes of one road are lane changes
             recorded = dataclasses.replace(snapshot, lane=self._lane_change_keys(ids, frame))
         self.recorder.update(
             recorded, violations, tracked, crashed=crashed, offroad=offroad, leaders=(leader, gap)
         )
-        thw = time_headway(gap, speed)
+        thw = time_headway(gap, speed, check=False)
         lead_speed = np.where(leader >= 0, speed[np.maximum(leader, 0)], 0.0)
-        ttc = np.where(leader >= 0, time_to_collision(gap, speed, lead_speed), np.inf)
+        ttc = np.where(leader >= 0, time_to_collision(gap, speed, lead_speed, check=False), np.inf)
         if self.zones is not None:
             self._update_pet(snapshot.t_s, ids, frame)
         return {
@@ -451,6 +452,7 @@ class Episode:
         density_veh_km: float,
         crashed: dict[int, bool],
         offroad: dict[int, bool],
+        kinematics: bool = True,
     ) -> dict[str, Any]:
         """Run the metrics layer on one frame of the road's vehicles (after a reset or step).
 
@@ -461,6 +463,9 @@ class Episode:
             density_veh_km: the live density ρ of eq. (7) [veh/km].
             crashed: metrics id -> crashed, of the live agents.
             offroad: metrics id -> off the road, of the live agents.
+            kinematics: also the velocities, accelerations and row lookup the observation,
+                the reward and the infos need; False when only the metrics layer is wanted
+                (the vectorized engine's batched path computes those for all worlds).
 
         Returns:
             The step's state (snapshot, kinematics, violations, boxes, THW, TTC, …).
@@ -480,6 +485,13 @@ class Episode:
             lane=frame.lane,
             s=frame.s,
         )
+        tracked = [self.agent_id[a] for a in self.agents]
+        if not kinematics:
+            metrics = self.metrics.observe(
+                snapshot, frame, density_veh_km, tracked, crashed, offroad
+            )
+            self.last = {"snapshot": snapshot, **metrics}
+            return self.last
         position = np.stack([frame.x, frame.y], axis=1)
         direction = np.stack([np.cos(heading), np.sin(heading)], axis=1)
         velocity = speed[:, None] * direction
@@ -493,7 +505,6 @@ class Episode:
         by_id = np.argsort(ids)
         self._prev_velocity = (ids[by_id], velocity[by_id])
         accel_long = np.einsum("ij,ij->i", acceleration, direction)
-        tracked = [self.agent_id[a] for a in self.agents]
         metrics = self.metrics.observe(snapshot, frame, density_veh_km, tracked, crashed, offroad)
         self.last = {
             "snapshot": snapshot,

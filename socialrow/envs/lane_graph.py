@@ -32,7 +32,7 @@ SAMPLE_STEP_M = 1.0
 """Spacing of the centre-line samples of the conflict-zone search on curved lanes [m]."""
 
 
-@dataclass(frozen=True)
+@dataclass(slots=True)  # built once per world and step: no frozen-dataclass setattr cost
 class LaneFrame:
     """One step's vehicles in lane-graph coordinates, in ``vehicles`` order (N rows)."""
 

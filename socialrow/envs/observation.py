@@ -74,22 +74,67 @@ def build_observations(
         (A, 1 + K, 10) float32 observations.
     """
     n_egos = len(ego_rows)
-    out = np.zeros((n_egos, 1 + k_neighbours, N_FEATURES), dtype=np.float32)
-    if n_egos == 0:
-        return out
-    with_intention = intention is not None
     rows = np.asarray(ego_rows, dtype=np.int64)
     position = np.ascontiguousarray(position, dtype=np.float64)
-    ego_y = position[rows, 1] if ego_lateral_m is None else ego_lateral_m
+    n = position.shape[0]
+    ego_y = position[rows, 1] if ego_lateral_m is None else np.asarray(ego_lateral_m)
+    out = build_observations_batched(
+        rows[None],
+        position[None],
+        np.asarray(velocity, dtype=np.float64).reshape(1, n, 2),
+        np.asarray(acceleration, dtype=np.float64).reshape(1, n, 2),
+        np.ones((1, n), dtype=bool),
+        np.asarray(progress_m, dtype=np.float64).reshape(1, n_egos),
+        np.asarray(ego_y, dtype=np.float64).reshape(1, n_egos),
+        None if intention is None else np.asarray(intention).reshape(1, n, 3),
+        k_neighbours,
+        range_m,
+    )
+    return out[0]
+
+
+def build_observations_batched(
+    ego_rows: np.ndarray,
+    position: np.ndarray,
+    velocity: np.ndarray,
+    acceleration: np.ndarray,
+    present: np.ndarray,
+    progress_m: np.ndarray,
+    ego_y_m: np.ndarray,
+    intention: np.ndarray | None,
+    k_neighbours: int,
+    range_m: float,
+) -> np.ndarray:
+    """:func:`build_observations` of the egos of B worlds at once (the vectorized engine's).
+
+    Args:
+        ego_rows: (B, A) rows of the egos in each world's vehicle arrays.
+        position: (B, N, 2) positions [m]; ``velocity``, ``acceleration``: (B, N, 2).
+        present: (B, N) bool, the rows that hold a vehicle on the road (others are ignored).
+        progress_m: (B, A) the ego rows' x [m]; ``ego_y_m``: (B, A) their y [m].
+        intention: (B, N, 3) intention probabilities, or None.
+        k_neighbours: K; ``range_m``: observation range [m].
+
+    Returns:
+        (B, A, 1 + K, 10) float32 observations.
+    """
+    n_worlds, n_egos = np.shape(ego_rows)
+    out = np.zeros((n_worlds, n_egos, 1 + k_neighbours, N_FEATURES), dtype=np.float32)
+    if n_egos == 0 or n_worlds == 0:
+        return out
+    with_intention = intention is not None
     _fill_observations(
         out,
-        rows,
-        np.ascontiguousarray(ego_y, dtype=np.float64),
-        position,
+        np.ascontiguousarray(ego_rows, dtype=np.int64),
+        np.ascontiguousarray(ego_y_m, dtype=np.float64),
+        np.ascontiguousarray(position, dtype=np.float64),
         np.ascontiguousarray(velocity, dtype=np.float64),
         np.ascontiguousarray(acceleration, dtype=np.float64),
-        np.asarray(progress_m, dtype=np.float64),
-        np.ascontiguousarray(intention if with_intention else np.zeros((0, 3)), dtype=np.float64),
+        np.ascontiguousarray(present, dtype=np.bool_),
+        np.ascontiguousarray(progress_m, dtype=np.float64),
+        np.ascontiguousarray(
+            intention if with_intention else np.zeros((n_worlds, 0, 3)), dtype=np.float64
+        ),
         with_intention,
         float(range_m),
     )
@@ -104,43 +149,50 @@ def _fill_observations(
     position: np.ndarray,
     velocity: np.ndarray,
     acceleration: np.ndarray,
+    present: np.ndarray,
     progress_m: np.ndarray,
     intention: np.ndarray,
     with_intention: bool,
     range_m: float,
 ) -> None:
-    """The rows of :func:`build_observations`, ego by ego, into the zeroed ``out``.
+    """The rows of :func:`build_observations_batched`, world by world and ego by ego, into
+    the zeroed ``out``.
 
     A compiled loop, because per ego it is a distance sort of a few dozen vehicles: as
     whole-array NumPy (hypot, argsort, take_along_axis, masked writes) it cost ~20 calls per
     step, most of the observation's time at B = 1. The values are the same bits (``hypot`` is
     libm's in both; the stable sort keeps equal distances in row order).
     """
-    n = position.shape[0]
-    k = min(out.shape[1] - 1, n - 1)
+    n_worlds, n = position.shape[0], position.shape[1]
+    k = min(out.shape[2] - 1, n - 1)
     dist = np.empty(n)
-    for a in range(ego_rows.size):
-        r = ego_rows[a]
-        ex, ey = position[r, 0], position[r, 1]
-        out[a, 0, 0] = 1.0
-        out[a, 0, 1] = progress_m[a]
-        out[a, 0, 2] = ego_y[a]
-        out[a, 0, 3], out[a, 0, 4] = velocity[r, 0], velocity[r, 1]
-        out[a, 0, 5], out[a, 0, 6] = acceleration[r, 0], acceleration[r, 1]
-        if k <= 0:
-            continue
-        for j in range(n):
-            d = math.hypot(position[j, 0] - ex, position[j, 1] - ey)
-            dist[j] = np.inf if (j == r or d > range_m) else d
-        nearest = np.argsort(dist, kind="mergesort")
-        for t in range(k):
-            j = nearest[t]
-            if not np.isfinite(dist[j]):
-                continue  # absent rows stay zero
-            row = out[a, 1 + t]
-            row[0] = 1.0
-            row[1], row[2] = position[j, 0] - ex, position[j, 1] - ey
-            row[3], row[4] = velocity[j, 0], velocity[j, 1]
-            row[5], row[6] = acceleration[j, 0], acceleration[j, 1]
-            if with_intention:
-                row[7], row[8], row[9] = intention[j, 0], intention[j, 1], intention[j, 2]
+    for b in range(n_worlds):
+        for a in range(ego_rows.shape[1]):
+            r = ego_rows[b, a]
+            ex, ey = position[b, r, 0], position[b, r, 1]
+            out[b, a, 0, 0] = 1.0
+            out[b, a, 0, 1] = progress_m[b, a]
+            out[b, a, 0, 2] = ego_y[b, a]
+            out[b, a, 0, 3], out[b, a, 0, 4] = velocity[b, r, 0], velocity[b, r, 1]
+            out[b, a, 0, 5], out[b, a, 0, 6] = acceleration[b, r, 0], acceleration[b, r, 1]
+            if k <= 0:
+                continue
+            for j in range(n):
+                d = math.hypot(position[b, j, 0] - ex, position[b, j, 1] - ey)
+                dist[j] = np.inf if (j == r or not present[b, j] or d > range_m) else d
+            nearest = np.argsort(dist, kind="mergesort")
+            for t in range(k):
+                j = nearest[t]
+                if not np.isfinite(dist[j]):
+                    continue  # absent rows stay zero
+                row = out[b, a, 1 + t]
+                row[0] = 1.0
+                row[1], row[2] = position[b, j, 0] - ex, position[b, j, 1] - ey
+                row[3], row[4] = velocity[b, j, 0], velocity[b, j, 1]
+                row[5], row[6] = acceleration[b, j, 0], acceleration[b, j, 1]
+                if with_intention:
+                    row[7], row[8], row[9] = (
+                        intention[b, j, 0],
+                        intention[b, j, 1],
+                        intention[b, j, 2],
+                    )

@@ -14,7 +14,7 @@ from socialrow.metrics.geometry import FloatArray, IntArray, _as_int_vector, _as
 
 
 def lane_leaders(
-    lane: ArrayLike, s_m: ArrayLike, length_m: ArrayLike
+    lane: ArrayLike, s_m: ArrayLike, length_m: ArrayLike, *, check: bool = True
 ) -> tuple[IntArray, FloatArray]:
     """The nearest vehicle ahead in the same lane, and the bumper-to-bumper gap to it.
 
@@ -26,6 +26,8 @@ def lane_leaders(
         lane: ``(N,)`` integer lane ids; negative = unknown.
         s_m: ``(N,)`` longitudinal coordinate of the vehicle centre along the road [m].
         length_m: ``(N,)`` (or scalar) vehicle lengths [m], > 0.
+        check: validate the inputs (False: the caller built them — ``(N,)`` int64 and finite
+            float64 arrays — and skips the checks on a hot path).
 
     Returns:
         ``(leader_idx, gap_m)``: ``(N,)`` int64 row of the leader (-1 for none) and ``(N,)``
@@ -35,6 +37,8 @@ def lane_leaders(
     Raises:
         ValueError: on bad shapes, NaN/inf or non-positive lengths.
     """
+    if not check:  # arrays an engine built: int64 lanes, finite float64 s and lengths
+        return _lane_leaders(np.asarray(lane), np.asarray(s_m), np.asarray(length_m))
     ln = _as_int_vector("lane", lane)
     n = ln.shape[0]
     s = _as_vector("s_m", s_m, n)
@@ -65,6 +69,8 @@ def path_leaders(
     s_m: ArrayLike,
     length_m: ArrayLike,
     path_max_s_m: ArrayLike | None = None,
+    *,
+    check: bool = True,
 ) -> tuple[IntArray, FloatArray]:
     """The nearest vehicle ahead along each vehicle's path, and the bumper gap to it.
 
@@ -86,6 +92,8 @@ def path_leaders(
             is at most this [m] (a lane that diverges from the path at its start: a vehicle
             still in the shared first metres is ahead, one that has turned away is not);
             ``None``: no limit.
+        check: validate the inputs (False: arrays the caller built, as for
+            :func:`lane_leaders`).
 
     Returns:
         ``(leader_idx, gap_m)`` as :func:`lane_leaders`: ``(N,)`` row of the nearest vehicle
@@ -96,6 +104,15 @@ def path_leaders(
     Raises:
         ValueError: on bad shapes, NaN/inf or non-positive lengths.
     """
+    if not check:
+        return _path_leaders(
+            np.asarray(path_lanes),
+            np.asarray(path_offsets_m),
+            np.asarray(lane),
+            np.asarray(s_m),
+            np.asarray(length_m),
+            None if path_max_s_m is None else np.asarray(path_max_s_m),
+        )
     ln = _as_int_vector("lane", lane)
     n = ln.shape[0]
     s = _as_vector("s_m", s_m, n)
@@ -147,7 +164,7 @@ def _path_leaders(
     return leader, gap
 
 
-def time_headway(gap_m: ArrayLike, speed_mps: ArrayLike) -> FloatArray:
+def time_headway(gap_m: ArrayLike, speed_mps: ArrayLike, *, check: bool = True) -> FloatArray:
     """Time headway THW = gap / own speed.
 
     Args:
@@ -163,6 +180,8 @@ def time_headway(gap_m: ArrayLike, speed_mps: ArrayLike) -> FloatArray:
     """
     gap = np.asarray(gap_m, dtype=np.float64)
     v = np.asarray(speed_mps, dtype=np.float64)
+    if not check:  # arrays the caller built (one shape, no NaN)
+        return _time_headway(gap, v)
     if gap.shape != v.shape:
         raise ValueError(f"gap_m {gap.shape} and speed_mps {v.shape} must have one shape")
     if np.isnan(gap).any() or not np.isfinite(v).all():
@@ -178,7 +197,9 @@ def _time_headway(gap: FloatArray, v: FloatArray) -> FloatArray:
     return out
 
 
-def time_to_collision(gap_m: ArrayLike, v_follower: ArrayLike, v_leader: ArrayLike) -> FloatArray:
+def time_to_collision(
+    gap_m: ArrayLike, v_follower: ArrayLike, v_leader: ArrayLike, *, check: bool = True
+) -> FloatArray:
     """Time to collision TTC = gap / (v_follower − v_leader) while closing in.
 
     Args:
@@ -196,6 +217,8 @@ def time_to_collision(gap_m: ArrayLike, v_follower: ArrayLike, v_leader: ArrayLi
     gap = np.asarray(gap_m, dtype=np.float64)
     vf = np.asarray(v_follower, dtype=np.float64)
     vl = np.asarray(v_leader, dtype=np.float64)
+    if not check:  # arrays the caller built (one shape, no NaN)
+        return _time_to_collision(gap, vf, vl)
     if not (gap.shape == vf.shape == vl.shape):
         raise ValueError(
             f"gap_m {gap.shape}, v_follower {vf.shape} and v_leader {vl.shape} must match"

@@ -63,3 +63,29 @@ def test_validation() -> None:
         time_headway(np.zeros(2), np.zeros(3))
     with pytest.raises(ValueError, match="NaN"):
         time_to_collision(np.array([np.nan]), np.array([1.0]), np.array([0.0]))
+
+
+def test_unchecked_calls_give_the_checked_answers() -> None:
+    """``check=False`` skips validation only: same leaders, gaps, THW and TTC."""
+    from socialrow.metrics.headway import (
+        lane_leaders,
+        path_leaders,
+        time_headway,
+        time_to_collision,
+    )
+
+    rng = np.random.default_rng(0)
+    lane = rng.integers(0, 3, 20).astype(np.int64)
+    s = rng.uniform(0, 200, 20)
+    length = np.full(20, 5.0)
+    a, b = lane_leaders(lane, s, length), lane_leaders(lane, s, length, check=False)
+    assert np.array_equal(a[0], b[0]) and np.array_equal(a[1], b[1])
+    codes, offsets = lane[:, None], np.zeros((20, 1))
+    c = path_leaders(codes, offsets, lane, s, length, check=False)
+    assert np.array_equal(a[0], c[0]) and np.array_equal(a[1], c[1])
+    v = rng.uniform(0, 20, 20)
+    assert np.array_equal(time_headway(a[1], v), time_headway(a[1], v, check=False))
+    lead_v = np.where(a[0] >= 0, v[np.maximum(a[0], 0)], 0.0)
+    assert np.array_equal(
+        time_to_collision(a[1], v, lead_v), time_to_collision(a[1], v, lead_v, check=False)
+    )

@@ -105,7 +105,7 @@ class WorldEpisode:
             (three ``(A,)``), ``arow_box`` ``(A, 4, 2)`` float32 and ``arow_length_m`` ``(A,)``.
         """
         self.layer.steps += 1
-        state = self._observe(self.layer.steps)
+        state = self._observe(self.layer.steps, kinematics=False)
         ids = np.array([self.layer.agent_id[a] for a in self.agents])
         k = state["row_of_slot"][[self._slot[a] for a in self.agents]]
         boxes = state["boxes"]
@@ -127,7 +127,7 @@ class WorldEpisode:
     def _progress(self, agent: str) -> float:
         return float(self.world.state.x[self.b, self._slot[agent]] - self._start_x[agent])
 
-    def _observe(self, steps: int) -> dict[str, Any]:
+    def _observe(self, steps: int, kinematics: bool = True) -> dict[str, Any]:
         """The frame of the vehicles on the road after ``steps`` steps, through the episode
         layer's metrics."""
         cfg = self.world.config
@@ -160,7 +160,7 @@ class WorldEpisode:
         offroad = {vid: not bool(road_ok[row_of_slot[k]]) for vid, k in live}
         density = n / (cfg.road_length_m / 1000.0)
         state = self.layer.observe(
-            steps * cfg.dt_s, s.ids[b, rows], frame, density, crashed, offroad
+            steps * cfg.dt_s, s.ids[b, rows], frame, density, crashed, offroad, kinematics
         )
         state.update(rows=rows, row_of_slot=row_of_slot, on_road=road_ok)
         self.last = state

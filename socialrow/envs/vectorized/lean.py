@@ -15,7 +15,7 @@ from typing import Any
 
 import numpy as np
 
-from socialrow.envs.observation import N_FEATURES
+from socialrow.envs.observation import build_observations_batched
 from socialrow.envs.vectorized.kinematics import LENGTH_M, on_road
 from socialrow.envs.vectorized.neighbours import argsort_rows
 from socialrow.envs.vectorized.world import BatchedWorld
@@ -79,34 +79,19 @@ class LeanOutputs:
         self.prev_velocity = np.where(update[..., None], velocity, self.prev_velocity)
         accel_long = acceleration[..., 0] * cos + acceleration[..., 1] * sin
 
-        # Table I observation (build_observations on every world at once)
-        position = np.stack([s.x, s.y], axis=-1)
-        ego = position[bw, slots]  # (B, A, 2)
-        rel = position[:, None, :, :] - ego[:, :, None, :]  # (B, A, N, 2)
-        dist = np.hypot(rel[..., 0], rel[..., 1])
-        dist = np.where(s.alive[:, None, :], dist, np.inf)
-        dist[bw, np.arange(slots.shape[1])[None, :], slots] = np.inf
-        dist[dist > cfg.observation_range_m] = np.inf
-        k = min(cfg.observed_vehicles, n - 1)
-        obs = np.zeros(
-            (n_worlds, slots.shape[1], 1 + cfg.observed_vehicles, N_FEATURES), np.float32
+        # Table I observation: the episode layer's, on every world at once
+        obs = build_observations_batched(
+            slots,
+            np.stack([s.x, s.y], axis=-1),
+            velocity,
+            acceleration,
+            s.alive,
+            s.x[bw, slots] - self.start_x,
+            s.y[bw, slots],
+            None,
+            cfg.observed_vehicles,
+            cfg.observation_range_m,
         )
-        obs[:, :, 0, 0] = 1.0
-        obs[:, :, 0, 1] = s.x[bw, slots] - self.start_x
-        obs[:, :, 0, 2] = ego[..., 1]
-        obs[:, :, 0, 3:5] = velocity[bw, slots]
-        obs[:, :, 0, 5:7] = acceleration[bw, slots]
-        if k > 0:
-            # out-of-range (infinite) distances are zeroed below, whatever their order
-            nearest = argsort_rows(dist)[..., :k]  # (B, A, k)
-            present = np.isfinite(np.take_along_axis(dist, nearest, axis=2))
-            b3 = bw[..., None]
-            rows = obs[:, :, 1 : 1 + k]
-            rows[..., 0] = present
-            rows[..., 1:3] = np.take_along_axis(rel, nearest[..., None], axis=2)
-            rows[..., 3:5] = velocity[b3, nearest]
-            rows[..., 5:7] = acceleration[b3, nearest]
-            rows[~present] = 0.0
 
         # same-lane leaders (lane_leaders on every world at once)
         flat = np.nonzero(s.alive.ravel())[0]
