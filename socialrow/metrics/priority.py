@@ -76,15 +76,10 @@ def owner_has_priority(
     Raises:
         ValueError: on mismatched shapes, NaN/inf or out-of-range parameters.
     """
-    pj = _as_int_vector("owner_priority", owner_priority)
-    k = pj.shape[0]
-    pi = _as_int_vector("intruder_priority", intruder_priority, k)
-    cj = _as_bool_vector("owner_changing", owner_changing, k)
-    ci = _as_bool_vector("intruder_changing", intruder_changing, k)
-    hj = _as_vector("owner_heading", owner_heading, k)
-    hi = _as_vector("intruder_heading", intruder_heading, k)
-    if not (0.0 < crossing_angle_rad < 0.5 * np.pi):
-        raise ValueError(f"crossing_angle_rad must be in (0, pi/2), got {crossing_angle_rad}")
+    pj, pi, cj, ci, hj, hi = _events(
+        owner_priority, intruder_priority, owner_changing, intruder_changing, owner_heading,
+        intruder_heading, crossing_angle_rad,
+    )  # fmt: skip
     if right_hand not in (1, -1):
         raise ValueError(f"right_hand must be 1 or -1, got {right_hand}")
     # sin of the intruder's heading relative to the owner's: its motion across the owner's path
@@ -123,13 +118,10 @@ def priority_rules(
         ``(K,)`` int64 indices into :data:`RULES` (0 lane priority, 1 keep your lane, 2 right
         before left, 3 tie).
     """
-    pj = _as_int_vector("owner_priority", owner_priority)
-    k = pj.shape[0]
-    pi = _as_int_vector("intruder_priority", intruder_priority, k)
-    cj = _as_bool_vector("owner_changing", owner_changing, k)
-    ci = _as_bool_vector("intruder_changing", intruder_changing, k)
-    hj = _as_vector("owner_heading", owner_heading, k)
-    hi = _as_vector("intruder_heading", intruder_heading, k)
+    pj, pi, cj, ci, hj, hi = _events(
+        owner_priority, intruder_priority, owner_changing, intruder_changing, owner_heading,
+        intruder_heading, crossing_angle_rad,
+    )  # fmt: skip
     crossing = _crossing(hj, hi, crossing_angle_rad)
     out: IntArray = np.where(pj != pi, 0, np.where(cj != ci, 1, np.where(crossing, 2, 3)))
     return out.astype(np.int64)
@@ -182,6 +174,28 @@ def yield_failure_ids(
     p = _as_bool_vector("owner_priority", owner_priority, j.shape[0])
     out: IntArray = np.where(p, i, j)
     return out
+
+
+def _events(
+    owner_priority: ArrayLike,
+    intruder_priority: ArrayLike,
+    owner_changing: ArrayLike,
+    intruder_changing: ArrayLike,
+    owner_heading: ArrayLike,
+    intruder_heading: ArrayLike,
+    crossing_angle_rad: float,
+) -> tuple[IntArray, IntArray, NDArray[np.bool_], NDArray[np.bool_], FloatArray, FloatArray]:
+    """The validated ``(K,)`` arrays of :func:`owner_has_priority` and :func:`priority_rules`."""
+    pj = _as_int_vector("owner_priority", owner_priority)
+    k = pj.shape[0]
+    pi = _as_int_vector("intruder_priority", intruder_priority, k)
+    cj = _as_bool_vector("owner_changing", owner_changing, k)
+    ci = _as_bool_vector("intruder_changing", intruder_changing, k)
+    hj = _as_vector("owner_heading", owner_heading, k)
+    hi = _as_vector("intruder_heading", intruder_heading, k)
+    if not (0.0 < crossing_angle_rad < 0.5 * np.pi):
+        raise ValueError(f"crossing_angle_rad must be in (0, pi/2), got {crossing_angle_rad}")
+    return pj, pi, cj, ci, hj, hi
 
 
 def _as_bool_vector(name: str, value: ArrayLike, n: int) -> NDArray[np.bool_]:

@@ -70,3 +70,20 @@ def test_bad_input_is_refused() -> None:
 def test_paths_cross_beyond_the_angle_from_parallel_and_opposite() -> None:
     out = paths_cross([0.0, 0.0, 0.0, 0.0], [0.3, H, np.pi - 0.3, np.pi + 0.5])
     assert out.tolist() == [False, True, False, True]
+
+
+def test_priority_rules_name_the_rule_that_decided() -> None:
+    """One event per rule: lane priority, keep your lane, right before left, tie."""
+    import math
+
+    from socialrow.metrics.priority import RULES, priority_rules
+
+    codes = priority_rules(
+        [2, 1, 1, 1],  # owner lane priority
+        [1, 1, 1, 1],  # intruder lane priority
+        [False, False, False, False],  # owner changing
+        [False, True, False, False],  # intruder changing
+        [0.0, 0.0, 0.0, 0.0],  # owner heading
+        [0.0, 0.0, math.pi / 2, 0.05],  # intruder heading: parallel, crossing, parallel
+    )
+    assert [RULES[c] for c in codes] == ["lane_priority", "keep_lane", "right_before_left", "tie"]
