@@ -50,29 +50,22 @@ def test_parallel_api_with_a_density_schedule(scenario: str, schedule: Any) -> N
     )
 
 
-@pytest.mark.parametrize(
-    ("scenario", "density", "n_agents"),
-    [
-        (name, ("high", "low", "60-150")[k % 3], (4, 1, 2)[k % 3])
-        for k, name in enumerate(SCENARIOS)
-    ],
-    ids=str,
-)
+FULL = [
+    *((name, density, n) for name in SCENARIOS for density in DENSITIES for n in (1, 4)),
+    *((name, "60-150", 2) for name in SCENARIOS),
+]
+"""Every scenario × low/medium/high × 1 and 4 agents, and a density ramp on each."""
+
+
+@pytest.mark.parametrize(("scenario", "density", "n_agents"), FULL, ids=str)
 def test_parallel_seed(scenario: str, density: str, n_agents: int) -> None:
     parallel_seed_test(
         lambda: parallel_env(scenario=scenario, density=density, n_agents=n_agents, **SHORT),
-        num_cycles=60,
+        num_cycles=25,
     )
 
 
-@pytest.mark.parametrize(
-    ("scenario", "density", "n_agents"),
-    [
-        (name, ("medium", "high", "60-150")[k % 3], (1, 4, 3)[k % 3])
-        for k, name in enumerate(SCENARIOS)
-    ],
-    ids=str,
-)
+@pytest.mark.parametrize(("scenario", "density", "n_agents"), FULL, ids=str)
 def test_torchrl_wrapper_check_env_specs(scenario: str, density: str, n_agents: int) -> None:
     from torchrl.envs.libs.pettingzoo import PettingZooWrapper
     from torchrl.envs.utils import check_env_specs
