@@ -46,6 +46,7 @@ from typing import Any
 
 import numpy as np
 
+from socialrow.agents.features import check_scenario
 from socialrow.cli_support import density_option
 from socialrow.envs.densities import density_label, parse_density
 from socialrow.journal import Journal, JournalError, atomic_write_text
@@ -466,6 +467,14 @@ def evaluate(
     from socialrow.agents import load
 
     loaded = {a.label: load(a.spec) for a in plan.agents}
+    scenario = str(plan.env_options.get("scenario", "highway"))
+    for label, agent in loaded.items():
+        trained = getattr(agent, "trained_scenario", None)  # learned agents know their road
+        if isinstance(trained, str):
+            try:
+                check_scenario(trained, scenario)
+            except ValueError as exc:
+                raise EvaluationError(f"--agent {label}: {exc}") from None
     fingerprints = {label: agent_fingerprint(agent) for label, agent in loaded.items()}
     drivers = {
         job.key: {

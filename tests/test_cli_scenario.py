@@ -399,3 +399,18 @@ def test_vectorized_engine_refuses_other_scenarios_and_schedules() -> None:
         parallel_env(scenario="merge", engine="vectorized")
     with pytest.raises(ValueError, match="constant density"):
         vector_env(2, density="60-150")
+
+
+@pytest.mark.parametrize("agent", ["sf-hldm", "ddqn"])
+def test_learned_agents_refuse_another_scenario_before_anything_runs(
+    agent: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """The shipped networks were trained on the highway: --scenario merge is one line naming
+    the agent, exit 2, and no journal."""
+    out = tmp_path / "run"
+    assert (
+        main(["evaluate", "--scenario", "merge", "--agent", agent, *TINY, "--out", str(out)]) == 2
+    )
+    line = _one_line(capsys)
+    assert line.startswith(f"error: --agent {agent}: this network was trained on the highway")
+    assert not out.exists()

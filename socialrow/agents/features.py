@@ -154,6 +154,20 @@ def check_road(
         )
 
 
+def check_scenario(trained_scenario: str, scenario: str) -> None:
+    """Whether a network trained on ``trained_scenario`` may drive ``scenario``.
+
+    Raises:
+        RoadMismatchError: on another scenario (one line saying why).
+    """
+    if scenario != trained_scenario:
+        raise RoadMismatchError(
+            f"this network was trained on the {trained_scenario} scenario and cannot drive "
+            f"{scenario!r}: its inputs are positions and motions on the trained road "
+            f"(train one with --scenario {scenario})"
+        )
+
+
 def road_from_info(
     info: Mapping[str, Any], features: Features, trained_scenario: str = "highway"
 ) -> RoadGeometry:
@@ -166,13 +180,7 @@ def road_from_info(
     """
     from socialrow.envs.scenarios import SCENARIOS
 
-    scenario = SCENARIOS[int(info.get("scenario_index", 0))]
-    if scenario != trained_scenario:
-        raise RoadMismatchError(
-            f"this network was trained on the {trained_scenario} scenario and cannot drive "
-            f"{scenario!r}: its inputs are positions and motions on the trained road "
-            f"(train one with --scenario {scenario})"
-        )
+    check_scenario(trained_scenario, SCENARIOS[int(info.get("scenario_index", 0))])
     road = RoadGeometry.from_info(info)
     check_road(features, road)
     return road

@@ -139,6 +139,11 @@ class DQNAgent:
             inputs = network_inputs(observation, self.config.features, road=road)
             return self.network(inputs).numpy()
 
+    @property
+    def trained_scenario(self) -> str:
+        """The scenario the network was trained on (it refuses to drive another)."""
+        return self.config.scenario
+
     def act(self, observation: np.ndarray, info: dict[str, Any]) -> Action:
         """The discrete action with the highest Q-value, as the hierarchical env action.
 

@@ -89,7 +89,7 @@ class SFHLDMAgent:
         self.variant: str = config["variant"]
         """``sf-hldm``, ``sf-hldm-s`` or ``sf-hldm-e``."""
         train = config.get("train")
-        self.scenario: str = str((train or {}).get("scenario", "highway"))
+        self.trained_scenario: str = str((train or {}).get("scenario", "highway"))
         """The scenario the policy was trained on (it refuses to drive another)."""
         self.intention_checkpoint: str | None = config.get("intention_checkpoint")
         """Intention model the policy was trained with (a file name in socialrow/checkpoints)."""
@@ -150,7 +150,7 @@ class SFHLDMAgent:
             RoadMismatchError: the network cannot drive the road of ``info`` (see the module
                 docstring).
         """
-        self._road = road_from_info(info, self.network.features, self.scenario)
+        self._road = road_from_info(info, self.network.features, self.trained_scenario)
         if self._held is None or self._age % self.network.decision_steps == 0:
             vector = torch.from_numpy(self.action_vector(observation))
             maneuver, control = decode_action(vector)
