@@ -195,6 +195,7 @@ class RoadMetrics:
         tracked: list[int],
         crashed: dict[int, bool],
         offroad: dict[int, bool],
+        headways: bool = True,
     ) -> dict[str, Any]:
         """One step: the tracker, the priority verdicts, the leaders, the recorder and PET.
 
@@ -205,10 +206,12 @@ class RoadMetrics:
             tracked: metrics ids whose episode is recorded.
             crashed: metrics id -> crashed (tracked vehicles).
             offroad: metrics id -> off the road (tracked vehicles).
+            headways: also THW and TTC to the leaders (the recorder needs only the leaders).
 
         Returns:
             ``violations`` (this step's, under the chosen charge), ``boxes``, ``leader``,
-            ``gap`` (bumper gap along the path [m]), ``thw`` and ``ttc`` [s], all in frame order.
+            ``gap`` (bumper gap along the path [m]), and with ``headways`` ``thw`` and ``ttc``
+            [s], all in frame order.
         """
         ids, speed, length = snapshot.ids, frame.speed, frame.length
         violations: StepViolations = self.tracker.update_snapshot(snapshot, density_veh_km)
@@ -232,19 +235,16 @@ class RoadMetrics:
         self.recorder.update(
             recorded, violations, tracked, crashed=crashed, offroad=offroad, leaders=(leader, gap)
         )
-        thw = time_headway(gap, speed, check=False)
-        lead_speed = np.where(leader >= 0, speed[np.maximum(leader, 0)], 0.0)
-        ttc = np.where(leader >= 0, time_to_collision(gap, speed, lead_speed, check=False), np.inf)
         if self.zones is not None:
             self._update_pet(snapshot.t_s, ids, frame)
-        return {
-            "violations": violations,
-            "boxes": self.tracker.boxes,
-            "leader": leader,
-            "gap": gap,
-            "thw": thw,
-            "ttc": ttc,
-        }
+        out = {"violations": violations, "boxes": self.tracker.boxes, "leader": leader, "gap": gap}
+        if headways:
+            lead_speed = np.where(leader >= 0, speed[np.maximum(leader, 0)], 0.0)
+            out["thw"] = time_headway(gap, speed, check=False)
+            out["ttc"] = np.where(
+                leader >= 0, time_to_collision(gap, speed, lead_speed, check=False), np.inf
+            )
+        return out
 
     def counts(self, ids: IntArray) -> tuple[IntArray, IntArray, IntArray, IntArray]:
         """Committed violations (under the chosen charge), suffered ones, headway intrusions
@@ -488,7 +488,7 @@ class Episode:
         tracked = [self.agent_id[a] for a in self.agents]
         if not kinematics:
             metrics = self.metrics.observe(
-                snapshot, frame, density_veh_km, tracked, crashed, offroad
+                snapshot, frame, density_veh_km, tracked, crashed, offroad, headways=False
             )
             self.last = {"snapshot": snapshot, **metrics}
             return self.last

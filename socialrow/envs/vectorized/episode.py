@@ -12,6 +12,7 @@ finished agents are taken off the road (their slot is marked dead).
 
 from __future__ import annotations
 
+import functools
 from typing import Any
 
 import numpy as np
@@ -136,21 +137,22 @@ class WorldEpisode:
         n = rows.size
         x, y = s.x[b, rows], s.y[b, rows]
         lane = s.lane[b, rows]
+        const = _constants(n)
         frame = LaneFrame(
             x=x,
             y=y,
             heading=s.heading[b, rows],
             speed=s.speed[b, rows],
-            length=np.full(n, LENGTH_M),
-            width=np.full(n, WIDTH_M),
+            length=const["length"],
+            width=const["width"],
             lane=lane,
             s=x.copy(),
-            priority=np.zeros(n, dtype=np.int64),
-            changing=np.zeros(n, dtype=bool),
+            priority=const["priority"],
+            changing=const["changing"],
             path_codes=lane[:, None],
-            path_offsets=np.zeros((n, 1)),
-            path_max_s=np.full((n, 1), np.inf),
-            road=[("0", "1")] * n,
+            path_offsets=const["offsets"],
+            path_max_s=const["max_s"],
+            road=const["road"],
         )
         row_of_slot = np.full(s.shape[1], -1, dtype=np.int64)
         row_of_slot[rows] = np.arange(n)
@@ -195,6 +197,25 @@ class WorldEpisode:
             speed_mps=s.speed[b, slots],
             must_yield=np.zeros(a, dtype=bool),
         )
+
+
+@functools.cache
+def _constants(n: int) -> dict[str, Any]:
+    """The frame columns that are the same for every highway world of ``n`` vehicles (read
+    only: the metrics layer never writes them)."""
+    out: dict[str, Any] = {
+        "length": np.full(n, LENGTH_M),
+        "width": np.full(n, WIDTH_M),
+        "priority": np.zeros(n, dtype=np.int64),
+        "changing": np.zeros(n, dtype=bool),
+        "offsets": np.zeros((n, 1)),
+        "max_s": np.full((n, 1), np.inf),
+        "road": [("0", "1")] * n,
+    }
+    for value in out.values():
+        if isinstance(value, np.ndarray):
+            value.flags.writeable = False
+    return out
 
 
 __all__ = ["TERM_NAMES", "IntentionModel", "WorldEpisode"]
