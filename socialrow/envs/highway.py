@@ -211,9 +211,6 @@ class HighwayParallelEnv(ParallelEnv[str, np.ndarray, dict[str, Any]]):
         vehicle.metrics_id = self._next_id
         self._next_id += 1
 
-    def _progress(self, agent: str) -> float:
-        return self.scenario.progress_m(self._agent_vehicle[agent])
-
     def _observe_world(self) -> dict[str, Any]:
         """One frame of every vehicle, the episode layer's metrics on it."""
         road = self.road
@@ -222,8 +219,9 @@ class HighwayParallelEnv(ParallelEnv[str, np.ndarray, dict[str, Any]]):
         ids = np.fromiter((v.metrics_id for v in vehicles), dtype=np.int64, count=len(vehicles))
         frame = self.scenario.lane_frame(vehicles, self._graph)
         density = len(vehicles) / self._road_length_km()  # the live density [veh/km]
-        crashed = {v.metrics_id: bool(v.crashed) for v in self._live_vehicles()}
-        offroad = {v.metrics_id: not v.on_road for v in self._live_vehicles()}
+        live = self._live_vehicles()
+        crashed = {v.metrics_id: bool(v.crashed) for v in live}
+        offroad = {v.metrics_id: not v.on_road for v in live}
         self._offroad = offroad
         self._last_state = self._episode.observe(self.time_s, ids, frame, density, crashed, offroad)
         return self._last_state

@@ -124,24 +124,4 @@ class Scenario(ABC):
         return len(lanes), float(lane.width_at(s))
 
 
-def route_progress_m(vehicle: Vehicle, route: Sequence[tuple[str, str, int]]) -> float:
-    """Distance from the start of ``route``'s first lane to the vehicle along the route [m].
-
-    The vehicle's current road ``(from, to)`` is looked up in the route (the first lane of the
-    route on that road); a vehicle off its route (a lane the route does not take) counts the
-    route up to its last road it was seen on as not driven: ``-inf`` is never returned, the
-    lanes before the first match are summed.
-    """
-    network = vehicle.road.network
-    here = vehicle.lane_index
-    lane = network.get_lane(here)
-    s, _ = lane.local_coordinates(vehicle.position)
-    done = 0.0
-    for index in route:
-        if index[:2] == here[:2]:
-            return done + float(s)
-        done += float(network.get_lane(index).length)
-    return float(s)
-
-
-__all__ = ["Scenario", "route_progress_m"]
+__all__ = ["Scenario"]

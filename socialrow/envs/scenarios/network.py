@@ -50,11 +50,10 @@ must be explicit for ``position_heading_along_route``, which would otherwise loo
 the current lane id on a road that may not have it (the on-ramp's lane 2 has no continuation
 with id 2; a ring lane 1 none on the exit).
 
-Progress. :func:`route_position` finds the vehicle on its route by its road, as
-:func:`~.base.route_progress_m` does, but where highway-env's closest lane is off the route (a
-crossing connector inside the intersection, the ring's other lane is on the route's road and
-fine) it takes the route lane the vehicle lies on best instead of that lane's coordinate, so
-progress does not jump inside junctions.
+Progress. :func:`route_position` finds the vehicle on its route by its road; where
+highway-env's closest lane is off the route (a crossing connector inside the intersection; the
+ring's other lane is on the route's road and fine) it takes the route lane the vehicle lies on
+best instead of that lane's coordinate, so progress does not jump inside junctions.
 """
 
 from __future__ import annotations

@@ -125,9 +125,6 @@ class WorldEpisode:
             self.world.state.alive[self.b, self._slot[agent]] = False
 
     # ------------------------------------------------------------------ internals
-    def _progress(self, agent: str) -> float:
-        return float(self.world.state.x[self.b, self._slot[agent]] - self._start_x[agent])
-
     def _observe(self, steps: int, kinematics: bool = True) -> dict[str, Any]:
         """The frame of the vehicles on the road after ``steps`` steps, through the episode
         layer's metrics."""
