@@ -36,6 +36,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 
+from socialrow.metrics.lane_map import LaneMap
 from socialrow.metrics.readers.columns import Field, RawTable, normalize_name
 from socialrow.metrics.readers.errors import TrajectoryError
 
@@ -223,6 +224,12 @@ class Prepared:
     time_origin_s: float = 0.0
     notes: list[str] = field(default_factory=list)
     warnings: list[str] = field(default_factory=list)
+    agent_type: IntArray | None = None
+    """Road-user type codes (:data:`socialrow.metrics.road_users.ROAD_USER_TYPES`) per row;
+    ``None``: the data has no types (every road user is a car)."""
+    lane_map: LaneMap | None = None
+    """The scene's lane map where the format carries one (CommonRoad lanelets, a map file
+    beside the recording)."""
 
 
 def _units_from_names(raw: RawTable, fields: tuple[str, ...]) -> str | None:
