@@ -533,13 +533,21 @@ class BatchEpisodeRecorder:
                 )
         return slots
 
-    def update(self, batch: FrameBatch, row0: int = 0) -> None:
+    def update(
+        self,
+        batch: FrameBatch,
+        row0: int = 0,
+        leaders: tuple[IntArray, FloatArray] | None = None,
+    ) -> None:
         """Accumulates the batch's frames (every vehicle in them is tracked).
 
         Args:
             batch: the next frames.
             row0: index of the batch's first row in the whole recording (for
                 :meth:`columns`' ``first_row`` and ``last_row``).
+            leaders: ``(leader row within the batch or -1, gap [m])`` of every row where the
+                caller has them (leaders along lane-map paths); otherwise the same-lane
+                leaders of ``batch.lane`` and ``batch.s``.
 
         Raises:
             ValueError: when the batch starts no later than the last frame seen.
@@ -556,7 +564,10 @@ class BatchEpisodeRecorder:
         fidx = batch.frame_index()
         slot = self._slots(batch.ids)
         v = batch.speed
-        leader, gap = _frame_lane_leaders(fidx, batch.lane, batch.s, batch.length)
+        if leaders is None:
+            leader, gap = _frame_lane_leaders(fidx, batch.lane, batch.s, batch.length)
+        else:
+            leader, gap = leaders
         record_samples(
             batch.t_s,
             batch.starts,

@@ -152,6 +152,15 @@ class LaneMap:
         return np.array([polyline_length(c) for c in self.centerlines])
 
     @cached_property
+    def predecessors(self) -> tuple[tuple[int, ...], ...]:
+        """Per lane, the lanes it succeeds."""
+        pred: list[list[int]] = [[] for _ in range(self.num_lanes)]
+        for a, ss in enumerate(self.successors):
+            for b in ss:
+                pred[b].append(a)
+        return tuple(tuple(p) for p in pred)
+
+    @cached_property
     def successor_matrix(self) -> BoolArray:
         """``(L, L)``: ``[a, b]`` where b is a successor of a."""
         m = np.zeros((self.num_lanes, self.num_lanes), dtype=bool)
@@ -169,6 +178,25 @@ class LaneMap:
             m[rows[has], side[has]] = True
             m[side[has], rows[has]] = True
         return m
+
+    def shared_start_m(self, a: int, b: int, tolerance_m: float = 0.5) -> float:
+        """How far lane ``b`` runs from its start within ``tolerance_m`` of lane ``a``'s
+        centre line [m] (the shared first metres of two lanes leaving one node: a vehicle
+        there is ahead of a vehicle bound for either)."""
+        key = (a, b)
+        cache = self.__dict__.setdefault("_shared_start", {})
+        if key not in cache:
+            pts = resample(self.centerlines[b], max(2, int(np.ceil(self.lengths_m[b])) + 1))
+            line = self.centerlines[a]
+            seg = np.diff(line, axis=0)
+            seg_len2 = np.maximum((seg**2).sum(axis=1), 1e-18)
+            rel = pts[:, None, :] - line[None, :-1, :]
+            u = np.clip((rel * seg[None]).sum(axis=2) / seg_len2, 0.0, 1.0)
+            d = np.hypot(*(rel - u[..., None] * seg[None]).transpose(2, 0, 1)).min(axis=1)
+            away = np.flatnonzero(d > tolerance_m)
+            step = self.lengths_m[b] / (pts.shape[0] - 1)
+            cache[key] = float(self.lengths_m[b] if away.size == 0 else away[0] * step)
+        return float(cache[key])
 
     @cached_property
     def zones(self) -> ConflictZones:

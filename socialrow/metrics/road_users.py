@@ -68,6 +68,8 @@ DEFAULT_SIZE_M: dict[str, tuple[float, float]] = {
 inD gives pedestrians 0): typical values, not measured ones."""
 
 PARKED_MAX_DISPLACEMENT_M = 0.5
+PARKED_MIN_SPAN_S = 5.0
+"""A road user seen for less than this is never judged parked [s]."""
 """A road user whose centre never gets further than this from where it was first seen is
 parked [m]."""
 
@@ -171,20 +173,30 @@ def parse_types(text: str | Iterable[str] | None) -> frozenset[str]:
     return frozenset(names)
 
 
-def parked_vehicles(vehicle_id: IntArray, x_m: FloatArray, y_m: FloatArray) -> NDArray[np.bool_]:
-    """Per row, whether its road user is parked: its centre stays within
-    :data:`PARKED_MAX_DISPLACEMENT_M` of its first position over the whole recording.
+def parked_vehicles(
+    vehicle_id: IntArray, t_s: FloatArray, x_m: FloatArray, y_m: FloatArray
+) -> NDArray[np.bool_]:
+    """Per row, whether its road user is parked: seen for at least
+    :data:`PARKED_MIN_SPAN_S` and its centre within :data:`PARKED_MAX_DISPLACEMENT_M` of its
+    first position all that time (a vehicle seen briefly is not judged).
 
     Args:
         vehicle_id: ``(R,)`` ids, rows of one id in time order.
+        t_s: ``(R,)`` times [s].
         x_m: ``(R,)`` centre x [m]; ``y_m``: centre y [m].
     """
     vid = np.asarray(vehicle_id, dtype=np.int64)
     if vid.size == 0:
         return np.zeros(0, dtype=bool)
     uniq, first, inverse = np.unique(vid, return_index=True, return_inverse=True)
+    inverse = inverse.reshape(-1)
     d = np.hypot(x_m - x_m[first][inverse], y_m - y_m[first][inverse])
     far = np.zeros(uniq.size)
     np.maximum.at(far, inverse, d)
-    out: NDArray[np.bool_] = (far <= PARKED_MAX_DISPLACEMENT_M)[inverse]
+    t_lo = np.full(uniq.size, np.inf)
+    t_hi = np.full(uniq.size, -np.inf)
+    np.minimum.at(t_lo, inverse, t_s)
+    np.maximum.at(t_hi, inverse, t_s)
+    parked = (far <= PARKED_MAX_DISPLACEMENT_M) & (t_hi - t_lo >= PARKED_MIN_SPAN_S)
+    out: NDArray[np.bool_] = parked[inverse]
     return out

@@ -48,8 +48,6 @@ from socialrow.metrics.lanes import (
     LANE_WIDTH_M,
     MIN_DWELL_S,
     RoadFrames,
-    cluster_lanes,
-    road_frames,
 )
 from socialrow.metrics.readers import (
     ReadInfo,
@@ -59,6 +57,14 @@ from socialrow.metrics.readers import (
     read_trajectories,
 )
 from socialrow.metrics.recorder import EpisodeMetrics, EpisodeRecorder
+from socialrow.metrics.recording_lanes import LANE_MODES, RecordingLanes, recording_lanes
+from socialrow.metrics.road_users import (
+    DEFAULT_SCORED,
+    ROAD_USER_TYPES,
+    STATIC,
+    parked_vehicles,
+    parse_types,
+)
 from socialrow.metrics.snapshot import Snapshot
 from socialrow.metrics.violations import ViolationEvent, ViolationTracker
 
@@ -85,8 +91,19 @@ SCORE_COLUMNS: tuple[str, ...] = (
     "peak_violation_area_m2",
     "peak_violation_depth_m",
     "lane_changes",
+    "type",
+    "yield_failures",
+    "min_pet_s",
+    "thw_below_1s_s",
 )
 """Columns of the per-vehicle table, in order (``source`` and ``source_id`` may be added).
+
+``type`` is the road-user type (:data:`~socialrow.metrics.road_users.ROAD_USER_TYPES`);
+``yield_failures`` counts the events in which the vehicle did not have priority and entered
+(or was where it had to yield), judged only where the map carries right-of-way rules
+(:mod:`socialrow.metrics.conflicts`); ``min_pet_s`` is its smallest post-encroachment time
+where its path crossed another's (inf for none) [s]; ``thw_below_1s_s`` the time it spent
+with a leader less than 1 s ahead [s].
 
 ``row_violations`` … ``lane_changes``, ``duration_s`` (frames × dt, the time observed) and
 ``distance_m`` mean exactly what :class:`~socialrow.metrics.recorder.EpisodeMetrics` says;
@@ -106,14 +123,31 @@ EVENT_COLUMNS: tuple[str, ...] = (
     "duration_s",
     "peak_area_m2",
     "peak_depth_m",
+    "owner_type",
+    "intruder_type",
+    "rule",
+    "priority_id",
+    "yield_failure_id",
 )
-"""Columns of the events table (:class:`~socialrow.metrics.violations.ViolationEvent`);
-``end_s``/``duration_s`` are null for an event still active when the recording ends."""
+"""Columns of the events table (:class:`~socialrow.metrics.violations.ViolationEvent`, then
+both parties' road-user types and the priority verdict: the ``rule`` that decided it —
+``lane_priority``, ``keep_lane``, ``right_before_left``, ``tie`` — or ``geometric`` where the
+recording's map has no rules (the paper's charge alone), the vehicle that had priority and
+the one that failed to yield, -1 where geometric); ``end_s``/``duration_s`` are null for an
+event still active when the recording ends."""
+_TRACKER_EVENT_COLUMNS = EVENT_COLUMNS[:9]
+THW_SHORT_S = 1.0
+"""Time headway below which a vehicle follows too closely, for ``thw_below_1s_s`` [s]."""
 
 # Rows per batch of the batched replay: about 10 MB of per-row work arrays.
 _MAX_BATCH_ROWS = 65_536
 
-_RECORDER_COLUMNS = tuple(c for c in SCORE_COLUMNS if c in {f.name for f in fields(EpisodeMetrics)})
+_SCORING_COLUMNS = {"type", "yield_failures", "min_pet_s", "thw_below_1s_s"}
+_RECORDER_COLUMNS = tuple(
+    c
+    for c in SCORE_COLUMNS
+    if c in {f.name for f in fields(EpisodeMetrics)} and c not in _SCORING_COLUMNS
+)
 _INT_COLUMNS = {
     "vehicle_id",
     "frames",
@@ -121,6 +155,7 @@ _INT_COLUMNS = {
     "row_violations_suffered",
     "headway_intrusions",
     "lane_changes",
+    "yield_failures",
 }
 
 
@@ -133,7 +168,12 @@ class ScoreOptions:
     density: float | str = "auto"
     """Road density ρ for A_ROW [vehicles/km, all lanes], or ``"auto"`` (module docstring)."""
     lanes: str = "auto"
-    """``"auto"`` (the data's lanes if any, else clustered), ``"data"`` or ``"cluster"``."""
+    """``"auto"``, ``"data"``, ``"map"``, ``"cluster"`` or ``"paths"``
+    (:mod:`socialrow.metrics.recording_lanes`)."""
+    types: frozenset[str] | None = None
+    """Road-user types scored (:func:`~socialrow.metrics.road_users.parse_types`); ``None``:
+    :data:`~socialrow.metrics.road_users.DEFAULT_SCORED` (parked vehicles and static objects
+    are obstacles, never scored unless ``parked`` is given)."""
     lane_width_m: float = LANE_WIDTH_M
     """Nominal lane width for lateral clustering [m]."""
     min_dwell_s: float = MIN_DWELL_S
@@ -152,8 +192,10 @@ class ScoreOptions:
                 raise ValueError(f"density must be a number or 'auto', got {self.density!r}")
         elif not (math.isfinite(self.density) and self.density >= 0):
             raise ValueError(f"density must be finite and >= 0, got {self.density}")
-        if self.lanes not in ("auto", "data", "cluster"):
-            raise ValueError(f"lanes must be 'auto', 'data' or 'cluster', got {self.lanes!r}")
+        if self.lanes not in LANE_MODES:
+            raise ValueError(f"lanes must be one of {', '.join(LANE_MODES)}, got {self.lanes!r}")
+        if self.types is not None:
+            object.__setattr__(self, "types", parse_types(self.types))
         for name in ("lane_width_m", "min_stretch_m"):
             v = getattr(self, name)
             if not (math.isfinite(v) and v > 0):
@@ -180,6 +222,11 @@ class Scores:
         directions_rad: travel direction of each direction group [rad].
         stretch_m: road length covered by each direction group [m].
         num_lanes: distinct (known) lanes the vehicles used.
+        obstacles: road users not scored, by reason: ``static`` objects, ``parked``
+            vehicles and types left out by ``types`` (``{"pedestrian": 12}``).
+        pet_s: every post-encroachment time measured where two paths crossed [s].
+        priority_rules: events were judged by the map's right-of-way rules
+            (else the geometric charge alone).
     """
 
     vehicles: pa.Table
@@ -190,13 +237,16 @@ class Scores:
     directions_rad: tuple[float, ...]
     stretch_m: tuple[float, ...]
     num_lanes: int
+    obstacles: Mapping[str, int] = field(default_factory=dict)
+    pet_s: tuple[float, ...] = ()
+    priority_rules: bool = False
 
     @cached_property
     def events(self) -> tuple[ViolationEvent, ...]:
         """Every A_ROW event in start order as a :class:`ViolationEvent` (built on first
         use: a large recording's tens of thousands of objects cost more than its columns)."""
         t = self.event_table
-        cols = [t.column(c).to_pylist() for c in EVENT_COLUMNS if c != "duration_s"]
+        cols = [t.column(c).to_pylist() for c in _TRACKER_EVENT_COLUMNS if c != "duration_s"]
         return tuple(
             ViolationEvent(o, i, k, r, s, e, a, d)  # EVENT_COLUMNS order, less duration_s
             for o, i, k, r, s, e, a, d in zip(*cols, strict=True)
@@ -306,7 +356,7 @@ def road_lanes(
     options: ScoreOptions,
     heading_cos_sin: tuple[FloatArray, FloatArray] | None = None,
 ) -> tuple[RoadFrames, IntArray, str]:
-    """The road frame of every row and the lanes scoring uses.
+    """The road frame of every row and the lanes scoring reports.
 
     Args:
         tr: the recording.
@@ -315,33 +365,28 @@ def road_lanes(
 
     Returns:
         ``(frames, lane_id, lane_source)``; ``lane_source`` is the data's (``"data"``,
-        ``"lanelets"``) or ``"clustered"``.
+        ``"lanelets"``), ``"map"``, ``"clustered"`` or ``"paths"`` (lane -1 everywhere).
 
     Raises:
-        TrajectoryError: with ``lanes="data"`` on a recording without lanes.
+        TrajectoryError: a ``lanes`` mode the recording cannot give.
     """
-    frames = road_frames(
-        tr.vehicle_id,
-        tr.x_m,
-        tr.y_m,
-        tr.heading_rad,
-        tr.speed_mps,
+    rl = _recording_lanes(tr, options, heading_cos_sin)
+    return rl.frames, rl.lane, rl.source
+
+
+def _recording_lanes(
+    tr: Trajectories,
+    options: ScoreOptions,
+    heading_cos_sin: tuple[FloatArray, FloatArray] | None = None,
+) -> RecordingLanes:
+    return recording_lanes(
+        tr,
+        lanes=options.lanes,
+        lane_width_m=options.lane_width_m,
+        min_dwell_s=options.min_dwell_s,
         group_gap_rad=options.group_gap_rad,
         heading_cos_sin=heading_cos_sin,
     )
-    has_lanes = bool((tr.lane_id >= 0).any())
-    if options.lanes == "data" or (options.lanes == "auto" and has_lanes):
-        if not has_lanes:
-            raise TrajectoryError(tr.info.source, "lanes='data' but the recording has no lane ids")
-        return frames, tr.lane_id, tr.info.lane_source
-    lane = cluster_lanes(
-        frames,
-        tr.vehicle_id,
-        lane_width_m=options.lane_width_m,
-        min_dwell_s=options.min_dwell_s,
-        dt_s=tr.info.dt_s,
-    )
-    return frames, lane, "clustered"
 
 
 def _row_density(
@@ -425,26 +470,153 @@ def _score(
 ) -> Scores:
     """Scores read trajectories; ``per_frame=True`` replays them one frame at a time through
     the per-step classes instead (the reference the batched path must equal)."""
+    tr, obstacles = _scored_rows(tr, options)
     # One cosine and sine per row, for the direction groups and the A_ROW boxes alike.
     cos_sin = (np.cos(tr.heading_rad), np.sin(tr.heading_rad))
-    frames, lane, lane_source = road_lanes(tr, options, cos_sin)
+    rl = _recording_lanes(tr, options, cos_sin)
     starts = tr.frame_starts()
-    dens = _row_density(tr, frames, starts, options)
+    dens = _row_density(tr, rl.frames, starts, options)
     replay = _replay_per_frame if per_frame else _replay_batched
-    columns, events = replay(
-        tr, lane, frames.s_m, dens, starts, options, progress, max_batch_rows, cos_sin
-    )
-    table = _vehicle_table(tr, columns, events)
+    columns, events = replay(tr, rl, dens, starts, options, progress, max_batch_rows, cos_sin)
+    lane_map = getattr(tr, "lane_map", None)
+    has_rules = rl.source == "map" and lane_map is not None and lane_map.has_rules
+    events, failures = _judged_events(tr, rl, starts, events, has_rules)
+    pets = _pets(tr, rl, starts)
+    table = _vehicle_table(tr, columns, events, failures, pets, _short_headway_time(tr, rl))
     return Scores(
         vehicles=table,
         event_table=events,
         info=tr.info,
-        lane_source=lane_source,
+        lane_source=rl.source,
         density_veh_km=float(dens.mean()) if dens.size else 0.0,
-        directions_rad=tuple(float(d) for d in frames.directions_rad),
-        stretch_m=tuple(float(d) for d in frames.stretch_m),
-        num_lanes=_count_distinct(lane[lane >= 0]),
+        directions_rad=tuple(float(d) for d in rl.frames.directions_rad),
+        stretch_m=tuple(float(d) for d in rl.frames.stretch_m),
+        num_lanes=_count_distinct(rl.lane[rl.lane >= 0]),
+        obstacles=obstacles,
+        pet_s=tuple(float(m.pet_s) for m in pets),
+        priority_rules=has_rules,
     )
+
+
+def _agent_types(tr: Trajectories) -> IntArray:
+    """Type code of every row (cars where the recording has no types)."""
+    codes = getattr(tr, "agent_type", None)
+    if codes is None:
+        return np.zeros(tr.num_rows, dtype=np.int64)
+    return np.asarray(codes, dtype=np.int64)
+
+
+def _scored_rows(tr: Trajectories, options: ScoreOptions) -> tuple[Trajectories, dict[str, int]]:
+    """The rows of the road users scored, and how many road users were left out as
+    obstacles or by ``types`` (``{"static": n, "parked": n, "<type>": n}``)."""
+    codes = _agent_types(tr)
+    selected = options.types if options.types is not None else frozenset(DEFAULT_SCORED)
+    parked = parked_vehicles(tr.vehicle_id, tr.t_s, tr.x_m, tr.y_m) & (codes != STATIC)
+    if "parked" in selected:
+        parked[:] = False
+    by_type = np.array([t in selected for t in ROAD_USER_TYPES])
+    keep = by_type[codes] & (codes != STATIC) & ~parked
+    if keep.all():
+        return tr, {}
+    left_out: dict[str, int] = {}
+    dropped = ~keep
+    for label, mask in (
+        ("static", dropped & (codes == STATIC)),
+        ("parked", dropped & parked & (codes != STATIC)),
+    ):
+        if mask.any():
+            left_out[label] = int(np.unique(tr.vehicle_id[mask]).size)
+    other = dropped & (codes != STATIC) & ~parked
+    for c in np.unique(codes[other]).tolist():
+        left_out[ROAD_USER_TYPES[c]] = int(np.unique(tr.vehicle_id[other & (codes == c)]).size)
+    return _select(tr, keep), left_out
+
+
+def _select(tr: Trajectories, keep: NDArray[np.bool_]) -> Trajectories:
+    """The rows ``keep`` of a recording (every per-row array masked alike)."""
+    import dataclasses
+
+    n = tr.num_rows
+    changes = {
+        f.name: getattr(tr, f.name)[keep]
+        for f in dataclasses.fields(tr)
+        if isinstance(getattr(tr, f.name), np.ndarray) and getattr(tr, f.name).shape[:1] == (n,)
+    }
+    return dataclasses.replace(tr, **changes)
+
+
+def _event_rows(tr: Trajectories, starts: IntArray, ids: IntArray, t_s: FloatArray) -> IntArray:
+    """Row of vehicle ``ids[k]`` at time ``t_s[k]`` (a frame time of the recording)."""
+    times = _frame_times(tr, starts)
+    f = np.clip(np.searchsorted(times, t_s - 1e-9), 0, max(times.size - 1, 0))
+    out = np.empty(ids.size, dtype=np.int64)
+    for k in range(ids.size):
+        a, b = int(starts[f[k]]), int(starts[f[k] + 1])
+        out[k] = a + int(np.searchsorted(tr.vehicle_id[a:b], ids[k]))
+    return out
+
+
+def _judged_events(
+    tr: Trajectories, rl: RecordingLanes, starts: IntArray, events: pa.Table, has_rules: bool
+) -> tuple[pa.Table, dict[int, int]]:
+    """The events with both parties' types and the priority verdict
+    (:func:`~socialrow.metrics.conflicts.judge_events`), and yield failures per vehicle."""
+    from socialrow.metrics.conflicts import judge_events
+
+    owner = np.asarray(events.column("owner_id").to_numpy(), dtype=np.int64)
+    intruder = np.asarray(events.column("intruder_id").to_numpy(), dtype=np.int64)
+    start = np.asarray(events.column("start_s").to_numpy(), dtype=np.float64)
+    kind = events.column("kind").to_pylist()
+    ro = _event_rows(tr, starts, owner, start)
+    ri = _event_rows(tr, starts, intruder, start)
+    codes = _agent_types(tr)
+    names = np.array(ROAD_USER_TYPES, dtype=object)
+    verdicts = judge_events(
+        kind, ro, ri, tr.vehicle_id, tr.heading_rad, rl.priority, rl.changing,
+        has_rules=has_rules,
+    )  # fmt: skip
+    table = (
+        events.append_column("owner_type", pa.array(names[codes[ro]].tolist(), pa.string()))
+        .append_column("intruder_type", pa.array(names[codes[ri]].tolist(), pa.string()))
+        .append_column("rule", pa.array(list(verdicts.rule), pa.string()))
+        .append_column("priority_id", pa.array(verdicts.priority_id, pa.int64()))
+        .append_column("yield_failure_id", pa.array(verdicts.yield_failure_id, pa.int64()))
+    )
+    failures: dict[int, int] = {}
+    for v in verdicts.yield_failure_id[verdicts.yield_failure_id >= 0].tolist():
+        failures[v] = failures.get(v, 0) + 1
+    return table, failures
+
+
+def _pets(tr: Trajectories, rl: RecordingLanes, starts: IntArray) -> list[Any]:
+    """PET of every pair whose paths cross: the map's conflict zones, or without a map the
+    crossings of the tracks; none on straight roads (data or clustered lanes)."""
+    from socialrow.metrics.conflicts import map_zone_sides, pet_measurements, track_zones
+
+    if rl.source == "map" and rl.matched is not None and tr.lane_map is not None:
+        zones = tr.lane_map.zones
+        sides = map_zone_sides(zones, rl.matched.path_lanes, rl.matched.path_max_s_m)
+    elif rl.source == "paths":
+        zones, sides = track_zones(tr.vehicle_id, tr.x_m, tr.y_m, tr.t_s, tr.width_m, tr.speed_mps)
+    else:
+        return []
+    fidx = np.repeat(np.arange(starts.size - 1, dtype=np.int64), np.diff(starts))
+    return pet_measurements(
+        zones, sides, tr.vehicle_id, fidx, _frame_times(tr, starts), tr.x_m, tr.y_m,
+        tr.heading_rad, tr.length_m,
+    )  # fmt: skip
+
+
+def _short_headway_time(tr: Trajectories, rl: RecordingLanes) -> dict[int, float]:
+    """Per vehicle, the time with a leader less than :data:`THW_SHORT_S` ahead [s]."""
+    from socialrow.metrics.headway import time_headway
+
+    thw = time_headway(rl.gap_m, tr.speed_mps, check=False)
+    short = (rl.leader >= 0) & (thw < THW_SHORT_S)
+    if not short.any():
+        return {}
+    ids, counts = np.unique(tr.vehicle_id[short], return_counts=True)
+    return {int(i): float(c) * tr.info.dt_s for i, c in zip(ids, counts, strict=True)}
 
 
 def _count_distinct(values: IntArray) -> int:
@@ -470,10 +642,14 @@ _Replay = tuple[dict[str, NDArray[Any]], pa.Table]
 """The recorder's columns and the events table (:data:`EVENT_COLUMNS`)."""
 
 
+def _local(leader: IntArray, row0: int) -> IntArray:
+    """Leader rows of a batch starting at row ``row0``, in the batch's numbering."""
+    return np.where(leader >= 0, leader - row0, -1)
+
+
 def _replay_batched(
     tr: Trajectories,
-    lane: IntArray,
-    s: FloatArray,
+    rl: RecordingLanes,
     dens: FloatArray,
     starts: IntArray,
     options: ScoreOptions,
@@ -485,6 +661,7 @@ def _replay_batched(
     ``options.chunk_frames`` frames and (unless a single frame has more) ``max_batch_rows``
     rows; progress after each chunk of ``chunk_frames`` frames."""
     nframes = starts.size - 1
+    lane, s = rl.recorder_lane, rl.s_m
     whole = FrameBatch(
         _frame_times(tr, starts),
         starts,
@@ -516,7 +693,9 @@ def _replay_batched(
                 (heading_cos_sin[0][rows], heading_cos_sin[1][rows]),
                 repeats_last_frame=b0 > 0,
             )
-            recorder.update(whole.frames(b0, b1), int(starts[b0]))
+            r0, r1 = int(starts[b0]), int(starts[b1])
+            leaders = (_local(rl.leader[r0:r1], r0), rl.gap_m[r0:r1])
+            recorder.update(whole.frames(b0, b1), r0, leaders)
             b0 = b1
         if progress is not None:
             progress(c1, nframes)
@@ -525,8 +704,7 @@ def _replay_batched(
 
 def _replay_per_frame(
     tr: Trajectories,
-    lane: IntArray,
-    s: FloatArray,
+    rl: RecordingLanes,
     dens: FloatArray,
     starts: IntArray,
     options: ScoreOptions,
@@ -537,6 +715,7 @@ def _replay_per_frame(
     """The recording one :class:`Snapshot` per frame through :class:`ViolationTracker` and
     :class:`EpisodeRecorder` (the simulator's path)."""
     del max_batch_rows, heading_cos_sin
+    lane, s = rl.recorder_lane, rl.s_m
     nframes = starts.size - 1
     frame_times = _frame_times(tr, starts)
     tracker = ViolationTracker(options.arow)
@@ -560,7 +739,8 @@ def _replay_per_frame(
                 s[a:b],
             )
             step = tracker.update_snapshot(snap, dens[a:b])
-            recorder.update(snap, step, snap.ids)
+            leaders = (_local(rl.leader[a:b], a), rl.gap_m[a:b])
+            recorder.update(snap, step, snap.ids, leaders=leaders)
         if progress is not None:
             progress(c1, nframes)
     metrics = recorder.finish()
@@ -572,10 +752,16 @@ def _replay_per_frame(
 
 
 def _vehicle_table(
-    tr: Trajectories, metrics: Mapping[str, NDArray[Any]], events: pa.Table
+    tr: Trajectories,
+    metrics: Mapping[str, NDArray[Any]],
+    events: pa.Table,
+    yield_failures: Mapping[int, int] | None = None,
+    pets: Sequence[Any] = (),
+    short_headway_s: Mapping[int, float] | None = None,
 ) -> pa.Table:
     """One row per vehicle, sorted by id, from the recorder's columns (any vehicle order),
-    which may hold each vehicle's ``frames``, ``first_row`` and ``last_row`` already."""
+    which may hold each vehicle's ``frames``, ``first_row`` and ``last_row`` already; with
+    each vehicle's type, yield failures, minimum PET and time at THW < 1 s."""
     if "first_row" in metrics:  # rows are sorted by frame: a track's times increase
         row = np.argsort(metrics["vehicle_id"])
         vids, counts = metrics["vehicle_id"][row], metrics["frames"][row]
@@ -599,10 +785,28 @@ def _vehicle_table(
     cols["first_t_s"] = first_t
     cols["last_t_s"] = last_t
     cols["frames"] = counts
+    codes = _agent_types(tr)
+    first_row = np.searchsorted(tr.vehicle_id[np.lexsort((tr.frame, tr.vehicle_id))], vids)
+    by_id = codes[np.lexsort((tr.frame, tr.vehicle_id))]
+    type_names: list[str] = (
+        np.array(ROAD_USER_TYPES, dtype=object)[by_id[first_row]].tolist() if vids.size else []
+    )
+    failures = yield_failures or {}
+    cols["yield_failures"] = np.array([failures.get(int(v), 0) for v in vids], dtype=np.int64)
+    min_pet: dict[int, float] = {}
+    for m in pets:
+        for v in (m.first_id, m.second_id):
+            min_pet[v] = min(min_pet.get(v, np.inf), m.pet_s)
+    cols["min_pet_s"] = np.array([min_pet.get(int(v), np.inf) for v in vids], dtype=np.float64)
+    short = short_headway_s or {}
+    cols["thw_below_1s_s"] = np.array([short.get(int(v), 0.0) for v in vids], dtype=np.float64)
     arrays = {
         c: pa.array(cols[c], pa.int64() if c in _INT_COLUMNS else pa.float64())
         for c in SCORE_COLUMNS
+        if c != "type"
     }
+    arrays["type"] = pa.array(list(type_names), pa.string())
+    arrays = {c: arrays[c] for c in SCORE_COLUMNS}
     if tr.info.id_labels:
         arrays["source_id"] = pa.array([tr.info.id_labels.get(i, str(i)) for i in vids.tolist()])
     meta = {

@@ -203,13 +203,24 @@ def test_committed_ngsim_cuts_read() -> None:
 
 
 def test_commonroad_xml_reads_with_lanelets() -> None:
+    """The lanes still come from the lanelets, but as a lane map: the reader no longer joins
+    lanelets chained by successors into one lane id (that merged the crossing approaches of
+    an intersection into one lane), so its rows carry lane -1 and ``Prepared.lane_map``
+    carries the lanelet network, matched along each vehicle's path when scored."""
     pytest.importorskip("commonroad")
+    from socialrow.metrics.readers.commonroad import read_commonroad
+
     tr = read_trajectories(DATA / "USA_US101-3_3_T-1.xml")
     assert tr.info.format == "commonroad" and tr.info.detected
     assert tr.info.dt_s == pytest.approx(0.1)
     assert tr.info.num_vehicles == 12
-    assert tr.info.lane_source == "lanelets" and (tr.lane_id >= 0).mean() > 0.9
     assert 3.0 < float(np.median(tr.length_m)) < 6.0
+    prepared = read_commonroad(str(DATA / "USA_US101-3_3_T-1.xml"))
+    assert (prepared.lane_id == -1).all()
+    lanes = prepared.lane_map
+    assert lanes is not None and lanes.num_lanes == 12
+    assert any(lanes.successors) and (lanes.left >= 0).any()
+    assert prepared.agent_type is not None and (prepared.agent_type == 0).all()  # cars
 
 
 def test_commonroad_without_package_is_a_clear_error(monkeypatch: pytest.MonkeyPatch) -> None:

@@ -1,4 +1,5 @@
-"""Readers of recorded trajectories: highD, NGSIM, INTERACTION, CommonRoad, generic tables.
+"""Readers of recorded trajectories: highD, inD/rounD/exiD, NGSIM, INTERACTION, Argoverse 2,
+ScenarioNet, CommonRoad, generic tables.
 
 Every reader returns :class:`Trajectories`, socialrow's canonical frame (one row per vehicle
 and frame, sorted by frame then vehicle id; see :mod:`socialrow.metrics.readers.canonical`),
@@ -14,6 +15,12 @@ file, column and row — on anything it cannot read faithfully.
 choice in ``info.format`` / ``info.detected``; the readers never print: every default assumed
 for something the file lacks (frame rate, units, sizes, headings, lanes) is one line of
 ``info.warnings`` (the CLI prints them on stderr).
+
+Road-user types (``Trajectories.agent_type``, codes of
+:data:`socialrow.metrics.road_users.ROAD_USER_TYPES`) come from the data where it has them;
+the scene's lane map (``Trajectories.lane_map``) from the format (CommonRoad, ScenarioNet),
+the ``map=`` argument, or the one map file (``*.osm``, ``log_map_archive_*.json``) beside the
+recording (see :func:`read_trajectories`).
 """
 
 from __future__ import annotations
@@ -25,6 +32,7 @@ from typing import Any, TypeAlias
 import numpy as np
 import pyarrow as pa
 
+from socialrow.metrics.lane_map import LaneMap
 from socialrow.metrics.readers.canonical import (
     CANONICAL_COLUMNS,
     ReadInfo,
@@ -39,7 +47,9 @@ from socialrow.metrics.readers.formats import (
     DEFAULT_WIDTH_M,
     FEET_TO_M,
     FIELDS,
+    FILLABLE,
     TABLE_FORMATS,
+    Prepared,
     detect_table_format,
     prepare,
     signature_text,
@@ -47,6 +57,7 @@ from socialrow.metrics.readers.formats import (
 from socialrow.metrics.readers.sources import (
     Source,
     column_names,
+    map_beside,
     resolve_source,
     table_source,
 )
@@ -112,7 +123,9 @@ def detect_format(source: TrajectorySource, columns: Mapping[str, str] | str | N
         columns: renaming applied before detection (``{"old": "new"}``).
 
     Returns:
-        One of ``highd``, ``ngsim``, ``interaction``, ``generic``, ``commonroad``.
+        One of ``highd``, ``ngsim``, ``interaction``, ``generic``, ``ind``, ``exid``
+        (``round`` is never detected: it reads as ``ind``), ``av2``, ``scenarionet``,
+        ``commonroad``.
 
     Raises:
         TrajectoryError: when no format matches (the message lists what each needs).
@@ -123,6 +136,8 @@ def detect_format(source: TrajectorySource, columns: Mapping[str, str] | str | N
 def _detect(src: Source, rename: dict[str, str]) -> str:
     if src.xml_path is not None:
         return "commonroad"
+    if src.pickle_path is not None:
+        return "scenarionet"
     names = column_names(src.members[0])
     shown = [rename.get(n, n) for n in names]
     fmt = detect_table_format(shown)
@@ -145,14 +160,16 @@ def read_trajectories(
     default_length_m: float = DEFAULT_LENGTH_M,
     default_width_m: float = DEFAULT_WIDTH_M,
     heading_window_s: float = 1.0,
+    map: str | os.PathLike[str] | LaneMap | None = None,
 ) -> Trajectories:
     """Reads a recording into socialrow's canonical frame.
 
     Args:
-        source: a CSV/Parquet file, a CommonRoad ``.xml``, a folder or archive (zip, tar,
-            tar.gz) of tables forming one recording, a pyarrow table, or a mapping of column
-            name → array (generic columns).
-        format: ``auto``, ``highd``, ``ngsim``, ``interaction``, ``commonroad`` or ``generic``.
+        source: a CSV/Parquet file, a CommonRoad ``.xml``, a ScenarioNet ``.pkl``, a folder
+            or archive (zip, tar, tar.gz) of tables forming one recording, a pyarrow table,
+            or a mapping of column name → array (generic columns).
+        format: ``auto``, ``highd``, ``ngsim``, ``interaction``, ``generic``, ``ind``,
+            ``round``, ``exid``, ``av2``, ``scenarionet`` or ``commonroad``.
         columns: renaming of source columns applied first, ``{"old": "new"}`` or
             ``"old=new,..."``; e.g. ``{"car": "vehicle_id", "t": "t_s"}`` for a generic table.
         units: ``auto``, ``m`` or ``ft``: the length unit of positions, sizes and speeds
@@ -165,6 +182,12 @@ def read_trajectories(
         default_width_m: width of vehicles whose size the data lacks [m].
         heading_window_s: span of the central difference deriving heading/speed from motion
             where the data has neither [s].
+        map: the scene's lane map: a :class:`~socialrow.metrics.lane_map.LaneMap`, or a map
+            file read with :func:`socialrow.metrics.readers.maps.read_map` (either replaces a
+            map the format carries); ``None``: the format's map, else the one ``*.osm`` or
+            ``log_map_archive_*.json`` beside the recording (in the folder, or the file's
+            folder; an Argoverse 2 scenario takes its own), with the note ``map: <file>``
+            (a warning where it cannot be read); ``"none"``: no map file is looked for.
 
     Returns:
         The canonical recording; ``info`` says what was read and done, and
@@ -193,6 +216,7 @@ def read_trajectories(
         from socialrow.metrics.readers.commonroad import read_commonroad
 
         prepared = read_commonroad(src.xml_path)
+        _attach_map(prepared, source, map)
         return finalize(
             prepared,
             source=src.label,
@@ -200,10 +224,26 @@ def read_trajectories(
             heading_window_s=heading_window_s,
             lane_source="lanelets" if (prepared.lane_id >= 0).any() else "none",
         )
+    if fmt == "scenarionet":
+        if src.pickle_path is None:
+            raise TrajectoryError(src.label, "format 'scenarionet' needs a ScenarioNet .pkl file")
+        from socialrow.metrics.readers.scenarionet import read_scenarionet
+
+        prepared = read_scenarionet(
+            src.pickle_path,
+            frame_rate_hz=frame_rate_hz,
+            default_size_m=(default_length_m, default_width_m),
+        )
+        _attach_map(prepared, source, map)
+        return finalize(
+            prepared, source=src.label, detected=detected, heading_window_s=heading_window_s
+        )
     if src.xml_path is not None:
         raise TrajectoryError(src.label, f"an XML scenario cannot be read as format {fmt!r}")
+    if src.pickle_path is not None:
+        raise TrajectoryError(src.label, f"a .pkl scenario cannot be read as format {fmt!r}")
     assert fmt in TABLE_FORMATS
-    raw = read_fields(src, FIELDS[fmt], fmt, rename)
+    raw = read_fields(src, FIELDS[fmt], fmt, rename, FILLABLE.get(fmt, frozenset()))
     pa.default_memory_pool().release_unused()  # the parsed batches are numpy arrays now
     prepared = prepare(
         raw,
@@ -214,6 +254,63 @@ def read_trajectories(
         default_size_m=(default_length_m, default_width_m),
     )
     raw.values.clear()  # the prepared arrays are all that is needed from here on
+    _attach_map(prepared, source, map)
     return finalize(
         prepared, source=src.label, detected=detected, heading_window_s=heading_window_s
     )
+
+
+def _read_map(path: str | os.PathLike[str]) -> LaneMap:
+    """A map file's lanes (:func:`socialrow.metrics.readers.maps.read_map`, imported here:
+    only a recording with a map needs it)."""
+    from socialrow.metrics.readers.maps import read_map
+
+    return read_map(path)
+
+
+def _attach_map(
+    prepared: Prepared,
+    source: TrajectorySource,
+    given: str | os.PathLike[str] | LaneMap | None,
+) -> None:
+    """Sets ``prepared.lane_map`` from the ``map`` argument or the map file beside the source.
+
+    Raises:
+        TrajectoryError: where a map given by path cannot be read.
+    """
+    if isinstance(given, LaneMap):
+        prepared.lane_map = given
+        prepared.notes.append(f"map: {given.source}")
+        return
+    if isinstance(given, str) and given.lower() == "none":
+        return
+    if given is not None:
+        path = os.fspath(given)
+        try:
+            prepared.lane_map = _read_map(path)
+        except ImportError:
+            raise TrajectoryError(
+                path, "reading a map file needs socialrow.metrics.readers.maps"
+            ) from None
+        except TrajectoryError:
+            raise
+        except (ValueError, OSError) as exc:
+            raise TrajectoryError(path, f"cannot read the map ({exc})") from None
+        prepared.notes.append(f"map: {path}")
+        return
+    if prepared.lane_map is not None or not isinstance(source, str | os.PathLike):
+        return
+    found = map_beside(source)
+    if found is None:
+        return
+    try:
+        prepared.lane_map = _read_map(found)
+    except ImportError:
+        prepared.notes.append(f"map: {found} not read (no map reader in this installation)")
+        return
+    except (ValueError, OSError) as exc:  # TrajectoryError is a ValueError
+        prepared.warnings.append(
+            f"map {found} beside the recording not read ({exc}); give map= or map='none'"
+        )
+        return
+    prepared.notes.append(f"map: {found}")

@@ -15,7 +15,13 @@ column             unit   meaning
 ``length_m``       m      length along the heading, > 0
 ``width_m``        m      width across the heading, > 0
 ``lane_id``        –      lane from the data, ``-1`` where the data has none
+``agent_type``     –      road-user type code (:data:`~socialrow.metrics.road_users.
+                          ROAD_USER_TYPES`; 0 = ``car``, every row of a recording
+                          without types)
 =================  =====  ==========================================================
+
+Besides the columns, :attr:`Trajectories.lane_map` carries the scene's lane map where the
+format has one or a map file lies beside the recording (``None`` otherwise).
 
 Checks and repairs (each a :class:`TrajectoryError` naming file, column and row, or a note in
 ``info``):
@@ -42,8 +48,10 @@ import numpy as np
 import pyarrow as pa
 from numpy.typing import NDArray
 
+from socialrow.metrics.lane_map import LaneMap
 from socialrow.metrics.readers.columns import RawTable
 from socialrow.metrics.readers.formats import FRAME_RATE_HINT, Prepared, column_of
+from socialrow.metrics.road_users import ROAD_USER_TYPES
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -59,6 +67,7 @@ CANONICAL_COLUMNS: tuple[str, ...] = (
     "length_m",
     "width_m",
     "lane_id",
+    "agent_type",
 )
 
 MIN_HEADING_SPEED_MPS = 0.5
@@ -73,8 +82,8 @@ class ReadInfo:
 
     Attributes:
         source: the path (or ``"<table>"``) read.
-        format: the format read (``highd``, ``ngsim``, ``interaction``, ``commonroad``,
-            ``generic``).
+        format: the format read (``highd``, ``ngsim``, ``interaction``, ``generic``,
+            ``ind``, ``round``, ``exid``, ``av2``, ``scenarionet``, ``commonroad``).
         detected: ``True`` when ``format="auto"`` chose it.
         dt_s: time between frames [s].
         units: ``"m"`` or ``"ft"``: the length unit of the source.
@@ -89,6 +98,8 @@ class ReadInfo:
             sizes, headings or speeds from motion, lanes), naming the missing column, the
             value assumed and how to give it; and single-frame or never-moving vehicles.
         id_labels: vehicle id → the source's text id, when ids were text.
+        types: the road-user types present (names of
+            :data:`~socialrow.metrics.road_users.ROAD_USER_TYPES`, in code order).
     """
 
     source: str
@@ -104,6 +115,11 @@ class ReadInfo:
     notes: tuple[str, ...] = ()
     warnings: tuple[str, ...] = ()
     id_labels: Mapping[int, str] = field(default_factory=dict)
+    types: tuple[str, ...] = ("car",)
+
+
+def _no_types() -> IntArray:
+    return np.zeros(0, dtype=np.int64)
 
 
 @dataclass(frozen=True)
@@ -111,6 +127,12 @@ class Trajectories:
     """A recording in socialrow's canonical frame (see the module docstring).
 
     All arrays have shape ``(R,)`` and are sorted by ``(frame, vehicle_id)``.
+
+    Attributes:
+        agent_type: ``(R,)`` road-user type codes
+            (:data:`~socialrow.metrics.road_users.ROAD_USER_TYPES`); left out, every row is
+            a car (0).
+        lane_map: the scene's lane map, or ``None``.
     """
 
     vehicle_id: IntArray
@@ -124,6 +146,15 @@ class Trajectories:
     width_m: FloatArray
     lane_id: IntArray
     info: ReadInfo
+    agent_type: IntArray = field(default_factory=_no_types)
+    lane_map: LaneMap | None = None
+
+    def __post_init__(self) -> None:
+        n = self.vehicle_id.shape[0]
+        if self.agent_type.shape[0] != n:
+            if self.agent_type.shape[0]:
+                raise ValueError(f"agent_type has {self.agent_type.shape[0]} rows, not {n}")
+            object.__setattr__(self, "agent_type", np.zeros(n, dtype=np.int64))
 
     @property
     def num_rows(self) -> int:
@@ -313,9 +344,16 @@ def finalize(
         _derived(p.format, "speed", f"central difference over {2 * k * dt:g} s", notes, warnings)
     p.speed_mps = None
     del dtt
+    given_heading: FloatArray | None = None
     if p.heading_rad is not None:
-        heading_v = np.asarray(_take(p.heading_rad, order), dtype=np.float64)
-    else:
+        given_heading = np.asarray(_take(p.heading_rad, order), dtype=np.float64)
+        gaps = np.isnan(given_heading)
+        if not gaps.any():
+            heading_v = given_heading
+            given_heading = None
+    if p.heading_rad is None or given_heading is not None:
+        # no heading column, or one with gaps (a member of the source without it, e.g.
+        # INTERACTION's pedestrian file beside the vehicles'): derived where it lacks
         valid = disp >= MIN_HEADING_DISPLACEMENT_M
         heading_v = np.arctan2(dy, dx)
         if p.vx_mps is not None and p.vy_mps is not None:
@@ -329,6 +367,11 @@ def finalize(
             _derived(
                 p.format, "heading", f"central difference over {2 * k * dt:g} s", notes, warnings
             )
+        if given_heading is not None:
+            known = ~np.isnan(given_heading)
+            heading_v = np.where(known, given_heading, heading_v)
+            valid |= known
+            del given_heading, known
         if not valid.all():
             start, end = _segments(vid_v)
             heading_v, filled = _fill_within(heading_v, valid, start, end)
@@ -381,6 +424,13 @@ def finalize(
     p.width_m = _EMPTY
     lane_out = p.lane_id[source_row].astype(np.int64, copy=False)
     p.lane_id = _EMPTY_INT
+    if p.agent_type is None:
+        type_out = np.zeros(n, dtype=np.int64)
+    else:
+        type_out = np.asarray(p.agent_type, dtype=np.int64)[source_row]
+        p.agent_type = None
+    present = np.flatnonzero(np.bincount(type_out, minlength=len(ROAD_USER_TYPES)))
+    types = tuple(ROAD_USER_TYPES[int(c)] for c in present)
     del source_row
     # Each column's canonical copy replaces its vehicle-order one at once, so that the block
     # just freed serves the next copy: the peak memory holds one spare column instead of
@@ -413,6 +463,7 @@ def finalize(
         notes=tuple(dict.fromkeys(notes)),
         warnings=tuple(dict.fromkeys(warnings)),
         id_labels=dict(raw.id_labels),
+        types=types,
     )
     return Trajectories(
         vehicle_id=vehicle_out,
@@ -426,6 +477,8 @@ def finalize(
         width_m=width_out,
         lane_id=lane_out,
         info=info,
+        agent_type=type_out,
+        lane_map=p.lane_map,
     )
 
 

@@ -361,6 +361,7 @@ def read_fields(
     fields: tuple[Field, ...],
     format_name: str,
     rename: dict[str, str] | None = None,
+    fillable: frozenset[str] = frozenset(),
 ) -> RawTable:
     """Reads a format's fields from every member of a table source.
 
@@ -369,6 +370,8 @@ def read_fields(
         fields: what to read.
         format_name: for messages.
         rename: source column → new name, applied to header names before matching.
+        fillable: float fields a member may lack while another member has them: its rows
+            get NaN (else a member lacking a column the others have is refused).
 
     Returns:
         The concatenated fields.
@@ -383,16 +386,23 @@ def read_fields(
     offset = 0
     starts: list[int] = []
     lacking: dict[str, str] = {}  # field -> the first member without its column
+    somewhere: set[str] = set()  # fillable fields some member has
+    if fillable and len(source.members) > 1:
+        for member in source.members:
+            shown = [_renamed(h, rename) for h in column_names(member)]
+            somewhere |= set(resolve_columns(shown, fields, member.label, format_name)[0])
+        somewhere &= fillable
     for member in source.members:
         header = column_names(member)
         shown = [_renamed(h, rename) for h in header]
         found, units = resolve_columns(shown, fields, member.label, format_name)
+        fill = [f.name for f in fields if f.name in somewhere and f.name not in found]
         if not raw.columns:
             raw.columns, raw.units, raw.all_columns = found, units, shown
         back = dict(zip(shown, header, strict=True))
         present = [f for f in fields if f.name in found]
         for f in fields:
-            if f.name not in found:
+            if f.name not in found and f.name not in somewhere:
                 lacking.setdefault(f.name, member.label)
         late = [f for f in present if f.name in lacking]
         if late:  # an earlier table lacks a column this one has
@@ -419,9 +429,13 @@ def read_fields(
             for name, values in converted.items():
                 acc.append(name, values)
             del converted
+            for name in fill:
+                acc.append(name, np.full(batch_offset - n_member, np.nan))
             n_member = batch_offset
         # fields missing from this member but present in others
-        missing = [f for f in fields if f.name not in found and acc.has(f.name)]
+        missing = [
+            f for f in fields if f.name not in found and f.name not in somewhere and acc.has(f.name)
+        ]
         if missing:
             raise TrajectoryError(
                 member.label,

@@ -16,9 +16,29 @@ format                  columns (case-insensitive; a trailing ``(unit)`` is igno
 ``interaction``         ``track_id, frame_id, x, y`` [, ``timestamp_ms, vx, vy, psi_rad,
                         length, width, agent_type``] — centre positions [m], 10 Hz.
 ``generic``             ``vehicle_id, x_m, y_m`` and ``frame`` and/or ``t_s`` [, ``heading_rad,
-                        speed_mps, vx_mps, vy_mps, length_m, width_m, lane_id``] — centre
-                        positions; other names via ``columns={"old": "new"}``.
+                        speed_mps, vx_mps, vy_mps, length_m, width_m, lane_id, agent_type``]
+                        — centre positions; ``agent_type`` names a road-user type (``car``,
+                        ``pedestrian`` …); other names via ``columns={"old": "new"}``.
+``ind``, ``round``,     ``trackId, frame, xCenter, yCenter, heading`` [, ``width, length,
+``exid``                xVelocity, yVelocity``] of the drone recordings inD, rounD and exiD
+                        (:mod:`socialrow.metrics.readers.drone`; read alike) — centre
+                        positions [m], heading in degrees; ``class`` from the
+                        ``NN_tracksMeta.csv`` beside; frame rate as for highD. Auto-detection
+                        says ``exid`` where ``laneletId``/``latLaneCenterOffset`` are present,
+                        else ``ind`` (``round`` only when asked for).
+``av2``                 Argoverse 2 ``scenario_<id>.parquet``: ``track_id, timestep,
+                        position_x, position_y, object_type`` [, ``heading, velocity_x,
+                        velocity_y``] (:mod:`socialrow.metrics.readers.av2`) — 10 Hz, no
+                        sizes (per-type defaults).
 ======================  =====================================================================
+
+``scenarionet`` (a ``.pkl`` scenario, :mod:`socialrow.metrics.readers.scenarionet`) and
+``commonroad`` (``.xml``) are not tables. Where a format has road-user types (highD's and the
+drone recordings' ``class``, ``agent_type``, ``object_type``) they are mapped with
+:func:`socialrow.metrics.road_users.type_codes`: an unknown name is refused naming file,
+column and row; sizes missing are the per-type
+:data:`~socialrow.metrics.road_users.DEFAULT_SIZE_M` (cars: ``default_length_m`` x
+``default_width_m``).
 
 Where a file lacks what its format could give, the reader assumes a default and says so in
 one warning per file (``info.warnings``) naming the missing column or file, the value assumed
@@ -36,6 +56,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 
+from socialrow.metrics import road_users
 from socialrow.metrics.lane_map import LaneMap
 from socialrow.metrics.readers.columns import Field, RawTable, normalize_name
 from socialrow.metrics.readers.errors import TrajectoryError
@@ -68,8 +89,12 @@ FRAME_RATE_HINT = "pass frame_rate_hz= (--frame-rate)"
 UNITS_HINT = "give units='m' or units='ft' (--units m|ft)"
 """How to say the length unit of a file."""
 
-TABLE_FORMATS = ("highd", "ngsim", "interaction", "generic")
-ALL_FORMATS = ("auto", *TABLE_FORMATS, "commonroad")
+DRONE_FORMATS = ("ind", "round", "exid")
+"""The drone recordings of the highD family, read alike."""
+AV2_FRAME_RATE_HZ = 10.0
+"""Argoverse 2's frame rate (``timestep`` x 0.1 s) [Hz]."""
+TABLE_FORMATS = ("highd", "ngsim", "interaction", "generic", *DRONE_FORMATS, "av2")
+ALL_FORMATS = ("auto", *TABLE_FORMATS, "commonroad", "scenarionet")
 
 
 def _f(
@@ -127,8 +152,38 @@ FIELDS: dict[str, tuple[Field, ...]] = {
         _f("length", "length_m", positive=True),
         _f("width", "width_m", positive=True),
         _f("lane", "lane_id"),
+        _f("agent_type", "agent_type", kind="text"),
+    ),
+    "ind": (
+        _f("vehicle_id", "trackid", kind="id", required=True),
+        _f("frame", "frame", required=True),
+        _f("x", "xcenter", required=True),
+        _f("y", "ycenter", required=True),
+        _f("heading", "heading", required=True),
+        _f("length", "length"),  # inD gives pedestrians 0: per-type defaults then
+        _f("width", "width"),
+        _f("vx", "xvelocity"),
+        _f("vy", "yvelocity"),
+    ),
+    "av2": (
+        _f("vehicle_id", "track_id", kind="id", required=True),
+        _f("frame", "timestep", required=True),
+        _f("x", "position_x", required=True),
+        _f("y", "position_y", required=True),
+        _f("heading", "heading"),
+        _f("vx", "velocity_x"),
+        _f("vy", "velocity_y"),
+        _f("agent_type", "object_type", kind="text", required=True),
     ),
 }
+FIELDS["round"] = FIELDS["exid"] = FIELDS["ind"]
+
+FILLABLE: dict[str, frozenset[str]] = {
+    "interaction": frozenset({"heading", "length", "width"}),
+}
+"""Fields a table of a multi-table source may lack while another has them (INTERACTION's
+``pedestrian_tracks_*.csv`` has no ``psi_rad, length, width`` beside ``vehicle_tracks_*``):
+its rows get NaN, and the reader fills them (headings from the motion, per-type sizes)."""
 
 _SIGNATURES: dict[str, tuple[frozenset[str], ...]] = {
     # every set of one tuple must be present
@@ -136,12 +191,25 @@ _SIGNATURES: dict[str, tuple[frozenset[str], ...]] = {
     "ngsim": (frozenset({"vehicle_id", "frame_id", "local_x", "local_y"}),),
     "interaction": (frozenset({"track_id", "frame_id", "x", "y"}),),
     "generic": (frozenset({"vehicle_id", "x_m", "y_m"}),),
+    "ind": (frozenset({"trackid", "frame", "xcenter", "ycenter", "heading"}),),
+    "av2": (frozenset({"track_id", "timestep", "position_x", "position_y", "object_type"}),),
 }
+_EXID_ONLY = frozenset({"laneletid", "latlanecenteroffset"})
 
 
 # The datasets' own spelling of the column names that are not all lower case (for messages).
 _SPELLED: dict[str, dict[str, str]] = {
     "highd": {"laneid": "laneId", "xvelocity": "xVelocity", "yvelocity": "yVelocity"},
+    **{
+        fmt: {
+            "trackid": "trackId",
+            "xcenter": "xCenter",
+            "ycenter": "yCenter",
+            "xvelocity": "xVelocity",
+            "yvelocity": "yVelocity",
+        }
+        for fmt in DRONE_FORMATS
+    },
     "ngsim": {
         "vehicle_id": "Vehicle_ID",
         "frame_id": "Frame_ID",
@@ -180,6 +248,8 @@ def detect_table_format(names: list[str]) -> str | None:
         if all(s <= keys for s in sets):
             if fmt == "generic" and not ({"frame", "t_s"} & keys):
                 continue
+            if fmt == "ind" and _EXID_ONLY & keys:
+                return "exid"
             return fmt
     return None
 
@@ -249,6 +319,8 @@ def _resolve_units(raw: RawTable, requested: str, fmt: str, label: str) -> tuple
     warnings: list[str] = []
     length = raw.get("length")
     lengths = np.asarray(length, dtype=np.float64) if length is not None else np.zeros(0)
+    if lengths.size and np.isnan(lengths).any():  # a member without sizes (FILLABLE)
+        lengths = lengths[~np.isnan(lengths)]
     # The median is only needed where the lengths reach past a threshold: with every length
     # on one side of it, so is the median (np.median's partition is ~5 ms per 1M rows).
     lo_len, hi_len = (float(lengths.min()), float(lengths.max())) if lengths.size else (0, 0)
@@ -325,7 +397,12 @@ def _as_lane(raw: RawTable) -> IntArray:
 
 
 def _size_warning(
-    fmt: str, missing: list[str], default: tuple[float, float], vulnerable: bool = False
+    fmt: str,
+    missing: list[str],
+    default: tuple[float, float],
+    vulnerable: bool = False,
+    others: str = "",
+    where: str = "",
 ) -> str:
     """The one warning about sizes the data lacks: which columns, what was assumed, how to
     give them.
@@ -335,6 +412,8 @@ def _size_warning(
         missing: ``["length", "width"]`` or one of them.
         default: (length, width) assumed for vehicles [m].
         vulnerable: whether pedestrians and bicycles got :data:`VULNERABLE_SIZE_M` instead.
+        others: the per-type sizes assumed for road users other than cars (text).
+        where: the table lacking the columns, where others of the source have them.
     """
     cols = [column_of(fmt, name) or name for name in missing]
     pick = [0 if name == "length" else 1 for name in missing]
@@ -346,23 +425,81 @@ def _size_warning(
     assumed = f"vehicle {what} assumed {shown(default)}"
     if vulnerable:
         assumed += f" ({shown(VULNERABLE_SIZE_M)} for pedestrians and bicycles)"
+    if others:
+        assumed += f" ({others})"
     options = "/".join(f"default_{name}_m=" for name in missing)
     return (
-        f"no {'/'.join(cols)} column{'s' if len(cols) > 1 else ''}: {assumed}; give "
+        f"no {'/'.join(cols)} column{'s' if len(cols) > 1 else ''}"
+        f"{f' in {where}' if where else ''}: {assumed}; give "
         f"{' and '.join(cols)}, or pass {options} to assume other {what}"
     )
 
 
+KNOWN_TYPES_HINT = (
+    f"known types: {', '.join(road_users.ROAD_USER_TYPES)} and the datasets' names in "
+    "socialrow.metrics.road_users.TYPE_ALIASES"
+)
+
+
+def unknown_type_message(name: object) -> str:
+    """The message refusing a road-user type name socialrow does not know."""
+    return f"unknown road-user type {str(name)!r}; {KNOWN_TYPES_HINT}"
+
+
+def type_codes_of(raw: RawTable, name: str = "agent_type") -> IntArray | None:
+    """Road-user type codes of a text field (``None`` where the source lacks it).
+
+    Raises:
+        TrajectoryError: naming file, column and the first row of a type name not in
+            :data:`socialrow.metrics.road_users.TYPE_ALIASES`.
+    """
+    names = raw.get(name)
+    if names is None:
+        return None
+    codes, bad = road_users.type_codes(names)
+    if bad is not None:
+        row = int(np.flatnonzero(codes < 0)[0])
+        raise raw.error(name, row, unknown_type_message(names[row]))
+    return codes
+
+
+def typed_default_sizes(
+    codes: IntArray | None, n: int, default: tuple[float, float]
+) -> tuple[FloatArray, FloatArray, str]:
+    """Sizes assumed per row from its type: ``default`` for cars, else
+    :data:`~socialrow.metrics.road_users.DEFAULT_SIZE_M` [m].
+
+    Returns:
+        ``(length, width, text)``: the text names the other types' sizes assumed ("" when
+        every row is a car), for the warning or note.
+    """
+    if codes is None:
+        return np.full(n, default[0]), np.full(n, default[1]), ""
+    length, width = road_users.default_sizes(codes)
+    car = codes == road_users.CAR
+    length, width = np.where(car, default[0], length), np.where(car, default[1], width)
+    present = [road_users.ROAD_USER_TYPES[int(c)] for c in np.unique(codes) if c != road_users.CAR]
+    sizes = road_users.DEFAULT_SIZE_M
+    text = ", ".join(f"{t} {sizes[t][0]:g} m x {sizes[t][1]:g} m" for t in present)
+    return length, width, text
+
+
 def _sizes(
-    raw: RawTable, p_warn: list[str], default: tuple[float, float], fmt: str
+    raw: RawTable,
+    p_warn: list[str],
+    default: tuple[float, float],
+    fmt: str,
+    codes: IntArray | None = None,
 ) -> tuple[FloatArray, FloatArray]:
     n = raw.num_rows
     length, width = raw.get("length"), raw.get("width")
     missing = [name for name, v in (("length", length), ("width", width)) if v is None]
-    if missing:
-        p_warn.append(_size_warning(fmt, missing, default))
-    lo = np.full(n, default[0]) if length is None else np.asarray(length, dtype=np.float64)
-    wo = np.full(n, default[1]) if width is None else np.asarray(width, dtype=np.float64)
+    if not missing:
+        return np.asarray(length, dtype=np.float64), np.asarray(width, dtype=np.float64)
+    dl, dw, others = typed_default_sizes(codes, n, default)
+    p_warn.append(_size_warning(fmt, missing, default, others=others))
+    lo = dl if length is None else np.asarray(length, dtype=np.float64)
+    wo = dw if width is None else np.asarray(width, dtype=np.float64)
     return lo, wo
 
 
@@ -438,6 +575,76 @@ def _recording_meta_rate(label: str) -> tuple[float | None, str]:
     return rate, ""
 
 
+def tracks_meta_types(
+    label: str, vehicle_id: IntArray, id_column: str
+) -> tuple[IntArray | None, str | None]:
+    """Road-user types from the ``class`` column of the ``NN_tracksMeta.csv`` beside an
+    ``NN_tracks.csv`` (highD, inD, rounD, exiD), joined on the track id.
+
+    Args:
+        label: the tracks file.
+        vehicle_id: ``(R,)`` the track id of each row.
+        id_column: the meta file's id column (``id`` for highD, ``trackId`` for the drones).
+
+    Returns:
+        ``(codes (R,), warning)``: codes ``None`` where no types could be read, with the
+        reason as warning (``None`` when there is simply no such file); a warning with codes
+        where some tracks are not in the meta file (read as cars).
+
+    Raises:
+        TrajectoryError: on a class name not in
+            :data:`~socialrow.metrics.road_users.TYPE_ALIASES` or an id that is not an
+            integer (naming the meta file, its column and row).
+    """
+    base = os.path.basename(label)
+    if not base.endswith("_tracks.csv"):
+        return None, None
+    meta = os.path.join(os.path.dirname(label), base[: -len("_tracks.csv")] + "_tracksMeta.csv")
+    if not os.path.isfile(meta):
+        return None, None
+    import csv
+
+    try:
+        with open(meta, newline="", encoding="utf-8-sig") as fh:
+            reader = csv.DictReader(fh)
+            names = {str(n).strip().lower(): n for n in reader.fieldnames or ()}
+            key, cls = names.get(id_column.lower()), names.get("class")
+            if key is None or cls is None:
+                return None, (
+                    f"{meta} has no {id_column}/class columns: every road user read as a car"
+                )
+            rows = [(r.get(key), r.get(cls)) for r in reader]
+    except (OSError, UnicodeDecodeError, csv.Error) as exc:
+        why = " ".join(str(exc).split()) or type(exc).__name__
+        return None, f"{meta} unreadable ({why}): every road user read as a car"
+    ids = np.empty(len(rows), dtype=np.int64)
+    for k, (text, _c) in enumerate(rows):
+        try:
+            value = float(str(text).strip())
+        except ValueError:
+            value = float("nan")
+        if not (np.isfinite(value) and value == round(value)):
+            raise TrajectoryError(
+                meta, f"track id {text!r} is not an integer", column=key, row=k + 1
+            )
+        ids[k] = int(value)
+    codes, bad = road_users.type_codes([str(c).strip() for _i, c in rows])
+    if bad is not None:
+        k = int(np.flatnonzero(codes < 0)[0])
+        raise TrajectoryError(meta, unknown_type_message(rows[k][1]), column=cls, row=k + 1)
+    order = np.argsort(ids, kind="stable")
+    ids, codes = ids[order], codes[order]
+    at = np.clip(np.searchsorted(ids, vehicle_id), 0, max(ids.size - 1, 0))
+    known = ids[at] == vehicle_id if ids.size else np.zeros(vehicle_id.shape, dtype=bool)
+    out = np.where(known, codes[at] if ids.size else 0, road_users.CAR).astype(np.int64)
+    if known.all():
+        return out, None
+    lost = np.unique(vehicle_id[~known])
+    return out, (
+        f"{lost.size} track(s) not in {os.path.basename(meta)} (e.g. {int(lost[0])}): read as cars"
+    )
+
+
 def prepare(
     raw: RawTable,
     fmt: str,
@@ -491,9 +698,45 @@ def prepare(
         if bad >= 0:
             raise raw.error("frame", bad, f"frame {float(frame[bad])!r} is not an integer")
     vid = np.asarray(raw.values["vehicle_id"], dtype=np.int64)
-    if fmt == "highd":
+    if fmt in DRONE_FORMATS:
+        from socialrow.metrics.readers.drone import prepare_drone
+
+        p = prepare_drone(
+            raw,
+            fmt,
+            label=label,
+            vehicle_id=vid,
+            x_m=x,
+            y_m=y,
+            frame=frame,
+            lane=lane,
+            scale=scale,
+            units=unit,
+            frame_rate_hz=frame_rate_hz,
+            default_size_m=default_size_m,
+        )
+    elif fmt == "av2":
+        from socialrow.metrics.readers.av2 import prepare_av2
+
+        assert frame is not None
+        p = prepare_av2(
+            raw,
+            vehicle_id=vid,
+            x_m=x,
+            y_m=y,
+            frame=frame,
+            lane=lane,
+            scale=scale,
+            units=unit,
+            frame_rate_hz=frame_rate_hz,
+            default_size_m=default_size_m,
+        )
+    elif fmt == "highd":
         length, width = _sizes(raw, warnings, default_size_m, fmt)
         length, width = _scale(length, scale), _scale(width, scale)
+        codes, why_types = tracks_meta_types(label, vid, "id")
+        if why_types:
+            warnings.append(why_types)
         rate, why = frame_rate_hz, ""
         if rate is None:
             rate, why = _recording_meta_rate(label)
@@ -517,8 +760,11 @@ def prepare(
             frame_rate_hz=rate,
             frame_rate_assumed=bool(why),
             units=unit,
+            agent_type=codes,
         )
         p.notes.append("positions moved from the bounding box's upper-left corner to its centre")
+        if codes is not None:
+            p.notes.append("road-user types from the class column of NN_tracksMeta.csv")
     elif fmt == "ngsim":
         length, width = _sizes(raw, warnings, default_size_m, fmt)
         if raw.get("length") is not None:
@@ -561,26 +807,8 @@ def prepare(
             "positions moved back by half the vehicle length"
         )
     elif fmt == "interaction":
-        given_l, given_w = get("length"), get("width")
-        agent = raw.get("agent_type")
-        if given_l is None or given_w is None:
-            vulnerable = (
-                np.array(["pedestrian" in str(a) or "bicycle" in str(a) for a in agent])
-                if agent is not None
-                else np.zeros(raw.num_rows, dtype=bool)
-            )
-            missing = [n for n, v in (("length", given_l), ("width", given_w)) if v is None]
-            warnings.append(
-                _size_warning(fmt, missing, default_size_m, vulnerable=bool(vulnerable.any()))
-            )
-        if given_l is None:
-            length = np.where(vulnerable, VULNERABLE_SIZE_M[0], default_size_m[0])
-        else:
-            length = _scale(given_l, scale)
-        if given_w is None:
-            width = np.where(vulnerable, VULNERABLE_SIZE_M[1], default_size_m[1])
-        else:
-            width = _scale(given_w, scale)
+        codes = type_codes_of(raw)
+        length, width = _interaction_sizes(raw, codes, default_size_m, scale, warnings)
         ts = get("time")
         rate = frame_rate_hz or INTERACTION_FRAME_RATE_HZ
         assert frame is not None
@@ -601,6 +829,7 @@ def prepare(
             frame_rate_hz=rate,
             frame_rate_assumed=frame_rate_hz is None,
             units=unit,
+            agent_type=codes,
         )
         if ts is None and frame_rate_hz is None:
             warnings.append(_time_warning(fmt, rate))
@@ -610,7 +839,8 @@ def prepare(
                 label,
                 f"needs a 'frame' or a 't_s' column; the file has: {', '.join(raw.all_columns)}",
             )
-        length, width = _sizes(raw, warnings, default_size_m, fmt)
+        codes = type_codes_of(raw)
+        length, width = _sizes(raw, warnings, default_size_m, fmt, codes)
         if raw.get("length") is not None:
             length = _scale(length, scale)
         if raw.get("width") is not None:
@@ -634,6 +864,7 @@ def prepare(
             frame_rate_hz=frame_rate_hz,
             units=unit,
             frames_from_time=frame is None,
+            agent_type=codes,
         )
         if t is None:
             rate = frame_rate_hz or GENERIC_FRAME_RATE_HZ
@@ -648,6 +879,58 @@ def prepare(
         p.notes.append("lengths converted from feet to metres")
     p.warnings += warnings
     return p
+
+
+def _interaction_sizes(
+    raw: RawTable,
+    codes: IntArray | None,
+    default: tuple[float, float],
+    scale: float,
+    warnings: list[str],
+) -> tuple[FloatArray, FloatArray]:
+    """INTERACTION's sizes: the data's, else ``default`` for cars, :data:`VULNERABLE_SIZE_M`
+    for pedestrians and bicycles (the dataset's ``pedestrian/bicycle`` is either) and the
+    per-type defaults for other types; NaN rows are those of a table without the columns
+    (a folder's ``pedestrian_tracks_*.csv`` beside its ``vehicle_tracks_*.csv``)."""
+    n = raw.num_rows
+    dl, dw, _others = typed_default_sizes(codes, n, default)
+    if codes is not None:
+        vulnerable = np.isin(codes, _VULNERABLE_CODES)
+        dl = np.where(vulnerable, VULNERABLE_SIZE_M[0], dl)
+        dw = np.where(vulnerable, VULNERABLE_SIZE_M[1], dw)
+    out: list[FloatArray] = []
+    missing: list[str] = []
+    lacking = np.zeros(n, dtype=bool)
+    where = ""
+    for name, fallback in (("length", dl), ("width", dw)):
+        v = raw.get(name)
+        if v is None:
+            missing.append(name)
+            lacking[:] = True
+            out.append(fallback)
+            continue
+        given = _scale(np.asarray(v, dtype=np.float64), scale)
+        gaps = np.isnan(given)
+        if gaps.any():
+            missing.append(name)
+            lacking |= gaps
+            where = os.path.basename(raw.locate(int(np.flatnonzero(gaps)[0]))[0])
+            given = np.where(gaps, fallback, given)
+        out.append(given)
+    if missing:
+        vul = codes is not None and bool(np.isin(codes[lacking], _VULNERABLE_CODES).any())
+        others = ""
+        if codes is not None:
+            rest = codes[lacking]
+            rest = rest[~np.isin(rest, [road_users.CAR, *_VULNERABLE_CODES])]
+            others = typed_default_sizes(rest, rest.size, default)[2]
+        warnings.append(
+            _size_warning("interaction", missing, default, vul, others=others, where=where)
+        )
+    return out[0], out[1]
+
+
+_VULNERABLE_CODES = tuple(road_users.ROAD_USER_TYPES.index(t) for t in road_users.VULNERABLE)
 
 
 def _scale(v: FloatArray, scale: float) -> FloatArray:

@@ -7,7 +7,11 @@ A *source* is one path. It is either a CommonRoad XML scenario or one or more *t
 * a ``.parquet`` / ``.pq`` file,
 * a folder, a ``.zip``, ``.tar``, ``.tar.gz`` or ``.tgz`` archive of such tables (members in
   name order; e.g. the NGSIM US-101 sample, one CSV per vehicle),
+* a ScenarioNet ``.pkl`` scenario (``Source.pickle_path``; never unpickled here),
 * a file whose extension says nothing is recognised from its first bytes.
+
+:func:`map_beside` finds the map file lying beside a recording (lanelet2 ``.osm``, Argoverse 2
+``log_map_archive_*.json``).
 
 Tables are read in batches with pyarrow and only the columns a format needs are converted,
 so the raw table is never held in memory whole.
@@ -38,7 +42,8 @@ _CSV_SUFFIXES = (".csv", ".csv.gz", ".csv.bz2", ".tsv", ".txt")
 _PARQUET_SUFFIXES = (".parquet", ".pq")
 _TAR_SUFFIXES = (".tar", ".tar.gz", ".tgz", ".tar.bz2", ".tar.xz")
 _XML_SUFFIXES = (".xml",)
-_NOT_TABLES = (".osm", ".pdf", ".png", ".jpg", ".jpeg", ".json", ".md", ".pkl", ".npy", ".npz")
+_PICKLE_SUFFIXES = (".pkl",)
+_NOT_TABLES = (".osm", ".pdf", ".png", ".jpg", ".jpeg", ".json", ".md", ".npy", ".npz")
 
 # pyarrow CSV block (one batch) [bytes]: pyarrow's default. 16 MiB blocks made the first read
 # of a process 1.5-3x slower at 100k rows (fresh buffers to fault in) and were no faster at 1M.
@@ -86,12 +91,14 @@ class Source:
     Attributes:
         label: the path as given, for messages.
         xml_path: set when the source is a CommonRoad XML file.
-        members: the tables, in read order (empty for XML).
+        members: the tables, in read order (empty for XML and pickles).
+        pickle_path: set when the source is a ScenarioNet ``.pkl`` scenario.
     """
 
     label: str
     xml_path: str | None
     members: tuple[TableMember, ...]
+    pickle_path: str | None = None
 
 
 def _lower_name(path: str) -> str:
@@ -249,6 +256,8 @@ def resolve_source(source: str | os.PathLike[str]) -> Source:
         )
     if os.path.getsize(path) == 0:
         raise TrajectoryError(path, "the file is empty")
+    if path.lower().endswith(_PICKLE_SUFFIXES):
+        return Source(path, None, (), pickle_path=path)
     kind = _kind_from_name(path)
     with open(path, "rb") as fh:
         head = fh.read(_SNIFF_BYTES)
@@ -417,3 +426,38 @@ def iter_batches(
             [batch.column(batch.schema.get_field_index(i)) for i in internal],
             names=[rename[i] for i in internal],
         )
+
+
+def map_beside(source: str | os.PathLike[str]) -> str | None:
+    """The map file beside a recording: in the folder itself, or in the folder of a file.
+
+    An Argoverse 2 ``scenario_<id>.parquet`` takes its own ``log_map_archive_<id>.json`` (never
+    another's); else the folder's only ``*.osm`` or ``log_map_archive_*.json`` file.
+
+    Args:
+        source: the recording (file, archive or folder).
+
+    Returns:
+        The map's path, or ``None`` where there is none or more than one.
+    """
+    path = os.fspath(source)
+    folder = path if os.path.isdir(path) else os.path.dirname(path) or "."
+    try:
+        names = sorted(os.listdir(folder))
+    except OSError:
+        return None
+    base = os.path.basename(path)
+    scenario = base.startswith("scenario_") and base.endswith(_PARQUET_SUFFIXES)
+    if scenario:
+        own = f"log_map_archive_{base[len('scenario_') :].rsplit('.', 1)[0]}.json"
+        if own in names:
+            return os.path.join(folder, own)
+    maps = [
+        n
+        for n in names
+        if n.lower().endswith(".osm")
+        # another scenario's Argoverse 2 map is not this one's
+        or (n.startswith("log_map_archive_") and n.endswith(".json") and not scenario)
+    ]
+    maps = [n for n in maps if os.path.isfile(os.path.join(folder, n))]
+    return os.path.join(folder, maps[0]) if len(maps) == 1 else None

@@ -1,0 +1,359 @@
+"""Recorded rows on the lanes of a map, along each vehicle's own path.
+
+:func:`match_lanes` puts every row of a recording on one lane of a
+:class:`~socialrow.metrics.lane_map.LaneMap` and gives it lane-graph coordinates — the same
+ones the simulator's :class:`~socialrow.envs.lane_graph.LaneFrame` carries:
+
+1. **Candidates.** A row may be on every lane whose centre line passes within half the lane's
+   width (+ ``tolerance_m``) of its centre, in a direction within ``max_heading_rad`` of its
+   heading (:func:`~socialrow.metrics.map_kernels.lane_candidates`). Inside an intersection
+   several connectors overlap (the straight one and the turns leaving the same stop line).
+2. **One sequence per vehicle.** Of all lane sequences through its candidates, a vehicle gets
+   the one of least cost (:func:`~socialrow.metrics.map_kernels.choose_lanes`): each row costs
+   its squared lateral offset and heading error, and each move costs by what it means on the
+   map — staying 0, driving on into a successor :data:`SUCCESSOR_COST`, a lane change to an
+   adjacent lane :data:`LANE_CHANGE_COST`, leaving or re-entering the map
+   :data:`OFF_MAP_MOVE_COST`, a jump between unrelated lanes :data:`JUMP_COST`. So the
+   connector a vehicle was on is the one that leads to the lane it leaves by: a vehicle's
+   lane is decided by its whole path, not by the nearest centre line.
+3. **Coordinates.** ``s`` is the distance along the chosen lane's centre line [m], ``lateral``
+   the offset to its left [m].
+4. **Paths.** A row's path is its lane followed by the lanes the vehicle drives next, up to the
+   first lane change and at most ``horizon`` lanes (then on through a lane's only successor
+   where the recording ends), with the offset of each along the path
+   (:func:`~socialrow.metrics.headway.path_leaders`' ``path_lanes``/``path_offsets``): a
+   leader is a vehicle ahead on the same lane or on the lanes the follower takes next —
+   never one on a lane that crosses its path.
+5. **Lane changes** are moves between adjacent lanes (``left``/``right`` neighbours); driving
+   on into a successor — a turn through an intersection, a ramp joining — is none. ``change_key``
+   counts them per vehicle, and ``changing`` marks the rows within
+   :data:`CHANGING_WINDOW_S` of one (rule 2 of :mod:`socialrow.metrics.priority`).
+
+Everything is measured along lanes and headings, so a rigid motion of recording and map
+together changes nothing.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from socialrow.metrics.batch import stable_argsort
+from socialrow.metrics.lane_map import LaneMap
+from socialrow.metrics.map_kernels import (
+    OFF_MAP_COST,
+    choose_lanes,
+    lane_candidates,
+    segment_grid,
+)
+
+FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.int64]
+BoolArray = NDArray[np.bool_]
+
+SUCCESSOR_COST = 0.1
+"""Cost of driving on from a lane into one of its successors (or a successor's successor)."""
+LANE_CHANGE_COST = 4.0
+"""Cost of a move to an adjacent lane: a lane change needs a few rows of evidence."""
+OFF_MAP_MOVE_COST = 2.0
+"""Cost of leaving the map's lanes or coming back onto them."""
+JUMP_COST = 12.0
+"""Cost of a move between lanes the map does not connect."""
+CHANGING_WINDOW_S = 1.5
+"""Rows this close in time to a lane change count as changing lanes [s]."""
+MAX_HEADING_RAD = np.radians(60.0)
+"""Largest heading error of a row on a lane [rad]."""
+TOLERANCE_M = 0.75
+"""How far beyond a lane's half width (and beyond its ends) a row still counts as on it [m]."""
+CANDIDATES = 6
+"""Lanes kept per row."""
+PATH_HORIZON = 4
+"""Lanes driven in a row's path (its own and the next ones)."""
+PATH_WIDTH = 10
+"""Entries of a row's path, the diverging lanes beside the lanes driven included."""
+_CELL_M = 8.0
+
+
+@dataclass(frozen=True)
+class MatchedLanes:
+    """Every row of a recording on the lanes of a map (module docstring), in the recording's
+    row order.
+
+    Attributes:
+        lane: ``(R,)`` lane index into the map, -1 off the map.
+        s_m: ``(R,)`` distance along the lane [m] (0 off the map).
+        lateral_m: ``(R,)`` offset to the left of the lane's centre line [m].
+        path_lanes: ``(R, H)`` the row's lane, then the lanes it drives next, -1 padded.
+        path_offsets_m: ``(R, H)`` where each path lane starts, along the path from the start
+            of the row's lane [m].
+        path_max_s_m: ``(R, H)`` a vehicle on path lane h is on the path while its ``s`` is at
+            most this [m] (inf, or the shared first metres of a lane that diverges from the
+            path).
+        change_key: ``(R,)`` lane changes of the vehicle so far.
+        changing: ``(R,)`` within :data:`CHANGING_WINDOW_S` of a lane change.
+        priority: ``(R,)`` the priority level of the row's lane (-1 off the map).
+        on_map_share: share of the rows on some lane, in ``[0, 1]``.
+    """
+
+    lane: IntArray
+    s_m: FloatArray
+    lateral_m: FloatArray
+    path_lanes: IntArray
+    path_offsets_m: FloatArray
+    path_max_s_m: FloatArray
+    change_key: IntArray
+    changing: BoolArray
+    priority: IntArray
+    on_map_share: float
+
+
+def transition_costs(lane_map: LaneMap) -> FloatArray:
+    """``(L + 1, L + 1)`` cost of each move between lanes (index ``L``: off the map)."""
+    n = lane_map.num_lanes
+    succ = lane_map.successor_matrix
+    two = (succ.astype(np.int64) @ succ.astype(np.int64)) > 0
+    t = np.full((n + 1, n + 1), JUMP_COST)
+    t[:n, :n][two] = SUCCESSOR_COST
+    t[:n, :n][succ] = SUCCESSOR_COST
+    t[:n, :n][lane_map.adjacent_matrix] = LANE_CHANGE_COST
+    np.fill_diagonal(t, 0.0)
+    t[n, :n] = OFF_MAP_MOVE_COST
+    t[:n, n] = OFF_MAP_MOVE_COST
+    return t
+
+
+class _Segments:
+    """The map's centre lines as segments in a grid (what :func:`lane_candidates` reads)."""
+
+    def __init__(self, lane_map: LaneMap, tolerance_m: float) -> None:
+        a_list, b_list, lane_list, s0_list = [], [], [], []
+        for k, line in enumerate(lane_map.centerlines):
+            seg = np.diff(line, axis=0)
+            seg_len = np.hypot(seg[:, 0], seg[:, 1])
+            keep = seg_len > 1e-9
+            cum = np.concatenate([[0.0], np.cumsum(seg_len)])[:-1]
+            a_list.append(line[:-1][keep])
+            b_list.append(line[1:][keep])
+            s0_list.append(cum[keep])
+            lane_list.append(np.full(int(keep.sum()), k, dtype=np.int64))
+        a, b = np.concatenate(a_list), np.concatenate(b_list)
+        self.lane = np.concatenate(lane_list)
+        self.s0 = np.concatenate(s0_list)
+        d = b - a
+        self.length = np.hypot(d[:, 0], d[:, 1])
+        self.ax, self.ay = np.ascontiguousarray(a[:, 0]), np.ascontiguousarray(a[:, 1])
+        self.ux, self.uy = d[:, 0] / self.length, d[:, 1] / self.length
+        self.half_width = 0.5 * lane_map.widths_m
+        self.lane_length = np.array(
+            [
+                self.s0[self.lane == k][-1] + self.length[self.lane == k][-1]
+                for k in range(lane_map.num_lanes)
+            ]
+        )
+        reach = self.half_width[self.lane] + tolerance_m
+        lo, hi = a.min(axis=0) - reach.max(), a.max(axis=0) + reach.max()
+        lo = np.minimum(lo, b.min(axis=0) - reach.max())
+        hi = np.maximum(hi, b.max(axis=0) + reach.max())
+        self.x0, self.y0 = float(lo[0]), float(lo[1])
+        self.nx = int(np.ceil((hi[0] - lo[0]) / _CELL_M)) + 1
+        self.ny = int(np.ceil((hi[1] - lo[1]) / _CELL_M)) + 1
+        self.cell_start, self.cell_segments = segment_grid(
+            self.ax, self.ay, np.ascontiguousarray(b[:, 0]), np.ascontiguousarray(b[:, 1]),
+            reach, self.x0, self.y0, _CELL_M, self.nx, self.ny,
+        )  # fmt: skip
+
+
+def _vehicle_groups(vehicle_id: IntArray) -> tuple[IntArray, IntArray]:
+    """Rows grouped by vehicle (time order kept) and where each vehicle's rows start."""
+    order = stable_argsort(vehicle_id)
+    vs = vehicle_id[order]
+    cut = np.flatnonzero(np.diff(vs)) + 1
+    starts = np.concatenate([[0], cut, [vs.size]]).astype(np.int64)
+    return order.astype(np.int64), starts
+
+
+def match_lanes(
+    lane_map: LaneMap,
+    vehicle_id: ArrayLike,
+    t_s: ArrayLike,
+    x_m: ArrayLike,
+    y_m: ArrayLike,
+    heading_rad: ArrayLike,
+    *,
+    tolerance_m: float = TOLERANCE_M,
+    max_heading_rad: float = MAX_HEADING_RAD,
+    horizon: int = PATH_HORIZON,
+) -> MatchedLanes:
+    """Every row on a lane of ``lane_map`` along its vehicle's path (module docstring).
+
+    Args:
+        lane_map: the scene's lanes.
+        vehicle_id: ``(R,)`` ids; rows of one vehicle in time order.
+        t_s: ``(R,)`` times [s].
+        x_m: ``(R,)`` centre x [m]; ``y_m``: centre y [m].
+        heading_rad: ``(R,)`` headings [rad].
+        tolerance_m: slack beyond a lane's half width [m].
+        max_heading_rad: largest heading error on a lane [rad].
+        horizon: lanes per path, >= 1.
+
+    Returns:
+        The :class:`MatchedLanes`.
+    """
+    vid = np.asarray(vehicle_id, dtype=np.int64)
+    t = np.asarray(t_s, dtype=np.float64)
+    x = np.ascontiguousarray(x_m, dtype=np.float64)
+    y = np.ascontiguousarray(y_m, dtype=np.float64)
+    th = np.ascontiguousarray(heading_rad, dtype=np.float64)
+    n = vid.shape[0]
+    nl = lane_map.num_lanes
+    segs = _Segments(lane_map, tolerance_m)
+    cand_lane, cand_s, cand_lat, cand_cost = lane_candidates(
+        x, y, th, segs.ax, segs.ay, segs.ux, segs.uy, segs.length, segs.s0, segs.lane,
+        segs.half_width, segs.lane_length, segs.cell_start, segs.cell_segments,
+        segs.x0, segs.y0, _CELL_M, segs.nx, segs.ny, float(tolerance_m),
+        float(max_heading_rad), CANDIDATES,
+    )  # fmt: skip
+    order, vstart = _vehicle_groups(vid)
+    choice = choose_lanes(
+        order, vstart, cand_lane, cand_cost, transition_costs(lane_map), OFF_MAP_COST
+    )
+    rows = np.arange(n)
+    on = choice < CANDIDATES
+    col = np.minimum(choice, CANDIDATES - 1)
+    lane = np.where(on, cand_lane[rows, col], -1)
+    s = np.where(on, cand_s[rows, col], 0.0)
+    lat = np.where(on, cand_lat[rows, col], 0.0)
+    path, offsets, max_s, key, changing = _paths(
+        lane_map, lane, t, order, vstart, max(1, int(horizon))
+    )
+    prio = np.where(lane >= 0, lane_map.priority[np.maximum(lane, 0)], -1)
+    share = float(on.mean()) if n else 1.0
+    del nl
+    return MatchedLanes(lane, s, lat, path, offsets, max_s, key, changing, prio, share)
+
+
+def _paths(
+    lane_map: LaneMap,
+    lane: IntArray,
+    t: FloatArray,
+    order: IntArray,
+    vstart: IntArray,
+    horizon: int,
+) -> tuple[IntArray, FloatArray, FloatArray, IntArray, BoolArray]:
+    """Per row: its path (lanes, offsets, limits), lane-change count so far and changing flag.
+
+    Works on each vehicle's *visits* (maximal runs of rows on one lane), which are few."""
+    n = lane.shape[0]
+    adjacent = lane_map.adjacent_matrix
+    width = PATH_WIDTH
+    path = np.full((n, width), -1, dtype=np.int64)
+    offsets = np.zeros((n, width))
+    max_s = np.full((n, width), np.inf)
+    key = np.zeros(n, dtype=np.int64)
+    changing = np.zeros(n, dtype=bool)
+    lo = order
+    lv = lane[lo]
+    for v in range(vstart.size - 1):
+        a, b = int(vstart[v]), int(vstart[v + 1])
+        seq = lv[a:b]
+        cut = np.flatnonzero(np.diff(seq)) + 1
+        v_start = np.concatenate([[0], cut])
+        v_end = np.concatenate([cut, [b - a]])
+        v_lane = seq[v_start]
+        # lane changes: a move between adjacent lanes, across off-map stretches too
+        count = 0
+        last_on = -1
+        change_times: list[float] = []
+        v_key = np.zeros(v_lane.size, dtype=np.int64)
+        for i, ln in enumerate(v_lane.tolist()):
+            if ln >= 0:
+                if last_on >= 0 and adjacent[last_on, ln]:
+                    count += 1
+                    change_times.append(float(t[lo[a + v_start[i]]]))
+                last_on = ln
+            v_key[i] = count
+        key[lo[a:b]] = np.repeat(v_key, v_end - v_start)
+        if change_times:
+            tv = t[lo[a:b]]
+            near = np.zeros(b - a, dtype=bool)
+            for tc in change_times:
+                near |= np.abs(tv - tc) <= CHANGING_WINDOW_S
+            changing[lo[a:b]] = near
+        # paths: this visit's lane, then the following visits' lanes up to a lane change
+        for i, ln in enumerate(v_lane.tolist()):
+            if ln < 0:
+                continue
+            p_lanes, p_off, p_max = _visit_path(lane_map, ln, v_lane[i + 1 :].tolist(), horizon)
+            rows = lo[a + v_start[i] : a + v_end[i]]
+            k = min(len(p_lanes), width)
+            path[rows, :k] = p_lanes[:k]
+            offsets[rows, :k] = p_off[:k]
+            max_s[rows, :k] = p_max[:k]
+    return path, offsets, max_s, key, changing
+
+
+def _visit_path(
+    lane_map: LaneMap, lane: int, later: list[int], horizon: int
+) -> tuple[list[int], list[float], list[float]]:
+    """The path of a visit of ``lane`` followed by the visits ``later``: the lanes driven
+    (up to a lane change, at most ``horizon``), the lanes diverging from them where they
+    start (for the metres they share), and where the recording ends, on through the only
+    successor, or into every successor of a lane with several."""
+    lengths = lane_map.lengths_m
+    adjacent = lane_map.adjacent_matrix
+    p_lanes, p_off, p_max = [lane], [0.0], [np.inf]
+    prev = lane
+    ended = True
+    for nxt in later:
+        if len(p_lanes) >= horizon or nxt < 0 or adjacent[prev, nxt]:
+            ended = False
+            break
+        if nxt in p_lanes:
+            continue
+        p_off.append(p_off[-1] + float(lengths[prev]))
+        p_lanes.append(nxt)
+        p_max.append(np.inf)
+        prev = nxt
+    if ended:  # the recording ended on this path
+        while len(p_lanes) < horizon and len(lane_map.successors[prev]) == 1:
+            nxt = lane_map.successors[prev][0]
+            if nxt in p_lanes:
+                break
+            p_off.append(p_off[-1] + float(lengths[prev]))
+            p_lanes.append(nxt)
+            p_max.append(np.inf)
+            prev = nxt
+        if len(lane_map.successors[prev]) > 1:
+            start = p_off[-1] + float(lengths[prev])
+            for nxt in lane_map.successors[prev]:
+                if nxt not in p_lanes:
+                    p_lanes.append(nxt)
+                    p_off.append(start)
+                    p_max.append(np.inf)
+    # lanes leaving a path lane's start node that the vehicle did not take
+    for h in range(len(p_lanes)):
+        if h == 0:
+            befores = lane_map.predecessors[lane]
+        else:
+            before = _predecessor_on_path(lane_map, p_lanes, h)
+            befores = () if before is None else (before,)
+        for sib in {s for b in befores for s in lane_map.successors[b]}:
+            if sib in p_lanes:
+                continue
+            shared = lane_map.shared_start_m(p_lanes[h], sib)
+            if shared > 0.0:
+                p_lanes.append(sib)
+                p_off.append(p_off[h])
+                p_max.append(shared)
+    return p_lanes, p_off, p_max
+
+
+def _predecessor_on_path(lane_map: LaneMap, p_lanes: list[int], h: int) -> int | None:
+    """The path lane that ``p_lanes[h]`` succeeds (``None`` for a lane added as an
+    alternative)."""
+    for q in range(h - 1, -1, -1):
+        if p_lanes[h] in lane_map.successors[p_lanes[q]]:
+            return p_lanes[q]
+    return None
