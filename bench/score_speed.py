@@ -11,7 +11,11 @@ size, in a fresh process (so that peak memory is its own):
 each process first reading and scoring the file's first 2,000 rows untimed (one-time import
 and thread-pool costs would otherwise land on the first measurement),
 
-and prints rows/s, µs per row, the ratio score/read and the peak resident memory. Every size
+and prints rows/s, µs per row, the ratio score/read and the peak resident memory.
+
+Then the same for a busy four-way junction with its lane map (:func:`write_junction`,
+``--junction-sizes``, 100k and 1M rows): the whole ``score_trajectories`` call per core
+(process CPU time), map loading, map matching, path leaders and PET included. Every size
 up to 1M rows is measured ``--repeat`` times (7; each time in a fresh process; 10M rows
 ``--repeat-large``, 3) and each time is the fastest of those runs: on a shared machine one cold
 pyarrow read of the same file varied 0.3-0.9 s of CPU at 1M rows (and 2.9-10 s at 10M), which
@@ -26,6 +30,7 @@ the steadier one (a busy machine stretches wall time, not the work done).
     python bench/score_speed.py --quick    # stops at 1M
     python bench/score_speed.py --default-malloc   # without socialrow score's malloc setting
     python bench/score_speed.py --repeat 3         # best of 3 runs per size (10M: --repeat-large)
+    python bench/score_speed.py --sizes 100000 --junction-sizes 1000000   # the junction row
 """
 
 from __future__ import annotations
@@ -42,6 +47,7 @@ from pathlib import Path
 import numpy as np
 import pyarrow as pa
 import pyarrow.csv as pacsv
+import pyarrow.parquet as pq
 
 DT_S = 0.1
 LIFE_FRAMES = 300  # each vehicle is seen for 30 s
@@ -84,6 +90,23 @@ def generate(rows: int, per_frame: int, seed: int = 0) -> pa.Table:
     return table.slice(0, rows)
 
 
+def write_junction(folder: Path, rows: int) -> Path:
+    """A busy four-way junction (``tests/metrics/urban_scenes.busy_junction``: 2 lanes per
+    direction, about 40 vehicles per frame on 16 routes) as a generic Parquet table with its
+    lane map beside it as an Argoverse 2 ``log_map_archive_*.json``, which the reader finds
+    and loads: scoring then matches every row to the map, finds leaders along lanes and
+    successors, PET at the 64 conflict zones."""
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests" / "metrics"))
+    from urban_scenes import av2_map_json, busy_junction
+
+    folder.mkdir(parents=True)
+    lane_map, table = busy_junction(rows)
+    path = folder / "junction.parquet"
+    pq.write_table(table, path)
+    (folder / "log_map_archive_bench.json").write_text(json.dumps(av2_map_json(lane_map)))
+    return path
+
+
 def peak_rss_mib() -> float:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
 
@@ -93,10 +116,15 @@ def warm_up(path: str) -> None:
     (lazy imports such as scipy's, pyarrow's thread pool) are not charged to the first size."""
     from socialrow.metrics.scoring import score_trajectories
 
-    small = Path(path).with_suffix(".warmup.csv")
-    with open(path, encoding="utf-8") as src, open(small, "w", encoding="utf-8") as dst:
-        dst.writelines(line for _, line in zip(range(2001), src, strict=False))
-    pacsv.read_csv(small)
+    if path.endswith(".parquet"):  # a junction recording: its first 2,000 rows, same map
+        small = Path(path).with_suffix(".warmup.parquet")
+        pq.write_table(pq.read_table(path).slice(0, 2000), small)
+        pq.read_table(small)
+    else:
+        small = Path(path).with_suffix(".warmup.csv")
+        with open(path, encoding="utf-8") as src, open(small, "w", encoding="utf-8") as dst:
+            dst.writelines(line for _, line in zip(range(2001), src, strict=False))
+        pacsv.read_csv(small)
     try:
         score_trajectories(str(small))
     finally:
@@ -116,7 +144,7 @@ def measure(path: str, keep_freed: bool = True) -> dict[str, float]:
         keep_freed_memory()
     warm_up(path)
     t0, c0 = time.perf_counter(), time.process_time()
-    table = pacsv.read_csv(path)
+    table = pq.read_table(path) if path.endswith(".parquet") else pacsv.read_csv(path)
     t_read, c_read = time.perf_counter() - t0, time.process_time() - c0
     rows = table.num_rows
     del table
@@ -139,6 +167,8 @@ def measure(path: str, keep_freed: bool = True) -> dict[str, float]:
         "load_cpu_s": c_load,
         "score_cpu_s": c_score,
         "events": len(sc.events),
+        "lane_source": sc.lane_source,
+        "pets": len(sc.pet_s),
         "peak_rss_mib": peak_rss_mib(),
         "rss_before_score_mib": rss_before,
     }
@@ -189,6 +219,13 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument(
         "--repeat-large", type=int, default=3, help="runs per size above 1M rows (fastest kept)"
     )
+    parser.add_argument(
+        "--junction-sizes",
+        type=lambda t: [int(x) for x in t.split(",")],
+        default=[100_000, 1_000_000],
+        help="row counts of the four-way junction recordings scored with their map",
+    )
+    parser.add_argument("--skip-junction", action="store_true", help="highway rows only")
     parser.add_argument("--_measure", type=str, default=None, help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
     if args._measure:
@@ -223,6 +260,26 @@ def main(argv: list[str] | None = None) -> int:
                 f" | peak RSS {r['peak_rss_mib']:7.0f} MiB  events {r['events']}",
                 flush=True,
             )
+    urban = []
+    if not args.skip_junction:
+        with tempfile.TemporaryDirectory(prefix="socialrow-bench-junction-") as tmp:
+            for n in args.junction_sizes:
+                path = write_junction(Path(tmp) / f"junction_{n}", n)
+                runs = [
+                    _measure_in_fresh_process(path, args.default_malloc)
+                    for _ in range(max(1, args.repeat if n <= 1_000_000 else args.repeat_large))
+                ]
+                r = _fastest(runs)
+                r["file_mib"] = path.stat().st_size / 2**20
+                urban.append(r)
+                print(
+                    f"junction {r['rows']:>10,} rows {r['frames']:>7,} frames, lanes from "
+                    f"{r['lane_source']} | read {r['read_s']:6.2f} s  score {r['score_s']:6.2f} s"
+                    f" | {r['rows'] / r['score_s']:>10,.0f} rows/s wall,"
+                    f" {r['rows'] / r['score_cpu_s']:>10,.0f} rows/s per core (CPU)"
+                    f" | events {r['events']}  PETs {r['pets']}",
+                    flush=True,
+                )
     if len(results) >= 3:  # per-row cost of the largest size against the second smallest
         ref, big = results[1], results[-1]
         growth = (big["score_s"] / big["rows"]) / (ref["score_s"] / ref["rows"])
@@ -232,7 +289,8 @@ def main(argv: list[str] | None = None) -> int:
             f" {growth_cpu:.2f}x CPU"
         )
     if args.json:
-        args.json.write_text(json.dumps(results, indent=1))
+        payload = results if args.skip_junction else {"highway": results, "junction": urban}
+        args.json.write_text(json.dumps(payload, indent=1))
     return 0
 
 

@@ -5,6 +5,7 @@ Bad input ends with a one-line reason on stderr and exit code 2, never a traceba
 
 from __future__ import annotations
 
+import math
 import sys
 from pathlib import Path
 from typing import Annotated
@@ -39,6 +40,9 @@ from socialrow.cli_support import (
     run_app,
 )
 from socialrow.envs.config import VEHICLE_WIDTH_M, EnvConfig
+from socialrow.metrics.readers.formats import ALL_FORMATS
+from socialrow.metrics.recording_lanes import LANE_MODES
+from socialrow.metrics.road_users import SELECTABLE
 
 app = typer.Typer(
     name="socialrow",
@@ -272,6 +276,9 @@ SHORT_TITLES = {
     "collisions": "collisions",
     "yield_failures": "yield fail.",
     "min_pet_s": "min PET s",
+    "row_violations_per_vehicle_km": "ROW/veh-km",
+    "yield_failures_per_vehicle_km": "yield/veh-km",
+    "share_thw_below_1s": "THW<1s time",
 }
 
 
@@ -284,13 +291,17 @@ def format_number(value: object, digits: int = 3) -> str:
 
 def _print_summary(summary: list[dict]) -> None:
     """The Table IV/V summary as a rich table (mean ± 95 % CI half-width)."""
-    from socialrow.evaluate import table_columns
+    from socialrow.evaluate import rate_table_columns, table_columns
 
     columns = table_columns(summary)
-    table = Table(title="socialrow evaluation: mean ± 95% CI over episodes")
+    rates = rate_table_columns(summary)
+    table = Table(
+        title="socialrow evaluation: mean ± 95% CI over episodes; rates over all of a group's "
+        "driving"
+    )
     table.add_column("density", no_wrap=True)
     table.add_column("agent", no_wrap=True)
-    for metric, _ in columns:
+    for metric, _ in (*columns, *rates):
         table.add_column(SHORT_TITLES.get(metric, metric), justify="right", no_wrap=True)
     table.add_column("n", justify="right")
     for row in summary:
@@ -298,6 +309,7 @@ def _print_summary(summary: list[dict]) -> None:
             f"{format_number(row[f'{m}_mean'], 2)}±{format_number(row[f'{m}_ci95'], 2)}"
             for m, _ in columns
         ]
+        cells += [_rate_cell(m, row.get(m)) for m, _ in rates]
         table.add_row(str(row["density"]), str(row["agent"]), *cells, str(row.get("n", "")))
     console.print(table)
 
@@ -305,7 +317,10 @@ def _print_summary(summary: list[dict]) -> None:
 SCORE_UNITS: tuple[str, ...] = ("auto", "m", "ft")
 """``score --units``."""
 SCORE_OUTPUTS: tuple[str, ...] = (".csv", ".parquet", ".pq", ".json")
-"""File types ``score --out`` and ``--events`` write."""
+"""File types ``score --out``, ``--events`` and ``--summary`` write."""
+SCORE_MAPS: tuple[str, ...] = (".osm", ".json", ".xml")
+"""File types ``score --map`` reads: lanelet2, Argoverse 2 ``log_map_archive_*.json``,
+CommonRoad."""
 MAX_SCORE_DENSITY = 10_000.0
 """Largest ``score --density`` [veh/km, all lanes]: no road is denser."""
 MAX_FRAME_RATE_HZ = 1000.0
@@ -320,13 +335,20 @@ def _check_score_options(
     density: str,
     out: Path | None,
     events: Path | None,
-) -> None:
-    """Every ``score`` option, before any file is read."""
-    from socialrow.metrics.readers import ALL_FORMATS, TrajectoryError, parse_columns
+    summary: Path | None = None,
+    map_file: str | None = None,
+    lanes: str = "auto",
+    types: str | None = None,
+) -> frozenset[str] | None:
+    """Every ``score`` option, before any file is read; returns the ``--types`` chosen
+    (``None``: the default)."""
+    from socialrow.metrics.readers import TrajectoryError, parse_columns
+    from socialrow.metrics.road_users import parse_types
     from socialrow.metrics.scoring import parse_density
 
     check_choice("--format", format, ALL_FORMATS)
     check_choice("--units", units, SCORE_UNITS)
+    check_choice("--lanes", lanes, LANE_MODES)
     try:
         parse_columns(columns)
         rho = parse_density(density)
@@ -336,13 +358,39 @@ def _check_score_options(
         raise bad(option, value, str(exc).removeprefix(f"{option}: ")) from None
     if isinstance(rho, float):
         check_float("--density", rho, MAX_SCORE_DENSITY, low_inclusive=True)
+    chosen: frozenset[str] | None = None
+    if types is not None:
+        try:
+            chosen = parse_types(types)
+        except ValueError as exc:
+            raise bad("--types", types, str(exc)) from None
+    if map_file is not None and map_file.lower() != "none":
+        check_input("--map", Path(map_file), suffixes=SCORE_MAPS)
     for path in files:
         check_input("FILES", path, kind="any")
-    for option, target in (("--out", out), ("--events", events)):
+    given: dict[Path, str] = {}
+    for option, target in (("--out", out), ("--events", events), ("--summary", summary)):
         if target is not None:
             check_output(option, target, kind="file", suffixes=SCORE_OUTPUTS)
-    if out is not None and events is not None and out.resolve() == events.resolve():
-        raise bad("--events", events, "is the --out file too; give another name")
+            same = given.get(target.resolve())
+            if same is not None:
+                raise bad(option, target, f"is the {same} file too; give another name")
+            given[target.resolve()] = option
+    return chosen
+
+
+RATE_TITLES: tuple[tuple[str, str], ...] = (
+    ("vehicle_km", "veh-km"),
+    ("vehicle_hours", "veh-h"),
+    ("row_violations_per_vehicle_km", "ROW/veh-km"),
+    ("row_violations_per_vehicle_hour", "ROW/veh-h"),
+    ("yield_failures_per_vehicle_km", "yield/veh-km"),
+    ("headway_intrusions_per_vehicle_km", "headway/veh-km"),
+    ("share_thw_below_1s", "THW<1s time"),
+    ("min_pet_p50_s", "PET p50 s"),
+    ("min_pet_below_1s", "PET<1s"),
+)
+"""Columns of ``score``'s reference-rate table (flattened summary keys, titles)."""
 
 
 @app.command()
@@ -355,7 +403,7 @@ def score(
     ],
     format: Annotated[
         str,
-        typer.Option("--format", help="auto | highd | ngsim | interaction | commonroad | generic."),
+        typer.Option("--format", help=f"{' | '.join(ALL_FORMATS)}."),
     ] = "auto",
     columns: Annotated[
         str | None, typer.Option(help="Column renaming old=new,... (e.g. car=vehicle_id,px=x_m).")
@@ -367,6 +415,29 @@ def score(
             help="A_ROW density ρ (veh/km, all lanes): a number, or auto (measured per frame)."
         ),
     ] = "auto",
+    map_file: Annotated[
+        str | None,
+        typer.Option(
+            "--map",
+            help="Lane map of the recordings: a lanelet2 .osm, an Argoverse 2 "
+            "log_map_archive_*.json or a CommonRoad .xml; 'none' to ignore a map file beside "
+            "a recording (without --map that one is used).",
+        ),
+    ] = None,
+    lanes: Annotated[
+        str,
+        typer.Option(
+            help=f"Where lanes come from: {' | '.join(LANE_MODES)} (auto: the data's lanes, "
+            "else the map's, else clustered on straight roads, else each vehicle's path)."
+        ),
+    ] = "auto",
+    types: Annotated[
+        str | None,
+        typer.Option(
+            help=f"Road-user types scored, comma-separated: {', '.join(SELECTABLE)} (default: "
+            "all but other; parked vehicles are obstacles unless 'parked' is given)."
+        ),
+    ] = None,
     out: Annotated[
         Path | None,
         typer.Option(help="Per-vehicle scores: .csv, .parquet or .json (written atomically)."),
@@ -374,6 +445,14 @@ def score(
     events: Annotated[
         Path | None,
         typer.Option("--events", help="Every ROW violation event: .csv, .parquet or .json."),
+    ] = None,
+    summary_file: Annotated[
+        Path | None,
+        typer.Option(
+            "--summary",
+            help="One row per recording: counts and human reference rates (per veh-km and "
+            "veh-h, THW<1s share, PET distribution): .csv, .parquet or .json.",
+        ),
     ] = None,
     frame_rate: Annotated[
         float | None,
@@ -386,9 +465,11 @@ def score(
 ) -> None:
     """Score recorded trajectories for ROW violations, THW, TTC, comfort and lane changes."""
     from socialrow.metrics.readers import TrajectoryError
-    from socialrow.metrics.scoring import score_files
+    from socialrow.metrics.scoring import ScoreOptions, score_files
 
-    _check_score_options(files, format, columns, units, density, out, events)
+    chosen = _check_score_options(
+        files, format, columns, units, density, out, events, summary_file, map_file, lanes, types
+    )
     if frame_rate is not None:
         check_float("--frame-rate", frame_rate, MAX_FRAME_RATE_HZ)
     try:
@@ -412,11 +493,40 @@ def score(
                 events_out=events,
                 progress=report,
                 frame_rate_hz=frame_rate,
+                options=ScoreOptions(lanes=lanes, types=chosen),
+                map=map_file,
+                summary_out=summary_file,
             )
     except (TrajectoryError, ValueError, OSError) as exc:
-        if isinstance(exc, TrajectoryError) and exc.file in {str(f) for f in files}:
-            raise fail(f"FILES {exc}") from None  # the recording at fault
+        if isinstance(exc, TrajectoryError):
+            if map_file is not None and exc.file in {map_file, str(Path(map_file))}:
+                raise about("--map", map_file, str(exc)) from None  # the map at fault
+            if exc.file == "--lanes" or (lanes != "auto" and f"lanes='{lanes}'" in str(exc)):
+                raise about("--lanes", lanes, str(exc)) from None
+            if exc.file in {str(f) for f in files}:
+                raise fail(f"FILES {exc}") from None  # the recording at fault
         raise fail(str(exc)) from None
+    _print_scores(files, results)
+    for written in (out, events, summary_file):
+        if written is not None:
+            console.print(f"wrote {written}")
+
+
+def _rate_cell(key: str, value: object) -> str:
+    """A reference rate as a table cell: shares in percent, counts as integers."""
+    if key.startswith("share_"):
+        if not isinstance(value, int | float) or not math.isfinite(value):
+            return "–"
+        return f"{100.0 * value:.1f}%"
+    if key.endswith("below_1s"):
+        return "–" if value is None else str(value)
+    return format_number(value, 3)
+
+
+def _print_scores(files: list[Path], results: list) -> None:
+    """``score``'s tables: what was found per file, then the reference rates."""
+    from socialrow.metrics.summary import flatten
+
     table = Table(title="socialrow score")
     for column in (
         "file",
@@ -428,6 +538,12 @@ def score(
         "median min THW s",
     ):
         table.add_column(column, justify="left" if column in ("file", "format") else "right")
+    rates = Table(
+        title="reference rates: committed events per exposure, share of time at THW < 1 s"
+    )
+    rates.add_column("file", justify="left", no_wrap=True)
+    for _, title in RATE_TITLES:
+        rates.add_column(title, justify="right")
     for path, result in zip(files, results, strict=True):
         summary = result.summary()
         table.add_row(
@@ -439,6 +555,8 @@ def score(
             str(summary.get("headway_intrusions", "")),
             format_number(summary.get("median_min_thw_s"), 2),
         )
+        flat = flatten(summary)
+        rates.add_row(path.name, *(_rate_cell(key, flat.get(key)) for key, _ in RATE_TITLES))
         for warning in result.info.warnings:
             err_console.print(
                 f"[yellow]warning:[/] {escape(f'{path}: {warning}')}",
@@ -446,9 +564,7 @@ def score(
                 soft_wrap=True,  # one line, never folded at 80 columns or cropped
             )
     console.print(table)
-    for written in (out, events):
-        if written is not None:
-            console.print(f"wrote {written}")
+    console.print(rates)
 
 
 @app.command("agents")

@@ -22,7 +22,10 @@ with ``workers`` CPUs, or on a cluster at ``address``); its results go through t
 and summaries, identical to the local backend's for the same seed, and a task whose worker dies
 is run again without an episode being lost or written twice.
 Summaries (mean and Student-t 95 % confidence half-width per agent type and density, densities
-and agents in the order given) go to ``summary.csv``, ``summary.json`` and ``summary.md``.
+and agents in the order given, with the exposure-based rates of :data:`RATE_COLUMNS` — per
+vehicle-km and vehicle-hour, as ``socialrow score --summary`` gives them for recorded humans)
+go to ``summary.csv``, ``summary.json`` and ``summary.md`` (the Markdown table keeps the
+paper's Table IV/V columns).
 """
 
 from __future__ import annotations
@@ -50,7 +53,7 @@ from socialrow.agents.features import check_scenario
 from socialrow.cli_support import density_option
 from socialrow.envs.densities import density_label, parse_density
 from socialrow.journal import Journal, JournalError, atomic_write_text
-from socialrow.metrics.summary import summarize
+from socialrow.metrics.summary import flatten, reference_rates, summarize
 
 SUMMARY_METRICS: tuple[str, ...] = (
     "avg_speed_mps",
@@ -88,6 +91,74 @@ CONFLICT_COLUMNS: tuple[tuple[str, str], ...] = (
 )
 """Columns added to the table when an episode measured them (roads with priorities or crossing
 paths: the conflict scenarios)."""
+
+
+RATE_COLUMNS: tuple[str, ...] = (
+    "vehicle_km",
+    "vehicle_hours",
+    "row_violations_per_vehicle_km",
+    "row_violations_per_vehicle_hour",
+    "yield_failures_per_vehicle_km",
+    "yield_failures_per_vehicle_hour",
+    "headway_intrusions_per_vehicle_km",
+    "headway_intrusions_per_vehicle_hour",
+    "share_thw_below_1s",
+    "min_pet_p50_s",
+    "min_pet_below_1s",
+)
+"""Exposure-based rates added to every summary group (:func:`episode_rates`): the same
+quantities ``socialrow score --summary`` gives for recorded human drivers."""
+
+RATE_INPUTS: tuple[str, ...] = (
+    "distance_m",
+    "duration_s",
+    "row_violations",
+    "yield_failures",
+    "headway_intrusions",
+    "thw_below_1s_s",
+    "min_pet_s",
+)
+"""The episode-row fields the rates are computed from, in
+:func:`~socialrow.metrics.summary.reference_rates`' order."""
+
+
+def episode_rates(rows: Sequence[dict[str, Any]]) -> dict[str, Any]:
+    """:data:`RATE_COLUMNS` of some episode rows (one group of the summary): the vehicle-km
+    and vehicle-hours driven, committed violations, yield failures and headway intrusions per
+    veh-km and per veh-h, the share of time at THW < 1 s and the minimum-PET median and count
+    below 1 s (:func:`~socialrow.metrics.summary.reference_rates`).
+
+    A ``min_pet_s`` of ``None`` (how the journal writes inf) is never measured; a field a row
+    lacks (a journal from before the field existed, e.g. ``thw_below_1s_s``) makes what
+    depends on it NaN rather than a silent 0.
+    """
+
+    def column(key: str) -> list[float]:
+        missing = math.inf if key == "min_pet_s" else math.nan
+        return [missing if row.get(key) is None else float(row[key]) for row in rows]
+
+    flat = flatten(reference_rates(*(column(key) for key in RATE_INPUTS)))
+    return {key: flat[key] for key in RATE_COLUMNS}
+
+
+RATE_TABLE_COLUMNS: tuple[tuple[str, str], ...] = (
+    ("row_violations_per_vehicle_km", "ROW violations / veh-km"),
+    ("share_thw_below_1s", "Share of time at THW < 1 s"),
+)
+"""Rates shown in the printed table (one number per group, no CI)."""
+
+CONFLICT_RATE_COLUMNS: tuple[tuple[str, str], ...] = (
+    ("yield_failures_per_vehicle_km", "Yield failures / veh-km"),
+)
+"""Rates shown with :data:`CONFLICT_COLUMNS`."""
+
+
+def rate_table_columns(summary: Iterable[dict[str, Any]]) -> tuple[tuple[str, str], ...]:
+    """:data:`RATE_TABLE_COLUMNS`, plus :data:`CONFLICT_RATE_COLUMNS` where
+    :func:`table_columns` adds the conflict columns."""
+    summary = list(summary)
+    conflict = table_columns(summary) != TABLE_COLUMNS
+    return RATE_TABLE_COLUMNS + CONFLICT_RATE_COLUMNS if conflict else RATE_TABLE_COLUMNS
 
 
 def table_columns(summary: Iterable[dict[str, Any]]) -> tuple[tuple[str, str], ...]:
@@ -751,7 +822,8 @@ def _check_drivers(
 def summary_rows(
     rows: Sequence[dict[str, Any]], plan: EvaluationPlan | None = None
 ) -> list[dict[str, Any]]:
-    """Mean and 95 % CI half-width of :data:`SUMMARY_METRICS` per (density, agent).
+    """Mean and 95 % CI half-width of :data:`SUMMARY_METRICS` per (density, agent), and the
+    group's :data:`RATE_COLUMNS` (:func:`episode_rates`).
 
     Groups come density by density in the order the plan gives them (else first seen in
     ``rows``), and within a density agent by agent in the plan's order.
@@ -761,6 +833,11 @@ def summary_rows(
         for row in rows
     ]
     summary = summarize(clean, group_by=("agent", "density"), metrics=list(SUMMARY_METRICS))
+    members: dict[tuple[Any, Any], list[dict[str, Any]]] = {}
+    for row in rows:
+        members.setdefault((row["agent"], row["density"]), []).append(row)
+    for group in summary:
+        group.update(episode_rates(members[(group["agent"], group["density"])]))
     densities = list(dict.fromkeys(str(row["density"]) for row in rows))
     agents = list(dict.fromkeys(str(row["agent"]) for row in rows))
     if plan is not None:

@@ -96,6 +96,12 @@ SCORE_CASES = [
     *_cases(SCORE, "--out", FILE_OUTS),
     *_cases(SCORE, "--events", [*FILE_OUTS, "@scores_csv"]),
     *_cases(SCORE, "--frame-rate", ["0", "-25", "x", "nan", "inf", "1e9"]),
+    *_cases(SCORE, "--types", ["tractor", "", ",", "car,plane", "static"]),
+    *_cases(SCORE, "--lanes", ["lanelets", "", "MAP", "clustered"]),
+    *_cases(SCORE, "--map", ["@missing_osm", "@garbage_txt", "@out", ""]),
+    *_cases(SCORE, "--map", ["@garbage_osm"]),  # read with the recording: one line still
+    *_cases(SCORE, "--summary", [*FILE_OUTS, "@scores_csv"]),  # the --out file too
+    *_cases([*SCORE, "--events", "@events_json"], "--summary", ["@events_json"]),
 ]
 
 AGENTS_CASES = [
@@ -308,7 +314,7 @@ def workspace(tmp_path_factory: pytest.TempPathFactory) -> dict[str, str]:
     root = tmp_path_factory.mktemp("bad-values")
     garbage = b"not a table, not a checkpoint\n"
     _dataset(root / "data.parquet")
-    for name in ("garbage.parquet", "garbage.pt", "garbage.txt", "fake.pt", "file"):
+    for name in ("garbage.parquet", "garbage.pt", "garbage.txt", "garbage.osm", "fake.pt", "file"):
         (root / name).write_bytes(garbage)
     (root / "fake.json").write_text(
         json.dumps({"format_version": CHECKPOINT_FORMAT, "kind": "sta", "config": {}})
@@ -327,6 +333,9 @@ def workspace(tmp_path_factory: pytest.TempPathFactory) -> dict[str, str]:
         "garbage_parquet": "garbage.parquet",
         "garbage_pt": "garbage.pt",
         "garbage_txt": "garbage.txt",
+        "garbage_osm": "garbage.osm",
+        "missing_osm": "missing.osm",
+        "events_json": "events.json",
         "fake_pt": "fake.pt",
         "file": "file",
         "out": "out",

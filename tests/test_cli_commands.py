@@ -109,3 +109,64 @@ def test_help_keeps_units_in_brackets(capsys: pytest.CaptureFixture) -> None:
     assert main(["evaluate", "--help"]) == 0
     out = capsys.readouterr().out
     assert "Episode duration (s)" in out
+
+
+def test_score_writes_the_summary_and_prints_the_rates(
+    tmp_path: Path, capsys: pytest.CaptureFixture
+) -> None:
+    import json
+
+    summary = tmp_path / "summary.json"
+    argv = [
+        "score", str(DATA / "ngsim_i80_pairs_cut.parquet"), "--summary", str(summary),
+        "--types", "car,truck", "--lanes", "data", "--map", "none",
+    ]  # fmt: skip
+    assert main(argv) == 0
+    rows = json.loads(summary.read_text())
+    assert len(rows) == 1
+    row = rows[0]
+    assert row["format"] == "ngsim" and row["lane_source"] == "data"
+    assert row["vehicle_km"] > 0 and row["vehicle_hours"] > 0
+    assert row["headway_intrusions_per_vehicle_km"] == row["headway_intrusions"] / row["vehicle_km"]
+    assert 0 < row["share_thw_below_1s"] < 1
+    for key in ("min_pet_p50_s", "min_pet_below_1s", "pet_n", "types_car", "priority_rules"):
+        assert key in row
+    out = capsys.readouterr().out
+    assert "reference rates" in out and "ROW/veh-km" in out and "THW<1s" in out
+    assert f"wrote {summary}" in out
+
+
+def test_score_help_lists_every_format(capsys: pytest.CaptureFixture) -> None:
+    from socialrow.metrics.readers import ALL_FORMATS
+
+    assert main(["score", "--help"]) == 0
+    out = " ".join(capsys.readouterr().out.split())
+    for name in ALL_FORMATS:
+        assert name in out
+    for option in ("--map", "--lanes", "--types", "--summary"):
+        assert option in out
+
+
+INTERACTION_MAP = (
+    Path(__file__).resolve().parents[1].parent
+    / "shared"
+    / "data"
+    / "interaction-intersection"
+    / "I_5_INTERACTION_USA__DR_USA_Intersection_EP0.tactics2d.osm"
+)
+
+
+@pytest.mark.skipif(not INTERACTION_MAP.exists(), reason="shared INTERACTION map not present")
+def test_score_with_a_map_of_another_place_is_one_line(
+    tmp_path: Path, capsys: pytest.CaptureFixture
+) -> None:
+    out = tmp_path / "scores.csv"
+    argv = [
+        "score", str(DATA / "ngsim_i80_pairs_cut.parquet"), "--lanes", "map",
+        "--map", str(INTERACTION_MAP), "--out", str(out),
+    ]  # fmt: skip
+    assert main(argv) == 2
+    lines = [line for line in capsys.readouterr().err.splitlines() if line.strip()]
+    assert len(lines) == 1, lines
+    assert lines[0].startswith(f"error: --map {INTERACTION_MAP}: the map does not match")
+    assert not out.exists()

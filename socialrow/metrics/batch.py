@@ -63,6 +63,7 @@ from socialrow.metrics.kernels import (
 from socialrow.metrics.overlap import DEGENERATE_AREA_M2, Bounds
 from socialrow.metrics.recorder import (
     _MAX_GAP_STEPS,
+    SHORT_THW_S,
     EpisodeMetrics,
 )
 from socialrow.metrics.recorder import _STATE as _RECORDER_STATE
@@ -456,6 +457,7 @@ _KERNEL_STATE = (
     "distance",
     "min_thw",
     "min_ttc",
+    "n_short_thw",
     "lane_changes",
     "last_lane",
     "last_t",
@@ -581,6 +583,7 @@ class BatchEpisodeRecorder:
             np.where(leader >= 0, v[leader], 0.0),
             row0,
             _MAX_GAP_STEPS * self.dt_s,
+            SHORT_THW_S,
             *(st[k] for k in _KERNEL_STATE),
         )
 
@@ -637,6 +640,7 @@ class BatchEpisodeRecorder:
             "arrived": zeros,
             "duration_s": n * self.dt_s,
             "distance_m": st["distance"][:size].copy(),
+            "thw_below_1s_s": st["n_short_thw"][:size] * self.dt_s,
             "frames": n.copy(),
             "first_row": st["first_row"][:size].copy(),
             "last_row": st["last_row"][:size].copy(),
@@ -655,6 +659,7 @@ class BatchEpisodeRecorder:
         """
         cols = self.columns(tracker)
         # yield failures and PET need a road's rules and conflict zones: their defaults here
+        # (``columns`` has no such keys)
         names = [f.name for f in fields(EpisodeMetrics) if f.name in cols]
         values = [cols[c].tolist() for c in names]
         return {

@@ -27,13 +27,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from socialrow.metrics.pet import (
-    PET_HORIZON_S,
-    ConflictZones,
-    PetMeasurement,
-    crossing_zones,
-    zone_gaps,
-)
+from socialrow.metrics.pet import PET_HORIZON_S, ConflictZones, PetMeasurement, crossing_zones
 from socialrow.metrics.priority import RULES, owner_has_priority, paths_cross, priority_rules
 
 FloatArray = NDArray[np.float64]
@@ -43,65 +37,21 @@ BoolArray = NDArray[np.bool_]
 GEOMETRIC = "geometric"
 """The rule of an event judged by the paper's geometric charge alone."""
 MIN_TRACK_POINTS = 2
+ZONE_MARGIN_M = 15.0
+"""Rows farther than this beyond a zone's corners (plus half the vehicle) are not compared
+with it: between two frames nothing crosses a zone's boundaries from there [m]."""
 TRACK_STEP_M = 1.0
 """Spacing of the points a track is thinned to before its crossings are sought [m]."""
 
 
-@dataclass(frozen=True)
-class ZoneSides:
-    """Which rows drive towards which side of which zone: ``K`` (row, zone, side) triples,
-    sorted by zone, then vehicle, then time."""
-
-    row: IntArray
-    zone: IntArray
-    side: IntArray
-
-
-def map_zone_sides(
-    zones: ConflictZones, path_lanes: IntArray, path_max_s_m: FloatArray | None = None
-) -> ZoneSides:
-    """Triples of rows whose path holds a zone's first (side 0) or second (side 1) lane.
-
-    Args:
-        zones: the map's conflict zones.
-        path_lanes: ``(R, H)`` each row's path lanes (-1 padded).
-        path_max_s_m: ``(R, H)`` the paths' limits: entries with a finite limit (lanes that
-            merely share their first metres with the path) lead to no zone.
-    """
-    if path_max_s_m is not None:
-        path_lanes = np.where(np.isfinite(path_max_s_m), -1, path_lanes)
-    nz = zones.lanes.shape[0]
-    rows_l, zone_l, side_l = [], [], []
-    if nz == 0 or path_lanes.size == 0:
-        e = np.zeros(0, dtype=np.int64)
-        return ZoneSides(e, e.copy(), e.copy())
-    n_lanes = int(max(path_lanes.max(), zones.lanes.max())) + 1
-    # lane -> zones it is side 0 / side 1 of
-    by_lane: list[list[tuple[int, int]]] = [[] for _ in range(n_lanes)]
-    for z, (a, b) in enumerate(zones.lanes.tolist()):
-        by_lane[a].append((z, 0))
-        by_lane[b].append((z, 1))
-    r_idx, h_idx = np.nonzero(path_lanes >= 0)
-    lanes = path_lanes[r_idx, h_idx]
-    for lane in np.unique(lanes).tolist():
-        if not by_lane[lane]:
-            continue
-        rows = r_idx[lanes == lane]
-        for z, side in by_lane[lane]:
-            rows_l.append(rows)
-            zone_l.append(np.full(rows.size, z, dtype=np.int64))
-            side_l.append(np.full(rows.size, side, dtype=np.int64))
-    if not rows_l:
-        e = np.zeros(0, dtype=np.int64)
-        return ZoneSides(e, e.copy(), e.copy())
-    row, zone, side = np.concatenate(rows_l), np.concatenate(zone_l), np.concatenate(side_l)
-    # a row on both lanes of a zone drives towards side 0 (the tracker takes one side)
-    key = zone * (path_lanes.shape[0] + 1) + row
-    order = np.lexsort((side, key))
-    keep = np.ones(order.size, dtype=bool)
-    keep[1:] = key[order][1:] != key[order][:-1]
-    order = order[keep]
-    return ZoneSides(row[order], zone[order], side[order])
+def driven_lanes(path_lanes: IntArray, path_max_s_m: FloatArray | None = None) -> IntArray:
+    """The lanes a path drives on or towards, for PET: its lanes, less those that only
+    share their first metres with it (a finite ``path_max_s_m``); ``(P, W)`` in, ``(P, W)``
+    out (a path table or one path per row)."""
+    if path_max_s_m is None:
+        return path_lanes
+    out: IntArray = np.where(np.isfinite(path_max_s_m), -1, path_lanes)
+    return out
 
 
 def track_zones(
@@ -113,12 +63,13 @@ def track_zones(
     speed_mps: FloatArray,
     *,
     horizon_s: float = PET_HORIZON_S,
-) -> tuple[ConflictZones, ZoneSides]:
-    """Zones where the tracks of two vehicles cross (no map), and every row's side.
+) -> tuple[ConflictZones, IntArray]:
+    """Zones where the tracks of two vehicles cross (no map), and every row's "lane".
 
     Each vehicle's track (its moving rows) is a "lane" as wide as the vehicle; pairs whose
     time spans are more than ``horizon_s`` apart never give a PET and are skipped.
-    ``zones.lanes`` holds the two vehicles' indices into ``np.unique(vehicle_id)``.
+    ``zones.lanes`` holds the two vehicles' indices into ``np.unique(vehicle_id)``, and each
+    row's lane (``(R, 1)``, for :func:`pet_measurements`) is its vehicle's index.
     """
     uniq, code = np.unique(vehicle_id, return_inverse=True)
     moving = speed_mps >= 0.5
@@ -159,22 +110,13 @@ def track_zones(
         np.array(pairs, dtype=np.int64).reshape(-1, 2),
         np.array(points, dtype=np.float64).reshape(-1, 2),
     )
-    row_l, zone_l, side_l = [], [], []
-    for z, (a, b) in enumerate(zones.lanes.tolist()):
-        for which, v in ((0, a), (1, b)):
-            rows = rows_of[v]
-            row_l.append(rows)
-            zone_l.append(np.full(rows.size, z, dtype=np.int64))
-            side_l.append(np.full(rows.size, which, dtype=np.int64))
-    if not row_l:
-        e = np.zeros(0, dtype=np.int64)
-        return zones, ZoneSides(e, e.copy(), e.copy())
-    return zones, ZoneSides(np.concatenate(row_l), np.concatenate(zone_l), np.concatenate(side_l))
+    row_lanes = np.asarray(code, dtype=np.int64).reshape(-1, 1)  # a vehicle's "lane": itself
+    return zones, row_lanes
 
 
 def pet_measurements(
     zones: ConflictZones,
-    sides: ZoneSides,
+    row_lanes: IntArray,
     vehicle_id: IntArray,
     frame_index: IntArray,
     frame_t_s: FloatArray,
@@ -183,15 +125,22 @@ def pet_measurements(
     heading_rad: FloatArray,
     length_m: FloatArray,
     *,
+    row_path: IntArray | None = None,
     horizon_s: float = PET_HORIZON_S,
 ) -> list[PetMeasurement]:
     """The PETs a :class:`~socialrow.metrics.pet.PetTracker` fed every frame would measure
     (module docstring), in its order.
 
+    A row drives towards side 0 of zone z when ``zones.lanes[z, 0]`` is among its lanes,
+    else towards side 1 when ``zones.lanes[z, 1]`` is.
+
     Args:
         zones: ``Z`` conflict zones.
-        sides: the rows driving towards each zone's sides (:func:`map_zone_sides`,
-            :func:`track_zones`).
+        row_lanes: ``(R, H)`` the lanes each row drives on or towards, -1 padded
+            (:func:`driven_lanes`; :func:`track_zones`' for zones of tracks), or with
+            ``row_path`` a ``(P, H)`` table of them.
+        row_path: ``(R,)`` row of ``row_lanes`` of each row (-1: none), ``None`` when
+            ``row_lanes`` has one row per row.
         vehicle_id: ``(R,)`` ids, rows sorted by frame then id.
         frame_index: ``(R,)`` frame (0 … F−1) of each row.
         frame_t_s: ``(F,)`` time of each frame [s].
@@ -199,88 +148,49 @@ def pet_measurements(
             lengths [m].
         horizon_s: longest PET [s].
     """
+    from socialrow.metrics.batch import stable_argsort
+    from socialrow.metrics.map_kernels import zone_events, zone_pets
+
     nz = zones.lanes.shape[0]
-    if nz == 0 or sides.row.size == 0:
+    lanes = np.ascontiguousarray(row_lanes, dtype=np.int64)
+    if row_path is None:
+        lanes = lanes.reshape(vehicle_id.shape[0], -1)
+        row_path = np.arange(vehicle_id.shape[0], dtype=np.int64)
+    if nz == 0 or vehicle_id.size == 0 or not (lanes >= 0).any():
         return []
-    nframes = frame_t_s.shape[0]
-    # per (zone, vehicle): the vehicle's rows from one before its first row with a side
-    # until its last row (a vehicle leaves a zone it entered after its side is gone)
-    vid_sorted_rows = np.lexsort((frame_index, vehicle_id))
-    v_of = vehicle_id[vid_sorted_rows]
-    pos_in_vehicle = np.empty(vehicle_id.size, dtype=np.int64)
-    pos_in_vehicle[vid_sorted_rows] = np.arange(vehicle_id.size)
-    v_cut = np.concatenate([[0], np.flatnonzero(np.diff(v_of)) + 1, [v_of.size]])
-    v_first = np.repeat(v_cut[:-1], np.diff(v_cut))  # per sorted position: its vehicle's start
-    v_end = np.repeat(v_cut[1:], np.diff(v_cut))
-    events: list[list[tuple[int, int, int, float, int, bool]]] = [[] for _ in range(nz)]
-    # (frame, phase, vehicle, time, side, stays_inside); phase 0 exit, 1 entry, 2 gone
-    key = sides.zone * (int(vehicle_id.max()) + 1) + vehicle_id[sides.row]
-    order = np.lexsort((frame_index[sides.row], key))
-    srow, szone, sside, skey = sides.row[order], sides.zone[order], sides.side[order], key[order]
-    cut = np.concatenate([[0], np.flatnonzero(np.diff(skey)) + 1, [skey.size]])
-    for g in range(cut.size - 1):
-        a, b = int(cut[g]), int(cut[g + 1])
-        z = int(szone[a])
-        p0 = int(pos_in_vehicle[srow[a]])
-        lo = max(int(v_first[p0]), p0 - 1)
-        hi = int(v_end[p0])
-        rows = vid_sorted_rows[lo:hi]
-        side_of = np.full(rows.size, -1, dtype=np.int64)
-        side_pos = pos_in_vehicle[srow[a:b]] - lo
-        side_of[side_pos] = sside[a:b]
-        entry, exit_ = zone_gaps(
-            x_m[rows], y_m[rows], heading_rad[rows], length_m[rows], zones.corners[z : z + 1]
-        )
-        entry, exit_ = entry[:, 0], exit_[:, 0]
-        f = frame_index[rows]
-        consecutive = np.diff(f) == 1
-        v = int(vehicle_id[rows[0]])
-        left = consecutive & (exit_[:-1] > 0.0) & (exit_[1:] <= 0.0)
-        came = consecutive & (entry[:-1] > 0.0) & (entry[1:] <= 0.0) & (side_of[1:] >= 0)
-        gone = np.flatnonzero(~consecutive)  # absent at frame f[k] + 1
-        ev = events[z]
-        for k in np.flatnonzero(left).tolist():
-            t0, t1 = frame_t_s[f[k]], frame_t_s[f[k + 1]]
-            t_out = t0 + (t1 - t0) * exit_[k] / (exit_[k] - exit_[k + 1])
-            ev.append((int(f[k + 1]), 0, v, float(t_out), -1, False))
-        for k in np.flatnonzero(came).tolist():
-            t0, t1 = frame_t_s[f[k]], frame_t_s[f[k + 1]]
-            t_in = t0 + (t1 - t0) * entry[k] / (entry[k] - entry[k + 1])
-            ev.append(
-                (int(f[k + 1]), 1, v, float(t_in), int(side_of[k + 1]), bool(exit_[k + 1] > 0))
-            )
-        for k in gone.tolist():
-            ev.append((int(f[k]) + 1, 2, v, 0.0, -1, False))
-        if int(f[-1]) + 1 < nframes:
-            ev.append((int(f[-1]) + 1, 2, v, 0.0, -1, False))
-    out: list[tuple[int, int, PetMeasurement]] = []
-    for z in range(nz):
-        ev = sorted(events[z], key=lambda e: (e[0], e[1], e[2]))
-        inside: dict[int, int] = {}
-        last_exit: list[tuple[float, int] | None] = [None, None]
-        for frame, phase, v, t_ev, side, stays in ev:
-            if phase == 0:
-                s = inside.pop(v, None)
-                if s is not None:
-                    last = last_exit[s]
-                    if last is None or t_ev >= last[0]:
-                        last_exit[s] = (t_ev, v)
-            elif phase == 1:
-                others = [o for o, os in inside.items() if os != side and o != v]
-                last = last_exit[1 - side]
-                t_frame = float(frame_t_s[frame])
-                if others:
-                    out.append((frame, v, PetMeasurement(z, others[0], v, 0.0, t_frame)))
-                elif last is not None and last[1] != v and t_ev - last[0] <= horizon_s:
-                    pet = max(t_ev - last[0], 0.0)
-                    out.append((frame, v, PetMeasurement(z, last[1], v, pet, t_frame)))
-                if stays:
-                    inside[v] = side
-            else:
-                inside.pop(v, None)
+    n_lanes = int(max(lanes.max(), zones.lanes.max())) + 1
+    # lane -> zones (CSR)
+    zl = zones.lanes.reshape(-1)
+    zone_of = np.repeat(np.arange(nz, dtype=np.int64), 2)
+    by_lane = np.argsort(zl, kind="stable")
+    lz_zone = zone_of[by_lane]
+    lz_start = np.searchsorted(zl[by_lane], np.arange(n_lanes + 1)).astype(np.int64)
+    radius = np.hypot(*(zones.corners - zones.point[:, None, :]).transpose(2, 0, 1)).max(axis=1)
+    reach = radius + ZONE_MARGIN_M
+    uniq, code = np.unique(vehicle_id, return_inverse=True)
+    order = stable_argsort(code.reshape(-1).astype(np.int64)).astype(np.int64)
+    counts = np.bincount(code.reshape(-1), minlength=uniq.size)
+    vstart = np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
+    ez, ef, ep, ev, et, es, ek = zone_events(
+        order, vstart, np.asarray(vehicle_id, np.int64), np.asarray(frame_index, np.int64),
+        np.asarray(frame_t_s, np.float64), x_m, y_m, heading_rad, length_m,
+        np.ascontiguousarray(row_path, dtype=np.int64), lanes, lz_start, lz_zone,
+        np.ascontiguousarray(zones.lanes), np.ascontiguousarray(zones.corners),
+        np.ascontiguousarray(zones.point), reach,
+    )  # fmt: skip
+    if ez.size == 0:
+        return []
+    srt = np.lexsort((ev, ep, ef, ez))
+    oz, o1, o2, op, of = zone_pets(
+        ez[srt], ef[srt], ep[srt], ev[srt], et[srt], es[srt], ek[srt],
+        np.asarray(frame_t_s, np.float64), float(horizon_s),
+    )  # fmt: skip
     # the tracker's order: by frame, then entering vehicle (row order), then zone
-    out.sort(key=lambda m: (m[0], m[1], m[2].zone))
-    return [m for _, _, m in out]
+    out = np.lexsort((oz, o2, of))
+    return [
+        PetMeasurement(int(oz[k]), int(o1[k]), int(o2[k]), float(op[k]), float(frame_t_s[of[k]]))
+        for k in out.tolist()
+    ]
 
 
 @dataclass(frozen=True)

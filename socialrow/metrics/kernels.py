@@ -503,6 +503,7 @@ def record_samples(
     lead_speed: FloatArray,
     row0: int,
     max_gap_s: float,
+    short_thw_s: float,
     n: IntArray,
     n_diff: IntArray,
     sum_speed: FloatArray,
@@ -511,6 +512,7 @@ def record_samples(
     distance: FloatArray,
     min_thw: FloatArray,
     min_ttc: FloatArray,
+    n_short_thw: IntArray,
     lane_changes: IntArray,
     last_lane: IntArray,
     last_t: FloatArray,
@@ -530,7 +532,8 @@ def record_samples(
     does; each increment is :func:`~socialrow.metrics.recorder._increments`' (with
     :func:`~socialrow.metrics.kinematics.wrap_angle`; ``%`` is Python's float modulo, as
     NumPy's), THW and TTC are :func:`~socialrow.metrics.headway._time_headway`'s and
-    :func:`~socialrow.metrics.headway._time_to_collision`'s, lane changes
+    :func:`~socialrow.metrics.headway._time_to_collision`'s, short headways
+    :func:`~socialrow.metrics.recorder._short_headway`'s, lane changes
     :func:`~socialrow.metrics.recorder._lane_changed`'s.
 
     Args:
@@ -540,6 +543,8 @@ def record_samples(
         gap: ``(R,)`` gap to the same-lane leader [m] (inf: none); ``lead_speed`` its speed.
         row0: recording row of the batch's first row (for ``first_row``, ``last_row``).
         max_gap_s: samples further apart are not differenced [s].
+        short_thw_s: THW below which a sample with a leader counts in ``n_short_thw`` [s]
+            (:data:`~socialrow.metrics.recorder.SHORT_THW_S`).
     """
     two_pi = 2.0 * np.pi
     for f in range(starts.shape[0] - 1):
@@ -552,6 +557,8 @@ def record_samples(
                 thw = g / v
                 if thw < min_thw[k]:
                     min_thw[k] = thw
+                if thw < short_thw_s and math.isfinite(gap[r]):
+                    n_short_thw[k] += 1
             closing = v - lead_speed[r]
             if closing > 0.0 and math.isfinite(gap[r]):
                 ttc = g / closing

@@ -31,6 +31,12 @@ BoolArray = NDArray[np.bool_]
 
 DEFAULT_LANE_WIDTH_M = 3.5
 """Width of a lane whose map gives none [m]."""
+SIDE_BY_SIDE_MIN_M = 6.0
+"""Two unlinked lanes beside each other for this long are neighbours [m]."""
+SIDE_BY_SIDE_SLACK = 0.3
+"""Tolerance on the distance of neighbouring centre lines, as a share of the wider lane."""
+SIDE_BY_SIDE_MAX_RAD = np.radians(20.0)
+"""Largest heading difference of neighbouring lanes [rad]."""
 
 
 def polyline_length(points: ArrayLike) -> float:
@@ -170,14 +176,59 @@ class LaneMap:
 
     @cached_property
     def adjacent_matrix(self) -> BoolArray:
-        """``(L, L)``: ``[a, b]`` where b is a's left or right neighbour (either way round)."""
+        """``(L, L)``: ``[a, b]`` where b is a's left or right neighbour (either way round):
+        the map's own links, and lanes the map leaves unlinked that run beside each other
+        (:meth:`side_by_side`; maps cut from recordings often lack some links)."""
         m = np.zeros((self.num_lanes, self.num_lanes), dtype=bool)
         rows = np.arange(self.num_lanes)
         for side in (self.left, self.right):
             has = side >= 0
             m[rows[has], side[has]] = True
             m[side[has], rows[has]] = True
-        return m
+        return m | self.side_by_side
+
+    @cached_property
+    def side_by_side(self) -> BoolArray:
+        """``(L, L)`` pairs of lanes, neither succeeding the other, that run beside each other
+        in the same direction for at least :data:`SIDE_BY_SIDE_MIN_M`: points of one lie at
+        half the sum of the two widths (± :data:`SIDE_BY_SIDE_SLACK` of the wider) from the
+        other's centre line, headings within :data:`SIDE_BY_SIDE_MAX_RAD`."""
+        n = self.num_lanes
+        out = np.zeros((n, n), dtype=bool)
+        succ = self.successor_matrix
+        lo = np.array([c.min(axis=0) for c in self.centerlines]) - self.widths_m[:, None] * 1.5
+        hi = np.array([c.max(axis=0) for c in self.centerlines]) + self.widths_m[:, None] * 1.5
+        samples = [
+            resample(c, max(2, int(self.lengths_m[k] // 1.0) + 1))
+            for k, c in enumerate(self.centerlines)
+        ]
+        for a in range(n):
+            line = self.centerlines[a]
+            seg = np.diff(line, axis=0)
+            seg_len = np.hypot(seg[:, 0], seg[:, 1])
+            keep = seg_len > 1e-9
+            seg, seg_len, start = seg[keep], seg_len[keep], line[:-1][keep]
+            u = seg / seg_len[:, None]
+            for b in range(n):
+                if b == a or succ[a, b] or succ[b, a] or out[a, b]:
+                    continue
+                if (lo[a] > hi[b]).any() or (lo[b] > hi[a]).any():
+                    continue
+                pts = samples[b]
+                rel = pts[:, None, :] - start[None, :, :]
+                t = np.clip((rel * u[None]).sum(axis=2), 0.0, seg_len[None, :])
+                d = np.hypot(*(rel - t[..., None] * u[None]).transpose(2, 0, 1))
+                near = d.argmin(axis=1)
+                dist = d[np.arange(pts.shape[0]), near]
+                dir_b = np.gradient(pts, axis=0)
+                dir_b /= np.maximum(np.hypot(dir_b[:, 0], dir_b[:, 1]), 1e-12)[:, None]
+                cos = (dir_b * u[near]).sum(axis=1)
+                want = 0.5 * (self.widths_m[a] + self.widths_m[b])
+                slack = SIDE_BY_SIDE_SLACK * max(self.widths_m[a], self.widths_m[b])
+                ok = (np.abs(dist - want) <= slack) & (cos >= np.cos(SIDE_BY_SIDE_MAX_RAD))
+                if ok.sum() * (self.lengths_m[b] / max(pts.shape[0] - 1, 1)) >= SIDE_BY_SIDE_MIN_M:
+                    out[a, b] = out[b, a] = True
+        return out
 
     def shared_start_m(self, a: int, b: int, tolerance_m: float = 0.5) -> float:
         """How far lane ``b`` runs from its start within ``tolerance_m`` of lane ``a``'s

@@ -16,6 +16,7 @@ import math
 
 import numpy as np
 from numba import njit
+from numpy.typing import NDArray
 
 from socialrow.metrics.geometry import FloatArray, IntArray
 
@@ -95,9 +96,9 @@ def lane_candidates(
     """The lanes each row may be on, best first.
 
     A row is on lane ``l`` when its centre lies within ``half_width + tolerance_m`` of the
-    lane's centre line (measured to the nearest point of the polyline; beyond the ends only
-    up to ``tolerance_m``) and its heading is within ``max_heading_rad`` of the line's
-    direction there. Cost: ``(lateral / half_width)² + (heading error / max_heading)²``.
+    lane's centre line (measured to the nearest point of the segments that point within
+    ``max_heading_rad`` of its heading; beyond the lane's ends only up to ``tolerance_m``).
+    Cost: ``(lateral / half_width)² + (heading error / max_heading)²``.
 
     Returns:
         ``(lane (R, K), s (R, K) [m], lateral (R, K) [m, left +], cost (R, K))``, lane -1
@@ -112,8 +113,9 @@ def lane_candidates(
     best_d = np.full(n_lanes, np.inf)
     best_s = np.zeros(n_lanes)
     best_lat = np.zeros(n_lanes)
-    best_h = np.zeros(n_lanes)
     touched = np.empty(n_lanes, dtype=np.int64)
+    cos_max = math.cos(max_heading_rad)
+    best_seg = np.zeros(n_lanes, dtype=np.int64)
     for r in range(n):
         px, py = x[r], y[r]
         i = math.floor((px - x0) / cell)
@@ -122,12 +124,18 @@ def lane_candidates(
             continue
         c = i * ny + j
         nt = 0
+        ch, sh = math.cos(heading[r]), math.sin(heading[r])
         for q in range(cell_start[c], cell_start[c + 1]):
             sg = cell_segments[q]
-            dx, dy = px - seg_ax[sg], py - seg_ay[sg]
-            t = dx * seg_ux[sg] + dy * seg_uy[sg]
-            lat = -dx * seg_uy[sg] + dy * seg_ux[sg]
+            ux, uy = seg_ux[sg], seg_uy[sg]
+            if ux * ch + uy * sh < cos_max:
+                continue  # another direction: not a lane this row drives on
             lane = seg_lane[sg]
+            dx, dy = px - seg_ax[sg], py - seg_ay[sg]
+            lat = -dx * uy + dy * ux
+            if abs(lat) > lane_half_width[lane] + tolerance_m:
+                continue
+            t = dx * ux + dy * uy
             s_on = seg_s0[sg] + t
             if t < 0.0:
                 over = -t if seg_s0[sg] == 0.0 else 0.0
@@ -152,11 +160,12 @@ def lane_candidates(
                 best_d[lane] = d
                 best_s[lane] = min(max(s_on, 0.0), lane_length[lane])
                 best_lat[lane] = lat
-                best_h[lane] = math.atan2(seg_uy[sg], seg_ux[sg])
+                best_seg[lane] = sg
         # keep the K cheapest of the touched lanes (insertion into a sorted row)
         for a in range(nt):
             lane = touched[a]
-            err = heading[r] - best_h[lane]
+            sg = best_seg[lane]
+            err = heading[r] - math.atan2(seg_uy[sg], seg_ux[sg])
             err = abs((err + math.pi) % (2.0 * math.pi) - math.pi)
             if err <= max_heading_rad:
                 hw = lane_half_width[lane]
@@ -262,6 +271,7 @@ def choose_lanes(
 @njit(cache=True)
 def frame_path_leaders(
     starts: IntArray,
+    path_index: IntArray,
     path_lanes: IntArray,
     path_offsets: FloatArray,
     path_max_s: FloatArray,
@@ -269,40 +279,311 @@ def frame_path_leaders(
     length: FloatArray,
 ) -> tuple[IntArray, FloatArray]:
     """:func:`~socialrow.metrics.headway.path_leaders` of every frame: per row, the nearest
-    row of its frame whose centre is ahead along its path (``path_lanes[:, 0]`` is the row's
-    lane, -1 = unknown; a vehicle on path lane h counts while its ``s`` is at most
-    ``path_max_s[:, h]``), and the bumper gap.
+    row of its frame whose centre is ahead along its path, and the bumper gap.
+
+    Row r's path is row ``path_index[r]`` of the path table (-1: off the map, no leader,
+    leads nobody); its first lane is the row's lane, and a vehicle on path lane h counts
+    while its ``s`` is at most ``path_max_s[., h]``. Each frame's rows are bucketed by lane
+    first, so a follower looks only at the vehicles on its path's lanes (a lane appears once
+    in a path, so every candidate has one position). Ties go as in ``path_leaders``: the
+    lowest row at the nearest position.
 
     Returns:
         ``(leader (R,) row index or -1, gap (R,) [m], inf for none)``.
     """
-    n, h = path_lanes.shape
+    n = path_index.shape[0]
+    h = path_lanes.shape[1]
     leader = np.full(n, -1, dtype=np.int64)
     gap = np.full(n, np.inf)
+    n_lanes = 0
+    for p in range(path_lanes.shape[0]):
+        for q in range(h):
+            if path_lanes[p, q] + 1 > n_lanes:
+                n_lanes = path_lanes[p, q] + 1
+    head = np.full(n_lanes, -1, dtype=np.int64)
+    stamp = np.full(n_lanes, -1, dtype=np.int64)
+    nxt = np.full(n, -1, dtype=np.int64)
     for f in range(starts.shape[0] - 1):
         a, b = starts[f], starts[f + 1]
+        for k in range(b - 1, a - 1, -1):  # buckets in row order
+            if path_index[k] < 0:
+                continue
+            lk = path_lanes[path_index[k], 0]
+            if stamp[lk] != f:
+                stamp[lk] = f
+                head[lk] = -1
+            nxt[k] = head[lk]
+            head[lk] = k
         for fo in range(a, b):
-            if path_lanes[fo, 0] < 0:
+            p = path_index[fo]
+            if p < 0:
                 continue
             sf = s[fo]
             best_pos, best_row = np.inf, -1
-            for k in range(a, b):
-                lk = path_lanes[k, 0]
-                if k == fo or lk < 0:
+            for q in range(h):
+                lq = path_lanes[p, q]
+                if lq < 0 or stamp[lq] != f:
                     continue
-                pos = np.inf
-                for q in range(h):
-                    if path_lanes[fo, q] == lk and s[k] <= path_max_s[fo, q]:
-                        p = path_offsets[fo, q] + s[k]
-                        if p < pos:
-                            pos = p
-                if pos == np.inf:
-                    continue
-                if not (pos > sf or (pos == sf and k > fo)):
-                    continue
-                if pos < best_pos or (pos == best_pos and k < best_row):
-                    best_pos, best_row = pos, k
+                k = head[lq]
+                while k >= 0:
+                    if k != fo and s[k] <= path_max_s[p, q]:
+                        pos = path_offsets[p, q] + s[k]
+                        if pos > sf or (pos == sf and k > fo):
+                            if pos < best_pos or (pos == best_pos and k < best_row):
+                                best_pos, best_row = pos, k
+                    k = nxt[k]
             if best_row >= 0:
                 leader[fo] = best_row
                 gap[fo] = (best_pos - 0.5 * length[best_row]) - (sf + 0.5 * length[fo])
     return leader, gap
+
+
+@njit(cache=True)
+def _grown(
+    ez: IntArray,
+    ef: IntArray,
+    ep: IntArray,
+    ev: IntArray,
+    et: FloatArray,
+    es: IntArray,
+    ek: NDArray[np.bool_],
+) -> tuple[IntArray, IntArray, IntArray, IntArray, FloatArray, IntArray, NDArray[np.bool_]]:
+    """The event columns of :func:`zone_events` with twice the room."""
+    n = ez.shape[0]
+    return (
+        np.concatenate((ez, np.empty(n, np.int64))),
+        np.concatenate((ef, np.empty(n, np.int64))),
+        np.concatenate((ep, np.empty(n, np.int64))),
+        np.concatenate((ev, np.empty(n, np.int64))),
+        np.concatenate((et, np.empty(n))),
+        np.concatenate((es, np.empty(n, np.int64))),
+        np.concatenate((ek, np.empty(n, np.bool_))),
+    )
+
+
+@njit(cache=True)
+def zone_events(
+    order: IntArray,
+    vstart: IntArray,
+    vehicle_id: IntArray,
+    fidx: IntArray,
+    frame_t: FloatArray,
+    x: FloatArray,
+    y: FloatArray,
+    heading: FloatArray,
+    length: FloatArray,
+    row_path: IntArray,
+    path_lanes: IntArray,
+    lz_start: IntArray,
+    lz_zone: IntArray,
+    zone_lanes: IntArray,
+    corners: FloatArray,
+    centre: FloatArray,
+    reach: FloatArray,
+) -> tuple[IntArray, IntArray, IntArray, IntArray, FloatArray, IntArray, NDArray[np.bool_]]:
+    """The entries into, exits from and disappearances near the conflict zones that
+    :class:`~socialrow.metrics.pet.PetTracker` sees, vehicle by vehicle.
+
+    For each vehicle and each zone one of whose lanes it drives on (row r drives on the lanes
+    of row ``row_path[r]`` of ``path_lanes``, -1: none; ``lz_*`` the zones of each lane as
+    CSR), the rows within
+    ``reach`` of the zone's centre are compared frame to frame with the tracker's
+    arithmetic (:func:`~socialrow.metrics.pet.zone_gaps`,
+    :func:`~socialrow.metrics.pet.crossing_time`): an exit where the exit gap turns from > 0
+    to <= 0, an entry where the entry gap does and the row drives towards one of the zone's
+    sides, and a disappearance (phase 2) at the frame after each of the vehicle's last rows
+    before a gap. Rows farther away cannot cross a zone boundary between two frames.
+
+    Returns:
+        ``(zone, frame, phase, vehicle, time, side, stays)`` per event; phase 0 exit,
+        1 entry, 2 gone; ``stays``: after an entry, its rear has not left yet.
+    """
+    cap = 64
+    ez = np.empty(cap, dtype=np.int64)
+    ef = np.empty(cap, dtype=np.int64)
+    ep = np.empty(cap, dtype=np.int64)
+    ev = np.empty(cap, dtype=np.int64)
+    et = np.empty(cap)
+    es = np.empty(cap, dtype=np.int64)
+    ek = np.empty(cap, dtype=np.bool_)
+    ne = 0
+    nz = zone_lanes.shape[0]
+    stamp = np.full(nz, -1, dtype=np.int64)
+    zones_v = np.empty(nz, dtype=np.int64)
+    nframes = frame_t.shape[0]
+    h = path_lanes.shape[1]
+    z_first = np.zeros(nz, dtype=np.int64)
+    z_last = np.zeros(nz, dtype=np.int64)
+    cur = np.empty(2 * nz * h + 1, dtype=np.int64)
+    for v in range(vstart.shape[0] - 1):
+        a, b = vstart[v], vstart[v + 1]
+        nzv = 0
+        prev_p = -2
+        ncur = 0
+        for i in range(a, b):
+            p = row_path[order[i]]
+            if p != prev_p:  # the zones of this row's path
+                prev_p = p
+                ncur = 0
+                if p >= 0:
+                    for q in range(h):
+                        ln = path_lanes[p, q]
+                        if ln < 0:
+                            continue
+                        for j in range(lz_start[ln], lz_start[ln + 1]):
+                            z = lz_zone[j]
+                            if stamp[z] != v:
+                                stamp[z] = v
+                                zones_v[nzv] = z
+                                z_first[z] = i
+                                nzv += 1
+                            cur[ncur] = z
+                            ncur += 1
+            for c in range(ncur):
+                z_last[cur[c]] = i
+        vid = vehicle_id[order[a]]
+        for zi in range(nzv):
+            z = zones_v[zi]
+            za, zb = zone_lanes[z, 0], zone_lanes[z, 1]
+            have_prev = False
+            e0 = 0.0
+            x0 = 0.0
+            f0 = -10
+            # from the row before the first with the zone on its path (an entry compares
+            # two rows); after the last, on while near (it still has to leave the zone)
+            i0 = z_first[z] - 1 if z_first[z] > a else a
+            for i in range(i0, b):
+                r = order[i]
+                f = fidx[r]
+                # the frame after a gap in the vehicle's rows, or after its last row
+                last = i == b - 1 or fidx[order[i + 1]] != f + 1
+                dx, dy = x[r] - centre[z, 0], y[r] - centre[z, 1]
+                lim = reach[z] + 0.5 * length[r]
+                near = dx * dx + dy * dy <= lim * lim
+                if near:
+                    ch, sh = math.cos(heading[r]), math.sin(heading[r])
+                    lo, hi = np.inf, -np.inf
+                    for k in range(4):
+                        al = (corners[z, k, 0] - x[r]) * ch + (corners[z, k, 1] - y[r]) * sh
+                        lo = al if al < lo else lo
+                        hi = al if al > hi else hi
+                    half = 0.5 * length[r]
+                    e1 = lo - half
+                    x1 = hi + half
+                    side = -1
+                    p = row_path[r]
+                    if p >= 0:
+                        for q in range(h):
+                            if path_lanes[p, q] == za:
+                                side = 0
+                                break
+                        if side < 0:
+                            for q in range(h):
+                                if path_lanes[p, q] == zb:
+                                    side = 1
+                                    break
+                    if have_prev and f == f0 + 1:
+                        t0, t1 = frame_t[f0], frame_t[f]
+                        for phase in range(2):
+                            g0 = x0 if phase == 0 else e0
+                            g1 = x1 if phase == 0 else e1
+                            if g0 > 0.0 and g1 <= 0.0 and (phase == 0 or side >= 0):
+                                if ne == ez.shape[0]:
+                                    ez, ef, ep, ev, et, es, ek = _grown(ez, ef, ep, ev, et, es, ek)
+                                ez[ne], ef[ne], ep[ne], ev[ne] = z, f, phase, vid
+                                et[ne] = t0 + (t1 - t0) * g0 / (g0 - g1)
+                                es[ne], ek[ne] = side, x1 > 0.0
+                                ne += 1
+                    have_prev, e0, x0, f0 = True, e1, x1, f
+                else:
+                    have_prev = False
+                    if i > z_last[z]:
+                        # far, past its path: it does not come back (a gap in its rows
+                        # before here gave its disappearance already)
+                        break
+                if last and f + 1 < nframes:
+                    if ne == ez.shape[0]:
+                        ez, ef, ep, ev, et, es, ek = _grown(ez, ef, ep, ev, et, es, ek)
+                    ez[ne], ef[ne], ep[ne], ev[ne] = z, f + 1, 2, vid
+                    et[ne], es[ne], ek[ne] = 0.0, -1, False
+                    ne += 1
+                if last:
+                    have_prev = False
+    return ez[:ne], ef[:ne], ep[:ne], ev[:ne], et[:ne], es[:ne], ek[:ne]
+
+
+@njit(cache=True)
+def zone_pets(
+    ez: IntArray,
+    ef: IntArray,
+    ep: IntArray,
+    ev: IntArray,
+    et: FloatArray,
+    es: IntArray,
+    ek: NDArray[np.bool_],
+    frame_t: FloatArray,
+    horizon: float,
+) -> tuple[IntArray, IntArray, IntArray, FloatArray, IntArray]:
+    """:class:`~socialrow.metrics.pet.PetTracker`'s bookkeeping over the events of
+    :func:`zone_events`, sorted by (zone, frame, phase, vehicle): per zone the vehicles
+    inside (in order of entry) and the last exit from each side.
+
+    Returns:
+        ``(zone, first, second, pet, frame)`` per PET measured.
+    """
+    n = ez.shape[0]
+    oz = np.empty(n, dtype=np.int64)
+    o1 = np.empty(n, dtype=np.int64)
+    o2 = np.empty(n, dtype=np.int64)
+    op = np.empty(n)
+    of = np.empty(n, dtype=np.int64)
+    no = 0
+    ins_v = np.empty(n, dtype=np.int64)
+    ins_s = np.empty(n, dtype=np.int64)
+    i = 0
+    while i < n:
+        z = ez[i]
+        j = i
+        while j < n and ez[j] == z:
+            j += 1
+        ni = 0  # vehicles inside, in order of entry
+        last_t = np.array([np.nan, np.nan])
+        last_v = np.array([-1, -1])
+        for k in range(i, j):
+            v = ev[k]
+            pos = -1
+            for m in range(ni):
+                if ins_v[m] == v:
+                    pos = m
+                    break
+            if ep[k] == 0 or ep[k] == 2:
+                if pos >= 0:
+                    s = ins_s[pos]
+                    for m in range(pos, ni - 1):
+                        ins_v[m], ins_s[m] = ins_v[m + 1], ins_s[m + 1]
+                    ni -= 1
+                    if ep[k] == 0 and (last_v[s] < 0 or et[k] >= last_t[s]):
+                        last_t[s], last_v[s] = et[k], v
+                continue
+            s = es[k]
+            other = -1
+            for m in range(ni):
+                if ins_s[m] != s and ins_v[m] != v:
+                    other = ins_v[m]
+                    break
+            if other >= 0:
+                oz[no], o1[no], o2[no], op[no], of[no] = z, other, v, 0.0, ef[k]
+                no += 1
+            elif last_v[1 - s] >= 0 and last_v[1 - s] != v and et[k] - last_t[1 - s] <= horizon:
+                pet = et[k] - last_t[1 - s]
+                oz[no], o1[no], o2[no] = z, last_v[1 - s], v
+                op[no], of[no] = pet if pet > 0.0 else 0.0, ef[k]
+                no += 1
+            if ek[k]:
+                if pos >= 0:  # re-entry: its side is the new one, its place stays
+                    ins_s[pos] = s
+                else:
+                    ins_v[ni], ins_s[ni] = v, s
+                    ni += 1
+        i = j
+    return oz[:no], o1[:no], o2[:no], op[:no], of[:no]

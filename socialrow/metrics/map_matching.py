@@ -36,8 +36,10 @@ together changes nothing.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any, NamedTuple
 
 import numpy as np
+from numba import njit
 from numpy.typing import ArrayLike, NDArray
 
 from socialrow.metrics.batch import stable_argsort
@@ -73,7 +75,7 @@ PATH_HORIZON = 4
 """Lanes driven in a row's path (its own and the next ones)."""
 PATH_WIDTH = 10
 """Entries of a row's path, the diverging lanes beside the lanes driven included."""
-_CELL_M = 8.0
+_CELL_M = 3.0
 
 
 @dataclass(frozen=True)
@@ -85,12 +87,9 @@ class MatchedLanes:
         lane: ``(R,)`` lane index into the map, -1 off the map.
         s_m: ``(R,)`` distance along the lane [m] (0 off the map).
         lateral_m: ``(R,)`` offset to the left of the lane's centre line [m].
-        path_lanes: ``(R, H)`` the row's lane, then the lanes it drives next, -1 padded.
-        path_offsets_m: ``(R, H)`` where each path lane starts, along the path from the start
-            of the row's lane [m].
-        path_max_s_m: ``(R, H)`` a vehicle on path lane h is on the path while its ``s`` is at
-            most this [m] (inf, or the shared first metres of a lane that diverges from the
-            path).
+        path_index: ``(R,)`` the row's path: a row of ``path_table`` (-1 off the map);
+            ``path_lanes``, ``path_offsets_m``, ``path_max_s_m`` give them per row.
+        path_table: the distinct paths (:class:`PathTable`).
         change_key: ``(R,)`` lane changes of the vehicle so far.
         changing: ``(R,)`` within :data:`CHANGING_WINDOW_S` of a lane change.
         priority: ``(R,)`` the priority level of the row's lane (-1 off the map).
@@ -100,13 +99,49 @@ class MatchedLanes:
     lane: IntArray
     s_m: FloatArray
     lateral_m: FloatArray
-    path_lanes: IntArray
-    path_offsets_m: FloatArray
-    path_max_s_m: FloatArray
+    path_index: IntArray
+    path_table: PathTable
     change_key: IntArray
     changing: BoolArray
     priority: IntArray
     on_map_share: float
+
+    @property
+    def path_lanes(self) -> IntArray:
+        """``(R, W)`` each row's path lanes (-1 padded; all -1 off the map)."""
+        return _expand(self.path_table.lanes, self.path_index, -1)
+
+    @property
+    def path_offsets_m(self) -> FloatArray:
+        """``(R, W)`` where each of a row's path lanes starts along its path [m]."""
+        return _expand(self.path_table.offsets_m, self.path_index, 0.0)
+
+    @property
+    def path_max_s_m(self) -> FloatArray:
+        """``(R, W)`` the limit on ``s`` of each of a row's path lanes [m]."""
+        return _expand(self.path_table.max_s_m, self.path_index, np.inf)
+
+
+class PathTable(NamedTuple):
+    """The distinct paths of a recording, ``P`` of them, ``W`` entries each (-1 padded): the
+    rows share them through ``MatchedLanes.path_index`` (a junction's thousands of vehicles
+    drive a few dozen distinct lane sequences)."""
+
+    lanes: IntArray
+    """``(P, W)`` the path's lanes: the row's own first, then those driven next, then lanes
+    that share their first metres with it."""
+    offsets_m: FloatArray
+    """``(P, W)`` where each path lane starts, along the path from the start of the first [m]."""
+    max_s_m: FloatArray
+    """``(P, W)`` a vehicle on path lane h is on the path while its ``s`` is at most this
+    [m] (inf, or the shared first metres of a lane that diverges from the path)."""
+
+
+def _expand(table: NDArray[Any], index: IntArray, fill: Any) -> NDArray[Any]:
+    out = np.full((index.shape[0], table.shape[1]), fill, dtype=table.dtype)
+    has = index >= 0
+    out[has] = table[index[has]]
+    return out
 
 
 def transition_costs(lane_map: LaneMap) -> FloatArray:
@@ -225,13 +260,54 @@ def match_lanes(
     lane = np.where(on, cand_lane[rows, col], -1)
     s = np.where(on, cand_s[rows, col], 0.0)
     lat = np.where(on, cand_lat[rows, col], 0.0)
-    path, offsets, max_s, key, changing = _paths(
-        lane_map, lane, t, order, vstart, max(1, int(horizon))
-    )
+    index, table, key, changing = _paths(lane_map, lane, t, order, vstart, max(1, int(horizon)))
     prio = np.where(lane >= 0, lane_map.priority[np.maximum(lane, 0)], -1)
     share = float(on.mean()) if n else 1.0
     del nl
-    return MatchedLanes(lane, s, lat, path, offsets, max_s, key, changing, prio, share)
+    return MatchedLanes(lane, s, lat, index, table, key, changing, prio, share)
+
+
+@njit(cache=True)
+def _lane_change_keys(
+    order: IntArray,
+    vstart: IntArray,
+    lane: IntArray,
+    t: FloatArray,
+    adjacent: NDArray[np.bool_],
+    window: float,
+) -> tuple[IntArray, NDArray[np.bool_]]:
+    """Per row: lane changes of its vehicle so far (moves between adjacent lanes, also across
+    off-map stretches) and whether it lies within ``window`` seconds of one."""
+    n = order.shape[0]
+    key = np.zeros(n, dtype=np.int64)
+    changing = np.zeros(n, dtype=np.bool_)
+    times = np.empty(n)
+    for v in range(vstart.shape[0] - 1):
+        a, b = vstart[v], vstart[v + 1]
+        count = 0
+        last_on = -1
+        nc = 0
+        for i in range(a, b):
+            r = order[i]
+            ln = lane[r]
+            if ln >= 0:
+                if last_on >= 0 and ln != last_on and adjacent[last_on, ln]:
+                    count += 1
+                    times[nc] = t[r]
+                    nc += 1
+                last_on = ln
+            key[r] = count
+        if nc:
+            c = 0
+            for i in range(a, b):
+                r = order[i]
+                while c < nc - 1 and times[c + 1] <= t[r]:
+                    c += 1
+                near = abs(t[r] - times[c]) <= window
+                if c + 1 < nc and abs(times[c + 1] - t[r]) <= window:
+                    near = True
+                changing[r] = near
+    return key, changing
 
 
 def _paths(
@@ -241,61 +317,59 @@ def _paths(
     order: IntArray,
     vstart: IntArray,
     horizon: int,
-) -> tuple[IntArray, FloatArray, FloatArray, IntArray, BoolArray]:
-    """Per row: its path (lanes, offsets, limits), lane-change count so far and changing flag.
+) -> tuple[IntArray, PathTable, IntArray, BoolArray]:
+    """Per row: its path (an index into the distinct paths), lane-change count so far and
+    changing flag.
 
-    Works on each vehicle's *visits* (maximal runs of rows on one lane), which are few."""
+    Works on *visits* (maximal runs of a vehicle's rows on one lane): a visit's path depends
+    only on its lane and the next visits' lanes, and a junction's vehicles drive few distinct
+    such sequences, so each distinct one is worked out once."""
     n = lane.shape[0]
-    adjacent = lane_map.adjacent_matrix
     width = PATH_WIDTH
-    path = np.full((n, width), -1, dtype=np.int64)
-    offsets = np.zeros((n, width))
-    max_s = np.full((n, width), np.inf)
-    key = np.zeros(n, dtype=np.int64)
-    changing = np.zeros(n, dtype=bool)
-    lo = order
-    lv = lane[lo]
-    for v in range(vstart.size - 1):
-        a, b = int(vstart[v]), int(vstart[v + 1])
-        seq = lv[a:b]
-        cut = np.flatnonzero(np.diff(seq)) + 1
-        v_start = np.concatenate([[0], cut])
-        v_end = np.concatenate([cut, [b - a]])
-        v_lane = seq[v_start]
-        # lane changes: a move between adjacent lanes, across off-map stretches too
-        count = 0
-        last_on = -1
-        change_times: list[float] = []
-        v_key = np.zeros(v_lane.size, dtype=np.int64)
-        for i, ln in enumerate(v_lane.tolist()):
-            if ln >= 0:
-                if last_on >= 0 and adjacent[last_on, ln]:
-                    count += 1
-                    change_times.append(float(t[lo[a + v_start[i]]]))
-                last_on = ln
-            v_key[i] = count
-        key[lo[a:b]] = np.repeat(v_key, v_end - v_start)
-        if change_times:
-            tv = t[lo[a:b]]
-            near = np.zeros(b - a, dtype=bool)
-            for tc in change_times:
-                near |= np.abs(tv - tc) <= CHANGING_WINDOW_S
-            changing[lo[a:b]] = near
-        # paths: this visit's lane, then the following visits' lanes up to a lane change
-        for i, ln in enumerate(v_lane.tolist()):
-            if ln < 0:
-                continue
-            p_lanes, p_off, p_max = _visit_path(lane_map, ln, v_lane[i + 1 :].tolist(), horizon)
-            rows = lo[a + v_start[i] : a + v_end[i]]
-            k = min(len(p_lanes), width)
-            path[rows, :k] = p_lanes[:k]
-            offsets[rows, :k] = p_off[:k]
-            max_s[rows, :k] = p_max[:k]
-    return path, offsets, max_s, key, changing
+    key, changing = _lane_change_keys(
+        order, vstart, lane, t, lane_map.adjacent_matrix, CHANGING_WINDOW_S
+    )
+    if n == 0:
+        empty = PathTable(
+            np.full((0, width), -1, np.int64), np.zeros((0, width)), np.zeros((0, width))
+        )
+        return np.zeros(0, dtype=np.int64), empty, key, changing
+    lv = lane[order]
+    veh = np.repeat(np.arange(vstart.size - 1), np.diff(vstart))
+    new = np.ones(n, dtype=bool)
+    new[1:] = (lv[1:] != lv[:-1]) | (veh[1:] != veh[:-1])
+    v_start = np.flatnonzero(new)
+    v_len = np.diff(np.append(v_start, n)).astype(np.int64)
+    v_lane, v_veh = lv[v_start], veh[v_start]
+    nv = v_start.size
+    # the next `horizon` visits' lanes of the same vehicle; -2 past its last visit
+    nxt = np.full((nv, horizon + 1), -2, dtype=np.int64)
+    nxt[:, 0] = v_lane
+    for h in range(1, min(horizon, nv - 1) + 1):
+        same = np.zeros(nv, dtype=bool)
+        same[: nv - h] = v_veh[h:] == v_veh[: nv - h]
+        nxt[: nv - h, h] = np.where(same[: nv - h], v_lane[h:], -2)
+    patterns, which = np.unique(nxt, axis=0, return_inverse=True)
+    which = which.reshape(-1)
+    p_lane = np.full((patterns.shape[0], width), -1, dtype=np.int64)
+    p_off = np.zeros((patterns.shape[0], width))
+    p_max = np.full((patterns.shape[0], width), np.inf)
+    for k, pat in enumerate(patterns.tolist()):
+        if pat[0] < 0:
+            continue
+        later = [x for x in pat[1:] if x != -2]
+        ended = -2 in pat[1:]
+        lanes_k, off_k, max_k = _visit_path(lane_map, pat[0], later, horizon, ended)
+        m = min(len(lanes_k), width)
+        p_lane[k, :m], p_off[k, :m], p_max[k, :m] = lanes_k[:m], off_k[:m], max_k[:m]
+    index = np.empty(n, dtype=np.int64)
+    index[order] = np.repeat(which, v_len)  # visits are consecutive in `order`
+    index[p_lane[index, 0] < 0] = -1
+    return index, PathTable(p_lane, p_off, p_max), key, changing
 
 
 def _visit_path(
-    lane_map: LaneMap, lane: int, later: list[int], horizon: int
+    lane_map: LaneMap, lane: int, later: list[int], horizon: int, last: bool = True
 ) -> tuple[list[int], list[float], list[float]]:
     """The path of a visit of ``lane`` followed by the visits ``later``: the lanes driven
     (up to a lane change, at most ``horizon``), the lanes diverging from them where they
@@ -305,7 +379,7 @@ def _visit_path(
     adjacent = lane_map.adjacent_matrix
     p_lanes, p_off, p_max = [lane], [0.0], [np.inf]
     prev = lane
-    ended = True
+    ended = last  # ``later`` runs to the vehicle's last visit
     for nxt in later:
         if len(p_lanes) >= horizon or nxt < 0 or adjacent[prev, nxt]:
             ended = False

@@ -340,24 +340,58 @@ def path_lanes(
     return PathLanes(leader, gap, key, changing, arc)
 
 
+@njit(cache=True)
+def _first_turn(
+    vid: IntArray,
+    heading: FloatArray,
+    speed: FloatArray,
+    min_speed: float,
+    turn: float,
+    min_rows: int,
+) -> bool:
+    """Whether some vehicle's moving heading departs more than ``turn`` from its first
+    moving heading on at least ``min_rows`` rows (one pass in row order; ids as dense
+    codes): one noisy heading is not a turn."""
+    n = vid.shape[0]
+    lo, hi = vid.min(), vid.max()
+    first = np.full(hi - lo + 1, np.nan)
+    away = np.zeros(hi - lo + 1, dtype=np.int64)
+    for r in range(n):
+        if speed[r] < min_speed:
+            continue
+        k = vid[r] - lo
+        if first[k] != first[k]:  # NaN: first moving row of this vehicle
+            first[k] = heading[r]
+            continue
+        d = heading[r] - first[k]
+        d = abs((d + math.pi) % (2.0 * math.pi) - math.pi)
+        if d > turn:
+            away[k] += 1
+            if away[k] >= min_rows:
+                return True
+    return False
+
+
 def is_straight(
     vehicle_id: ArrayLike,
     heading_rad: ArrayLike,
     speed_mps: ArrayLike,
     *,
+    dt_s: float = 0.1,
     turn_rad: float = np.pi / 4,
+    min_turn_s: float = 1.0,
 ) -> bool:
-    """Whether no vehicle turns: every vehicle's moving headings stay within ``turn_rad`` of
-    its first moving heading (lateral clustering suits the recording then)."""
+    """Whether no vehicle turns: no vehicle's moving headings (rows in time order per
+    vehicle) are further than ``turn_rad`` from its first moving heading for ``min_turn_s``
+    of rows in all (``dt_s`` apart) — lateral clustering suits the recording then. A heading
+    derived from slow motion may jump for a row or two (NGSIM US-101 has one such row at
+    49.7°); a turn lasts seconds."""
     vid = np.asarray(vehicle_id, dtype=np.int64)
-    th = np.asarray(heading_rad, dtype=np.float64)
-    moving = np.asarray(speed_mps, dtype=np.float64) >= MIN_SPEED_MPS
-    if not moving.any():
+    th = np.ascontiguousarray(heading_rad, dtype=np.float64)
+    v = np.ascontiguousarray(speed_mps, dtype=np.float64)
+    if vid.size == 0:
         return True
-    vid, th = vid[moving], th[moving]
-    order = stable_argsort(vid)
-    vs, ts = vid[order], th[order]
-    first = np.concatenate([[True], vs[1:] != vs[:-1]])
-    ref = np.maximum.accumulate(np.where(first, np.arange(vs.size), 0))
-    dev = np.abs(np.angle(np.exp(1j * (ts - ts[ref]))))
-    return bool(dev.max() <= turn_rad)
+    if int(vid.max()) - int(vid.min()) > 4 * vid.size + (1 << 16):  # sparse ids: dense codes
+        vid = np.unique(vid, return_inverse=True)[1].astype(np.int64)
+    min_rows = max(1, round(min_turn_s / dt_s))
+    return not _first_turn(vid, th, v, MIN_SPEED_MPS, float(turn_rad), min_rows)

@@ -7,7 +7,8 @@ vectorized over the tracked vehicles.
 
 * THW and TTC come from :func:`~socialrow.metrics.headway.lane_leaders` on the snapshot's
   ``lane`` and ``s`` (the leader may be an untracked vehicle): THW = bumper gap ÷ own speed,
-  TTC = gap ÷ closing speed; their minima are ``inf`` when never defined.
+  TTC = gap ÷ closing speed; their minima are ``inf`` when never defined. Every sample with a
+  leader and THW < :data:`SHORT_THW_S` adds ``dt`` to ``thw_below_1s_s``.
 * Accelerations are backward differences of the speed, yaw rates wrapped differences of the
   heading, both between consecutive samples of a vehicle at most 1.5 steps apart.
 * Lane changes count changes of the known lane id (negative = unknown, skipped).
@@ -34,6 +35,9 @@ from socialrow.metrics.violations import StepViolations
 # Consecutive samples of a vehicle further apart than this many steps are not differenced
 # (accelerations and yaw rates restart after a gap in a recorded track).
 _MAX_GAP_STEPS = 1.5
+
+SHORT_THW_S = 1.0
+"""Time headway below which a vehicle follows too closely, for ``thw_below_1s_s`` [s]."""
 
 
 @dataclass(frozen=True)
@@ -82,6 +86,9 @@ class EpisodeMetrics:
     min_pet_s: float = float("inf")
     """Minimum post-encroachment time with a vehicle whose path crosses its own [s] (inf
     when never measured)."""
+    thw_below_1s_s: float = 0.0
+    """Time with a leader and a time headway below :data:`SHORT_THW_S` (1 s): samples ×
+    dt, as ``duration_s`` [s]."""
 
     def as_dict(self) -> dict[str, float | int]:
         """The fields as a plain dict in declaration order (floats may be inf or nan)."""
@@ -100,6 +107,7 @@ _STATE: dict[str, tuple[type, float]] = {
     "sum_abs_yaw": (np.float64, 0.0),
     "min_thw": (np.float64, np.inf),
     "min_ttc": (np.float64, np.inf),
+    "n_short_thw": (np.int64, 0),
     "lane_changes": (np.int64, 0),
     "last_lane": (np.int64, -1),
     "distance": (np.float64, 0.0),
@@ -159,6 +167,13 @@ def _increments(
     accel = np.abs(dv) / dt
     yaw = np.abs(wrap_angle(dheading)) / dt
     return step, np.where(diff, accel, 0.0), np.where(diff, yaw, 0.0), diff
+
+
+def _short_headway(gap: FloatArray, thw: FloatArray) -> NDArray[np.bool_]:
+    """Whether each sample has a leader (a finite ``gap`` [m]) less than :data:`SHORT_THW_S`
+    ahead (``thw`` [s])."""
+    short: NDArray[np.bool_] = np.isfinite(gap) & (thw < SHORT_THW_S)
+    return short
 
 
 def _lane_changed(lane: IntArray, last_lane: IntArray) -> NDArray[np.bool_]:
@@ -339,9 +354,11 @@ class EpisodeRecorder:
         )
         last_lane = np.where(before >= start, lane[np.maximum(before, 0)], state_lane)
 
-        np.minimum.at(acc[:, c["min_thw"]], slot, _time_headway(g, v))
+        thw = _time_headway(g, v)
+        np.minimum.at(acc[:, c["min_thw"]], slot, thw)
         np.minimum.at(acc[:, c["min_ttc"]], slot, _time_to_collision(g, v, v_lead))
         for column, values in (
+            ("n_short_thw", _short_headway(g, thw)),
             ("distance", step),
             ("sum_abs_accel", accel),
             ("sum_abs_yaw", yaw),
@@ -420,5 +437,6 @@ class EpisodeRecorder:
                 arrived=int(bool(arrived.get(vid, False))),
                 duration_s=n * self.dt_s,
                 distance_m=float(st["distance"][slot]),
+                thw_below_1s_s=int(st["n_short_thw"][slot]) * self.dt_s,
             )
         return out

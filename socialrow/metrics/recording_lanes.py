@@ -63,7 +63,8 @@ class RecordingLanes:
         s_m: ``(R,)`` longitudinal coordinate along the lane or group [m].
         leader: ``(R,)`` row of the leader (same frame), -1 for none.
         gap_m: ``(R,)`` bumper gap to it [m], inf for none.
-        changing: ``(R,)`` the row is changing lanes (priority rule 2).
+        changing: ``(R,)`` the row is changing lanes (priority rule 2; all False for
+            ``data`` and ``clustered`` lanes, where no map carries rules to judge by).
         priority: ``(R,)`` priority level of the row's lane (-1 unknown).
         source: ``data``, ``lanelets``, ``map``, ``clustered`` or ``paths``.
         matched: the map matching, for ``map``.
@@ -89,20 +90,6 @@ def frame_index(tr: Trajectories) -> IntArray:
     return np.repeat(np.arange(starts.size - 1, dtype=np.int64), np.diff(starts))
 
 
-def _changing_from_lanes(tr: Trajectories, lane: IntArray) -> BoolArray:
-    """Rows of a vehicle whose lane differs from its previous row's (data or clustered lanes:
-    the row of the change)."""
-    from socialrow.metrics.batch import stable_argsort
-
-    order = stable_argsort(tr.vehicle_id)
-    lv, vv = lane[order], tr.vehicle_id[order]
-    moved = np.zeros(lane.size, dtype=bool)
-    moved[1:] = (vv[1:] == vv[:-1]) & (lv[1:] != lv[:-1]) & (lv[1:] >= 0) & (lv[:-1] >= 0)
-    out = np.zeros(lane.size, dtype=bool)
-    out[order] = moved
-    return out
-
-
 def _types(tr: Trajectories) -> IntArray:
     codes = getattr(tr, "agent_type", None)
     return np.zeros(tr.num_rows, np.int64) if codes is None else np.asarray(codes, np.int64)
@@ -119,19 +106,17 @@ def _match_road_users(tr: Trajectories, lane_map: LaneMap) -> tuple[MatchedLanes
     sub = match_lanes(
         lane_map, tr.vehicle_id[idx], tr.t_s[idx], tr.x_m[idx], tr.y_m[idx], tr.heading_rad[idx]
     )
-    n, h = tr.num_rows, sub.path_lanes.shape[1]
+    n = tr.num_rows
 
-    def spread(values: NDArray[Any], fill: Any, shape: tuple[int, ...] = ()) -> NDArray[Any]:
-        out = np.full((n, *shape), fill, dtype=values.dtype)
+    def spread(values: NDArray[Any], fill: Any) -> NDArray[Any]:
+        out = np.full(n, fill, dtype=values.dtype)
         out[idx] = values
         return out
 
     m = MatchedLanes(
         spread(sub.lane, -1), spread(sub.s_m, 0.0), spread(sub.lateral_m, 0.0),
-        spread(sub.path_lanes, -1, (h,)), spread(sub.path_offsets_m, 0.0, (h,)),
-        spread(sub.path_max_s_m, np.inf, (h,)),
-        spread(sub.change_key, 0), spread(sub.changing, False), spread(sub.priority, -1),
-        sub.on_map_share,
+        spread(sub.path_index, -1), sub.path_table, spread(sub.change_key, 0),
+        spread(sub.changing, False), spread(sub.priority, -1), sub.on_map_share,
     )  # fmt: skip
     return m, on_road
 
@@ -175,7 +160,7 @@ def recording_lanes(
             mode = "data"
         elif lane_map is not None:
             mode = "map"
-        elif is_straight(tr.vehicle_id, tr.heading_rad, tr.speed_mps):
+        elif is_straight(tr.vehicle_id, tr.heading_rad, tr.speed_mps, dt_s=tr.info.dt_s):
             mode = "cluster"
         else:
             mode = "paths"
@@ -193,9 +178,10 @@ def recording_lanes(
             )
             source = "clustered"
         leader, gap = _frame_lane_leaders(frame_index(tr), lane, frames.s_m, tr.length_m)
+        # no map, no rules: nothing judges priority here, so nobody needs "changing"
+        not_judged = np.zeros(tr.num_rows, dtype=bool)
         return RecordingLanes(
-            frames, lane, lane, frames.s_m, leader, gap, _changing_from_lanes(tr, lane),
-            no_prio, source,
+            frames, lane, lane, frames.s_m, leader, gap, not_judged, no_prio, source
         )  # fmt: skip
     if mode == "map":
         assert lane_map is not None
@@ -209,9 +195,11 @@ def recording_lanes(
                 f"the map does not match the recording {src}: only {share:.0%} of its moving "
                 f"rows lie on the map's lanes (another place, or another coordinate frame?)",
             )
+        table = m.path_table
         leader, gap = frame_path_leaders(
-            tr.frame_starts(), m.path_lanes, m.path_offsets_m, m.path_max_s_m, m.s_m, tr.length_m
-        )
+            tr.frame_starts(), m.path_index, table.lanes, table.offsets_m, table.max_s_m,
+            m.s_m, tr.length_m,
+        )  # fmt: skip
         return RecordingLanes(
             frames, m.lane, m.change_key, m.s_m, leader, gap, m.changing, m.priority, "map",
             matched=m,

@@ -25,9 +25,11 @@ A moving road user that never moves in the recording (a parked car) is reported 
 
 from __future__ import annotations
 
+import math
 from collections.abc import Iterable
 
 import numpy as np
+from numba import njit
 from numpy.typing import NDArray
 
 IntArray = NDArray[np.int64]
@@ -173,6 +175,40 @@ def parse_types(text: str | Iterable[str] | None) -> frozenset[str]:
     return frozenset(names)
 
 
+@njit(cache=True)
+def _parked(
+    code: IntArray,
+    t: FloatArray,
+    x: FloatArray,
+    y: FloatArray,
+    size: int,
+    reach: float,
+    span: float,
+) -> NDArray[np.bool_]:
+    """One pass over the rows (each id's rows in time order): first position, farthest
+    distance from it and time span per id code; the rows of the parked ids."""
+    fx = np.full(size, np.nan)
+    fy = np.zeros(size)
+    t0 = np.zeros(size)
+    t1 = np.zeros(size)
+    far = np.zeros(size)
+    for r in range(code.shape[0]):
+        k = code[r]
+        if fx[k] != fx[k]:
+            fx[k], fy[k], t0[k], t1[k] = x[r], y[r], t[r], t[r]
+            continue
+        d = math.hypot(x[r] - fx[k], y[r] - fy[k])
+        if d > far[k]:
+            far[k] = d
+        if t[r] > t1[k]:
+            t1[k] = t[r]
+    out = np.zeros(code.shape[0], dtype=np.bool_)
+    for r in range(code.shape[0]):
+        k = code[r]
+        out[r] = far[k] <= reach and t1[k] - t0[k] >= span
+    return out
+
+
 def parked_vehicles(
     vehicle_id: IntArray, t_s: FloatArray, x_m: FloatArray, y_m: FloatArray
 ) -> NDArray[np.bool_]:
@@ -188,15 +224,14 @@ def parked_vehicles(
     vid = np.asarray(vehicle_id, dtype=np.int64)
     if vid.size == 0:
         return np.zeros(0, dtype=bool)
-    uniq, first, inverse = np.unique(vid, return_index=True, return_inverse=True)
-    inverse = inverse.reshape(-1)
-    d = np.hypot(x_m - x_m[first][inverse], y_m - y_m[first][inverse])
-    far = np.zeros(uniq.size)
-    np.maximum.at(far, inverse, d)
-    t_lo = np.full(uniq.size, np.inf)
-    t_hi = np.full(uniq.size, -np.inf)
-    np.minimum.at(t_lo, inverse, t_s)
-    np.maximum.at(t_hi, inverse, t_s)
-    parked = (far <= PARKED_MAX_DISPLACEMENT_M) & (t_hi - t_lo >= PARKED_MIN_SPAN_S)
-    out: NDArray[np.bool_] = parked[inverse]
+    lo = int(vid.min())
+    if int(vid.max()) - lo < 4 * vid.size + (1 << 16):
+        code = vid - lo
+    else:  # sparse ids: dense codes
+        code = np.unique(vid, return_inverse=True)[1].reshape(-1).astype(np.int64)
+    out: NDArray[np.bool_] = _parked(
+        code, np.ascontiguousarray(t_s, dtype=np.float64),
+        np.ascontiguousarray(x_m, dtype=np.float64), np.ascontiguousarray(y_m, dtype=np.float64),
+        int(code.max()) + 1, PARKED_MAX_DISPLACEMENT_M, PARKED_MIN_SPAN_S,
+    )  # fmt: skip
     return out

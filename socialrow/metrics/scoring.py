@@ -43,6 +43,7 @@ from numpy.typing import NDArray
 
 from socialrow.metrics.arow import ArowConfig
 from socialrow.metrics.batch import BatchEpisodeRecorder, BatchViolationTracker, FrameBatch
+from socialrow.metrics.lane_map import LaneMap
 from socialrow.metrics.lanes import (
     GROUP_GAP_RAD,
     LANE_WIDTH_M,
@@ -66,6 +67,7 @@ from socialrow.metrics.road_users import (
     parse_types,
 )
 from socialrow.metrics.snapshot import Snapshot
+from socialrow.metrics.summary import flatten, pet_distribution, reference_rates
 from socialrow.metrics.violations import ViolationEvent, ViolationTracker
 
 FloatArray = NDArray[np.float64]
@@ -103,7 +105,7 @@ SCORE_COLUMNS: tuple[str, ...] = (
 (or was where it had to yield), judged only where the map carries right-of-way rules
 (:mod:`socialrow.metrics.conflicts`); ``min_pet_s`` is its smallest post-encroachment time
 where its path crossed another's (inf for none) [s]; ``thw_below_1s_s`` the time it spent
-with a leader less than 1 s ahead [s].
+with a leader less than 1 s ahead [s] (:class:`~socialrow.metrics.recorder.EpisodeMetrics`).
 
 ``row_violations`` … ``lane_changes``, ``duration_s`` (frames × dt, the time observed) and
 ``distance_m`` mean exactly what :class:`~socialrow.metrics.recorder.EpisodeMetrics` says;
@@ -136,13 +138,11 @@ recording's map has no rules (the paper's charge alone), the vehicle that had pr
 the one that failed to yield, -1 where geometric); ``end_s``/``duration_s`` are null for an
 event still active when the recording ends."""
 _TRACKER_EVENT_COLUMNS = EVENT_COLUMNS[:9]
-THW_SHORT_S = 1.0
-"""Time headway below which a vehicle follows too closely, for ``thw_below_1s_s`` [s]."""
 
 # Rows per batch of the batched replay: about 10 MB of per-row work arrays.
 _MAX_BATCH_ROWS = 65_536
 
-_SCORING_COLUMNS = {"type", "yield_failures", "min_pet_s", "thw_below_1s_s"}
+_SCORING_COLUMNS = {"type", "yield_failures", "min_pet_s"}
 _RECORDER_COLUMNS = tuple(
     c
     for c in SCORE_COLUMNS
@@ -257,13 +257,39 @@ class Scores:
         return self.event_table
 
     def summary(self) -> dict[str, Any]:
-        """Headline figures of the recording (plain JSON-able values)."""
+        """Headline figures of the recording, with the human reference rates (plain JSON-able
+        values: NaN and inf become ``None``).
+
+        Besides what was read (``source``, ``format``, ``vehicles``, ``frames`` …) and the
+        event counts, it holds :func:`~socialrow.metrics.summary.reference_rates` of the
+        vehicles (``vehicle_km``, ``vehicle_hours``, ``<count>_per_vehicle_km`` and
+        ``_per_vehicle_hour`` of committed ``row_violations``, ``yield_failures`` and
+        ``headway_intrusions``, ``share_thw_below_1s``, the ``min_pet`` distribution over
+        vehicles), the same distribution over every PET measured (``pet``), ``types``
+        (vehicles scored per road-user type), ``obstacles`` (road users not scored, by
+        reason), ``priority_rules`` and ``lane_source``. :func:`summary_table` flattens it.
+        """
         v = self.vehicles
         kinds = self.event_table.column("kind").to_pylist()
-        thw = np.asarray(v.column("min_thw_s").to_numpy(zero_copy_only=False), dtype=float)
+
+        def col(name: str) -> NDArray[np.float64]:
+            return np.asarray(v.column(name).to_numpy(zero_copy_only=False), dtype=float)
+
+        thw = col("min_thw_s")
         finite_thw = thw[np.isfinite(thw)]
-        hours = float(pc.sum(v.column("duration_s")).as_py() or 0.0) / 3600.0
-        return {
+        hours = float(col("duration_s").sum()) / 3600.0
+        rates = reference_rates(
+            col("distance_m"),
+            col("duration_s"),
+            col("row_violations"),
+            col("yield_failures"),
+            col("headway_intrusions"),
+            col("thw_below_1s_s"),
+            col("min_pet_s"),
+        )
+        type_names = v.column("type").to_pylist()
+        types = {t: type_names.count(t) for t in ROAD_USER_TYPES if t in type_names}
+        out = {
             "source": self.info.source,
             "format": self.info.format,
             "detected": self.info.detected,
@@ -276,15 +302,46 @@ class Scores:
             "density_veh_km": self.density_veh_km,
             "row_violations": kinds.count("violation"),
             "headway_intrusions": kinds.count("headway_intrusion"),
+            "yield_failures": int(col("yield_failures").sum()),
             "violations_per_vehicle_hour": kinds.count("violation") / hours if hours else 0.0,
             "median_min_thw_s": float(np.median(finite_thw)) if finite_thw.size else None,
-            "median_avg_speed_mps": float(
-                np.nanmedian(v.column("avg_speed_mps").to_numpy(zero_copy_only=False))
-            )
+            "median_avg_speed_mps": float(np.nanmedian(col("avg_speed_mps")))
             if v.num_rows
             else None,
             "lane_changes": int(pc.sum(v.column("lane_changes")).as_py() or 0),
+            **rates,
+            "pet": pet_distribution(self.pet_s),
+            "types": types,
+            "obstacles": dict(self.obstacles),
+            "priority_rules": self.priority_rules,
         }
+        return _plain(out)
+
+
+def _plain(value: Any) -> Any:
+    """``value`` with NaN and inf floats (also inside dicts) as ``None``."""
+    if isinstance(value, dict):
+        return {k: _plain(v) for k, v in value.items()}
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    return value
+
+
+def summary_table(results: Sequence[Scores]) -> pa.Table:
+    """One row per recording: :meth:`Scores.summary` flattened
+    (:func:`~socialrow.metrics.summary.flatten`: ``min_pet_p50_s``, ``types_car``,
+    ``obstacles_parked`` …), the union of the recordings' columns (null where a recording
+    has none, e.g. a type it lacks)."""
+    rows = [flatten(r.summary()) for r in results]
+    names = list(dict.fromkeys(k for row in rows for k in row))
+    counts = tuple(f"{group}_" for group in ("types", "obstacles"))
+    columns: dict[str, list[Any]] = {}
+    for name in names:
+        values = [row.get(name) for row in rows]
+        if name.startswith(counts):  # a type a recording lacks: none of it
+            values = [0 if x is None else x for x in values]
+        columns[name] = values
+    return pa.table(columns)
 
 
 def events_table(events: Sequence[ViolationEvent]) -> pa.Table:
@@ -482,7 +539,7 @@ def _score(
     has_rules = rl.source == "map" and lane_map is not None and lane_map.has_rules
     events, failures = _judged_events(tr, rl, starts, events, has_rules)
     pets = _pets(tr, rl, starts)
-    table = _vehicle_table(tr, columns, events, failures, pets, _short_headway_time(tr, rl))
+    table = _vehicle_table(tr, columns, events, failures, pets)
     return Scores(
         vehicles=table,
         event_table=events,
@@ -547,12 +604,16 @@ def _select(tr: Trajectories, keep: NDArray[np.bool_]) -> Trajectories:
 
 def _event_rows(tr: Trajectories, starts: IntArray, ids: IntArray, t_s: FloatArray) -> IntArray:
     """Row of vehicle ``ids[k]`` at time ``t_s[k]`` (a frame time of the recording)."""
+    if ids.size == 0:
+        return np.zeros(0, dtype=np.int64)
     times = _frame_times(tr, starts)
     f = np.clip(np.searchsorted(times, t_s - 1e-9), 0, max(times.size - 1, 0))
-    out = np.empty(ids.size, dtype=np.int64)
-    for k in range(ids.size):
-        a, b = int(starts[f[k]]), int(starts[f[k] + 1])
-        out[k] = a + int(np.searchsorted(tr.vehicle_id[a:b], ids[k]))
+    # rows are sorted by (frame, id): (frame, id) keys increase with the row
+    lo = int(tr.vehicle_id.min())
+    span = int(tr.vehicle_id.max()) - lo + 1
+    fidx = np.repeat(np.arange(starts.size - 1, dtype=np.int64), np.diff(starts))
+    keys = fidx * span + (tr.vehicle_id - lo)
+    out: IntArray = np.searchsorted(keys, f * span + (ids - lo)).astype(np.int64)
     return out
 
 
@@ -567,8 +628,8 @@ def _judged_events(
     intruder = np.asarray(events.column("intruder_id").to_numpy(), dtype=np.int64)
     start = np.asarray(events.column("start_s").to_numpy(), dtype=np.float64)
     kind = events.column("kind").to_pylist()
-    ro = _event_rows(tr, starts, owner, start)
-    ri = _event_rows(tr, starts, intruder, start)
+    both = _event_rows(tr, starts, np.concatenate([owner, intruder]), np.tile(start, 2))
+    ro, ri = both[: owner.size], both[owner.size :]
     codes = _agent_types(tr)
     names = np.array(ROAD_USER_TYPES, dtype=object)
     verdicts = judge_events(
@@ -591,32 +652,22 @@ def _judged_events(
 def _pets(tr: Trajectories, rl: RecordingLanes, starts: IntArray) -> list[Any]:
     """PET of every pair whose paths cross: the map's conflict zones, or without a map the
     crossings of the tracks; none on straight roads (data or clustered lanes)."""
-    from socialrow.metrics.conflicts import map_zone_sides, pet_measurements, track_zones
+    from socialrow.metrics.conflicts import driven_lanes, pet_measurements, track_zones
 
     if rl.source == "map" and rl.matched is not None and tr.lane_map is not None:
         zones = tr.lane_map.zones
-        sides = map_zone_sides(zones, rl.matched.path_lanes, rl.matched.path_max_s_m)
+        table = rl.matched.path_table
+        lanes, row_path = driven_lanes(table.lanes, table.max_s_m), rl.matched.path_index
     elif rl.source == "paths":
-        zones, sides = track_zones(tr.vehicle_id, tr.x_m, tr.y_m, tr.t_s, tr.width_m, tr.speed_mps)
+        zones, lanes = track_zones(tr.vehicle_id, tr.x_m, tr.y_m, tr.t_s, tr.width_m, tr.speed_mps)
+        row_path = None
     else:
         return []
     fidx = np.repeat(np.arange(starts.size - 1, dtype=np.int64), np.diff(starts))
     return pet_measurements(
-        zones, sides, tr.vehicle_id, fidx, _frame_times(tr, starts), tr.x_m, tr.y_m,
-        tr.heading_rad, tr.length_m,
+        zones, lanes, tr.vehicle_id, fidx, _frame_times(tr, starts), tr.x_m, tr.y_m,
+        tr.heading_rad, tr.length_m, row_path=row_path,
     )  # fmt: skip
-
-
-def _short_headway_time(tr: Trajectories, rl: RecordingLanes) -> dict[int, float]:
-    """Per vehicle, the time with a leader less than :data:`THW_SHORT_S` ahead [s]."""
-    from socialrow.metrics.headway import time_headway
-
-    thw = time_headway(rl.gap_m, tr.speed_mps, check=False)
-    short = (rl.leader >= 0) & (thw < THW_SHORT_S)
-    if not short.any():
-        return {}
-    ids, counts = np.unique(tr.vehicle_id[short], return_counts=True)
-    return {int(i): float(c) * tr.info.dt_s for i, c in zip(ids, counts, strict=True)}
 
 
 def _count_distinct(values: IntArray) -> int:
@@ -757,11 +808,10 @@ def _vehicle_table(
     events: pa.Table,
     yield_failures: Mapping[int, int] | None = None,
     pets: Sequence[Any] = (),
-    short_headway_s: Mapping[int, float] | None = None,
 ) -> pa.Table:
     """One row per vehicle, sorted by id, from the recorder's columns (any vehicle order),
     which may hold each vehicle's ``frames``, ``first_row`` and ``last_row`` already; with
-    each vehicle's type, yield failures, minimum PET and time at THW < 1 s."""
+    each vehicle's type, yield failures and minimum PET."""
     if "first_row" in metrics:  # rows are sorted by frame: a track's times increase
         row = np.argsort(metrics["vehicle_id"])
         vids, counts = metrics["vehicle_id"][row], metrics["frames"][row]
@@ -786,11 +836,11 @@ def _vehicle_table(
     cols["last_t_s"] = last_t
     cols["frames"] = counts
     codes = _agent_types(tr)
-    first_row = np.searchsorted(tr.vehicle_id[np.lexsort((tr.frame, tr.vehicle_id))], vids)
-    by_id = codes[np.lexsort((tr.frame, tr.vehicle_id))]
-    type_names: list[str] = (
-        np.array(ROAD_USER_TYPES, dtype=object)[by_id[first_row]].tolist() if vids.size else []
-    )
+    if "first_row" in metrics:
+        code_of = codes[np.asarray(metrics["first_row"])[np.argsort(metrics["vehicle_id"])]]
+    else:
+        code_of = codes[np.unique(tr.vehicle_id, return_index=True)[1]]
+    type_names: list[str] = np.array(ROAD_USER_TYPES, dtype=object)[code_of].tolist()
     failures = yield_failures or {}
     cols["yield_failures"] = np.array([failures.get(int(v), 0) for v in vids], dtype=np.int64)
     min_pet: dict[int, float] = {}
@@ -798,8 +848,6 @@ def _vehicle_table(
         for v in (m.first_id, m.second_id):
             min_pet[v] = min(min_pet.get(v, np.inf), m.pet_s)
     cols["min_pet_s"] = np.array([min_pet.get(int(v), np.inf) for v in vids], dtype=np.float64)
-    short = short_headway_s or {}
-    cols["thw_below_1s_s"] = np.array([short.get(int(v), 0.0) for v in vids], dtype=np.float64)
     arrays = {
         c: pa.array(cols[c], pa.int64() if c in _INT_COLUMNS else pa.float64())
         for c in SCORE_COLUMNS
@@ -877,12 +925,15 @@ def score_files(
     *,
     frame_rate_hz: float | None = None,
     options: ScoreOptions | None = None,
+    map: str | os.PathLike[str] | LaneMap | None = None,
+    summary_out: str | os.PathLike[str] | None = None,
 ) -> list[Scores]:
     """Scores several recordings; what ``socialrow score FILE...`` runs.
 
     Every file is scored on its own (vehicles of different files never interact). The
     outputs, written only after every file has been scored (atomically, see
-    :func:`write_table`), stack the files' tables with a leading ``source`` column.
+    :func:`write_table`), stack the files' tables with a leading ``source`` column; the
+    summary has one row per file (:func:`summary_table`).
 
     Args:
         paths: recordings (files, folders or archives).
@@ -896,6 +947,13 @@ def score_files(
             (``total_frames`` grows as each file is read).
         frame_rate_hz: frames per second where a file has no time column.
         options: scoring options (its ``density`` is replaced by ``density``).
+        map: the lane map of every file (a lanelet2 ``.osm``, an Argoverse 2
+            ``log_map_archive_*.json``, a CommonRoad ``.xml`` or a
+            :class:`~socialrow.metrics.lane_map.LaneMap`), ``"none"`` to look for no map
+            beside a recording, ``None`` for each file's own (see
+            :func:`~socialrow.metrics.readers.read_trajectories`).
+        summary_out: per-recording summary destination (``.csv``, ``.parquet``, ``.json``)
+            or ``None``: :meth:`Scores.summary` flattened, one row per file.
 
     Returns:
         The scores of each file, in order.
@@ -913,7 +971,7 @@ def score_files(
         )
     except ValueError as exc:
         raise TrajectoryError("options", str(exc)) from None
-    for target in (out, events_out):
+    for target in (out, events_out, summary_out):
         if target is not None and Path(target).suffix.lower() not in (
             ".csv",
             ".parquet",
@@ -926,7 +984,7 @@ def score_files(
     total_known = 0
     for path in paths:
         tr = read_trajectories(
-            path, format, columns=columns, units=units, frame_rate_hz=frame_rate_hz
+            path, format, columns=columns, units=units, frame_rate_hz=frame_rate_hz, map=map
         )
         total_known += tr.info.num_frames
 
@@ -942,6 +1000,8 @@ def score_files(
         write_table(_stack([r.vehicles for r in results], results), out)
     if events_out is not None:
         write_table(_stack([r.events_table() for r in results], results), events_out)
+    if summary_out is not None:
+        write_table(summary_table(results), summary_out)
     return results
 
 

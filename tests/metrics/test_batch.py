@@ -287,6 +287,52 @@ def test_classes_batched_equal_per_step(
         assert np.array_equal(a, b)
 
 
+def test_time_below_one_second_headway_batched_equals_per_step() -> None:
+    """A follower 8 m behind a leader at 10 m/s (THW 0.8 s) for 3 s, then 20 m (2 s) for
+    1 s: both recorders give 3.0 s (30 samples × dt) with the same bits, in any batches."""
+    snaps = []
+    for k in range(40):
+        gap = 8.0 if k < 30 else 20.0
+        x = np.array([95.0 + k - gap, 100.0 + k, 300.0 + k])
+        snaps.append(
+            Snapshot(k * DT, [1, 2, 3], x, [0.0, 0.0, 4.0], 0.0, [10.0, 10.0, 10.0], 5.0, 2.0,
+                     [0, 0, 1], x)
+        )  # fmt: skip
+    recorder = EpisodeRecorder(DT)
+    for snap in snaps:
+        recorder.update(snap, None, snap.ids)
+    ref = recorder.finish()
+    whole = _batch(snaps, [np.zeros(3)] * len(snaps))
+    for cut in (1, 7, 40):
+        b_recorder = BatchEpisodeRecorder(DT)
+        for k in range(0, whole.num_frames, cut):
+            b_recorder.update(whole.frames(k, min(k + cut, whole.num_frames)))
+        got = b_recorder.finish()
+        assert [_bits(got[v].thw_below_1s_s) for v in (1, 2, 3)] == [
+            _bits(ref[v].thw_below_1s_s) for v in (1, 2, 3)
+        ]
+    assert ref[1].thw_below_1s_s == pytest.approx(3.0)
+    assert ref[2].thw_below_1s_s == ref[3].thw_below_1s_s == 0.0
+
+
+@given(snaps=scenes())
+def test_random_scenes_spend_time_below_one_second_headway(snaps: list[Snapshot]) -> None:
+    """The random scenes compared above do exercise the short-headway count: its time never
+    exceeds the time observed, and equals dt × the per-step short samples."""
+    recorder = EpisodeRecorder(DT)
+    expected: dict[int, int] = {}
+    for snap in snaps:
+        recorder.update(snap, None, snap.ids)
+        leader, gap = _lane_leaders(snap.lane, snap.s, snap.length)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            thw = np.where(snap.speed > 0, np.maximum(gap, 0.0) / snap.speed, np.inf)
+        for vid in snap.ids[(leader >= 0) & (thw < 1.0)].tolist():
+            expected[vid] = expected.get(vid, 0) + 1
+    for vid, m in recorder.finish().items():
+        assert m.thw_below_1s_s == expected.get(vid, 0) * DT
+        assert m.thw_below_1s_s <= m.duration_s
+
+
 def test_batches_must_move_forward_in_time() -> None:
     snap = Snapshot(1.0, [1], [0.0], [0.0], [0.0], [10.0], 4.5, 1.8, [0], [0.0])
     batch = _batch([snap], [np.zeros(1)])

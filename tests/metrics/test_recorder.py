@@ -35,6 +35,7 @@ PUBLIC_FIELDS = (
     "distance_m",
     "yield_failures",
     "min_pet_s",
+    "thw_below_1s_s",
 )
 
 
@@ -183,3 +184,57 @@ def test_buffered_accumulation_equals_step_by_step(
     reference = run(10**9)  # everything in one block at finish()
     assert reference == run(flush_every)
     assert reference[0]["lane_changes"] > 0 and reference[0]["duration_s"] < 6.0
+
+
+def short_headway_snapshots() -> list[Snapshot]:
+    """Follower 1 behind leader 2 in lane 0, both at 10 m/s: 8 m bumper gap (THW 0.8 s) for
+    the first 3 s (30 steps), then 20 m (THW 2.0 s) for 1 s; car 3 drives alone in lane 1."""
+    snaps = []
+    for k in range(40):
+        gap = 8.0 if k < 30 else 20.0
+        x_lead = 100.0 + 1.0 * k
+        x = np.array([x_lead - 5.0 - gap, x_lead, 300.0 + k])
+        snaps.append(
+            Snapshot(
+                t_s=k * DT,
+                ids=[1, 2, 3],
+                x=x,
+                y=[0.0, 0.0, 4.0],
+                heading=0.0,
+                speed=[10.0, 10.0, 10.0],
+                length=5.0,
+                width=2.0,
+                lane=[0, 0, 1],
+                s=x,
+            )
+        )
+    return snaps
+
+
+def test_time_below_one_second_headway() -> None:
+    """Only the samples with a leader and THW < 1 s count, dt each (as duration_s)."""
+    from socialrow.metrics.recorder import SHORT_THW_S
+
+    assert SHORT_THW_S == 1.0
+    rec = EpisodeRecorder(DT)
+    for snap in short_headway_snapshots():
+        rec.update(snap, None, snap.ids)
+    m = rec.finish()
+    assert m[1].min_thw_s == pytest.approx(0.8)
+    assert m[1].thw_below_1s_s == 30 * DT == pytest.approx(3.0)
+    assert m[2].thw_below_1s_s == 0.0  # the leader has none
+    assert m[3].thw_below_1s_s == 0.0  # nobody ahead in its lane
+    assert m[1].duration_s == pytest.approx(4.0)
+
+
+def test_standing_follower_has_no_short_headway() -> None:
+    """THW is undefined at standstill (inf): a queue of stopped cars does not count."""
+    rec = EpisodeRecorder(DT)
+    for k in range(5):
+        rec.update(
+            Snapshot(k * DT, [1, 2], [0.0, 7.0], [0.0, 0.0], 0.0, [0.0, 0.0], 5.0, 2.0,
+                     [0, 0], [0.0, 7.0]),
+            None,
+            [1, 2],
+        )  # fmt: skip
+    assert rec.finish()[1].thw_below_1s_s == 0.0

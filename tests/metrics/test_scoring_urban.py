@@ -265,3 +265,63 @@ def test_interaction_sample_lane_changes_only_across_lanelet_boundaries() -> Non
     finite = thw[np.isfinite(thw)]
     assert finite.size > 30 and 0.5 < np.median(finite) < 5.0
     assert np.isfinite(sc.vehicles.column("min_pet_s").to_numpy()).any()
+
+
+COMMONROAD = SHARED / "commonroad-ngsim"
+
+
+@pytest.mark.skipif(not COMMONROAD.exists(), reason="../shared/data not present")
+@pytest.mark.parametrize("name", ["USA_Lanker-1_1_T-1", "USA_Peach-4_8_T-1"])
+def test_commonroad_intersections_have_no_zero_headways(name: str) -> None:
+    """Lanelets chained by successors made one lane of a whole intersection, and 16 of
+    Lankershim's 24 road users got min THW = min TTC = 0 s although no two footprints ever
+    overlap; matched along their own paths, crossing lanelets are distinct lanes."""
+    pytest.importorskip("commonroad")
+    sc = score_trajectories(COMMONROAD / f"{name}.xml")
+    assert sc.lane_source == "map"
+    thw = sc.vehicles.column("min_thw_s").to_numpy()
+    ttc = sc.vehicles.column("min_ttc_s").to_numpy()
+    assert (thw > 0.2).all() and (ttc > 0.2).all()
+    assert np.isfinite(thw).any()
+
+
+@pytest.mark.skipif(not COMMONROAD.exists(), reason="../shared/data not present")
+def test_commonroad_us101_lane_change_across_an_unlinked_neighbour() -> None:
+    """US-101 4-1's one lane change (vehicle 389, right across lanelets 12 -> 15) counts,
+    although the file does not link those two lanelets as neighbours (they run side by
+    side: ``LaneMap.side_by_side``)."""
+    pytest.importorskip("commonroad")
+    sc = score_trajectories(COMMONROAD / "USA_US101-4_1_T-1.xml")
+    changes = dict(
+        zip(
+            sc.vehicles.column("vehicle_id").to_pylist(),
+            sc.vehicles.column("lane_changes").to_pylist(),
+            strict=True,
+        )
+    )
+    assert {k: c for k, c in changes.items() if c} == {389: 1}
+
+
+US101 = SHARED / "ngsim-us101" / "ngsim_data_part_370_vehicles.tar.gz"
+
+
+@pytest.mark.skipif(not US101.exists(), reason="../shared/data not present")
+def test_motorway_figures_unchanged_on_us101() -> None:
+    """The US-101 sample still clusters lanes (its one heading from slow motion 49.7° off is
+    no turn) and gives the figures of docs/scoring.md."""
+    s = score_trajectories(US101).summary()
+    assert s["lane_source"] == "clustered" and s["lanes"] == 5
+    assert (s["row_violations"], s["headway_intrusions"], s["lane_changes"]) == (66, 167, 362)
+    assert s["median_min_thw_s"] == pytest.approx(3.15, abs=0.005)
+
+
+def test_one_noisy_heading_is_no_turn() -> None:
+    from socialrow.metrics.path_lanes import is_straight
+
+    vid = np.zeros(100, dtype=np.int64)
+    heading = np.zeros(100)
+    speed = np.full(100, 10.0)
+    heading[50] = 0.9  # one row 52° off
+    assert is_straight(vid, heading, speed, dt_s=0.1)
+    heading[40:60] = 0.9  # 2 s: a turn
+    assert not is_straight(vid, heading, speed, dt_s=0.1)

@@ -200,3 +200,74 @@ def recording(lane_map: LaneMap, drives: list[Drive], angle_rad: float = 0.0) ->
         cols["heading_rad"] = np.angle(np.exp(1j * (cols["heading_rad"] + angle_rad)))
     out = {k: (pa.array(v.tolist()) if v.dtype == object else pa.array(v)) for k, v in cols.items()}
     return pa.table(out)
+
+
+def av2_map_json(lane_map: LaneMap) -> dict[str, object]:
+    """The map as an Argoverse 2 ``log_map_archive_*.json`` object (boundaries at half the
+    lane width to either side of each centre line)."""
+    segs: dict[str, object] = {}
+    for k, sid in enumerate(lane_map.lane_ids):
+        c = lane_map.centerlines[k]
+        d = np.gradient(c, axis=0)
+        nrm = np.stack([-d[:, 1], d[:, 0]], axis=1) / np.hypot(d[:, 0], d[:, 1])[:, None]
+        half = 0.5 * float(lane_map.widths_m[k])
+
+        def pts(a: np.ndarray) -> list[dict[str, float]]:
+            return [{"x": float(x), "y": float(y), "z": 0.0} for x, y in a]
+
+        segs[sid] = {
+            "id": sid,
+            "is_intersection": bool(lane_map.intersection[k]),
+            "lane_type": "VEHICLE",
+            "left_lane_boundary": pts(c + half * nrm),
+            "right_lane_boundary": pts(c - half * nrm),
+            "left_mark_type": "DASHED_WHITE",
+            "right_mark_type": "SOLID_WHITE",
+            "left_neighbor_id": lane_map.lane_ids[lane_map.left[k]]
+            if lane_map.left[k] >= 0
+            else None,
+            "right_neighbor_id": lane_map.lane_ids[lane_map.right[k]]
+            if lane_map.right[k] >= 0
+            else None,
+            "predecessors": [lane_map.lane_ids[p] for p in lane_map.predecessors[k]],
+            "successors": [lane_map.lane_ids[s] for s in lane_map.successors[k]],
+        }
+    return {"lane_segments": segs, "drivable_areas": {}, "pedestrian_crossings": {}}
+
+
+ROUTES_2_LANES: tuple[tuple[str, str, int], ...] = tuple(
+    (frm, to, k)
+    for frm, to, k in [
+        *((f, t, k) for f, t in (("W", "E"), ("E", "W"), ("S", "N"), ("N", "S")) for k in (0, 1)),
+        ("W", "N", 0), ("E", "S", 0), ("S", "W", 0), ("N", "E", 0),
+        ("W", "S", 1), ("E", "N", 1), ("S", "E", 1), ("N", "W", 1),
+    ]
+)  # fmt: skip
+"""Every route of :func:`intersection_map` with 2 lanes: straight on from both lanes, left
+turns from lane 0, right turns from lane 1."""
+
+
+def busy_junction(rows: int, per_frame: int = 40, seed: int = 0) -> tuple[LaneMap, pa.Table]:
+    """A 2-lane four-way junction with about ``per_frame`` vehicles in every frame driving
+    random routes at 7-13 m/s (positions on their lanes, as :func:`drive_rows`), ``rows``
+    rows sorted by frame then vehicle — traffic for timing, not a physical simulation
+    (vehicles pass through one another at the crossings)."""
+    rng = np.random.default_rng(seed)
+    m = intersection_map(2)
+    length = 2 * ARM + 2 * BOX + 10.0
+    life_s = length / 10.0
+    rate = per_frame / life_s  # vehicles entering per second
+    drives: list[Drive] = []
+    total, vid, t0 = 0, 0, 0.0
+    while total < rows:
+        frm, to, k = ROUTES_2_LANES[int(rng.integers(len(ROUTES_2_LANES)))]
+        speed = float(rng.uniform(7.0, 13.0))
+        dur = round((2 * ARM + 2 * BOX - 5.0) / speed, 1)
+        drives.append(Drive(vid, route(frm, to, k), 0.0, round(t0, 1), dur, speed))
+        total += round(dur / DT) + 1
+        vid += 1
+        t0 += float(rng.exponential(1.0 / rate))
+    table = recording(m, drives)
+    order = np.lexsort((np.asarray(table["vehicle_id"]), np.asarray(table["frame"])))
+    table = table.take(pa.array(order)).drop_columns(["agent_type"])
+    return m, table.slice(0, rows)
