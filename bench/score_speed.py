@@ -90,17 +90,17 @@ def generate(rows: int, per_frame: int, seed: int = 0) -> pa.Table:
     return table.slice(0, rows)
 
 
-def write_junction(folder: Path, rows: int) -> Path:
+def write_junction(folder: Path, rows: int, per_frame: int = 40) -> Path:
     """A busy four-way junction (``tests/metrics/urban_scenes.busy_junction``: 2 lanes per
-    direction, about 40 vehicles per frame on 16 routes) as a generic Parquet table with its
-    lane map beside it as an Argoverse 2 ``log_map_archive_*.json``, which the reader finds
+    direction, about ``per_frame`` vehicles per frame on 16 routes) as a generic Parquet
+    table with its lane map beside it as an Argoverse 2 ``log_map_archive_*.json``, which the reader finds
     and loads: scoring then matches every row to the map, finds leaders along lanes and
     successors, PET at the 64 conflict zones."""
     sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests" / "metrics"))
     from urban_scenes import av2_map_json, busy_junction
 
     folder.mkdir(parents=True)
-    lane_map, table = busy_junction(rows)
+    lane_map, table = busy_junction(rows, per_frame)
     path = folder / "junction.parquet"
     pq.write_table(table, path)
     (folder / "log_map_archive_bench.json").write_text(json.dumps(av2_map_json(lane_map)))
@@ -225,6 +225,12 @@ def main(argv: list[str] | None = None) -> int:
         default=[100_000, 1_000_000],
         help="row counts of the four-way junction recordings scored with their map",
     )
+    parser.add_argument(
+        "--junction-per-frame",
+        type=lambda t: [int(x) for x in t.split(",")],
+        default=[15, 40],
+        help="vehicles per frame of the junction recordings (INTERACTION's sample has ~10)",
+    )
     parser.add_argument("--skip-junction", action="store_true", help="highway rows only")
     parser.add_argument("--_measure", type=str, default=None, help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
@@ -263,17 +269,21 @@ def main(argv: list[str] | None = None) -> int:
     urban = []
     if not args.skip_junction:
         with tempfile.TemporaryDirectory(prefix="socialrow-bench-junction-") as tmp:
-            for n in args.junction_sizes:
-                path = write_junction(Path(tmp) / f"junction_{n}", n)
+            for n, per_frame in (
+                (n, k) for k in args.junction_per_frame for n in args.junction_sizes
+            ):
+                path = write_junction(Path(tmp) / f"junction_{n}_{per_frame}", n, per_frame)
                 runs = [
                     _measure_in_fresh_process(path, args.default_malloc)
                     for _ in range(max(1, args.repeat if n <= 1_000_000 else args.repeat_large))
                 ]
                 r = _fastest(runs)
                 r["file_mib"] = path.stat().st_size / 2**20
+                r["per_frame"] = per_frame
                 urban.append(r)
                 print(
-                    f"junction {r['rows']:>10,} rows {r['frames']:>7,} frames, lanes from "
+                    f"junction, {per_frame} per frame, {r['rows']:>10,} rows {r['frames']:>7,}"
+                    f" frames, lanes from "
                     f"{r['lane_source']} | read {r['read_s']:6.2f} s  score {r['score_s']:6.2f} s"
                     f" | {r['rows'] / r['score_s']:>10,.0f} rows/s wall,"
                     f" {r['rows'] / r['score_cpu_s']:>10,.0f} rows/s per core (CPU)"

@@ -126,6 +126,7 @@ def pet_measurements(
     length_m: FloatArray,
     *,
     row_path: IntArray | None = None,
+    heading_cos_sin: tuple[FloatArray, FloatArray] | None = None,
     horizon_s: float = PET_HORIZON_S,
 ) -> list[PetMeasurement]:
     """The PETs a :class:`~socialrow.metrics.pet.PetTracker` fed every frame would measure
@@ -141,6 +142,7 @@ def pet_measurements(
             ``row_path`` a ``(P, H)`` table of them.
         row_path: ``(R,)`` row of ``row_lanes`` of each row (-1: none), ``None`` when
             ``row_lanes`` has one row per row.
+        heading_cos_sin: ``np.cos`` and ``np.sin`` of ``heading_rad`` where at hand.
         vehicle_id: ``(R,)`` ids, rows sorted by frame then id.
         frame_index: ``(R,)`` frame (0 … F−1) of each row.
         frame_t_s: ``(F,)`` time of each frame [s].
@@ -148,8 +150,8 @@ def pet_measurements(
             lengths [m].
         horizon_s: longest PET [s].
     """
-    from socialrow.metrics.batch import stable_argsort
     from socialrow.metrics.map_kernels import zone_events, zone_pets
+    from socialrow.metrics.map_matching import vehicle_groups
 
     nz = zones.lanes.shape[0]
     lanes = np.ascontiguousarray(row_lanes, dtype=np.int64)
@@ -167,13 +169,11 @@ def pet_measurements(
     lz_start = np.searchsorted(zl[by_lane], np.arange(n_lanes + 1)).astype(np.int64)
     radius = np.hypot(*(zones.corners - zones.point[:, None, :]).transpose(2, 0, 1)).max(axis=1)
     reach = radius + ZONE_MARGIN_M
-    uniq, code = np.unique(vehicle_id, return_inverse=True)
-    order = stable_argsort(code.reshape(-1).astype(np.int64)).astype(np.int64)
-    counts = np.bincount(code.reshape(-1), minlength=uniq.size)
-    vstart = np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
+    order, vstart = vehicle_groups(np.asarray(vehicle_id, dtype=np.int64))
+    cos_sin = heading_cos_sin or (np.cos(heading_rad), np.sin(heading_rad))
     ez, ef, ep, ev, et, es, ek = zone_events(
         order, vstart, np.asarray(vehicle_id, np.int64), np.asarray(frame_index, np.int64),
-        np.asarray(frame_t_s, np.float64), x_m, y_m, heading_rad, length_m,
+        np.asarray(frame_t_s, np.float64), x_m, y_m, cos_sin[0], cos_sin[1], length_m,
         np.ascontiguousarray(row_path, dtype=np.int64), lanes, lz_start, lz_zone,
         np.ascontiguousarray(zones.lanes), np.ascontiguousarray(zones.corners),
         np.ascontiguousarray(zones.point), reach,

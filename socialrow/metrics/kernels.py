@@ -830,6 +830,25 @@ def near_direction(heading: FloatArray, centre: float, half_gap: float) -> np.nd
 
 
 @njit(cache=True)
+def nearest_direction(heading: FloatArray, directions: FloatArray) -> IntArray:
+    """Per row, the index of the direction nearest its heading: the first of the smallest
+    ``|mod(heading − d + π, 2π) − π|``, as the per-direction NumPy passes of
+    :func:`~socialrow.metrics.lanes.road_frames` computed it (``%`` on floats is
+    ``np.mod``'s floor modulo, bit for bit)."""
+    n = heading.shape[0]
+    out = np.zeros(n, dtype=np.int64)
+    two_pi = 2 * np.pi
+    for r in range(n):
+        best = np.inf
+        for g in range(directions.shape[0]):
+            dist = abs((heading[r] - directions[g] + np.pi) % two_pi - np.pi)
+            if dist < best:
+                best = dist
+                out[r] = g
+    return out
+
+
+@njit(cache=True)
 def offset_histogram(offsets: FloatArray, lo: float, bin_m: float, nbins: int) -> FloatArray:
     """Counts of lateral offsets in bins of ``bin_m`` [m] from ``lo`` [m]
     (:func:`~socialrow.metrics.lanes._split_offsets`): bin ``min(int((offset − lo) / bin_m),

@@ -39,6 +39,7 @@ from socialrow.metrics.kernels import (
     count_below,
     heading_histogram,
     near_direction,
+    nearest_direction,
     offset_histogram,
     smooth_visits,
 )
@@ -167,19 +168,13 @@ def road_frames(
         return RoadFrames(np.zeros(1), np.zeros(0, np.int64), z, z.copy(), np.zeros(1))
     directions = _direction_centres(th, v + 0.1, group_gap_rad, heading_cos_sin)
     group = np.zeros(n, dtype=np.int64)
-    if directions.size > 1:  # nearest direction, one group at a time (bounded memory)
-        best = np.full(n, np.inf)
-        for g, d in enumerate(directions):
-            dist = np.abs(np.mod(th - d + np.pi, 2 * np.pi) - np.pi)
-            closer = dist < best
-            group[closer] = g
-            best = np.where(closer, dist, best)
-        del best
+    if directions.size > 1:  # nearest direction (compiled: one pass, no temporaries)
+        group = nearest_direction(th, np.ascontiguousarray(directions, dtype=np.float64))
     g = directions.size
     if g == 1:  # one direction: one cos/sin for every row, no per-row gathers
         c, s = np.cos(directions[:1]), np.sin(directions[:1])
-    else:
-        c, s = np.cos(directions[group]), np.sin(directions[group])
+    else:  # a group's cos/sin once, gathered per row (the same values as per row)
+        c, s = np.cos(directions)[group], np.sin(directions)[group]
     s_m, lat = along_across(x, y, c, s)  # x·c + y·s, −x·s + y·c
     stretch = np.zeros(g)
     for k in range(g):  # a few groups: masked min/max beat np.minimum.at's per-row loop

@@ -72,7 +72,8 @@ def segment_grid(
 def lane_candidates(
     x: FloatArray,
     y: FloatArray,
-    heading: FloatArray,
+    cos_h: FloatArray,
+    sin_h: FloatArray,
     seg_ax: FloatArray,
     seg_ay: FloatArray,
     seg_ux: FloatArray,
@@ -93,12 +94,12 @@ def lane_candidates(
     max_heading_rad: float,
     k_max: int,
 ) -> tuple[IntArray, FloatArray, FloatArray, FloatArray]:
-    """The lanes each row may be on, best first.
+    """The lanes each row may be on, best first (``cos_h``, ``sin_h``: of its heading).
 
     A row is on lane ``l`` when its centre lies within ``half_width + tolerance_m`` of the
     lane's centre line (measured to the nearest point of the segments that point within
     ``max_heading_rad`` of its heading; beyond the lane's ends only up to ``tolerance_m``).
-    Cost: ``(lateral / half_width)² + (heading error / max_heading)²``.
+    Cost: ``(lateral / half_width)² + (1 − cos heading error) / (1 − cos max_heading)``.
 
     Returns:
         ``(lane (R, K), s (R, K) [m], lateral (R, K) [m, left +], cost (R, K))``, lane -1
@@ -115,7 +116,7 @@ def lane_candidates(
     best_lat = np.zeros(n_lanes)
     touched = np.empty(n_lanes, dtype=np.int64)
     cos_max = math.cos(max_heading_rad)
-    best_seg = np.zeros(n_lanes, dtype=np.int64)
+    best_cos = np.zeros(n_lanes)
     for r in range(n):
         px, py = x[r], y[r]
         i = math.floor((px - x0) / cell)
@@ -124,11 +125,12 @@ def lane_candidates(
             continue
         c = i * ny + j
         nt = 0
-        ch, sh = math.cos(heading[r]), math.sin(heading[r])
+        ch, sh = cos_h[r], sin_h[r]
         for q in range(cell_start[c], cell_start[c + 1]):
             sg = cell_segments[q]
             ux, uy = seg_ux[sg], seg_uy[sg]
-            if ux * ch + uy * sh < cos_max:
+            cos_err = ux * ch + uy * sh
+            if cos_err < cos_max:
                 continue  # another direction: not a lane this row drives on
             lane = seg_lane[sg]
             dx, dy = px - seg_ax[sg], py - seg_ay[sg]
@@ -160,29 +162,27 @@ def lane_candidates(
                 best_d[lane] = d
                 best_s[lane] = min(max(s_on, 0.0), lane_length[lane])
                 best_lat[lane] = lat
-                best_seg[lane] = sg
+                best_cos[lane] = cos_err
         # keep the K cheapest of the touched lanes (insertion into a sorted row)
-        for a in range(nt):
+        for a in range(nt):  # every touched lane points within max_heading_rad
             lane = touched[a]
-            sg = best_seg[lane]
-            err = heading[r] - math.atan2(seg_uy[sg], seg_ux[sg])
-            err = abs((err + math.pi) % (2.0 * math.pi) - math.pi)
-            if err <= max_heading_rad:
-                hw = lane_half_width[lane]
-                cost = (best_lat[lane] / hw) ** 2 + (err / max_heading_rad) ** 2
-                pos = k_max
-                while pos > 0 and cost < cand_cost[r, pos - 1]:
-                    pos -= 1
-                if pos < k_max:
-                    for m in range(k_max - 1, pos, -1):
-                        cand_lane[r, m] = cand_lane[r, m - 1]
-                        cand_s[r, m] = cand_s[r, m - 1]
-                        cand_lat[r, m] = cand_lat[r, m - 1]
-                        cand_cost[r, m] = cand_cost[r, m - 1]
-                    cand_lane[r, pos] = lane
-                    cand_s[r, pos] = best_s[lane]
-                    cand_lat[r, pos] = best_lat[lane]
-                    cand_cost[r, pos] = cost
+            hw = lane_half_width[lane]
+            # heading term: 1 - cos(error), scaled to 1 at max_heading_rad
+            turn = (1.0 - best_cos[lane]) / (1.0 - cos_max)
+            cost = (best_lat[lane] / hw) ** 2 + turn
+            pos = k_max
+            while pos > 0 and cost < cand_cost[r, pos - 1]:
+                pos -= 1
+            if pos < k_max:
+                for m in range(k_max - 1, pos, -1):
+                    cand_lane[r, m] = cand_lane[r, m - 1]
+                    cand_s[r, m] = cand_s[r, m - 1]
+                    cand_lat[r, m] = cand_lat[r, m - 1]
+                    cand_cost[r, m] = cand_cost[r, m - 1]
+                cand_lane[r, pos] = lane
+                cand_s[r, pos] = best_s[lane]
+                cand_lat[r, pos] = best_lat[lane]
+                cand_cost[r, pos] = cost
             best_d[lane] = np.inf
     return cand_lane, cand_s, cand_lat, cand_cost
 
@@ -266,6 +266,23 @@ def choose_lanes(
             if t > 0:
                 arg = back[t, arg]
     return choice
+
+
+@njit(cache=True)
+def chosen_lanes(
+    choice: IntArray, cand_lane: IntArray, cand_s: FloatArray, cand_lat: FloatArray
+) -> tuple[IntArray, FloatArray, FloatArray]:
+    """The lane, ``s`` and lateral offset of each row's chosen candidate (column
+    ``choice``; the last column + 1 is off the map: lane -1, 0, 0)."""
+    n, k = cand_lane.shape
+    lane = np.full(n, -1, dtype=np.int64)
+    s = np.zeros(n)
+    lat = np.zeros(n)
+    for r in range(n):
+        c = choice[r]
+        if c < k:
+            lane[r], s[r], lat[r] = cand_lane[r, c], cand_s[r, c], cand_lat[r, c]
+    return lane, s, lat
 
 
 @njit(cache=True)
@@ -370,7 +387,8 @@ def zone_events(
     frame_t: FloatArray,
     x: FloatArray,
     y: FloatArray,
-    heading: FloatArray,
+    cos_h: FloatArray,
+    sin_h: FloatArray,
     length: FloatArray,
     row_path: IntArray,
     path_lanes: IntArray,
@@ -386,13 +404,15 @@ def zone_events(
 
     For each vehicle and each zone one of whose lanes it drives on (row r drives on the lanes
     of row ``row_path[r]`` of ``path_lanes``, -1: none; ``lz_*`` the zones of each lane as
-    CSR), the rows within
-    ``reach`` of the zone's centre are compared frame to frame with the tracker's
-    arithmetic (:func:`~socialrow.metrics.pet.zone_gaps`,
-    :func:`~socialrow.metrics.pet.crossing_time`): an exit where the exit gap turns from > 0
-    to <= 0, an entry where the entry gap does and the row drives towards one of the zone's
-    sides, and a disappearance (phase 2) at the frame after each of the vehicle's last rows
-    before a gap. Rows farther away cannot cross a zone boundary between two frames.
+    CSR), the rows within ``reach`` of the zone's centre are compared frame to frame with the
+    tracker's arithmetic (:func:`~socialrow.metrics.pet.zone_gaps`,
+    :func:`~socialrow.metrics.pet.crossing_time`): an entry where the entry gap turns from
+    > 0 to <= 0 and the row drives towards one of the zone's sides; while the tracker has the
+    vehicle inside (after an entry with its rear not yet out), an exit where the exit gap
+    does the same, or a disappearance (phase 2) at the frame after its last row before a gap.
+    An exit or disappearance of a vehicle not inside changes nothing in the tracker and is
+    not kept. Rows farther away cannot cross a zone boundary between two frames, and rows
+    before a vehicle first gets near are skipped by its longest move between two rows.
 
     Returns:
         ``(zone, frame, phase, vehicle, time, side, stays)`` per event; phase 0 exit,
@@ -423,6 +443,8 @@ def zone_events(
         for i in range(a, b):
             p = row_path[order[i]]
             if p != prev_p:  # the zones of this row's path
+                for c in range(ncur):  # the run of the previous path ended at i - 1
+                    z_last[cur[c]] = i - 1
                 prev_p = p
                 ncur = 0
                 if p >= 0:
@@ -439,8 +461,13 @@ def zone_events(
                                 nzv += 1
                             cur[ncur] = z
                             ncur += 1
-            for c in range(ncur):
-                z_last[cur[c]] = i
+        for c in range(ncur):
+            z_last[cur[c]] = b - 1
+        # the longest move between two of its rows bounds how soon a far row gets near
+        step = 0.0
+        for i in range(a + 1, b):
+            d = math.hypot(x[order[i]] - x[order[i - 1]], y[order[i]] - y[order[i - 1]])
+            step = d if d > step else step
         vid = vehicle_id[order[a]]
         for zi in range(nzv):
             z = zones_v[zi]
@@ -451,17 +478,27 @@ def zone_events(
             f0 = -10
             # from the row before the first with the zone on its path (an entry compares
             # two rows); after the last, on while near (it still has to leave the zone)
-            i0 = z_first[z] - 1 if z_first[z] > a else a
-            for i in range(i0, b):
+            i = z_first[z] - 1 if z_first[z] > a else a
+            seen_near = False
+            inside = False  # the tracker has it inside this zone (its own events decide)
+            while i < b:
                 r = order[i]
                 f = fidx[r]
                 # the frame after a gap in the vehicle's rows, or after its last row
                 last = i == b - 1 or fidx[order[i + 1]] != f + 1
                 dx, dy = x[r] - centre[z, 0], y[r] - centre[z, 1]
                 lim = reach[z] + 0.5 * length[r]
-                near = dx * dx + dy * dy <= lim * lim
+                d2 = dx * dx + dy * dy
+                near = d2 <= lim * lim
+                if not near and not seen_near:
+                    # not inside before it has been near: jump the rows that cannot be
+                    if step <= 0.0:
+                        break
+                    i += max(1, int((math.sqrt(d2) - lim) / step))
+                    continue
                 if near:
-                    ch, sh = math.cos(heading[r]), math.sin(heading[r])
+                    seen_near = True
+                    ch, sh = cos_h[r], sin_h[r]
                     lo, hi = np.inf, -np.inf
                     for k in range(4):
                         al = (corners[z, k, 0] - x[r]) * ch + (corners[z, k, 1] - y[r]) * sh
@@ -471,29 +508,37 @@ def zone_events(
                     e1 = lo - half
                     x1 = hi + half
                     side = -1
-                    p = row_path[r]
-                    if p >= 0:
-                        for q in range(h):
-                            if path_lanes[p, q] == za:
-                                side = 0
-                                break
-                        if side < 0:
+                    if have_prev and f == f0 + 1 and e0 > 0.0 and e1 <= 0.0:
+                        # an entry: which side does the row drive towards?
+                        p = row_path[r]
+                        if p >= 0:
                             for q in range(h):
-                                if path_lanes[p, q] == zb:
-                                    side = 1
+                                if path_lanes[p, q] == za:
+                                    side = 0
                                     break
+                            if side < 0:
+                                for q in range(h):
+                                    if path_lanes[p, q] == zb:
+                                        side = 1
+                                        break
                     if have_prev and f == f0 + 1:
                         t0, t1 = frame_t[f0], frame_t[f]
                         for phase in range(2):
                             g0 = x0 if phase == 0 else e0
                             g1 = x1 if phase == 0 else e1
-                            if g0 > 0.0 and g1 <= 0.0 and (phase == 0 or side >= 0):
+                            crossed = g0 > 0.0 and g1 <= 0.0
+                            # an exit of a vehicle not inside changes nothing: not kept
+                            if crossed and ((phase == 0 and inside) or (phase == 1 and side >= 0)):
                                 if ne == ez.shape[0]:
                                     ez, ef, ep, ev, et, es, ek = _grown(ez, ef, ep, ev, et, es, ek)
                                 ez[ne], ef[ne], ep[ne], ev[ne] = z, f, phase, vid
                                 et[ne] = t0 + (t1 - t0) * g0 / (g0 - g1)
                                 es[ne], ek[ne] = side, x1 > 0.0
                                 ne += 1
+                                if phase == 0:
+                                    inside = False
+                                elif x1 > 0.0:
+                                    inside = True
                     have_prev, e0, x0, f0 = True, e1, x1, f
                 else:
                     have_prev = False
@@ -501,7 +546,8 @@ def zone_events(
                         # far, past its path: it does not come back (a gap in its rows
                         # before here gave its disappearance already)
                         break
-                if last and f + 1 < nframes:
+                if last and f + 1 < nframes and inside:  # gone while inside
+                    inside = False
                     if ne == ez.shape[0]:
                         ez, ef, ep, ev, et, es, ek = _grown(ez, ef, ep, ev, et, es, ek)
                     ez[ne], ef[ne], ep[ne], ev[ne] = z, f + 1, 2, vid
@@ -509,6 +555,7 @@ def zone_events(
                     ne += 1
                 if last:
                     have_prev = False
+                i += 1
     return ez[:ne], ef[:ne], ep[:ne], ev[:ne], et[:ne], es[:ne], ek[:ne]
 
 

@@ -47,6 +47,7 @@ from socialrow.metrics.lane_map import LaneMap
 from socialrow.metrics.map_kernels import (
     OFF_MAP_COST,
     choose_lanes,
+    chosen_lanes,
     lane_candidates,
     segment_grid,
 )
@@ -69,8 +70,8 @@ MAX_HEADING_RAD = np.radians(60.0)
 """Largest heading error of a row on a lane [rad]."""
 TOLERANCE_M = 0.75
 """How far beyond a lane's half width (and beyond its ends) a row still counts as on it [m]."""
-CANDIDATES = 6
-"""Lanes kept per row."""
+CANDIDATES = 4
+"""Lanes kept per row (a stop line where three connectors overlap, and the lane beside)."""
 PATH_HORIZON = 4
 """Lanes driven in a row's path (its own and the next ones)."""
 PATH_WIDTH = 10
@@ -200,7 +201,7 @@ class _Segments:
         )  # fmt: skip
 
 
-def _vehicle_groups(vehicle_id: IntArray) -> tuple[IntArray, IntArray]:
+def vehicle_groups(vehicle_id: IntArray) -> tuple[IntArray, IntArray]:
     """Rows grouped by vehicle (time order kept) and where each vehicle's rows start."""
     order = stable_argsort(vehicle_id)
     vs = vehicle_id[order]
@@ -220,6 +221,7 @@ def match_lanes(
     tolerance_m: float = TOLERANCE_M,
     max_heading_rad: float = MAX_HEADING_RAD,
     horizon: int = PATH_HORIZON,
+    heading_cos_sin: tuple[FloatArray, FloatArray] | None = None,
 ) -> MatchedLanes:
     """Every row on a lane of ``lane_map`` along its vehicle's path (module docstring).
 
@@ -232,6 +234,7 @@ def match_lanes(
         tolerance_m: slack beyond a lane's half width [m].
         max_heading_rad: largest heading error on a lane [rad].
         horizon: lanes per path, >= 1.
+        heading_cos_sin: ``np.cos`` and ``np.sin`` of ``heading_rad`` where at hand.
 
     Returns:
         The :class:`MatchedLanes`.
@@ -244,22 +247,19 @@ def match_lanes(
     n = vid.shape[0]
     nl = lane_map.num_lanes
     segs = _Segments(lane_map, tolerance_m)
+    ch, sh = heading_cos_sin if heading_cos_sin is not None else (np.cos(th), np.sin(th))
     cand_lane, cand_s, cand_lat, cand_cost = lane_candidates(
-        x, y, th, segs.ax, segs.ay, segs.ux, segs.uy, segs.length, segs.s0, segs.lane,
-        segs.half_width, segs.lane_length, segs.cell_start, segs.cell_segments,
+        x, y, np.ascontiguousarray(ch), np.ascontiguousarray(sh), segs.ax, segs.ay,
+        segs.ux, segs.uy, segs.length, segs.s0, segs.lane, segs.half_width, segs.lane_length, segs.cell_start, segs.cell_segments,
         segs.x0, segs.y0, _CELL_M, segs.nx, segs.ny, float(tolerance_m),
         float(max_heading_rad), CANDIDATES,
     )  # fmt: skip
-    order, vstart = _vehicle_groups(vid)
+    order, vstart = vehicle_groups(vid)
     choice = choose_lanes(
         order, vstart, cand_lane, cand_cost, transition_costs(lane_map), OFF_MAP_COST
     )
-    rows = np.arange(n)
-    on = choice < CANDIDATES
-    col = np.minimum(choice, CANDIDATES - 1)
-    lane = np.where(on, cand_lane[rows, col], -1)
-    s = np.where(on, cand_s[rows, col], 0.0)
-    lat = np.where(on, cand_lat[rows, col], 0.0)
+    lane, s, lat = chosen_lanes(choice, cand_lane, cand_s, cand_lat)
+    on = lane >= 0
     index, table, key, changing = _paths(lane_map, lane, t, order, vstart, max(1, int(horizon)))
     prio = np.where(lane >= 0, lane_map.priority[np.maximum(lane, 0)], -1)
     share = float(on.mean()) if n else 1.0

@@ -95,13 +95,21 @@ def _types(tr: Trajectories) -> IntArray:
     return np.zeros(tr.num_rows, np.int64) if codes is None else np.asarray(codes, np.int64)
 
 
-def _match_road_users(tr: Trajectories, lane_map: LaneMap) -> tuple[MatchedLanes, BoolArray]:
+def _match_road_users(
+    tr: Trajectories,
+    lane_map: LaneMap,
+    heading_cos_sin: tuple[FloatArray, FloatArray] | None = None,
+) -> tuple[MatchedLanes, BoolArray]:
     """The map matching of the rows of road users that drive on lanes (pedestrians do not:
     they get no lane, lead nobody and follow nobody), scattered into the recording's rows."""
     codes = _types(tr)
     on_road = codes != PEDESTRIAN
     if on_road.all():
-        return match_lanes(lane_map, tr.vehicle_id, tr.t_s, tr.x_m, tr.y_m, tr.heading_rad), on_road
+        m = match_lanes(
+            lane_map, tr.vehicle_id, tr.t_s, tr.x_m, tr.y_m, tr.heading_rad,
+            heading_cos_sin=heading_cos_sin,
+        )  # fmt: skip
+        return m, on_road
     idx = np.flatnonzero(on_road)
     sub = match_lanes(
         lane_map, tr.vehicle_id[idx], tr.t_s[idx], tr.x_m[idx], tr.y_m[idx], tr.heading_rad[idx]
@@ -185,7 +193,7 @@ def recording_lanes(
         )  # fmt: skip
     if mode == "map":
         assert lane_map is not None
-        m, on_road = _match_road_users(tr, lane_map)
+        m, on_road = _match_road_users(tr, lane_map, heading_cos_sin)
         # the check counts motor vehicles only: cyclists and pedestrians keep off lanes
         moving = (tr.speed_mps >= 1.0) & on_road & np.isin(_types(tr), MOTOR)
         share = float((m.lane[moving] >= 0).mean()) if moving.any() else 1.0

@@ -538,7 +538,7 @@ def _score(
     lane_map = getattr(tr, "lane_map", None)
     has_rules = rl.source == "map" and lane_map is not None and lane_map.has_rules
     events, failures = _judged_events(tr, rl, starts, events, has_rules)
-    pets = _pets(tr, rl, starts)
+    pets = _pets(tr, rl, starts, cos_sin)
     table = _vehicle_table(tr, columns, events, failures, pets)
     return Scores(
         vehicles=table,
@@ -649,7 +649,12 @@ def _judged_events(
     return table, failures
 
 
-def _pets(tr: Trajectories, rl: RecordingLanes, starts: IntArray) -> list[Any]:
+def _pets(
+    tr: Trajectories,
+    rl: RecordingLanes,
+    starts: IntArray,
+    heading_cos_sin: tuple[FloatArray, FloatArray] | None = None,
+) -> list[Any]:
     """PET of every pair whose paths cross: the map's conflict zones, or without a map the
     crossings of the tracks; none on straight roads (data or clustered lanes)."""
     from socialrow.metrics.conflicts import driven_lanes, pet_measurements, track_zones
@@ -666,7 +671,7 @@ def _pets(tr: Trajectories, rl: RecordingLanes, starts: IntArray) -> list[Any]:
     fidx = np.repeat(np.arange(starts.size - 1, dtype=np.int64), np.diff(starts))
     return pet_measurements(
         zones, lanes, tr.vehicle_id, fidx, _frame_times(tr, starts), tr.x_m, tr.y_m,
-        tr.heading_rad, tr.length_m, row_path=row_path,
+        tr.heading_rad, tr.length_m, row_path=row_path, heading_cos_sin=heading_cos_sin,
     )  # fmt: skip
 
 

@@ -364,3 +364,20 @@ def test_frame_group_density_and_along_across_equal_numpy() -> None:
         along, across = kernels.along_across(x, y, c, s)
         assert along.tobytes() == (x * c + y * s).tobytes()
         assert across.tobytes() == (-x * s + y * c).tobytes()
+
+
+def test_nearest_direction_equals_the_numpy_passes() -> None:
+    from socialrow.metrics.kernels import nearest_direction
+
+    rng = np.random.default_rng(3)
+    th = rng.uniform(-10, 10, 50_000)
+    th[:6] = [np.pi, -np.pi, 0.0, np.pi / 2, -np.pi / 2, 1.4]  # ties and wrap-arounds
+    directions = np.array([0.1, 1.7, -3.0, 2.9, 1.4 + np.pi])
+    best = np.full(th.size, np.inf)
+    want = np.zeros(th.size, dtype=np.int64)
+    for k, d in enumerate(directions):
+        dist = np.abs(np.mod(th - d + np.pi, 2 * np.pi) - np.pi)
+        closer = dist < best
+        want[closer] = k
+        best = np.where(closer, dist, best)
+    np.testing.assert_array_equal(nearest_direction(th, directions), want)
