@@ -93,9 +93,9 @@ def generate(rows: int, per_frame: int, seed: int = 0) -> pa.Table:
 def write_junction(folder: Path, rows: int, per_frame: int = 40) -> Path:
     """A busy four-way junction (``tests/metrics/urban_scenes.busy_junction``: 2 lanes per
     direction, about ``per_frame`` vehicles per frame on 16 routes) as a generic Parquet
-    table with its lane map beside it as an Argoverse 2 ``log_map_archive_*.json``, which the reader finds
-    and loads: scoring then matches every row to the map, finds leaders along lanes and
-    successors, PET at the 64 conflict zones."""
+    table with its lane map beside it as an Argoverse 2 ``log_map_archive_*.json``, which
+    the reader finds and loads: scoring then matches every row to the map, finds leaders
+    along lanes and successors, PET at the 64 conflict zones."""
     sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests" / "metrics"))
     from urban_scenes import av2_map_json, busy_junction
 

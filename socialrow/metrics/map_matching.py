@@ -250,7 +250,8 @@ def match_lanes(
     ch, sh = heading_cos_sin if heading_cos_sin is not None else (np.cos(th), np.sin(th))
     cand_lane, cand_s, cand_lat, cand_cost = lane_candidates(
         x, y, np.ascontiguousarray(ch), np.ascontiguousarray(sh), segs.ax, segs.ay,
-        segs.ux, segs.uy, segs.length, segs.s0, segs.lane, segs.half_width, segs.lane_length, segs.cell_start, segs.cell_segments,
+        segs.ux, segs.uy, segs.length, segs.s0, segs.lane, segs.half_width,
+        segs.lane_length, segs.cell_start, segs.cell_segments,
         segs.x0, segs.y0, _CELL_M, segs.nx, segs.ny, float(tolerance_m),
         float(max_heading_rad), CANDIDATES,
     )  # fmt: skip
