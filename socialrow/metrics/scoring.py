@@ -656,23 +656,34 @@ def _pets(
     heading_cos_sin: tuple[FloatArray, FloatArray] | None = None,
 ) -> list[Any]:
     """PET of every pair whose paths cross: the map's conflict zones, or without a map the
-    crossings of the tracks; none on straight roads (data or clustered lanes)."""
+    crossings of the tracks — none where no two travel directions cross (motorways)."""
     from socialrow.metrics.conflicts import driven_lanes, pet_measurements, track_zones
 
     if rl.source == "map" and rl.matched is not None and tr.lane_map is not None:
         zones = tr.lane_map.zones
         table = rl.matched.path_table
         lanes, row_path = driven_lanes(table.lanes, table.max_s_m), rl.matched.path_index
-    elif rl.source == "paths":
+    elif rl.source == "paths" or _directions_cross(rl.frames.directions_rad):
         zones, lanes = track_zones(tr.vehicle_id, tr.x_m, tr.y_m, tr.t_s, tr.width_m, tr.speed_mps)
         row_path = None
-    else:
+    else:  # one direction, or two opposite ones: no paths cross
         return []
     fidx = np.repeat(np.arange(starts.size - 1, dtype=np.int64), np.diff(starts))
     return pet_measurements(
         zones, lanes, tr.vehicle_id, fidx, _frame_times(tr, starts), tr.x_m, tr.y_m,
         tr.heading_rad, tr.length_m, row_path=row_path, heading_cos_sin=heading_cos_sin,
     )  # fmt: skip
+
+
+def _directions_cross(directions_rad: FloatArray) -> bool:
+    """Whether two travel directions of the recording cross (neither parallel nor opposite,
+    :data:`~socialrow.metrics.pet.MIN_CROSSING_ANGLE_RAD`): straight roads that meet at a
+    junction; a motorway's one or two directions never do."""
+    from socialrow.metrics.pet import MIN_CROSSING_ANGLE_RAD
+
+    d = np.asarray(directions_rad, dtype=np.float64)
+    sin = np.abs(np.sin(d[:, None] - d[None, :]))
+    return bool((sin > np.sin(MIN_CROSSING_ANGLE_RAD)).any())
 
 
 def _count_distinct(values: IntArray) -> int:

@@ -325,3 +325,84 @@ def test_one_noisy_heading_is_no_turn() -> None:
     assert is_straight(vid, heading, speed, dt_s=0.1)
     heading[40:60] = 0.9  # 2 s: a turn
     assert not is_straight(vid, heading, speed, dt_s=0.1)
+
+
+# ------------------------------------------------ the same answers in every format
+
+FORMATS = ("generic", "av2", "scenarionet", "ind")
+
+
+def _write_format(fmt: str, folder: Path, lane_map: LaneMap, drives: list[Drive]) -> Path:
+    from urban_scenes import write_av2, write_ind, write_scenarionet
+
+    if fmt == "generic":
+        import json
+
+        import pyarrow.parquet as pq
+        from urban_scenes import av2_map_json
+
+        folder.mkdir(parents=True, exist_ok=True)
+        pq.write_table(recording(lane_map, drives), folder / "drives.parquet")
+        (folder / "log_map_archive_hand.json").write_text(json.dumps(av2_map_json(lane_map)))
+        return folder / "drives.parquet"
+    if fmt == "av2":
+        return write_av2(folder, lane_map, drives)
+    if fmt == "scenarionet":
+        folder.mkdir(parents=True, exist_ok=True)
+        return write_scenarionet(folder / "hand.pkl", lane_map, drives)
+    return write_ind(folder, lane_map, drives)
+
+
+def _label(sc: Scores, vid: int) -> int:
+    """The drive's own id of a scored vehicle (text ids, as Argoverse 2's, are numbered)."""
+    return int(sc.info.id_labels.get(vid, vid))
+
+
+def _rows_by_label(sc: Scores) -> dict[int, dict[str, object]]:
+    return {_label(sc, int(k)): r for k, r in rows(sc).items()}
+
+
+def _sized(drives: list[Drive]) -> list[Drive]:
+    """Argoverse 2 has no sizes (cars are read 5 m x 2 m): every format gets those."""
+    return [dataclasses.replace(d, length=5.0, width=2.0) for d in drives]
+
+
+@pytest.mark.parametrize("fmt", FORMATS)
+def test_every_format_charges_the_car_that_ran_across(fmt: str, tmp_path: Path) -> None:
+    m = intersection_map(1)
+    path = _write_format(fmt, tmp_path / fmt, m, _sized(PRIORITY_SCENE))
+    sc = score_trajectories(path)
+    # inD has no map: nobody turns here, so the lanes are clustered
+    assert sc.info.format == fmt and sc.lane_source == ("clustered" if fmt == "ind" else "map")
+    viol = [e for e in sc.event_table.to_pylist() if e["kind"] == "violation"]
+    pairs = {(_label(sc, e["owner_id"]), _label(sc, e["intruder_id"])) for e in viol}
+    assert pairs == {(1, 2)}
+    v = _rows_by_label(sc)
+    assert v[2]["row_violations"] >= 1 and v[1]["row_violations"] == v[3]["row_violations"] == 0
+
+
+@pytest.mark.parametrize("fmt", FORMATS)
+def test_every_format_crossing_has_no_headway_and_the_hand_computed_pet(
+    fmt: str, tmp_path: Path
+) -> None:
+    m = intersection_map(1)
+    a, b = _sized(_crossing_scene())
+    sc = score_trajectories(_write_format(fmt, tmp_path / fmt, m, [a, b]))
+    v = _rows_by_label(sc)
+    assert v[1]["min_thw_s"] == v[2]["min_thw_s"] == np.inf
+    half = a.width / 2 if fmt == "ind" else LANE_W / 2  # no map in inD: zone of the tracks
+    t_a_out = _time_at(a, 80.0 + 12.0 + LANE_W / 2 + half + a.length / 2)
+    t_b_in = _time_at(b, 80.0 + 12.0 - LANE_W / 2 - half - b.length / 2)
+    assert sc.pet_s == pytest.approx((t_b_in - t_a_out,), abs=1e-6)
+
+
+@pytest.mark.parametrize("fmt", FORMATS)
+def test_every_format_keeps_turns_apart_from_lane_changes(fmt: str, tmp_path: Path) -> None:
+    m = intersection_map(2)
+    drives = _sized([
+        Drive(1, route("W", "N", 0), 50.0, 0.0, 9.0, 8.0),
+        Drive(2, route("W", "S", 1), 50.0, 0.0, 9.0, 8.0),
+        Drive(3, route("S", "N", 0), 50.0, 0.0, 9.0, 8.0),
+    ])  # fmt: skip
+    sc = score_trajectories(_write_format(fmt, tmp_path / fmt, m, drives))
+    assert {k: r["lane_changes"] for k, r in _rows_by_label(sc).items()} == {1: 0, 2: 0, 3: 0}

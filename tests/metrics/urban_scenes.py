@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import itertools
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 import pyarrow as pa
@@ -271,3 +272,138 @@ def busy_junction(rows: int, per_frame: int = 40, seed: int = 0) -> tuple[LaneMa
     order = np.lexsort((np.asarray(table["vehicle_id"]), np.asarray(table["frame"])))
     table = table.take(pa.array(order)).drop_columns(["agent_type"])
     return m, table.slice(0, rows)
+
+
+def write_av2(folder: Path, lane_map: LaneMap, drives: list[Drive]) -> Path:
+    """The drives as an Argoverse 2 scenario (``scenario_hand.parquet``, 10 Hz, no sizes:
+    Argoverse 2 has none) with the map beside it (``log_map_archive_hand.json``)."""
+    import json
+
+    import pyarrow.parquet as pq
+
+    folder.mkdir(parents=True, exist_ok=True)
+    parts = [drive_rows(lane_map, d) for d in drives]
+    c = {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
+    n = c["vehicle_id"].size
+    av2_type = {"car": "vehicle", "bicycle": "cyclist", "pedestrian": "pedestrian"}
+    table = pa.table(
+        {
+            "observed": np.ones(n, dtype=bool),
+            "track_id": [str(v) for v in c["vehicle_id"].tolist()],
+            "object_type": [av2_type[t] for t in c["agent_type"].tolist()],
+            "object_category": np.full(n, 2),
+            "timestep": c["frame"],
+            "position_x": c["x_m"],
+            "position_y": c["y_m"],
+            "heading": c["heading_rad"],
+            "velocity_x": c["speed_mps"] * np.cos(c["heading_rad"]),
+            "velocity_y": c["speed_mps"] * np.sin(c["heading_rad"]),
+            "scenario_id": ["hand"] * n,
+            "start_timestamp": np.zeros(n, dtype=np.int64),
+            "end_timestamp": np.zeros(n, dtype=np.int64),
+            "num_timestamps": np.full(n, int(c["frame"].max()) + 1),
+            "focal_track_id": [str(drives[0].vid)] * n,
+            "city": ["PIT"] * n,
+        }
+    )
+    path = folder / "scenario_hand.parquet"
+    pq.write_table(table, path)
+    (folder / "log_map_archive_hand.json").write_text(json.dumps(av2_map_json(lane_map)))
+    return path
+
+
+def write_scenarionet(path: Path, lane_map: LaneMap, drives: list[Drive]) -> Path:
+    """The drives as a ScenarioNet pickle (tracks on one clock, ``valid`` where a drive has
+    a row) with the map's lanes as ``map_features`` (centre lines, successors, neighbours)."""
+    import pickle
+
+    parts = [drive_rows(lane_map, d) for d in drives]
+    frames = np.unique(np.concatenate([p["frame"] for p in parts]))
+    f0, steps = int(frames.min()), int(frames.max() - frames.min()) + 1
+    kind = {"car": "VEHICLE", "bicycle": "CYCLIST", "pedestrian": "PEDESTRIAN"}
+    tracks: dict[str, object] = {}
+    for d, p in zip(drives, parts, strict=True):
+        k = p["frame"] - f0
+        pos = np.zeros((steps, 3))
+        head, vel = np.zeros(steps), np.zeros((steps, 2))
+        valid = np.zeros(steps, dtype=bool)
+        pos[k, 0], pos[k, 1], head[k] = p["x_m"], p["y_m"], p["heading_rad"]
+        vel[k, 0] = p["speed_mps"] * np.cos(p["heading_rad"])
+        vel[k, 1] = p["speed_mps"] * np.sin(p["heading_rad"])
+        valid[k] = True
+        tracks[str(d.vid)] = {
+            "type": kind[d.agent_type],
+            "state": {
+                "position": pos,
+                "heading": head,
+                "velocity": vel,
+                "length": np.full((steps, 1), d.length),
+                "width": np.full((steps, 1), d.width),
+                "height": np.full((steps, 1), 1.5),
+                "valid": valid,
+            },
+            "metadata": {"object_id": str(d.vid)},
+        }
+    features: dict[str, object] = {}
+    for k, sid in enumerate(lane_map.lane_ids):
+
+        def ids(lanes: tuple[int, ...] | list[int]) -> list[str]:
+            return [lane_map.lane_ids[i] for i in lanes]
+
+        features[sid] = {
+            "type": "LANE_SURFACE_STREET",
+            "polyline": np.column_stack(
+                [lane_map.centerlines[k], np.zeros(len(lane_map.centerlines[k]))]
+            ),
+            "entry_lanes": ids(lane_map.predecessors[k]),
+            "exit_lanes": ids(lane_map.successors[k]),
+            "left_neighbor": [{"feature_id": lane_map.lane_ids[lane_map.left[k]]}]
+            if lane_map.left[k] >= 0
+            else [],
+            "right_neighbor": [{"feature_id": lane_map.lane_ids[lane_map.right[k]]}]
+            if lane_map.right[k] >= 0
+            else [],
+        }
+    scenario = {
+        "id": "hand",
+        "version": "hand-made",
+        "length": steps,
+        "tracks": tracks,
+        "map_features": features,
+        "dynamic_map_states": {},
+        "metadata": {"ts": np.round((frames.min() + np.arange(steps)) * DT, 6), "dataset": "hand"},
+    }
+    path.write_bytes(pickle.dumps(scenario))
+    return path
+
+
+def write_ind(folder: Path, lane_map: LaneMap, drives: list[Drive]) -> Path:
+    """The drives as an inD recording (``00_tracks.csv`` with heading in degrees,
+    ``00_tracksMeta.csv`` with the class, ``00_recordingMeta.csv`` at 10 Hz); inD has no map
+    in these files, so lanes come from the paths."""
+    folder.mkdir(parents=True, exist_ok=True)
+    head = ("recordingId,trackId,frame,trackLifetime,xCenter,yCenter,heading,width,length,"
+            "xVelocity,yVelocity,xAcceleration,yAcceleration,lonVelocity,latVelocity,"
+            "lonAcceleration,latAcceleration")  # fmt: skip
+    lines, meta = (
+        [head],
+        ["recordingId,trackId,initialFrame,finalFrame,numFrames,width,length,class"],
+    )
+    for d in drives:
+        p = drive_rows(lane_map, d)
+        for k in range(p["frame"].size):
+            th = float(p["heading_rad"][k])
+            v = float(p["speed_mps"][k])
+            lines.append(
+                f"0,{d.vid},{int(p['frame'][k])},{k},{float(p['x_m'][k])!r},{float(p['y_m'][k])!r},"
+                f"{float(np.degrees(th) % 360.0)!r},{d.width},{d.length},{float(v * np.cos(th))!r},"
+                f"{float(v * np.sin(th))!r},0,0,{v!r},0,0,0"
+            )
+        meta.append(
+            f"0,{d.vid},{int(p['frame'][0])},{int(p['frame'][-1])},{p['frame'].size},"
+            f"{d.width},{d.length},{d.agent_type}"
+        )
+    (folder / "00_tracks.csv").write_text("\n".join(lines) + "\n")
+    (folder / "00_tracksMeta.csv").write_text("\n".join(meta) + "\n")
+    (folder / "00_recordingMeta.csv").write_text("recordingId,locationId,frameRate\n0,1,10\n")
+    return folder / "00_tracks.csv"
