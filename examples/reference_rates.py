@@ -7,10 +7,11 @@ and headway intrusions per vehicle-km, the share of time at THW < 1 s, the minim
     python examples/reference_rates.py                       # 20 episodes per agent
     python examples/reference_rates.py --episodes 100 --out results/reference
 
-Writes ``reference_rates.md`` (the README's table) and ``reference_rates.json`` under
-``--out``. ``sf-hldm`` was trained on the highway only and runs there only (``socialrow
-evaluate`` refuses it elsewhere). CommonRoad files need ``pip install 'socialrow[commonroad]'``
-and are left out without it.
+Writes ``reference_rates.md`` (the README's table), ``reference_rates.json`` and
+``recordings.md`` (docs/scoring.md's table of the recordings) under ``--out``. ``sf-hldm``
+was trained on the highway only and runs there only (``socialrow evaluate`` refuses it
+elsewhere). CommonRoad files need ``pip install 'socialrow[commonroad]'`` and are left out
+without it.
 """
 
 from __future__ import annotations
@@ -88,6 +89,39 @@ def simulated(scenario: str, episodes: int, out: Path) -> list[dict[str, Any]]:
     return out_rows
 
 
+def recordings_table() -> str:
+    """Every recording's headline figures (docs/scoring.md's table), timed."""
+    import time
+
+    head = (
+        "| recording | format | vehicles (types) | obstacles | frames | lanes | ρ auto (veh/km) "
+        "| ROW violations | yield failures | headway intrusions | median min THW (s) "
+        "| PETs (< 1 s) | lane changes | time (s) |"
+    )
+    lines = [head, "|" + "---|" * 14]
+    extra = [("INTERACTION, vehicles only", "interaction-intersection/vehicle_tracks_000.csv")]
+    for name, rel in [(n, r) for n, r, _ in RECORDINGS] + extra:
+        t0 = time.perf_counter()
+        try:
+            sc = score_trajectories(SHARED / rel)
+        except TrajectoryError as exc:
+            print(f"skipped {rel}: {exc}")
+            continue
+        took = time.perf_counter() - t0
+        s = sc.summary()
+        types = ", ".join(f"{k} {v}" for k, v in (s.get("types") or {}).items() if v)
+        obstacles = ", ".join(f"{k} {v}" for k, v in sc.obstacles.items()) or "–"
+        short = sum(p < 1.0 for p in sc.pet_s)
+        lines.append(
+            f"| {name} | {s['format']} | {s['vehicles']} ({types}) | {obstacles} "
+            f"| {s['frames']:,} | {s['lanes']} {s['lane_source']} | {s['density_veh_km']:.1f} "
+            f"| {s['row_violations']} | {s['yield_failures']} | {s['headway_intrusions']} "
+            f"| {cell(s['median_min_thw_s'], 2)} | {len(sc.pet_s)} ({short}) "
+            f"| {s['lane_changes']} | {took:.2f} |"
+        )
+    return "\n".join(lines) + "\n"
+
+
 def cell(value: Any, digits: int) -> str:
     if value is None or (isinstance(value, float) and not math.isfinite(value)):
         return "–"
@@ -121,6 +155,9 @@ def main(argv: list[str] | None = None) -> int:
     table = markdown(rows)
     (args.out / "reference_rates.md").write_text(table)
     print(table)
+    recordings = recordings_table()
+    (args.out / "recordings.md").write_text(recordings)
+    print(recordings)
     return 0
 
 

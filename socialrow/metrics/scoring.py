@@ -626,19 +626,22 @@ def _judged_events(
 
     owner = np.asarray(events.column("owner_id").to_numpy(), dtype=np.int64)
     intruder = np.asarray(events.column("intruder_id").to_numpy(), dtype=np.int64)
-    start = np.asarray(events.column("start_s").to_numpy(), dtype=np.float64)
-    kind = events.column("kind").to_pylist()
-    both = _event_rows(tr, starts, np.concatenate([owner, intruder]), np.tile(start, 2))
-    ro, ri = both[: owner.size], both[owner.size :]
     codes = _agent_types(tr)
-    names = np.array(ROAD_USER_TYPES, dtype=object)
+    if has_rules or codes.any():  # the event rows are needed (types, headings, lanes)
+        start = np.asarray(events.column("start_s").to_numpy(), dtype=np.float64)
+        both = _event_rows(tr, starts, np.concatenate([owner, intruder]), np.tile(start, 2))
+        ro, ri = both[: owner.size], both[owner.size :]
+        owner_code, intruder_code = codes[ro], codes[ri]
+    else:  # every road user a car, no rules: nothing to look up
+        ro = ri = owner_code = intruder_code = np.zeros(owner.size, dtype=np.int64)
+    names = pa.array(ROAD_USER_TYPES, pa.string())
     verdicts = judge_events(
-        kind, ro, ri, tr.vehicle_id, tr.heading_rad, rl.priority, rl.changing,
-        has_rules=has_rules,
+        events.column("kind").to_pylist() if has_rules else [""] * owner.size, ro, ri,
+        tr.vehicle_id, tr.heading_rad, rl.priority, rl.changing, has_rules=has_rules,
     )  # fmt: skip
     table = (
-        events.append_column("owner_type", pa.array(names[codes[ro]].tolist(), pa.string()))
-        .append_column("intruder_type", pa.array(names[codes[ri]].tolist(), pa.string()))
+        events.append_column("owner_type", names.take(pa.array(owner_code)))
+        .append_column("intruder_type", names.take(pa.array(intruder_code)))
         .append_column("rule", pa.array(list(verdicts.rule), pa.string()))
         .append_column("priority_id", pa.array(verdicts.priority_id, pa.int64()))
         .append_column("yield_failure_id", pa.array(verdicts.yield_failure_id, pa.int64()))

@@ -249,7 +249,8 @@ def test_interaction_sample_lane_changes_only_across_lanelet_boundaries() -> Non
     assert sc.lane_source == "map"
     changes = sc.vehicles.column("lane_changes").to_numpy()
     # 58 "lane changes" with clustered lanes (every turn counted); only real moves between
-    # adjacent lanelets now — the two-lane eastbound exit and the turn pockets
+    # neighbouring lanelets now (17: the two-lane eastbound exit, a turn pocket, the
+    # westbound exit)
     assert 0 < changes.sum() <= 20 and changes.max() == 1
     from socialrow.metrics.map_matching import match_lanes
 
