@@ -407,3 +407,36 @@ def test_every_format_keeps_turns_apart_from_lane_changes(fmt: str, tmp_path: Pa
     ])  # fmt: skip
     sc = score_trajectories(_write_format(fmt, tmp_path / fmt, m, drives))
     assert {k: r["lane_changes"] for k, r in _rows_by_label(sc).items()} == {1: 0, 2: 0, 3: 0}
+
+
+# ----------------------------------- the map's own rules: a lanelet2 right_of_way element
+
+
+@pytest.mark.parametrize(
+    ("b_start_m", "b_speed", "geometric_intruder"),
+    [(15.0, 10.0, 2), (22.0, [(0.0, 10.0), (1.0, 3.0), (8.0, 3.0)], 1)],
+)
+def test_lanelet2_right_of_way_decides_who_failed_to_yield(
+    tmp_path: Path, b_start_m: float, b_speed: float | list[tuple[float, float]],
+    geometric_intruder: int,
+) -> None:  # fmt: skip
+    """A on the east-west road (the element's right_of_way lanelets) and B from the south (its
+    yield lanelets). B runs across in front of A, or creeps into the junction so that A drives
+    into B's right of way: the geometric intruder differs, the verdict does not — B had to
+    yield, by the lane priority the map's element gives."""
+    from test_maps import L, four_way_osm
+
+    from socialrow.metrics.readers.maps import read_map
+
+    osm = four_way_osm(tmp_path / "four_way.osm")
+    m = read_map(str(osm))
+    a = Drive(1, ["100", "140", "110"], 0.5 * L, 0.0, 8.0, 10.0)
+    b = Drive(2, ["120", "142", "130"], b_start_m, 0.0, 8.0, b_speed)
+    sc = score_trajectories(read_trajectories(recording(m, [a, b]), map=str(osm)))
+    assert sc.lane_source == "map" and sc.priority_rules
+    viol = [e for e in sc.event_table.to_pylist() if e["kind"] == "violation"]
+    assert geometric_intruder in {e["intruder_id"] for e in viol}
+    for e in viol:
+        assert (e["rule"], e["priority_id"], e["yield_failure_id"]) == ("lane_priority", 1, 2)
+    v = rows(sc)
+    assert v[2]["yield_failures"] >= 1 and v[1]["yield_failures"] == 0
