@@ -245,7 +245,6 @@ def match_lanes(
     y = np.ascontiguousarray(y_m, dtype=np.float64)
     th = np.ascontiguousarray(heading_rad, dtype=np.float64)
     n = vid.shape[0]
-    nl = lane_map.num_lanes
     segs = _Segments(lane_map, tolerance_m)
     ch, sh = heading_cos_sin if heading_cos_sin is not None else (np.cos(th), np.sin(th))
     cand_lane, cand_s, cand_lat, cand_cost = lane_candidates(
@@ -264,7 +263,6 @@ def match_lanes(
     index, table, key, changing = _paths(lane_map, lane, t, order, vstart, max(1, int(horizon)))
     prio = np.where(lane >= 0, lane_map.priority[np.maximum(lane, 0)], -1)
     share = float(on.mean()) if n else 1.0
-    del nl
     return MatchedLanes(lane, s, lat, index, table, key, changing, prio, share)
 
 

@@ -1042,10 +1042,12 @@ def headway_series(
     units: str = "auto",
     options: ScoreOptions | None = None,
 ) -> pa.Table:
-    """Per-row same-lane leader, gap, THW and TTC of a recording (the per-frame inputs of
-    ``min_thw_s``/``min_ttc_s``), computed for all frames at once with
-    :func:`~socialrow.metrics.headway.lane_leaders`, :func:`~socialrow.metrics.headway.time_headway`
-    and :func:`~socialrow.metrics.headway.time_to_collision`.
+    """Per-row leader, gap, THW and TTC of a recording — the per-frame inputs of
+    ``min_thw_s``/``min_ttc_s``: the leaders scoring uses (same lane, or along the lane map's
+    paths, or the followers' own tracks: :mod:`socialrow.metrics.recording_lanes`), with
+    :func:`~socialrow.metrics.headway.time_headway` and
+    :func:`~socialrow.metrics.headway.time_to_collision`; obstacles (static, parked) and
+    types left out by ``options.types`` have no rows.
 
     Args:
         source: as for :func:`score_trajectories`.
@@ -1055,14 +1057,15 @@ def headway_series(
         options: lane options (``lanes``, ``lane_width_m`` …).
 
     Returns:
-        A table with ``vehicle_id, frame, t_s, lane_id, leader_id`` (-1 for none),
-        ``gap_m`` (bumper to bumper; inf for none), ``thw_s`` and ``ttc_s`` (inf where
-        undefined), in canonical row order.
+        A table with ``vehicle_id, frame, t_s, lane_id`` (the lane scoring reports: the
+        data's, a clustered one, a map lane's index; -1 unknown and for lanes from paths),
+        ``leader_id`` (-1 for none), ``gap_m`` (bumper to bumper along the path; inf for
+        none), ``thw_s`` and ``ttc_s`` (inf where undefined), in canonical row order.
 
     Raises:
         TrajectoryError: on input the readers refuse.
     """
-    from socialrow.metrics.headway import lane_leaders, time_headway, time_to_collision
+    from socialrow.metrics.headway import time_headway, time_to_collision
 
     opts = options or ScoreOptions()
     tr = (
@@ -1070,12 +1073,9 @@ def headway_series(
         if isinstance(source, Trajectories)
         else read_trajectories(source, format, columns=columns, units=units)
     )
-    frames, lane, _src = road_lanes(tr, opts)
-    starts = tr.frame_starts()
-    frame_index = np.repeat(np.arange(starts.size - 1), np.diff(starts))
-    span = int(lane.max()) + 1 if lane.size else 1
-    key = np.where(lane >= 0, frame_index * span + lane, -1)
-    leader, gap = lane_leaders(key, frames.s_m, tr.length_m)
+    tr, _obstacles = _scored_rows(tr, opts)
+    rl = _recording_lanes(tr, opts)  # the scorer's own leaders, whatever the lane source
+    lane, leader, gap = rl.lane, rl.leader, rl.gap_m
     v = tr.speed_mps
     v_lead = np.where(leader >= 0, v[np.maximum(leader, 0)], 0.0)
     return pa.table(

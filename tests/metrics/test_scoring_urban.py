@@ -158,8 +158,6 @@ def test_follower_on_the_route_has_the_hand_computed_gap_across_lanes() -> None:
     lead = Drive(1, route("W", "N"), 85.0, 0.0, 0.5, 10.0)
     follow = Drive(2, route("W", "N"), 70.0, 0.0, 0.5, 10.0)
     sc = scored(recording(m, [lead, follow]), m)
-    hw = read_trajectories(recording(m, [lead, follow]), map="none")
-    del hw
     gap = 15.0 - 4.5
     assert rows(sc)[2]["min_thw_s"] == pytest.approx(gap / 10.0, abs=1e-6)
 
@@ -440,3 +438,21 @@ def test_lanelet2_right_of_way_decides_who_failed_to_yield(
         assert (e["rule"], e["priority_id"], e["yield_failure_id"]) == ("lane_priority", 1, 2)
     v = rows(sc)
     assert v[2]["yield_failures"] >= 1 and v[1]["yield_failures"] == 0
+
+
+def test_headway_series_gives_the_scorers_leaders_at_a_junction() -> None:
+    """The per-row series behind min THW follows the same path leaders as scoring."""
+    from socialrow.metrics.scoring import headway_series
+
+    m = intersection_map(1)
+    lead = Drive(1, route("W", "N"), 85.0, 0.0, 0.5, 10.0)
+    follow = Drive(2, route("W", "N"), 70.0, 0.0, 0.5, 10.0)
+    tr = dataclasses.replace(
+        read_trajectories(recording(m, [lead, follow]), map="none"), lane_map=m
+    )
+    series = headway_series(tr).to_pydict()
+    rows_2 = [k for k, v in enumerate(series["vehicle_id"]) if v == 2]
+    assert {series["leader_id"][k] for k in rows_2} == {1}
+    assert min(series["thw_s"][k] for k in rows_2) == pytest.approx(
+        rows(score_trajectories(tr))[2]["min_thw_s"]
+    )
