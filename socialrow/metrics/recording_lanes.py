@@ -84,10 +84,14 @@ class RecordingLanes:
     paths: PathLanes | None = None
 
 
+def frame_index_of_starts(starts: IntArray) -> IntArray:
+    """``(R,)`` index (0 … F−1) of each row's frame, from ``Trajectories.frame_starts()``."""
+    return np.repeat(np.arange(starts.size - 1, dtype=np.int64), np.diff(starts))
+
+
 def frame_index(tr: Trajectories) -> IntArray:
     """``(R,)`` index (0 … F−1) of each row's frame."""
-    starts = tr.frame_starts()
-    return np.repeat(np.arange(starts.size - 1, dtype=np.int64), np.diff(starts))
+    return frame_index_of_starts(tr.frame_starts())
 
 
 def _types(tr: Trajectories) -> IntArray:

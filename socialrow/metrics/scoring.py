@@ -59,6 +59,7 @@ from socialrow.metrics.readers import (
 )
 from socialrow.metrics.recorder import EpisodeMetrics, EpisodeRecorder
 from socialrow.metrics.recording_lanes import LANE_MODES, RecordingLanes, recording_lanes
+from socialrow.metrics.recording_lanes import frame_index_of_starts as _frame_index
 from socialrow.metrics.road_users import (
     DEFAULT_SCORED,
     ROAD_USER_TYPES,
@@ -408,29 +409,6 @@ def parse_density(text: str | float | None) -> float | str:
     return value
 
 
-def road_lanes(
-    tr: Trajectories,
-    options: ScoreOptions,
-    heading_cos_sin: tuple[FloatArray, FloatArray] | None = None,
-) -> tuple[RoadFrames, IntArray, str]:
-    """The road frame of every row and the lanes scoring reports.
-
-    Args:
-        tr: the recording.
-        options: lane options (``lanes``, ``lane_width_m`` …).
-        heading_cos_sin: ``np.cos`` and ``np.sin`` of ``tr.heading_rad`` if at hand.
-
-    Returns:
-        ``(frames, lane_id, lane_source)``; ``lane_source`` is the data's (``"data"``,
-        ``"lanelets"``), ``"map"``, ``"clustered"`` or ``"paths"`` (lane -1 everywhere).
-
-    Raises:
-        TrajectoryError: a ``lanes`` mode the recording cannot give.
-    """
-    rl = _recording_lanes(tr, options, heading_cos_sin)
-    return rl.frames, rl.lane, rl.source
-
-
 def _recording_lanes(
     tr: Trajectories,
     options: ScoreOptions,
@@ -611,8 +589,7 @@ def _event_rows(tr: Trajectories, starts: IntArray, ids: IntArray, t_s: FloatArr
     # rows are sorted by (frame, id): (frame, id) keys increase with the row
     lo = int(tr.vehicle_id.min())
     span = int(tr.vehicle_id.max()) - lo + 1
-    fidx = np.repeat(np.arange(starts.size - 1, dtype=np.int64), np.diff(starts))
-    keys = fidx * span + (tr.vehicle_id - lo)
+    keys = _frame_index(starts) * span + (tr.vehicle_id - lo)
     out: IntArray = np.searchsorted(keys, f * span + (ids - lo)).astype(np.int64)
     return out
 
@@ -671,9 +648,8 @@ def _pets(
         row_path = None
     else:  # one direction, or two opposite ones: no paths cross
         return []
-    fidx = np.repeat(np.arange(starts.size - 1, dtype=np.int64), np.diff(starts))
     return pet_measurements(
-        zones, lanes, tr.vehicle_id, fidx, _frame_times(tr, starts), tr.x_m, tr.y_m,
+        zones, lanes, tr.vehicle_id, _frame_index(starts), _frame_times(tr, starts), tr.x_m, tr.y_m,
         tr.heading_rad, tr.length_m, row_path=row_path, heading_cos_sin=heading_cos_sin,
     )  # fmt: skip
 
