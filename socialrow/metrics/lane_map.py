@@ -193,42 +193,45 @@ class LaneMap:
         in the same direction for at least :data:`SIDE_BY_SIDE_MIN_M`: points of one lie at
         half the sum of the two widths (± :data:`SIDE_BY_SIDE_SLACK` of the wider) from the
         other's centre line, headings within :data:`SIDE_BY_SIDE_MAX_RAD`."""
-        n = self.num_lanes
-        out = np.zeros((n, n), dtype=bool)
-        succ = self.successor_matrix
+        from socialrow.metrics.map_kernels import beside_lanes
+
         lo = np.array([c.min(axis=0) for c in self.centerlines]) - self.widths_m[:, None] * 1.5
         hi = np.array([c.max(axis=0) for c in self.centerlines]) + self.widths_m[:, None] * 1.5
-        samples = [
-            resample(c, max(2, int(self.lengths_m[k] // 1.0) + 1))
-            for k, c in enumerate(self.centerlines)
-        ]
-        for a in range(n):
-            line = self.centerlines[a]
+        starts, units, lengths = [], [], []
+        samples, directions = [], []
+        for k, line in enumerate(self.centerlines):
             seg = np.diff(line, axis=0)
             seg_len = np.hypot(seg[:, 0], seg[:, 1])
             keep = seg_len > 1e-9
-            seg, seg_len, start = seg[keep], seg_len[keep], line[:-1][keep]
-            u = seg / seg_len[:, None]
-            for b in range(n):
-                if b == a or succ[a, b] or succ[b, a] or out[a, b]:
-                    continue
-                if (lo[a] > hi[b]).any() or (lo[b] > hi[a]).any():
-                    continue
-                pts = samples[b]
-                rel = pts[:, None, :] - start[None, :, :]
-                t = np.clip((rel * u[None]).sum(axis=2), 0.0, seg_len[None, :])
-                d = np.hypot(*(rel - t[..., None] * u[None]).transpose(2, 0, 1))
-                near = d.argmin(axis=1)
-                dist = d[np.arange(pts.shape[0]), near]
-                dir_b = np.gradient(pts, axis=0)
-                dir_b /= np.maximum(np.hypot(dir_b[:, 0], dir_b[:, 1]), 1e-12)[:, None]
-                cos = (dir_b * u[near]).sum(axis=1)
-                want = 0.5 * (self.widths_m[a] + self.widths_m[b])
-                slack = SIDE_BY_SIDE_SLACK * max(self.widths_m[a], self.widths_m[b])
-                ok = (np.abs(dist - want) <= slack) & (cos >= np.cos(SIDE_BY_SIDE_MAX_RAD))
-                if ok.sum() * (self.lengths_m[b] / max(pts.shape[0] - 1, 1)) >= SIDE_BY_SIDE_MIN_M:
-                    out[a, b] = out[b, a] = True
-        return out
+            starts.append(line[:-1][keep])
+            units.append(seg[keep] / seg_len[keep][:, None])
+            lengths.append(seg_len[keep])
+            pts = resample(line, max(2, int(self.lengths_m[k] // 1.0) + 1))
+            dir_b = np.gradient(pts, axis=0)
+            dir_b /= np.maximum(np.hypot(dir_b[:, 0], dir_b[:, 1]), 1e-12)[:, None]
+            samples.append(pts)
+            directions.append(dir_b)
+
+        def csr(parts: list[FloatArray]) -> IntArray:
+            return np.concatenate([[0], np.cumsum([len(p) for p in parts])]).astype(np.int64)
+
+        return beside_lanes(
+            np.ascontiguousarray(np.concatenate(starts)),
+            np.ascontiguousarray(np.concatenate(units)),
+            np.concatenate(lengths),
+            csr(lengths),
+            np.ascontiguousarray(np.concatenate(samples)),
+            np.ascontiguousarray(np.concatenate(directions)),
+            csr(samples),
+            np.ascontiguousarray(self.widths_m, dtype=np.float64),
+            np.ascontiguousarray(self.lengths_m, dtype=np.float64),
+            np.ascontiguousarray(self.successor_matrix),
+            lo,
+            hi,
+            SIDE_BY_SIDE_SLACK,
+            float(np.cos(SIDE_BY_SIDE_MAX_RAD)),
+            SIDE_BY_SIDE_MIN_M,
+        )
 
     def shared_start_m(self, a: int, b: int, tolerance_m: float = 0.5) -> float:
         """How far lane ``b`` runs from its start within ``tolerance_m`` of lane ``a``'s

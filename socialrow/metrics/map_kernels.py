@@ -26,6 +26,77 @@ its heading)."""
 
 
 @njit(cache=True)
+def beside_lanes(
+    seg_a: FloatArray,
+    seg_u: FloatArray,
+    seg_len: FloatArray,
+    seg_start: IntArray,
+    pts: FloatArray,
+    dirs: FloatArray,
+    pts_start: IntArray,
+    widths: FloatArray,
+    lengths: FloatArray,
+    succ: NDArray[np.bool_],
+    lo: FloatArray,
+    hi: FloatArray,
+    slack: float,
+    cos_min: float,
+    min_m: float,
+) -> NDArray[np.bool_]:
+    """Pairs of lanes, neither succeeding the other, that run beside each other
+    (:attr:`~socialrow.metrics.lane_map.LaneMap.side_by_side`, whose NumPy form cost ~0.2 ms
+    a pair: 0.2 s on a 32-lane junction, seconds on a city map).
+
+    Lane ``b``'s sample points (``pts``, unit directions ``dirs``, CSR by ``pts_start``) are
+    each measured to the nearest segment of lane ``a`` (starts ``seg_a``, unit vectors
+    ``seg_u``, lengths ``seg_len``, CSR by ``seg_start``); a point is beside when its
+    distance is half the sum of the widths ± ``slack`` × the wider and its direction within
+    ``acos(cos_min)`` of that segment's; the pair is beside when those points cover
+    ``min_m`` of lane ``b``. ``lo``/``hi``: ``(L, 2)`` bounds of each lane, grown.
+
+    Returns:
+        ``(L, L)`` symmetric.
+    """
+    n = widths.shape[0]
+    out = np.zeros((n, n), dtype=np.bool_)
+    for a in range(n):
+        s0, s1 = seg_start[a], seg_start[a + 1]
+        for b in range(n):
+            if b == a or succ[a, b] or succ[b, a] or out[a, b]:
+                continue
+            if (
+                lo[a, 0] > hi[b, 0]
+                or lo[a, 1] > hi[b, 1]
+                or lo[b, 0] > hi[a, 0]
+                or lo[b, 1] > hi[a, 1]
+            ):
+                continue
+            want = 0.5 * (widths[a] + widths[b])
+            tol = slack * max(widths[a], widths[b])
+            p0, p1 = pts_start[b], pts_start[b + 1]
+            ok = 0
+            for p in range(p0, p1):
+                px, py = pts[p, 0], pts[p, 1]
+                best, near = np.inf, -1
+                for s in range(s0, s1):
+                    rx, ry = px - seg_a[s, 0], py - seg_a[s, 1]
+                    ux, uy = seg_u[s, 0], seg_u[s, 1]
+                    t = min(max(rx * ux + ry * uy, 0.0), seg_len[s])
+                    d = math.hypot(rx - t * ux, ry - t * uy)
+                    if d < best:
+                        best, near = d, s
+                if near < 0:
+                    continue
+                cos = dirs[p, 0] * seg_u[near, 0] + dirs[p, 1] * seg_u[near, 1]
+                if abs(best - want) <= tol and cos >= cos_min:
+                    ok += 1
+            if ok * (lengths[b] / max(p1 - p0 - 1, 1)) >= min_m:
+                out[a, b] = True
+                out[b, a] = True
+    return out
+
+
+@njit(cache=True)
 def segment_grid(
     ax: FloatArray,
     ay: FloatArray,
@@ -135,9 +206,14 @@ def lane_candidates(
             lane = seg_lane[sg]
             dx, dy = px - seg_ax[sg], py - seg_ay[sg]
             lat = -dx * uy + dy * ux
-            if abs(lat) > lane_half_width[lane] + tolerance_m:
+            lim = lane_half_width[lane] + tolerance_m
+            if abs(lat) > lim:
                 continue
             t = dx * ux + dy * uy
+            # farther along than lim before or beyond the segment: its distance exceeds lim
+            # too (the test below would drop it; this one skips the arithmetic)
+            if t < -lim or t - seg_len[sg] > lim:
+                continue
             s_on = seg_s0[sg] + t
             if t < 0.0:
                 over = -t if seg_s0[sg] == 0.0 else 0.0
