@@ -26,12 +26,16 @@ and agents in the order given, with the exposure-based rates of :data:`RATE_COLU
 vehicle-km and vehicle-hour, as ``socialrow score --summary`` gives them for recorded humans)
 go to ``summary.csv``, ``summary.json`` and ``summary.md`` (the Markdown table keeps the
 paper's Table IV/V columns).
+With ``record=N`` the first N episodes of every world and density are also filmed and traced
+(:func:`run_job`, :mod:`socialrow.report.video`, :mod:`socialrow.report.trace`) to
+``videos/`` and ``traces/``; that changes no metric and is not part of the journal.
 """
 
 from __future__ import annotations
 
 import collections
 import concurrent.futures
+import contextlib
 import csv
 import dataclasses
 import hashlib
@@ -42,7 +46,8 @@ import math
 import multiprocessing
 import re
 import socket
-from collections.abc import Callable, Iterable, Sequence
+import tempfile
+from collections.abc import Callable, Collection, Iterable, Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -52,7 +57,7 @@ import numpy as np
 from socialrow.agents.features import check_scenario
 from socialrow.cli_support import density_option
 from socialrow.envs.densities import density_label, parse_density
-from socialrow.journal import Journal, JournalError, atomic_write_text
+from socialrow.journal import Journal, JournalError, atomic_write_bytes, atomic_write_text
 from socialrow.metrics.summary import flatten, reference_rates, summarize
 
 SUMMARY_METRICS: tuple[str, ...] = (
@@ -408,13 +413,76 @@ def agent_fingerprint(agent: object) -> str:
     return digest.hexdigest()[:16]
 
 
-def run_job(job: Job) -> dict[str, Any]:
-    """Run one episode and return its record: one row of metrics per controlled vehicle."""
+VIDEOS_DIR = "videos"
+"""Folder of ``--record``'s videos under ``--out``."""
+TRACES_DIR = "traces"
+"""Folder of ``--record``'s episode traces (:class:`~socialrow.report.trace.EpisodeTrace`)
+under ``--out``."""
+
+
+def media_stem(job: Job) -> str:
+    """The file name (without suffix) of a job's video and trace:
+    ``<world>_<density>_ep<episode>``, every run of characters other than letters, digits,
+    ``.``, ``_`` and ``-`` made one ``-`` (``module:Class`` → ``module-Class``, the schedule
+    ``0:60/20:150`` → ``0-60-20-150``)."""
+    parts = (job.world, density_name(job.density))
+    world, density = (re.sub(r"[^A-Za-z0-9._-]+", "-", part).strip("-.") or "-" for part in parts)
+    return f"{world}_{density}_ep{job.episode}"
+
+
+def recorded_video(out_dir: Path, job: Job) -> Path | None:
+    """The video of ``job`` under ``out_dir`` (``.mp4``, or ``.gif`` where ffmpeg was missing),
+    if there is one."""
+    from socialrow.report.video import GIF_SUFFIX, MP4_SUFFIX
+
+    for suffix in (MP4_SUFFIX, GIF_SUFFIX):
+        path = out_dir / VIDEOS_DIR / f"{media_stem(job)}{suffix}"
+        if path.is_file():
+            return path
+    return None
+
+
+@contextlib.contextmanager
+def one_torch_thread() -> Iterator[None]:
+    """Run the agents' networks on one torch thread, then restore the thread count.
+
+    Their forward passes are tiny (an LSTM(64) over a few observations): with torch's default
+    of one thread per core, two worker processes on two cores spent 87 ms in each
+    ``torch.lstm`` call (threads spinning against each other) against 0.9 ms on one thread:
+    an SF-HLDM episode took 6.1 s of CPU instead of 0.66 s. One thread everywhere also keeps
+    the numbers the same on machines with any number of cores.
+    """
+    import torch
+
+    before = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        yield
+    finally:
+        torch.set_num_threads(before)
+
+
+def run_job(job: Job, record: bool = False) -> dict[str, Any]:
+    """Run one episode and return its record: one row of metrics per controlled vehicle.
+
+    Args:
+        job: the episode.
+        record: also film it (:class:`~socialrow.report.video.EpisodeVideo`) and trace it
+            (:class:`~socialrow.report.trace.TraceRecorder`); the record then carries
+            ``"video"`` (``{"suffix": ".mp4" or ".gif", "data": bytes}``) and ``"trace"``
+            (the ``.npz`` bytes), for the caller to write where it keeps its outputs (a Ray
+            worker may run on another machine). The rows do not depend on it.
+    """
     from socialrow.agents import load
     from socialrow.envs import parallel_env
 
     n_agents = sum(s.count for s in job.specs)
-    env = parallel_env(density=env_density(job.density), n_agents=n_agents, **dict(job.env_options))
+    env = parallel_env(
+        density=env_density(job.density),
+        n_agents=n_agents,
+        render_mode="rgb_array" if record else None,
+        **dict(job.env_options),
+    )
     owners: list[AgentSpec] = [spec for spec in job.specs for _ in range(spec.count)]
     agents = {}
     for k, (name, spec) in enumerate(zip(env.possible_agents, owners, strict=True)):
@@ -422,9 +490,17 @@ def run_job(job: Job) -> dict[str, Any]:
         agent.reset(seed=int(np.random.SeedSequence([job.seed, k]).generate_state(1)[0]))
         agents[name] = agent
     observations, infos = env.reset(seed=job.seed)
-    while env.agents:
-        actions = {a: agents[a].act(observations[a], infos[a]) for a in env.agents}
-        observations, _, _, _, infos = env.step(actions)
+    with (
+        one_torch_thread(),
+        _Recording(env, job, owners) if record else contextlib.nullcontext() as film,
+    ):
+        if film is not None:
+            film.observe(env, infos)
+        while env.agents:
+            actions = {a: agents[a].act(observations[a], infos[a]) for a in env.agents}
+            observations, _, _, _, infos = env.step(actions)
+            if film is not None:
+                film.observe(env, infos)
     rows = []
     for name, spec in zip(env.possible_agents, owners, strict=True):
         metrics = env.episode_metrics[name].as_dict()
@@ -445,7 +521,69 @@ def run_job(job: Job) -> dict[str, Any]:
             }
         )
     env.close()
-    return {"key": job.key, "rows": rows}
+    result: dict[str, Any] = {"key": job.key, "rows": rows}
+    if film is not None:
+        result.update(film.media)
+    return result
+
+
+class _Recording:
+    """The video and trace of one episode of :func:`run_job`, written in a temporary folder;
+    on leaving the ``with`` block without an error :attr:`media` holds their bytes."""
+
+    def __init__(self, env: Any, job: Job, owners: Sequence[AgentSpec]) -> None:
+        from socialrow.report.trace import TraceRecorder
+        from socialrow.report.video import EpisodeVideo
+
+        self._dir = tempfile.TemporaryDirectory(prefix="socialrow-record-")
+        labels = {name: spec.label for name, spec in zip(env.possible_agents, owners, strict=True)}
+        stem = Path(self._dir.name) / media_stem(job)
+        self.video = EpisodeVideo(env, stem, labels)
+        meta = {
+            "world": job.world,
+            "density": density_name(job.density),
+            "episode": job.episode,
+            "seed": job.seed,
+            "agents": labels,
+            "env": dict(job.env_options),
+        }
+        self.trace = TraceRecorder(env, meta=meta)
+        self._trace_path = stem.with_suffix(".npz")
+        self.media: dict[str, Any] = {}
+
+    def observe(self, env: Any, infos: dict[str, dict[str, Any]]) -> None:
+        self.video.observe(env, infos)
+        self.trace.observe(env, infos)
+
+    def __enter__(self) -> _Recording:
+        return self
+
+    def __exit__(self, exc_type: Any, exc: Any, tb: Any) -> None:
+        try:
+            if exc_type is None:
+                video = self.video.close()
+                self.trace.trace().save(self._trace_path)
+                self.media = {
+                    "video": {"suffix": video.suffix, "data": video.read_bytes()},
+                    "trace": self._trace_path.read_bytes(),
+                }
+            else:
+                self.video.abort()
+        finally:
+            self._dir.cleanup()
+
+
+def save_media(out_dir: Path, job: Job, result: dict[str, Any]) -> None:
+    """Write the video and trace that :func:`run_job` filmed (popped from ``result``) to
+    ``out_dir/videos/<stem>.mp4`` (or ``.gif``) and ``out_dir/traces/<stem>.npz``
+    (:func:`media_stem`), each all at once (temporary file, fsync, rename)."""
+    video = result.pop("video", None)
+    trace = result.pop("trace", None)
+    stem = media_stem(job)
+    if video is not None:
+        atomic_write_bytes(out_dir / VIDEOS_DIR / f"{stem}{video['suffix']}", video["data"])
+    if trace is not None:
+        atomic_write_bytes(out_dir / TRACES_DIR / f"{stem}.npz", trace)
 
 
 def _json_number(value: Any) -> Any:
@@ -508,6 +646,7 @@ def evaluate(
     progress: Callable[[int, int], None] | None = None,
     backend: str = "local",
     address: str | None = None,
+    record: int = 0,
 ) -> list[dict[str, Any]]:
     """Run (or resume) an evaluation and return every per-vehicle row, in job order.
 
@@ -521,6 +660,14 @@ def evaluate(
             see :func:`run_on_ray`); the results do not depend on it.
         address: the Ray cluster to connect to (``auto``, ``ray://host:port``); None starts a
             local Ray with ``workers`` CPUs. Only with ``backend="ray"``.
+        record: film the first ``record`` episodes of every world and density: a video
+            ``out_dir/videos/<world>_<density>_ep<episode>.mp4`` (``.gif`` without
+            ``imageio-ffmpeg``; :mod:`socialrow.report.video`) and a trace
+            ``out_dir/traces/<same>.npz`` (:mod:`socialrow.report.trace`), each written
+            before the episode's journal line. Needs ``out_dir``. Recording changes no
+            metric and is not part of the journal: a resume with another ``record`` is not
+            refused, and it films no finished episode (one journalled without a video stays
+            without) and no episode whose video exists already.
 
     Raises:
         EvaluationError: bad input, a journal of another run, or ``backend="ray"`` without Ray.
@@ -533,6 +680,10 @@ def evaluate(
         raise EvaluationError("--address needs --backend ray")
     if address is not None:
         check_ray_address(address)
+    if record < 0:
+        raise EvaluationError(f"--record must be at least 0, got {record}")
+    if record > 0 and out_dir is None:
+        raise EvaluationError(f"--record {record}: needs --out (where the videos go)")
     ray = import_ray() if backend == "ray" else None
     jobs = plan.jobs()
     from socialrow.agents import load
@@ -566,14 +717,21 @@ def evaluate(
         if job.key in finished:
             _check_drivers(book, job, finished[job.key].get("agents"), drivers[job.key])
     todo = [job for job in jobs if job.key not in finished]
+    filmed = frozenset(
+        job.key
+        for job in todo
+        if job.episode < record and out_dir is not None and recorded_video(out_dir, job) is None
+    )
     if progress is not None:
         progress(len(jobs) - len(todo), len(jobs))
     wanted = {job.key for job in jobs}
 
-    def record(result: dict[str, Any]) -> None:
+    def keep(result: dict[str, Any]) -> None:
         key = result.pop("key")
         if key in finished:  # a retried task's second result: the first one counts
             return
+        if out_dir is not None:  # before the journal line: a journalled episode has its video
+            save_media(out_dir, by_key[key], result)
         result = {**result, "agents": drivers[key], "seed": by_key[key].seed}
         if book is not None:
             book.append(key, result)
@@ -582,19 +740,24 @@ def evaluate(
             progress(len(finished.keys() & wanted), len(jobs))
 
     if ray is not None:
-        run_on_ray(ray, todo, record, workers=workers, address=address)
+        run_on_ray(ray, todo, keep, workers=workers, address=address, filmed=filmed)
     elif workers == 1 or len(todo) <= 1:
         for job in todo:
-            record(run_job(job))
+            keep(run_job(job, job.key in filmed))
     else:
-        run_local(todo, record, workers)
+        run_local(todo, keep, workers, filmed=filmed)
     rows = [row for job in jobs for row in finished[job.key]["rows"]]
     if out_dir is not None:
         write_summaries(rows, out_dir, plan)
     return rows
 
 
-def run_local(todo: Sequence[Job], record: Callable[[dict[str, Any]], None], workers: int) -> None:
+def run_local(
+    todo: Sequence[Job],
+    record: Callable[[dict[str, Any]], None],
+    workers: int,
+    filmed: Collection[str] = frozenset(),
+) -> None:
     """Run ``todo`` on ``workers`` local workers: this process and ``workers − 1`` others.
 
     The others are forked from this process where the platform forks (Linux), so they start
@@ -603,7 +766,8 @@ def run_local(todo: Sequence[Job], record: Callable[[dict[str, Any]], None], wor
     (in that thread) works on jobs too, so a spawned pool's start-up is not idle time either.
     Every worker holds one job at a time, handed out as each finishes, so none sits on a
     backlog at the end. ``record`` is called in this thread as results come, in completion
-    order (the results do not depend on it: every job seeds all it uses).
+    order (the results do not depend on it: every job seeds all it uses). The jobs whose key
+    is in ``filmed`` are run with ``record=True`` (:func:`run_job`).
     """
     pending = collections.deque(todo)
     method = "fork" if "fork" in multiprocessing.get_all_start_methods() else "spawn"
@@ -619,7 +783,8 @@ def run_local(todo: Sequence[Job], record: Callable[[dict[str, Any]], None], wor
             for _ in range(slots - busy):
                 if not pending:
                     return
-                owners[executor.submit(run_job, pending.popleft())] = executor
+                job = pending.popleft()
+                owners[executor.submit(run_job, job, job.key in filmed)] = executor
 
         feed(pool, workers - 1)  # first: the pool's processes fork before the thread starts
         feed(here, 1)
@@ -727,6 +892,7 @@ def run_on_ray(
     record: Callable[[dict[str, Any]], None],
     workers: int = 1,
     address: str | None = None,
+    filmed: Collection[str] = frozenset(),
 ) -> None:
     """Run every job as a Ray task of :func:`run_job` and ``record`` each result as it arrives.
 
@@ -745,6 +911,8 @@ def run_on_ray(
             ``address`` is None.
         address: the cluster to connect to (``auto``, ``ray://host:port``) when Ray is not
             connected yet. A Ray that this process already connected is used as it is.
+        filmed: keys of the jobs to run with ``record=True``: their video and trace come back
+            in the result (bytes), so ``record`` writes them here whichever node ran the task.
     """
     if not jobs:
         return
@@ -761,7 +929,7 @@ def run_on_ray(
         try:
             while True:
                 for job in itertools.islice(waiting, RAY_IN_FLIGHT - len(pending)):
-                    pending[task.remote(job)] = job.key
+                    pending[task.remote(job, job.key in filmed)] = job.key
                 if not pending:
                     break
                 done, rest = ray.wait(list(pending), num_returns=1)  # block for one

@@ -106,11 +106,18 @@ def atomic_write_text(path: Path, text: str) -> None:
 
     The text goes to a temporary file beside ``path``, is fsynced, then renamed over it.
     """
+    atomic_write_bytes(path, text.encode("utf-8"), make_parents=False)
+
+
+def atomic_write_bytes(path: Path, data: bytes, *, make_parents: bool = True) -> None:
+    """:func:`atomic_write_text` for bytes (videos, traces); the folder is made if need be."""
     path = Path(path)
+    if make_parents:
+        path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
     try:
-        with os.fdopen(fd, "w", encoding="utf-8", newline="") as fh:
-            fh.write(text)
+        with os.fdopen(fd, "wb") as fh:
+            fh.write(data)
             fh.flush()
             os.fsync(fh.fileno())
         os.replace(tmp, path)
