@@ -172,6 +172,14 @@ def evaluate(
             "host:port); without it a local Ray with --workers CPUs is started."
         ),
     ] = None,
+    record: Annotated[
+        int,
+        typer.Option(
+            help="Film the first N episodes of every world and density: --out/videos/*.mp4 "
+            "(GIF without imageio-ffmpeg) with A_ROW boxes, violator/victim outlines and a "
+            "HUD, and --out/traces/*.npz. Needs --out; changes no metric."
+        ),
+    ] = 0,
 ) -> None:
     """Evaluate agents on ROW compliance, safety, efficiency and comfort (Table IV/V)."""
     from socialrow.agents import AgentLoadError, load
@@ -198,6 +206,9 @@ def evaluate(
         except EvaluationError as exc:
             raise fail(str(exc)) from None
     check_int("--episodes", episodes, 1, MAX_EPISODES)
+    check_int("--record", record, 0, MAX_EPISODES)
+    if record > 0 and out is None:
+        raise bad("--record", record, "needs --out (where the videos go)")
     check_seed("--seed", seed)
     check_int("--workers", workers, 1, THREADS_MAX)
     check_float("--duration", duration, MAX_DURATION_S)
@@ -257,6 +268,7 @@ def evaluate(
                 progress=report,
                 backend=backend,
                 address=address,
+                record=record,
             )
     except (AgentLoadError, EvaluationError) as exc:
         raise fail(str(exc)) from None
@@ -264,6 +276,8 @@ def evaluate(
     _print_summary(summary)
     if out is not None:
         console.print(f"wrote {out}/episodes.jsonl, summary.csv, summary.json, summary.md")
+        if record > 0:
+            console.print(f"videos in {out}/videos, traces in {out}/traces")
 
 
 SHORT_TITLES = {
@@ -584,6 +598,87 @@ def agents_command() -> None:
             "ok" if error is None else f"[red]{error}[/]",
         )
     console.print(table)
+
+
+@app.command()
+def reproduce(
+    out: Annotated[
+        Path, typer.Option(help="Output directory: report.html, results.md, tables/, figures/.")
+    ] = Path("results"),
+    quick: Annotated[
+        bool,
+        typer.Option(
+            "--quick",
+            help="Small budgets (minutes, CI): 2 episodes of 10 s a cell, a 300 s "
+            "intention dataset, one seed; the numbers mean nothing.",
+        ),
+    ] = False,
+    episodes: Annotated[
+        int | None,
+        typer.Option(help="Episodes per model and density (default 100; 2 with --quick)."),
+    ] = None,
+    workers: Annotated[
+        int, typer.Option(help="Worker processes of the evaluations (results do not change).")
+    ] = 1,
+    scenario: Annotated[
+        str,
+        typer.Option(
+            help="Road. The learned models drive the highway only; elsewhere idm and "
+            "aggressive are evaluated."
+        ),
+    ] = "highway",
+    seed: Annotated[int, typer.Option(help="Evaluation and dataset seed.")] = 0,
+    train: Annotated[
+        bool,
+        typer.Option(
+            "--train",
+            help="Retrain every learned model first (the shipped checkpoints' "
+            "budgets, hours; --quick: seconds) and evaluate those weights.",
+        ),
+    ] = False,
+    intention_data: Annotated[
+        Path | None,
+        typer.Option(help="An intention dataset (socialrow intention dataset) for Table III."),
+    ] = None,
+    record: Annotated[
+        int, typer.Option(help="Episodes filmed per model and density (0: no videos).")
+    ] = 1,
+) -> None:
+    """The paper reproduced: Tables III–VI, plots, episode videos and report.html (resumable)."""
+    from socialrow.report.reproduce import ReproduceConfig, ReproduceError
+    from socialrow.report.reproduce import reproduce as run
+
+    if episodes is not None:
+        check_int("--episodes", episodes, 1, MAX_EPISODES)
+    check_int("--workers", workers, 1, THREADS_MAX)
+    check_scenario("--scenario", scenario)
+    check_seed("--seed", seed)
+    check_int("--record", record, 0, MAX_EPISODES)
+    if train and scenario != "highway":
+        raise bad(
+            "--scenario",
+            scenario,
+            "--train trains on the highway only (the learned models "
+            "collect on the vectorized engine, which runs the highway)",
+        )
+    if intention_data is not None:
+        check_input("--intention-data", intention_data, suffixes=(".parquet",))
+    check_output("--out", out, kind="dir")
+    cfg = ReproduceConfig(
+        out=out,
+        quick=quick,
+        episodes=episodes,
+        workers=workers,
+        scenario=scenario,
+        seed=seed,
+        train=train,
+        intention_data=intention_data,
+        record=record,
+    )
+    try:
+        run(cfg)
+    except ReproduceError as exc:
+        raise fail(str(exc)) from None
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -80,6 +80,12 @@ EVALUATE_CASES = [
     *_cases(EVALUATE, "--address", ["auto", "ray://host:10001"]),  # without --backend ray
     *_cases([*EVALUATE, "--backend", "ray"], "--address", ["", "nowhere", "ray://host:0"]),
     *_flag_cases(EVALUATE, "--each"),
+    *_cases(EVALUATE, "--record", [*SIZES, "2.5"]),
+    pytest.param(
+        ["evaluate", "--episodes", "1", "--duration", "3", "--record", "1"],
+        "--record",
+        id="evaluate --record 1 without --out",
+    ),
 ]
 
 SCORE = ["score", "@recording", "--out", "@scores_csv"]

@@ -151,4 +151,4 @@ class VectorizedHighwayEnv(HighwayParallelEnv):
         on_road_slots = np.nonzero(s.alive[0])[0].tolist()
         corners = last["boxes"].corners[[row_of_slot[k] for k in on_road_slots]]
         agent_rows = {r for r, k in enumerate(on_road_slots) if k in live}
-        return self._viewer.render(road, centre, corners, agent_rows)
+        return self._viewer.render(road, centre, corners, agent_rows, events=last["violations"])
