@@ -571,6 +571,11 @@ def _bodies(trace: Trace) -> NDArray[np.float64]:
     return np.stack([centre + a * half_l * ahead + b * half_w * side for a, b in signs], axis=1)
 
 
+STRETCH_BELOW_RATIO = 1.0 / 8.0
+"""Scenes whose extent across is below this share of their extent along (a straight road)
+get a stretched y axis in :func:`figure_birds_eye`, said in its label; others equal scale."""
+
+
 def figure_birds_eye(trace: Trace, box_every_s: float = 2.0) -> Figure:
     """One episode from above: every vehicle's path (NPCs thin and grey, agents bold in their
     model's colour); every vehicle's A_ROW box as a translucent polygon, and its body filled,
@@ -629,6 +634,10 @@ def figure_birds_eye(trace: Trace, box_every_s: float = 2.0) -> Figure:
     span = np.ptp(xy[finite], axis=0) if finite.any() else np.ones(2)
     ratio = float(max(span[1], 1.0) / max(span[0], 1.0))
     width, height = (11.0, min(max(11.0 * ratio, 1.8), 10.0))
+    # a long straight road (a highway: 800 m by 16 m) at equal scale is a line: stretch y
+    stretched = ratio < STRETCH_BELOW_RATIO
+    if stretched:
+        height = 3.4
     if ratio > 1.0:
         width, height = (min(max(10.0 / ratio, 4.5), 11.0), 10.0)
     fig = Figure(figsize=(width, height + 1.6), layout="constrained")
@@ -729,11 +738,18 @@ def figure_birds_eye(trace: Trace, box_every_s: float = 2.0) -> Figure:
         )
         note.set_gid(EVENT_LABEL_GID)
 
-    ax.set_aspect("equal", adjustable="datalim")
-    ax.autoscale_view()
-    ax.invert_yaxis()  # highway-env's world frame is y-down
     ax.set_xlabel("x (m)")
-    ax.set_ylabel("y (m, y-down)")
+    if stretched:
+        lo, hi = np.min(xy[finite, 1]) - 4.0, np.max(xy[finite, 1]) + 4.0
+        ax.set_ylim(hi, lo)  # highway-env's world frame is y-down
+        x_lo, x_hi = ax.get_xlim()
+        stretch = (height / (hi - lo)) / (width / (x_hi - x_lo))
+        ax.set_ylabel(f"y (m, y-down; ×{stretch:.0f})")
+    else:
+        ax.set_aspect("equal", adjustable="datalim")
+        ax.autoscale_view()
+        ax.invert_yaxis()  # highway-env's world frame is y-down
+        ax.set_ylabel("y (m, y-down)")
     ax.grid(alpha=0.25)
     title = [str(meta.get("scenario", "episode"))]
     for key in ("density", "seed", "episode"):
