@@ -128,6 +128,7 @@ def pet_measurements(
     row_path: IntArray | None = None,
     heading_cos_sin: tuple[FloatArray, FloatArray] | None = None,
     horizon_s: float = PET_HORIZON_S,
+    vehicle_rows: tuple[IntArray, IntArray] | None = None,
 ) -> list[PetMeasurement]:
     """The PETs a :class:`~socialrow.metrics.pet.PetTracker` fed every frame would measure
     (module docstring), in its order.
@@ -143,6 +144,8 @@ def pet_measurements(
         row_path: ``(R,)`` row of ``row_lanes`` of each row (-1: none), ``None`` when
             ``row_lanes`` has one row per row.
         heading_cos_sin: ``np.cos`` and ``np.sin`` of ``heading_rad`` where at hand.
+        vehicle_rows: :func:`~socialrow.metrics.map_matching.vehicle_groups` of
+            ``vehicle_id`` where at hand.
         vehicle_id: ``(R,)`` ids, rows sorted by frame then id.
         frame_index: ``(R,)`` frame (0 … F−1) of each row.
         frame_t_s: ``(F,)`` time of each frame [s].
@@ -169,7 +172,11 @@ def pet_measurements(
     lz_start = np.searchsorted(zl[by_lane], np.arange(n_lanes + 1)).astype(np.int64)
     radius = np.hypot(*(zones.corners - zones.point[:, None, :]).transpose(2, 0, 1)).max(axis=1)
     reach = radius + ZONE_MARGIN_M
-    order, vstart = vehicle_groups(np.asarray(vehicle_id, dtype=np.int64))
+    order, vstart = (
+        vehicle_rows
+        if vehicle_rows is not None
+        else vehicle_groups(np.asarray(vehicle_id, dtype=np.int64))
+    )
     cos_sin = heading_cos_sin or (np.cos(heading_rad), np.sin(heading_rad))
     ez, ef, ep, ev, et, es, ek = zone_events(
         order, vstart, np.asarray(vehicle_id, np.int64), np.asarray(frame_index, np.int64),

@@ -106,6 +106,9 @@ class MatchedLanes:
     changing: BoolArray
     priority: IntArray
     on_map_share: float
+    vehicle_rows: tuple[IntArray, IntArray] | None = None
+    """The rows grouped by vehicle (:func:`vehicle_groups`), for later passes over the same
+    rows; None where the matching covered a subset of them."""
 
     @property
     def path_lanes(self) -> IntArray:
@@ -263,7 +266,7 @@ def match_lanes(
     index, table, key, changing = _paths(lane_map, lane, t, order, vstart, max(1, int(horizon)))
     prio = np.where(lane >= 0, lane_map.priority[np.maximum(lane, 0)], -1)
     share = float(on.mean()) if n else 1.0
-    return MatchedLanes(lane, s, lat, index, table, key, changing, prio, share)
+    return MatchedLanes(lane, s, lat, index, table, key, changing, prio, share, (order, vstart))
 
 
 @njit(cache=True)

@@ -643,14 +643,16 @@ def _pets(
         zones = tr.lane_map.zones
         table = rl.matched.path_table
         lanes, row_path = driven_lanes(table.lanes, table.max_s_m), rl.matched.path_index
+        groups = rl.matched.vehicle_rows
     elif rl.source == "paths" or _directions_cross(rl.frames.directions_rad):
         zones, lanes = track_zones(tr.vehicle_id, tr.x_m, tr.y_m, tr.t_s, tr.width_m, tr.speed_mps)
-        row_path = None
+        row_path, groups = None, None
     else:  # one direction, or two opposite ones: no paths cross
         return []
     return pet_measurements(
         zones, lanes, tr.vehicle_id, _frame_index(starts), _frame_times(tr, starts), tr.x_m, tr.y_m,
         tr.heading_rad, tr.length_m, row_path=row_path, heading_cos_sin=heading_cos_sin,
+        vehicle_rows=groups,
     )  # fmt: skip
 
 
