@@ -13,6 +13,7 @@ each frame (``tests/metrics/test_map_matching.py`` compares them).
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 from numba import njit
@@ -20,6 +21,11 @@ from numpy.typing import NDArray
 
 from socialrow.metrics.geometry import FloatArray, IntArray
 
+ZONE_EVENTS_MIN_ROOM = 1024
+"""Events :func:`zone_events` makes room for at first, at the least (it doubles the room when a
+vehicle does not fit)."""
+ZONE_EVENTS_ROOM_PER_ROW = 1 / 16
+"""... and per row of the recording (a million junction rows give ~40,000 events)."""
 OFF_MAP_COST = 3.0
 """Per-row cost of matching a row to no lane (it lies on none, or every lane disagrees with
 its heading)."""
@@ -431,30 +437,6 @@ def frame_path_leaders(
     return leader, gap
 
 
-@njit(cache=True)
-def _grown(
-    ez: IntArray,
-    ef: IntArray,
-    ep: IntArray,
-    ev: IntArray,
-    et: FloatArray,
-    es: IntArray,
-    ek: NDArray[np.bool_],
-) -> tuple[IntArray, IntArray, IntArray, IntArray, FloatArray, IntArray, NDArray[np.bool_]]:
-    """The event columns of :func:`zone_events` with twice the room."""
-    n = ez.shape[0]
-    return (
-        np.concatenate((ez, np.empty(n, np.int64))),
-        np.concatenate((ef, np.empty(n, np.int64))),
-        np.concatenate((ep, np.empty(n, np.int64))),
-        np.concatenate((ev, np.empty(n, np.int64))),
-        np.concatenate((et, np.empty(n))),
-        np.concatenate((es, np.empty(n, np.int64))),
-        np.concatenate((ek, np.empty(n, np.bool_))),
-    )
-
-
-@njit(cache=True)
 def zone_events(
     order: IntArray,
     vstart: IntArray,
@@ -494,14 +476,73 @@ def zone_events(
         ``(zone, frame, phase, vehicle, time, side, stays)`` per event; phase 0 exit,
         1 entry, 2 gone; ``stays``: after an entry, its rear has not left yet.
     """
-    cap = 64
-    ez = np.empty(cap, dtype=np.int64)
-    ef = np.empty(cap, dtype=np.int64)
-    ep = np.empty(cap, dtype=np.int64)
-    ev = np.empty(cap, dtype=np.int64)
-    et = np.empty(cap)
-    es = np.empty(cap, dtype=np.int64)
-    ek = np.empty(cap, dtype=np.bool_)
+    # Events go into preallocated columns; a kernel that outgrows them stops before the
+    # vehicle that did not fit and is resumed there with larger ones. (Growing the columns
+    # inside the loop, as this kernel first did, made numba count references on every row
+    # visited: 0.23 s against 0.03 s on a million junction rows.)
+    cap = max(ZONE_EVENTS_MIN_ROOM, int(x.shape[0] * ZONE_EVENTS_ROOM_PER_ROW))
+    parts: list[tuple[NDArray[Any], ...]] = []
+    v = 0
+    n_vehicles = vstart.shape[0] - 1
+    while True:
+        cols = (
+            np.empty(cap, np.int64),
+            np.empty(cap, np.int64),
+            np.empty(cap, np.int64),
+            np.empty(cap, np.int64),
+            np.empty(cap),
+            np.empty(cap, np.int64),
+            np.empty(cap, np.bool_),
+        )
+        ne, v = _zone_events_into(
+            v, *cols, order, vstart, vehicle_id, fidx, frame_t, x, y, cos_h, sin_h, length,
+            row_path, path_lanes, lz_start, lz_zone, zone_lanes, corners, centre, reach,
+        )  # fmt: skip
+        parts.append(tuple(c[:ne] for c in cols))
+        if v >= n_vehicles:
+            break
+        cap *= 2
+    if len(parts) == 1:
+        return parts[0]  # type: ignore[return-value]
+    return tuple(np.concatenate(c) for c in zip(*parts, strict=True))  # type: ignore[return-value]
+
+
+@njit(cache=True)
+def _zone_events_into(
+    v0: int,
+    ez: IntArray,
+    ef: IntArray,
+    ep: IntArray,
+    ev: IntArray,
+    et: FloatArray,
+    es: IntArray,
+    ek: NDArray[np.bool_],
+    order: IntArray,
+    vstart: IntArray,
+    vehicle_id: IntArray,
+    fidx: IntArray,
+    frame_t: FloatArray,
+    x: FloatArray,
+    y: FloatArray,
+    cos_h: FloatArray,
+    sin_h: FloatArray,
+    length: FloatArray,
+    row_path: IntArray,
+    path_lanes: IntArray,
+    lz_start: IntArray,
+    lz_zone: IntArray,
+    zone_lanes: IntArray,
+    corners: FloatArray,
+    centre: FloatArray,
+    reach: FloatArray,
+) -> tuple[int, int]:
+    """:func:`zone_events` of the vehicles from ``v0`` on, into the columns ``ez … ek``.
+
+    Returns:
+        ``(events written, first vehicle not done)``: the vehicles before it are complete;
+        when the columns ran out of room, the events of that vehicle are not counted.
+    """
+    cap = ez.shape[0]
     ne = 0
     nz = zone_lanes.shape[0]
     stamp = np.full(nz, -1, dtype=np.int64)
@@ -511,7 +552,8 @@ def zone_events(
     z_first = np.zeros(nz, dtype=np.int64)
     z_last = np.zeros(nz, dtype=np.int64)
     cur = np.empty(2 * nz * h + 1, dtype=np.int64)
-    for v in range(vstart.shape[0] - 1):
+    for v in range(v0, vstart.shape[0] - 1):
+        ne_v = ne
         a, b = vstart[v], vstart[v + 1]
         nzv = 0
         prev_p = -2
@@ -605,8 +647,8 @@ def zone_events(
                             crossed = g0 > 0.0 and g1 <= 0.0
                             # an exit of a vehicle not inside changes nothing: not kept
                             if crossed and ((phase == 0 and inside) or (phase == 1 and side >= 0)):
-                                if ne == ez.shape[0]:
-                                    ez, ef, ep, ev, et, es, ek = _grown(ez, ef, ep, ev, et, es, ek)
+                                if ne == cap:
+                                    return ne_v, v
                                 ez[ne], ef[ne], ep[ne], ev[ne] = z, f, phase, vid
                                 et[ne] = t0 + (t1 - t0) * g0 / (g0 - g1)
                                 es[ne], ek[ne] = side, x1 > 0.0
@@ -624,15 +666,15 @@ def zone_events(
                         break
                 if last and f + 1 < nframes and inside:  # gone while inside
                     inside = False
-                    if ne == ez.shape[0]:
-                        ez, ef, ep, ev, et, es, ek = _grown(ez, ef, ep, ev, et, es, ek)
+                    if ne == cap:
+                        return ne_v, v
                     ez[ne], ef[ne], ep[ne], ev[ne] = z, f + 1, 2, vid
                     et[ne], es[ne], ek[ne] = 0.0, -1, False
                     ne += 1
                 if last:
                     have_prev = False
                 i += 1
-    return ez[:ne], ef[:ne], ep[:ne], ev[:ne], et[:ne], es[:ne], ek[:ne]
+    return ne, vstart.shape[0] - 1
 
 
 @njit(cache=True)

@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 from urban_scenes import LANE_W, Drive, drive_rows, intersection_map, route
 
+from socialrow.metrics import map_kernels
 from socialrow.metrics.conflicts import driven_lanes, pet_measurements, track_zones
 from socialrow.metrics.headway import path_leaders
 from socialrow.metrics.lane_map import LaneMap
@@ -146,8 +147,23 @@ def _random_crossings(seed: int) -> list[Drive]:
     return drives
 
 
+@pytest.mark.parametrize("room", [1024, 1])
 @pytest.mark.parametrize("seed", range(5))
-def test_batched_pet_equals_the_tracker_on_the_map(seed: int) -> None:
+def test_batched_pet_equals_the_tracker_on_the_map(
+    seed: int, room: int, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Also with room for one event at first: the kernel then stops at every vehicle that
+    does not fit and resumes there with twice the room."""
+    calls: list[int] = []
+    kernel = map_kernels._zone_events_into
+
+    def counted(*args: object) -> tuple[int, int]:
+        calls.append(1)
+        return kernel(*args)
+
+    monkeypatch.setattr(map_kernels, "_zone_events_into", counted)
+    monkeypatch.setattr(map_kernels, "ZONE_EVENTS_MIN_ROOM", room)
+    monkeypatch.setattr(map_kernels, "ZONE_EVENTS_ROOM_PER_ROW", 0.0)
     m = intersection_map(2)
     cols = _rows(m, _random_crossings(seed))
     match = match_lanes(m, cols["vehicle_id"], cols["t_s"], cols["x_m"], cols["y_m"],
@@ -160,6 +176,7 @@ def test_batched_pet_equals_the_tracker_on_the_map(seed: int) -> None:
     want = _tracker_replay(m.zones, sides, cols)
     assert want, "the scene has crossings"
     assert got == want
+    assert (len(calls) > 3) == (room == 1)
 
 
 @pytest.mark.parametrize("seed", range(3))
