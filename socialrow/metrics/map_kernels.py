@@ -234,8 +234,9 @@ def lane_candidates(
             if over > tolerance_m:
                 continue
             ex, ey = dx - tt * seg_ux[sg], dy - tt * seg_uy[sg]
-            d = math.hypot(ex, ey)
-            if d > lane_half_width[lane] + tolerance_m:
+            # squared distances: math.hypot (overflow-safe, slow) took a third of the kernel
+            d = ex * ex + ey * ey
+            if d > lim * lim:
                 continue
             if best_d[lane] == np.inf:
                 touched[nt] = lane
