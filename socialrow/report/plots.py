@@ -66,8 +66,8 @@ MODEL_COLORS: dict[str, str] = {
     "bc-d3qn": "#17becf",
     "dueling-dqn": "#bcbd22",
 }
-"""Fixed colour of each registered agent (case-insensitive); SF-HLDM and its ablations keep
-the colours of :func:`socialrow.agents.sfhldm.curves.plot_training_curves`."""
+"""Fixed colour of each registered agent (case-insensitive), in every figure (the training
+curves of :func:`socialrow.agents.sfhldm.curves.plot_training_curves` included)."""
 
 EXTRA_COLORS: tuple[str, ...] = (
     "#393b79",

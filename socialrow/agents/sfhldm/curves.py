@@ -51,7 +51,9 @@ def moving(values: np.ndarray, window: int) -> tuple[np.ndarray, np.ndarray]:
 def plot_training_curves(
     runs: Mapping[str, Path | str], out_png: Path | str, window: int = 20, title: str | None = None
 ) -> Path:
-    """Plot the runs' moving-average episode reward against the training step.
+    """Plot the runs' moving-average episode reward against the training step
+    (:func:`socialrow.report.plots.figure_training_curves`, the figure ``socialrow reproduce``
+    draws, written to one PNG).
 
     Args:
         runs: label → run directory (holding ``episodes.csv``).
@@ -62,27 +64,12 @@ def plot_training_curves(
     Returns:
         ``out_png``.
     """
-    import matplotlib
+    from socialrow.report.plots import figure_training_curves
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    colors = {"SF-HLDM": "tab:red", "SF-HLDM-S": "tab:blue", "SF-HLDM-E": "tab:orange"}
-    fig, ax = plt.subplots(figsize=(7.0, 4.0), dpi=120)
-    for label, run_dir in runs.items():
-        steps, returns = read_episodes(run_dir)
-        mean, std = moving(returns, window)
-        color = colors.get(label)
-        ax.plot(steps, mean, label=label, color=color, linewidth=1.6)
-        ax.fill_between(steps, mean - std, mean + std, color=color, alpha=0.15, linewidth=0)
-    ax.set_xlabel("TD3 training step (agent decisions of 0.5 s, all worlds)")
-    ax.set_ylabel(f"episode reward (SCE return), moving mean of {window}")
-    ax.set_title(title or "Average reward per episode (cf. paper Fig. 11)")
-    ax.grid(alpha=0.3)
-    ax.legend()
-    fig.tight_layout()
+    fig = figure_training_curves(runs, window)
+    if title:
+        fig.axes[0].set_title(title)
     out = Path(out_png)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out)
-    plt.close(fig)
+    fig.savefig(out, dpi=120)
+    fig.clear()
     return out
