@@ -95,28 +95,6 @@ class WorldEpisode:
         )
         return out
 
-    def track(self) -> dict[str, Any]:
-        """The metrics layer only, for the step the world has just made: the snapshot, the
-        A_ROW tracker and the episode recorder advance as in :meth:`after_step`, whose other
-        outputs :class:`~.vector.VectorEnv` takes from :class:`~.lean.LeanOutputs` for all
-        worlds at once (the same values, bit for bit).
-
-        Returns:
-            The agents' (``self.agents`` order) ``r_d`` ``(A,)``, violation ``counts``
-            (three ``(A,)``), ``arow_box`` ``(A, 4, 2)`` float32 and ``arow_length_m`` ``(A,)``.
-        """
-        self.layer.steps += 1
-        state = self._observe(self.layer.steps, kinematics=False)
-        ids = np.array([self.layer.agent_id[a] for a in self.agents])
-        k = state["row_of_slot"][[self._slot[a] for a in self.agents]]
-        boxes = state["boxes"]
-        return {
-            "r_d": self.layer.row_rewards(state["violations"]),
-            "counts": self.layer.counts(ids)[:3],
-            "arow_box": boxes.corners[k].astype(np.float32),
-            "arow_length_m": boxes.length_m[k],
-        }
-
     def finish(self, arrived: dict[str, bool]) -> None:
         """Close the episodes of the agents in ``arrived`` (agent -> whether it arrived):
         their :class:`EpisodeMetrics`, and their vehicles leave the road."""

@@ -124,6 +124,7 @@ class LeanOutputs:
             "ttc": ttc.reshape(n_worlds, n),
             "leader_distance_m": lead_distance.reshape(n_worlds, n),
             "leader_speed_mps": lead_speed.reshape(n_worlds, n),
+            "gap": gap.reshape(n_worlds, n),
             "on_road": on_road(s.x, s.y, s.lane, w.lane_width_m, w.lane_length_m),
         }
 

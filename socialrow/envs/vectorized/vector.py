@@ -58,12 +58,15 @@ from socialrow.envs.episode import INFO_KEYS
 from socialrow.envs.observation import N_FEATURES
 from socialrow.envs.vectorized.episode import IntentionModel, WorldEpisode
 from socialrow.envs.vectorized.lean import LeanOutputs
+from socialrow.envs.vectorized.row_layer import BatchedRowLayer
 from socialrow.envs.vectorized.world import BatchedWorld
 from socialrow.envs.vehicles import ACCELERATION_BOUND_MPS2, STEERING_BOUND_RAD
 
 _FLOAT_KEYS = tuple(k for k in INFO_KEYS if k != "arow_box")
 _COUNT_KEYS = ("row_violations", "row_violations_suffered", "headway_intrusions")
 """The violation counts' info keys, in :meth:`ViolationTracker.count_arrays` order."""
+_ROW_KEYS = frozenset((*_COUNT_KEYS, "arow_length_m"))
+"""Float info keys of the A_ROW layer (not :class:`LeanOutputs`')."""
 
 
 class VectorEnv:
@@ -74,12 +77,11 @@ class VectorEnv:
         num_worlds: B.
         seed: seed of world 0 (world b gets ``seed + b``); None draws fresh entropy.
         metrics: True runs the whole metrics layer (A_ROW boxes, violation events, r_d,
-            violation counts, ``info["episodes"]`` metrics), exactly as ``parallel_env``: the
-            A_ROW tracker and recorder per world, everything else for all worlds at once
-            (with an intention model attached, all of it per world); False computes
-            everything else for all worlds at once
+            violation counts, ``info["episodes"]`` metrics), exactly as ``parallel_env``, for
+            all worlds at once (:class:`~.row_layer.BatchedRowLayer`; with an intention model
+            attached, world by world); False computes everything but the A_ROW layer
             (:class:`~.lean.LeanOutputs`: r_d = 0, no violation counts, no A_ROW boxes, no
-            intention slots, episode metrics ``None``) — many times faster for large B.
+            intention slots, episode metrics ``None``), about 1.6× faster.
     """
 
     def __init__(
@@ -95,8 +97,15 @@ class VectorEnv:
         self.lean = LeanOutputs(self.world)
         self._seed = seed
         self._rngs: list[np.random.Generator] = []
-        self._lean_synced = False
-        """Whether :attr:`lean` follows every world (metrics=True without intention model)."""
+        self.row = BatchedRowLayer(self.world)
+        """The A_ROW layer of every world (metrics=True without an intention model)."""
+        self.per_world = False
+        """Run the metrics world by world (:meth:`WorldEpisode.after_step`, the path of an
+        intention model) even without an intention model: the reference of the batched layer's
+        tests; set before :meth:`reset`."""
+        self._batched = False
+        """Whether :attr:`lean` and :attr:`row` follow every world (metrics=True without an
+        intention model, decided at :meth:`reset`)."""
         self.on_world_done: Callable[[int], None] | None = None
         """Called with ``b`` when world ``b`` has finished, before its auto-reset: its
         :attr:`world` state is still the last step's (finished agents off the road), as
@@ -122,8 +131,8 @@ class VectorEnv:
             raise ValueError("intention models need the per-world snapshots of metrics=True")
         for episode in self.episodes:
             episode.intention = model
-        if model is not None:
-            self._lean_synced = False  # the observations need the per-world snapshots now
+        if self._rngs and self._batched != (model is None):
+            raise RuntimeError("attach or detach the intention model before reset()")
 
     def reset(
         self, seed: int | None = None, seeds: Sequence[int] | None = None
@@ -147,23 +156,22 @@ class VectorEnv:
         self._rngs = [gymnasium.utils.seeding.np_random(s)[0] for s in world_seeds]
         obs = self._zeros_obs()
         info = self._empty_info()
-        if self.metrics:
+        self._batched = self.metrics and not self.per_world and self.episodes[0].intention is None
+        if self.metrics and not self._batched:
             for b in range(self.num_worlds):
                 self._reset_world(b, obs, info)
-            # LeanOutputs follows the worlds too, unless an intention model needs WorldEpisode's
-            # observations: _tracked_step takes everything but the A_ROW layer from it
-            self._lean_synced = self.episodes[0].intention is None
-            if self._lean_synced:
-                for b in range(self.num_worlds):
-                    self.lean.reset_world(b)
-                self.lean.observe(np.ones(self.num_worlds, dtype=bool))
         else:
             for b in range(self.num_worlds):
                 self.world.reset_world(b, self._rngs[b])
                 self.lean.reset_world(b)
-            arrays = self.lean.observe(np.ones(self.num_worlds, dtype=bool))
+                if self._batched:
+                    self.row.reset_world(b)
+            everywhere = np.ones(self.num_worlds, dtype=bool)
+            arrays = self.lean.observe(everywhere)
             obs[:] = arrays["obs"]
             info.update(self.lean.state_infos(arrays))
+            if self._batched:
+                self._fill_row_info(info, self._row_update(everywhere, arrays), everywhere)
         info["active"][:] = True
         return obs, info
 
@@ -191,7 +199,7 @@ class VectorEnv:
         world.step()
         if not self.metrics:
             return self._lean_step(active)
-        if self._lean_synced:
+        if self._batched:
             return self._tracked_step(active)
         b_count, a_count = self.num_worlds, self.n_agents
         obs = self._zeros_obs()
@@ -228,52 +236,70 @@ class VectorEnv:
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
         """:meth:`step` with ``metrics=True`` and no intention model: the observations,
         THW/TTC, r_v, r_c, r_s, r_t, terminations and state infos of all worlds at once
-        (:class:`LeanOutputs`, the same values as :meth:`WorldEpisode.after_step`), only the
-        A_ROW tracker, the recorder and r_d per world (:meth:`WorldEpisode.track`)."""
-        lean = self.lean
+        (:class:`LeanOutputs`, the same values as :meth:`WorldEpisode.after_step`) and the
+        A_ROW layer of all worlds at once (:class:`BatchedRowLayer`, the same values as
+        :meth:`WorldEpisode.track`)."""
+        lean, row, world = self.lean, self.row, self.world
         arrays = lean.observe(np.ones(self.num_worlds, dtype=bool))
         out = lean.rewards(arrays, active)
-        r_d = np.zeros((self.num_worlds, self.n_agents))
+        stepping: np.ndarray = np.asarray(row.live.any(axis=1))
+        tracked = self._row_update(stepping, arrays)
+        r_d = tracked["r_d"]
         info = self._empty_info()
         info["active"] = active
-        finished = out["terminated"] | out["truncated"]
-        for b, episode in enumerate(self.episodes):
-            if not episode.agents:  # pragma: no cover - worlds reset as soon as they finish
-                continue
-            live = [self.agent_names.index(a) for a in episode.agents]
-            tracked = episode.track()
-            r_d[b, live] = tracked["r_d"]
-            for key, counts in zip(_COUNT_KEYS, tracked["counts"], strict=True):
-                info[key][b, live] = counts
-            info["arow_box"][b, live] = tracked["arow_box"]
-            info["arow_length_m"][b, live] = tracked["arow_length_m"]
-            done = [i for i in live if finished[b, i]]
-            episode.finish({self.agent_names[i]: bool(out["arrived"][b, i]) for i in done})
-            for i in done:
-                agent = self.agent_names[i]
-                info["episodes"].append(
-                    {"world": b, "agent": agent, "metrics": episode.episode_metrics[agent]}
-                )
+        self._fill_row_info(info, tracked, stepping)
+        finished = (out["terminated"] | out["truncated"]) & row.live
+        arrived = out["arrived"] > 0.0
+        for b, i in zip(*np.nonzero(finished), strict=True):
+            metrics = row.finish(int(b), int(i), bool(arrived[b, i]))
+            world.state.alive[b, world.agent_slots[b, i]] = False  # off the road
+            info["episodes"].append(
+                {"world": int(b), "agent": self.agent_names[i], "metrics": metrics}
+            )
         # sce_reward's sum with the real r_d (LeanOutputs adds r_d = 0)
         total = 0 + out["r_v"] + out["r_c"] + out["r_s"] + r_d + out["r_t"]
         out["reward"] = np.where(active, total, 0.0)
         out["r_d"] = r_d
         obs = np.where(active[..., None, None], arrays["obs"], np.float32(0.0))
         for key in _FLOAT_KEYS:
-            if key in out:
+            if key in out and key not in _ROW_KEYS:
                 info[key] = np.where(active, out[key], 0.0)
-        info["lanes_count"] = np.where(active, float(self.world.lanes_count), 0.0)
-        info["lane_width_m"] = np.where(active, self.world.lane_width_m, 0.0)
-        done_worlds = np.array([not episode.agents for episode in self.episodes])
+        info["lanes_count"] = np.where(active, float(world.lanes_count), 0.0)
+        info["lane_width_m"] = np.where(active, world.lane_width_m, 0.0)
+        done_worlds: np.ndarray = stepping & ~row.live.any(axis=1)
         if done_worlds.any():
             info["final_obs"][done_worlds] = obs[done_worlds]
             info["reset"] = done_worlds
             for b in np.nonzero(done_worlds)[0].tolist():
                 self._world_done(b)
-                self._reset_world(b, obs, None)
+                world.reset_world(b, self._rngs[b])
                 lean.reset_world(b)
-            lean.observe(done_worlds)
+                row.reset_world(b)
+            fresh = lean.observe(done_worlds)
+            obs[done_worlds] = fresh["obs"][done_worlds]
+            self._row_update(done_worlds, fresh)
         return obs, out["reward"], out["terminated"], out["truncated"], info
+
+    def _row_update(self, worlds: np.ndarray, arrays: dict[str, Any]) -> dict[str, Any]:
+        """:class:`BatchedRowLayer` on the worlds ``worlds`` after :meth:`LeanOutputs.observe`."""
+        bw = np.arange(self.num_worlds)[:, None]
+        return self.row.update(
+            worlds,
+            (self.lean.steps * self.config.dt_s).astype(np.float64),
+            arrays["gap"],
+            arrays["leader_speed_mps"],
+            ~arrays["on_road"][bw, self.world.agent_slots],
+        )
+
+    def _fill_row_info(
+        self, info: dict[str, Any], tracked: dict[str, Any], worlds: np.ndarray
+    ) -> None:
+        """The A_ROW layer's info keys of the live agents of ``worlds``."""
+        live = self.row.live & worlds[:, None]
+        for c, key in enumerate(_COUNT_KEYS):
+            info[key] = np.where(live, tracked["counts"][..., c], 0.0)
+        info["arow_box"] = tracked["arow_box"]
+        info["arow_length_m"] = np.where(live, tracked["arow_length_m"], 0.0)
 
     def _lean_step(
         self, active: np.ndarray

@@ -306,9 +306,9 @@ def test_vector_env_batched_outputs_equal_the_per_world_path_exactly() -> None:
     one WorldEpisode.after_step per world (the path kept for intention models)."""
     kw = {"num_worlds": 3, "n_agents": 2, "density": "high", "seed": 11, "duration_s": 3.0}
     batched, per_world = vector_env(**kw), vector_env(**kw)
+    per_world.per_world = True  # WorldEpisode.after_step in every world
     batched.reset()
     per_world.reset()
-    per_world._lean_synced = False  # force WorldEpisode.after_step in every world
     rng = np.random.default_rng(4)
     finished = 0
     for step in range(75):

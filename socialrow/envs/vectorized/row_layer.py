@@ -1,0 +1,483 @@
+"""The A_ROW layer of all B worlds in one pass per step, equal to the per-world layer.
+
+``VectorEnv(..., metrics=True)`` used to run the episode layer's metrics
+(:class:`~socialrow.envs.episode.RoadMetrics`: the
+:class:`~socialrow.metrics.violations.ViolationTracker` and the
+:class:`~socialrow.metrics.recorder.EpisodeRecorder`) world by world in Python: ~250 µs per
+world and step, six times the cost of the worlds' physics. :class:`BatchedRowLayer` does the
+same work for every world at once, with a fixed number of NumPy calls per step:
+
+* the A_ROW boxes and footprints of every vehicle of every world (one
+  :func:`~socialrow.metrics.arow._arow_geometry` call);
+* the overlapping (owner, intruder) pairs of every world (one
+  :func:`~socialrow.metrics.kernels.frame_overlaps` call with the worlds as its frames, so
+  that only vehicles of one world are paired), their areas and SAT depths;
+* the events: each pair is matched against the active events by the key (world, owner id,
+  intruder id); a new one is attributed by :func:`~socialrow.metrics.violations._attribute_pairs`
+  from the previous step's geometry of the same two vehicles (kept per world and slot: a
+  vehicle keeps its slot, a recycled one gets a new id), active events whose pair no longer
+  overlaps end at the world's time;
+* r_d (eq. 12) of each agent with :func:`~socialrow.metrics.rewards.row_reward` on its own
+  overlaps, in the per-world order; the violation counts; the recorder's accumulators of every
+  agent, with the recorder's own per-sample formulas (``_increments``, THW, TTC, short
+  headways, lane changes) added in time order, as the recorder adds them.
+
+**Equivalence.** Per world everything is what the per-world layer computes — the same events
+(pairs, kinds, responsible vehicles, start and end times, peak areas and depths) in the same
+order, the same r_d, counts, boxes and :class:`~socialrow.metrics.recorder.EpisodeMetrics` —
+bit for bit: every number comes from the same functions on the same operands, and within a
+world the pairs are taken in the per-world tracker's order (by owner id, then intruder id).
+``tests/envs/vectorized/test_row_layer.py`` checks it on random worlds with lane changes,
+violations and collisions, event for event.
+
+Scope: the highway's worlds (no priorities, no crossing paths, the lane as the path); worlds
+whose episode layer needs priorities or PET still run per world.
+"""
+
+from __future__ import annotations
+
+from typing import Any, ClassVar
+
+import numpy as np
+from numpy.typing import NDArray
+
+from socialrow.envs.vectorized.kinematics import LENGTH_M, WIDTH_M
+from socialrow.envs.vectorized.world import BatchedWorld
+from socialrow.metrics.arow import ArowBoxes, _arow_geometry
+from socialrow.metrics.geometry import FloatArray, IntArray
+from socialrow.metrics.headway import time_headway, time_to_collision
+from socialrow.metrics.kernels import frame_overlaps
+from socialrow.metrics.overlap import DEGENERATE_AREA_M2
+from socialrow.metrics.recorder import (
+    _MAX_GAP_STEPS,
+    EpisodeMetrics,
+    _increments,
+    _lane_changed,
+    _short_headway,
+)
+from socialrow.metrics.recorder import _STATE as _RECORDER_STATE
+from socialrow.metrics.rewards import row_reward
+from socialrow.metrics.violations import ViolationEvent, _attribute_pairs, _EventTable
+
+_ID_BITS = 21
+"""Bits of a metrics id in an event key ``(world, owner id, intruder id)``."""
+_ID_LIMIT = 1 << _ID_BITS
+
+
+class _Events(_EventTable):
+    """The per-world tracker's event table with each event's world and episode."""
+
+    _COLUMNS: ClassVar[dict[str, type]] = {
+        **_EventTable._COLUMNS,
+        "world": np.int64,
+        "episode": np.int64,
+    }
+
+    def keep(self, rows: IntArray) -> None:
+        """Keeps only ``rows`` (in that order)."""
+        for arr in self.col.values():
+            arr[: rows.shape[0]] = arr[rows]
+        self.size = int(rows.shape[0])
+
+
+class BatchedRowLayer:
+    """The A_ROW metrics of every world of a :class:`BatchedWorld` (module docstring).
+
+    Call :meth:`reset_world` after a world is spawned, then :meth:`update` once for the
+    spawned worlds (time 0) and once per step for every world with live agents, and
+    :meth:`finish` for the agents whose episode ends.
+
+    Args:
+        world: the batched world (highway).
+    """
+
+    _REC: ClassVar[tuple[str, ...]] = (*_RECORDER_STATE, "peak_area")
+    """The recorder's accumulators per agent (``EpisodeRecorder``'s, plus the committed
+    violations' peak area)."""
+
+    def __init__(self, world: BatchedWorld) -> None:
+        self.world = world
+        cfg = world.config
+        b_count, n = world.state.shape
+        a = cfg.n_agents
+        self.config = cfg
+        self.road_km = cfg.road_length_m / 1000.0
+        self.episode = np.zeros(b_count, dtype=np.int64)
+        """Each world's episode counter (events of earlier episodes are dropped)."""
+        self.live = np.zeros((b_count, a), dtype=bool)
+        """Agents whose episode is running."""
+        self.counts = np.zeros((b_count, a, 3), dtype=np.int64)
+        """Committed violations, suffered ones and headway intrusions of each agent."""
+        self.rec: dict[str, FloatArray] = {k: np.zeros((b_count, a)) for k in self._REC}
+        self._agent_of = np.full((b_count, n), -1, dtype=np.int64)
+        self._prev_id = np.full((b_count, n), -1, dtype=np.int64)
+        self._prev_corners = np.zeros((b_count, n, 4, 2))
+        self._prev_fps = np.zeros((b_count, n, 4, 2))
+        self._prev_origin = np.zeros((b_count, n, 2))
+        self._prev_axis = np.zeros((b_count, n))
+        self._prev_length = np.zeros((b_count, n))
+        self._prev_width = np.zeros((b_count, n))
+        self._prev_stop = np.zeros((b_count, n))
+        self._events = _Events()
+        self._act_key = np.zeros(0, dtype=np.int64)  # sorted keys of the active events
+        self._act_row = np.zeros(0, dtype=np.int64)  # their event rows
+        self.compact_events = 4096
+        """Events kept before those of finished episodes are dropped (at a world's reset)."""
+
+    # ------------------------------------------------------------------ lifecycle
+    def reset_world(self, b: int) -> None:
+        """Start world ``b``'s episode: forget its events, previous step and accumulators."""
+        self.episode[b] += 1
+        world_of = self._act_key >> (2 * _ID_BITS)
+        keep = world_of != b
+        self._act_key, self._act_row = self._act_key[keep], self._act_row[keep]
+        self.live[b] = True
+        self.counts[b] = 0
+        for name, arr in self.rec.items():
+            arr[b] = _INITIAL[name]
+        self._agent_of[b] = -1
+        self._agent_of[b, self.world.agent_slots[b]] = np.arange(self.config.n_agents)
+        self._prev_id[b] = -1
+        if self._events.size > self.compact_events:
+            self._compact()
+
+    def update(
+        self,
+        worlds: NDArray[np.bool_],
+        t_s: FloatArray,
+        gap_m: FloatArray,
+        lead_speed_mps: FloatArray,
+        offroad: NDArray[np.bool_],
+    ) -> dict[str, Any]:
+        """One step of the worlds ``worlds`` (the others are left as they are).
+
+        Args:
+            worlds: ``(B,)`` the worlds to advance.
+            t_s: ``(B,)`` each world's time since its reset [s].
+            gap_m: ``(B, N)`` bumper gap of every slot to its same-lane leader [m] (inf
+                without), as ``lane_leaders``.
+            lead_speed_mps: ``(B, N)`` the leader's speed [m/s] (0 without).
+            offroad: ``(B, A)`` whether each agent is off the road now.
+
+        Returns:
+            ``(B, A)`` arrays of the live agents of ``worlds`` (zeros elsewhere): ``r_d``,
+            ``counts`` ``(B, A, 3)``, ``arow_box`` ``(B, A, 4, 2)`` float32 and
+            ``arow_length_m``.
+        """
+        s = self.world.state
+        b_count, n = s.shape
+        cfg = self.config
+        alive = s.alive & worlds[:, None]
+        flat = np.flatnonzero(alive.ravel())
+        b_of, slot = flat // n, flat % n
+        ids = s.ids.ravel()[flat]
+        if ids.size and int(ids.max()) >= _ID_LIMIT:
+            raise OverflowError(f"metrics ids must stay below {_ID_LIMIT} per episode")
+        per_world = np.bincount(b_of, minlength=b_count)
+        density = per_world / self.road_km  # n / (road_length_m / 1000) of each world
+        th = s.heading.ravel()[flat]
+        rows = flat.shape[0]
+        boxes, box_bounds, fps, fp_bounds = _arow_geometry(
+            s.x.ravel()[flat],
+            s.y.ravel()[flat],
+            th,
+            s.speed.ravel()[flat],
+            np.full(rows, LENGTH_M),
+            np.full(rows, WIDTH_M),
+            density[b_of],
+            cfg.arow,
+            (np.cos(th), np.sin(th)),
+        )
+        starts = np.concatenate(([0], np.cumsum(per_world[worlds])))
+        ia, ib, area, depth = frame_overlaps(
+            starts,
+            0,
+            (b_of << _ID_BITS) | ids,  # unique over the worlds: no frame reuses another's order
+            boxes.length_m * boxes.width_m > DEGENERATE_AREA_M2,
+            boxes.corners,
+            fps,
+            box_bounds[0],
+            box_bounds[1],
+            box_bounds[2],
+            box_bounds[3],
+            fp_bounds[0],
+            fp_bounds[1],
+            fp_bounds[2],
+            fp_bounds[3],
+            1e-6,  # ViolationTracker's default min_overlap_m2
+        )
+        r_d = np.zeros((b_count, cfg.n_agents))
+        self._advance(worlds, t_s, b_of, slot, ids, boxes, fps, ia, ib, area, depth, r_d)
+        self._record(worlds, t_s, gap_m, lead_speed_mps, offroad)
+        self._keep_previous(worlds, b_of, slot, ids, boxes, fps)
+
+        row_of = np.full(b_count * n, -1, dtype=np.int64)
+        row_of[flat] = np.arange(rows)
+        bw = np.arange(b_count)[:, None]
+        agent_rows = row_of.reshape(b_count, n)[bw, self.world.agent_slots]
+        shown = (agent_rows >= 0) & self.live & worlds[:, None]
+        k = np.where(shown, agent_rows, 0)
+        arow_box = np.where(shown[..., None, None], boxes.corners[k] if rows else 0.0, 0.0).astype(
+            np.float32
+        )
+        arow_length = np.where(shown, boxes.length_m[k] if rows else 0.0, 0.0)
+        return {
+            "r_d": r_d,
+            "counts": np.where(shown[..., None], self.counts, 0),
+            "arow_box": arow_box,
+            "arow_length_m": arow_length,
+        }
+
+    def finish(self, b: int, a: int, arrived: bool) -> EpisodeMetrics:
+        """Close agent ``a`` of world ``b``: its :class:`EpisodeMetrics` (as
+        ``RoadMetrics.finish``: no yield failures and no PET on the highway)."""
+        self.live[b, a] = False
+        r = {name: arr[b, a] for name, arr in self.rec.items()}
+        n, n_diff = int(r["n"]), int(r["n_diff"])
+        committed, suffered, headway = (int(c) for c in self.counts[b, a])
+        dt = self.config.dt_s
+        return EpisodeMetrics(
+            avg_speed_mps=float(r["sum_speed"]) / n,
+            avg_abs_accel_mps2=float(r["sum_abs_accel"]) / n_diff if n_diff else float("nan"),
+            avg_abs_yaw_rate_radps=float(r["sum_abs_yaw"]) / n_diff if n_diff else float("nan"),
+            min_thw_s=float(r["min_thw"]),
+            row_violations=committed,
+            row_violations_suffered=suffered,
+            headway_intrusions=headway,
+            peak_violation_area_m2=float(r["peak_area"]),
+            lane_changes=int(r["lane_changes"]),
+            min_ttc_s=float(r["min_ttc"]),
+            collisions=int(bool(r["collided"])),
+            offroad=int(bool(r["offroad"])),
+            arrived=int(bool(arrived)),
+            duration_s=n * dt,
+            distance_m=float(r["distance"]),
+            yield_failures=0,
+            min_pet_s=float("inf"),
+            thw_below_1s_s=int(r["n_short_thw"]) * dt,
+        )
+
+    def events(self, b: int) -> tuple[ViolationEvent, ...]:
+        """World ``b``'s events of its current episode, finished and active, in start order
+        (``ViolationTracker.events`` of the per-world layer)."""
+        c, size = self._events.col, self._events.size
+        rows = np.flatnonzero((c["world"][:size] == b) & (c["episode"][:size] == self.episode[b]))
+        return tuple(self._events.frozen(r) for r in rows.tolist())
+
+    # ------------------------------------------------------------------ internals
+    def _advance(
+        self,
+        worlds: NDArray[np.bool_],
+        t_s: FloatArray,
+        b_of: IntArray,
+        slot: IntArray,
+        ids: IntArray,
+        boxes: ArowBoxes,
+        fps: FloatArray,
+        ia: IntArray,
+        ib: IntArray,
+        area: FloatArray,
+        depth: FloatArray,
+        r_d: FloatArray,
+    ) -> None:
+        """``ViolationTracker._advance`` of every world: match, end, start, attribute, count,
+        and r_d of the agents responsible for this step's overlaps."""
+        n = self.world.state.shape[1]
+        act_key, act_row = self._act_key, self._act_row
+        stepping = worlds[act_key >> (2 * _ID_BITS)]  # active events of the advanced worlds
+        if ia.shape[0] == 0 and not stepping.any():
+            return
+        pw = b_of[ia]
+        owner, intruder = ids[ia], ids[ib]
+        order = np.lexsort((intruder, owner, pw))  # per world: by owner id, then intruder id
+        ia, ib, pw, owner, intruder = ia[order], ib[order], pw[order], owner[order], intruder[order]
+        area, depth = area[order], depth[order]
+        key = (pw << (2 * _ID_BITS)) | (owner << _ID_BITS) | intruder
+        k, n_act = key.shape[0], act_key.shape[0]
+        if n_act and k:
+            pos = np.minimum(np.searchsorted(act_key, key), n_act - 1)
+            found = act_key[pos] == key
+        else:
+            pos, found = np.zeros(k, dtype=np.int64), np.zeros(k, dtype=bool)
+        rows = np.empty(k, dtype=np.int64)
+        rows[found] = act_row[pos[found]]
+        matched = np.zeros(n_act, dtype=bool)
+        matched[pos[found]] = True
+        ended = stepping & ~matched
+        col = self._events.col
+        ended_rows = act_row[ended]
+        col["end"][ended_rows] = t_s[col["world"][ended_rows]]
+        t_pair = t_s[pw]
+        new = np.flatnonzero(~found)
+        if new.size:
+            na, nb, nw = ia[new], ib[new], pw[new]
+            seen = (self._prev_id[nw, slot[na]] == owner[new]) & (
+                self._prev_id[nw, slot[nb]] == intruder[new]
+            )
+            ja, jb = nw * n + slot[na], nw * n + slot[nb]
+            previous = ArowBoxes(
+                self._prev_corners.reshape(-1, 4, 2),
+                self._prev_origin.reshape(-1, 2),
+                self._prev_axis.reshape(-1),
+                self._prev_length.reshape(-1),
+                self._prev_width.reshape(-1),
+                self._prev_stop.reshape(-1),
+            )
+            headway = _attribute_pairs(
+                boxes, fps, na, nb, (previous, self._prev_fps.reshape(-1, 4, 2), ja, jb, seen)
+            )
+            started = self._events.append(owner[new], intruder[new], headway, t_pair[new])
+            col = self._events.col  # grown
+            col["world"][started], col["episode"][started] = nw, self.episode[nw]
+            rows[new] = started
+            owner_agent = self._agent_of[nw, slot[na]]
+            intruder_agent = self._agent_of[nw, slot[nb]]
+            for column, agent, where in (
+                (0, intruder_agent, ~headway),  # committed
+                (1, owner_agent, ~headway),  # suffered
+                (2, owner_agent, headway),  # headway intrusions
+            ):
+                hit = where & (agent >= 0)
+                np.add.at(self.counts[:, :, column], (nw[hit], agent[hit]), 1)
+        delta = area - col["last_area"][rows]
+        age = t_pair - col["start"][rows]
+        col["last_area"][rows] = area
+        col["peak_area"][rows] = np.maximum(col["peak_area"][rows], area)
+        col["peak_depth"][rows] = np.maximum(col["peak_depth"][rows], depth)
+        headway_rows = col["headway"][rows]
+
+        # the committed violations' peak area (EpisodeRecorder._count_events)
+        intruder_agent = self._agent_of[pw, slot[ib]]
+        hit = ~headway_rows & (intruder_agent >= 0)
+        if hit.any():
+            np.maximum.at(self.rec["peak_area"], (pw[hit], intruder_agent[hit]), area[hit])
+        # r_d of each agent from its own overlaps, in the per-world order
+        responsible = np.where(headway_rows, self._agent_of[pw, slot[ia]], intruder_agent)
+        charged = np.flatnonzero(responsible >= 0)
+        if charged.size:
+            self._row_rewards(pw[charged], responsible[charged], delta[charged], age[charged], r_d)
+
+        # the new active set: this step's pairs and the other worlds' active events
+        keep_key = np.concatenate([key, act_key[~stepping]])
+        keep_row = np.concatenate([rows, act_row[~stepping]])
+        by_key = np.argsort(keep_key)
+        self._act_key, self._act_row = keep_key[by_key], keep_row[by_key]
+
+    def _row_rewards(
+        self, b: IntArray, a: IntArray, delta: FloatArray, age: FloatArray, r_d: FloatArray
+    ) -> None:
+        """r_d (eq. 12) of agents ``a`` of worlds ``b`` from their overlaps (rows in the
+        per-world order), as ``row_reward`` on each agent's rows: ``−ω_d · np.sum(terms)``.
+
+        ``np.sum`` of one term is the term and of two their sum, so agents with one or two
+        overlaps (nearly all) are summed here at once; three or more go through
+        ``row_reward`` itself (NumPy's pairwise summation rounds differently from a running
+        sum there).
+        """
+        w = self.config.reward
+        terms = delta * (1.0 + np.exp(-w.beta_per_s * age))
+        key = b * self.config.n_agents + a
+        order = np.argsort(key, kind="stable")
+        key, terms = key[order], terms[order]
+        first = np.flatnonzero(np.concatenate(([True], key[1:] != key[:-1])))
+        size = np.diff(np.append(first, key.shape[0]))
+        total = terms[first].copy()
+        two = size == 2
+        total[two] = total[two] + terms[first[two] + 1]
+        values = -w.row * total
+        for g in np.flatnonzero(size > 2).tolist():
+            rows = order[first[g] : first[g] + size[g]]
+            values[g] = row_reward(delta[rows], age[rows], w)
+        r_d.reshape(-1)[key[first]] = values
+
+    def _record(
+        self,
+        worlds: NDArray[np.bool_],
+        t_s: FloatArray,
+        gap_m: FloatArray,
+        lead_speed_mps: FloatArray,
+        offroad: NDArray[np.bool_],
+    ) -> None:
+        """``EpisodeRecorder.update`` of every live agent of ``worlds``: one sample each."""
+        s = self.world.state
+        bw, aw = np.nonzero(self.live & worlds[:, None])
+        if bw.size == 0:
+            return
+        k = self.world.agent_slots[bw, aw]
+        r = self.rec
+        t = t_s[bw]
+        x, y, v = s.x[bw, k], s.y[bw, k], s.speed[bw, k]
+        heading, lane = s.heading[bw, k], s.lane[bw, k]
+        g, v_lead = gap_m[bw, k], lead_speed_mps[bw, k]
+        step, accel, yaw, diff = _increments(
+            t - r["last_t"][bw, aw],
+            x - r["last_x"][bw, aw],
+            y - r["last_y"][bw, aw],
+            v - r["last_speed"][bw, aw],
+            heading - r["last_heading"][bw, aw],
+            _MAX_GAP_STEPS * self.config.dt_s,
+        )
+        last_lane = r["last_lane"][bw, aw].astype(np.int64)
+        thw = time_headway(g, v, check=False)
+        at = (bw, aw)
+        r["min_thw"][at] = np.minimum(r["min_thw"][at], thw)
+        r["min_ttc"][at] = np.minimum(
+            r["min_ttc"][at], time_to_collision(g, v, v_lead, check=False)
+        )
+        for column, values in (
+            ("n_short_thw", _short_headway(g, thw)),
+            ("distance", step),
+            ("sum_abs_accel", accel),
+            ("sum_abs_yaw", yaw),
+            ("n_diff", diff),
+            ("lane_changes", _lane_changed(lane, last_lane)),
+            ("n", 1.0),
+            ("sum_speed", v),
+        ):
+            r[column][at] = r[column][at] + values
+        r["last_t"][at], r["last_x"][at], r["last_y"][at] = t, x, y
+        r["last_speed"][at], r["last_heading"][at] = v, heading
+        r["last_lane"][at] = np.where(lane >= 0, lane, last_lane)
+        r["collided"][at] = np.maximum(r["collided"][at], s.crashed[bw, k])
+        r["offroad"][at] = np.maximum(r["offroad"][at], offroad[bw, aw])
+
+    def _keep_previous(
+        self,
+        worlds: NDArray[np.bool_],
+        b_of: IntArray,
+        slot: IntArray,
+        ids: IntArray,
+        boxes: ArowBoxes,
+        fps: FloatArray,
+    ) -> None:
+        """This step's geometry of the advanced worlds, for the next step's attribution."""
+        self._prev_id[worlds] = -1
+        at = (b_of, slot)
+        self._prev_id[at] = ids
+        self._prev_corners[at] = boxes.corners
+        self._prev_fps[at] = fps
+        self._prev_origin[at] = boxes.origin
+        self._prev_axis[at] = boxes.axis_heading
+        self._prev_length[at] = boxes.length_m
+        self._prev_width[at] = boxes.width_m
+        self._prev_stop[at] = boxes.stopping_length_m
+
+    def _compact(self) -> None:
+        """Drop the events of finished episodes (the active ones keep their order)."""
+        c, size = self._events.col, self._events.size
+        current = c["episode"][:size] == self.episode[c["world"][:size]]
+        kept = np.flatnonzero(current)
+        new_row = np.full(size, -1, dtype=np.int64)
+        new_row[kept] = np.arange(kept.shape[0])
+        self._events.keep(kept)
+        self._act_row = new_row[self._act_row]
+
+
+_INITIAL: dict[str, float] = {
+    **{name: float(init) for name, (_, init) in _RECORDER_STATE.items()},
+    "peak_area": 0.0,
+}
+"""The accumulators' initial values (``EpisodeRecorder``'s)."""
+
+
+__all__ = ["BatchedRowLayer"]
