@@ -17,10 +17,12 @@ same work for every world at once, with a fixed number of NumPy calls per step:
   from the previous step's geometry of the same two vehicles (kept per world and slot: a
   vehicle keeps its slot, a recycled one gets a new id), active events whose pair no longer
   overlaps end at the world's time;
-* r_d (eq. 12) of each agent with :func:`~socialrow.metrics.rewards.row_reward` on its own
-  overlaps, in the per-world order; the violation counts; the recorder's accumulators of every
-  agent, with the recorder's own per-sample formulas (``_increments``, THW, TTC, short
-  headways, lane changes) added in time order, as the recorder adds them.
+* r_d (eq. 12) of each agent with :func:`~socialrow.metrics.rewards.row_reward`'s operations
+  on its own overlaps, in the per-world order; the violation counts;
+* one sample per agent into the recorder's accumulators with the batched recorder's compiled
+  pass (:func:`~socialrow.metrics.kernels.record_samples`, tested bit for bit against
+  :class:`~socialrow.metrics.recorder.EpisodeRecorder`), one frame per sample since every
+  world keeps its own clock.
 
 **Equivalence.** Per world everything is what the per-world layer computes — the same events
 (pairs, kinds, responsible vehicles, start and end times, peak areas and depths) in the same
@@ -44,18 +46,12 @@ from numpy.typing import NDArray
 from socialrow.envs.vectorized.kinematics import LENGTH_M, WIDTH_M
 from socialrow.envs.vectorized.world import BatchedWorld
 from socialrow.metrics.arow import ArowBoxes, _arow_geometry
+from socialrow.metrics.batch import _KERNEL_STATE
+from socialrow.metrics.batch import _STATE as _RECORDER_STATE
 from socialrow.metrics.geometry import FloatArray, IntArray
-from socialrow.metrics.headway import time_headway, time_to_collision
-from socialrow.metrics.kernels import frame_overlaps
+from socialrow.metrics.kernels import frame_overlaps, record_samples
 from socialrow.metrics.overlap import DEGENERATE_AREA_M2
-from socialrow.metrics.recorder import (
-    _MAX_GAP_STEPS,
-    EpisodeMetrics,
-    _increments,
-    _lane_changed,
-    _short_headway,
-)
-from socialrow.metrics.recorder import _STATE as _RECORDER_STATE
+from socialrow.metrics.recorder import _MAX_GAP_STEPS, SHORT_THW_S, EpisodeMetrics
 from socialrow.metrics.rewards import row_reward
 from socialrow.metrics.violations import ViolationEvent, _attribute_pairs, _EventTable
 
@@ -91,10 +87,6 @@ class BatchedRowLayer:
         world: the batched world (highway).
     """
 
-    _REC: ClassVar[tuple[str, ...]] = (*_RECORDER_STATE, "peak_area")
-    """The recorder's accumulators per agent (``EpisodeRecorder``'s, plus the committed
-    violations' peak area)."""
-
     def __init__(self, world: BatchedWorld) -> None:
         self.world = world
         cfg = world.config
@@ -108,16 +100,20 @@ class BatchedRowLayer:
         """Agents whose episode is running."""
         self.counts = np.zeros((b_count, a, 3), dtype=np.int64)
         """Committed violations, suffered ones and headway intrusions of each agent."""
-        self.rec: dict[str, FloatArray] = {k: np.zeros((b_count, a)) for k in self._REC}
+        self._acc: dict[str, NDArray[Any]] = {
+            name: np.full(b_count * a, init, dtype=dtype)
+            for name, (dtype, init) in _RECORDER_STATE.items()
+        }
+        """The batched recorder's accumulators of every agent (slot ``b · A + a``)."""
+        self._flags = {name: np.zeros((b_count, a)) for name in ("collided", "offroad")}
+        self._peak_area = np.zeros((b_count, a))
+        """The largest overlap area of each agent's committed violations [m²]."""
         self._agent_of = np.full((b_count, n), -1, dtype=np.int64)
+        # the previous step's state per world and slot (its boxes are rebuilt, bit for bit,
+        # for the few pairs that need them: the attribution of new events)
         self._prev_id = np.full((b_count, n), -1, dtype=np.int64)
-        self._prev_corners = np.zeros((b_count, n, 4, 2))
-        self._prev_fps = np.zeros((b_count, n, 4, 2))
-        self._prev_origin = np.zeros((b_count, n, 2))
-        self._prev_axis = np.zeros((b_count, n))
-        self._prev_length = np.zeros((b_count, n))
-        self._prev_width = np.zeros((b_count, n))
-        self._prev_stop = np.zeros((b_count, n))
+        self._prev_state = np.zeros((4, b_count, n))  # x, y, heading, speed
+        self._prev_density = np.zeros(b_count)
         self._events = _Events()
         self._act_key = np.zeros(0, dtype=np.int64)  # sorted keys of the active events
         self._act_row = np.zeros(0, dtype=np.int64)  # their event rows
@@ -133,8 +129,12 @@ class BatchedRowLayer:
         self._act_key, self._act_row = self._act_key[keep], self._act_row[keep]
         self.live[b] = True
         self.counts[b] = 0
-        for name, arr in self.rec.items():
-            arr[b] = _INITIAL[name]
+        a = self.config.n_agents
+        for name, (_, init) in _RECORDER_STATE.items():
+            self._acc[name][b * a : (b + 1) * a] = init
+        for flag in self._flags.values():
+            flag[b] = 0.0
+        self._peak_area[b] = 0.0
         self._agent_of[b] = -1
         self._agent_of[b, self.world.agent_slots[b]] = np.arange(self.config.n_agents)
         self._prev_id[b] = -1
@@ -209,7 +209,7 @@ class BatchedRowLayer:
         r_d = np.zeros((b_count, cfg.n_agents))
         self._advance(worlds, t_s, b_of, slot, ids, boxes, fps, ia, ib, area, depth, r_d)
         self._record(worlds, t_s, gap_m, lead_speed_mps, offroad)
-        self._keep_previous(worlds, b_of, slot, ids, boxes, fps)
+        self._keep_previous(worlds, density)
 
         row_of = np.full(b_count * n, -1, dtype=np.int64)
         row_of[flat] = np.arange(rows)
@@ -232,7 +232,8 @@ class BatchedRowLayer:
         """Close agent ``a`` of world ``b``: its :class:`EpisodeMetrics` (as
         ``RoadMetrics.finish``: no yield failures and no PET on the highway)."""
         self.live[b, a] = False
-        r = {name: arr[b, a] for name, arr in self.rec.items()}
+        r = {name: arr[b * self.config.n_agents + a] for name, arr in self._acc.items()}
+        r.update(peak_area=self._peak_area[b, a], **{k: f[b, a] for k, f in self._flags.items()})
         n, n_diff = int(r["n"]), int(r["n_diff"])
         committed, suffered, headway = (int(c) for c in self.counts[b, a])
         dt = self.config.dt_s
@@ -282,7 +283,6 @@ class BatchedRowLayer:
     ) -> None:
         """``ViolationTracker._advance`` of every world: match, end, start, attribute, count,
         and r_d of the agents responsible for this step's overlaps."""
-        n = self.world.state.shape[1]
         act_key, act_row = self._act_key, self._act_row
         stepping = worlds[act_key >> (2 * _ID_BITS)]  # active events of the advanced worlds
         if ia.shape[0] == 0 and not stepping.any():
@@ -314,17 +314,8 @@ class BatchedRowLayer:
             seen = (self._prev_id[nw, slot[na]] == owner[new]) & (
                 self._prev_id[nw, slot[nb]] == intruder[new]
             )
-            ja, jb = nw * n + slot[na], nw * n + slot[nb]
-            previous = ArowBoxes(
-                self._prev_corners.reshape(-1, 4, 2),
-                self._prev_origin.reshape(-1, 2),
-                self._prev_axis.reshape(-1),
-                self._prev_length.reshape(-1),
-                self._prev_width.reshape(-1),
-                self._prev_stop.reshape(-1),
-            )
             headway = _attribute_pairs(
-                boxes, fps, na, nb, (previous, self._prev_fps.reshape(-1, 4, 2), ja, jb, seen)
+                boxes, fps, na, nb, self._previous(nw, slot[na], slot[nb], seen)
             )
             started = self._events.append(owner[new], intruder[new], headway, t_pair[new])
             col = self._events.col  # grown
@@ -350,7 +341,7 @@ class BatchedRowLayer:
         intruder_agent = self._agent_of[pw, slot[ib]]
         hit = ~headway_rows & (intruder_agent >= 0)
         if hit.any():
-            np.maximum.at(self.rec["peak_area"], (pw[hit], intruder_agent[hit]), area[hit])
+            np.maximum.at(self._peak_area, (pw[hit], intruder_agent[hit]), area[hit])
         # r_d of each agent from its own overlaps, in the per-world order
         responsible = np.where(headway_rows, self._agent_of[pw, slot[ia]], intruder_agent)
         charged = np.flatnonzero(responsible >= 0)
@@ -404,63 +395,58 @@ class BatchedRowLayer:
         if bw.size == 0:
             return
         k = self.world.agent_slots[bw, aw]
-        r = self.rec
-        t = t_s[bw]
-        x, y, v = s.x[bw, k], s.y[bw, k], s.speed[bw, k]
-        heading, lane = s.heading[bw, k], s.lane[bw, k]
-        g, v_lead = gap_m[bw, k], lead_speed_mps[bw, k]
-        step, accel, yaw, diff = _increments(
-            t - r["last_t"][bw, aw],
-            x - r["last_x"][bw, aw],
-            y - r["last_y"][bw, aw],
-            v - r["last_speed"][bw, aw],
-            heading - r["last_heading"][bw, aw],
+        g = gap_m[bw, k]
+        record_samples(
+            t_s[bw],
+            np.arange(bw.shape[0] + 1),  # one frame per sample: each world has its own time
+            bw * self.config.n_agents + aw,
+            s.x[bw, k],
+            s.y[bw, k],
+            s.speed[bw, k],
+            s.heading[bw, k],
+            s.lane[bw, k],
+            g,
+            lead_speed_mps[bw, k],
+            0,
             _MAX_GAP_STEPS * self.config.dt_s,
+            SHORT_THW_S,
+            *(self._acc[name] for name in _KERNEL_STATE),
         )
-        last_lane = r["last_lane"][bw, aw].astype(np.int64)
-        thw = time_headway(g, v, check=False)
-        at = (bw, aw)
-        r["min_thw"][at] = np.minimum(r["min_thw"][at], thw)
-        r["min_ttc"][at] = np.minimum(
-            r["min_ttc"][at], time_to_collision(g, v, v_lead, check=False)
-        )
-        for column, values in (
-            ("n_short_thw", _short_headway(g, thw)),
-            ("distance", step),
-            ("sum_abs_accel", accel),
-            ("sum_abs_yaw", yaw),
-            ("n_diff", diff),
-            ("lane_changes", _lane_changed(lane, last_lane)),
-            ("n", 1.0),
-            ("sum_speed", v),
-        ):
-            r[column][at] = r[column][at] + values
-        r["last_t"][at], r["last_x"][at], r["last_y"][at] = t, x, y
-        r["last_speed"][at], r["last_heading"][at] = v, heading
-        r["last_lane"][at] = np.where(lane >= 0, lane, last_lane)
-        r["collided"][at] = np.maximum(r["collided"][at], s.crashed[bw, k])
-        r["offroad"][at] = np.maximum(r["offroad"][at], offroad[bw, aw])
+        flags = self._flags
+        flags["collided"][bw, aw] = np.maximum(flags["collided"][bw, aw], s.crashed[bw, k])
+        flags["offroad"][bw, aw] = np.maximum(flags["offroad"][bw, aw], offroad[bw, aw])
 
-    def _keep_previous(
-        self,
-        worlds: NDArray[np.bool_],
-        b_of: IntArray,
-        slot: IntArray,
-        ids: IntArray,
-        boxes: ArowBoxes,
-        fps: FloatArray,
-    ) -> None:
-        """This step's geometry of the advanced worlds, for the next step's attribution."""
-        self._prev_id[worlds] = -1
-        at = (b_of, slot)
-        self._prev_id[at] = ids
-        self._prev_corners[at] = boxes.corners
-        self._prev_fps[at] = fps
-        self._prev_origin[at] = boxes.origin
-        self._prev_axis[at] = boxes.axis_heading
-        self._prev_length[at] = boxes.length_m
-        self._prev_width[at] = boxes.width_m
-        self._prev_stop[at] = boxes.stopping_length_m
+    def _keep_previous(self, worlds: NDArray[np.bool_], density: FloatArray) -> None:
+        """This step's state of the advanced worlds, for the next step's attribution."""
+        st = self.world.state
+        self._prev_id[worlds] = np.where(st.alive[worlds], st.ids[worlds], -1)
+        for k, arr in enumerate((st.x, st.y, st.heading, st.speed)):
+            self._prev_state[k][worlds] = arr[worlds]
+        self._prev_density[worlds] = density[worlds]
+
+    def _previous(
+        self, b: IntArray, owner_slot: IntArray, intruder_slot: IntArray, seen: NDArray[np.bool_]
+    ) -> tuple[ArowBoxes, FloatArray, IntArray, IntArray, NDArray[np.bool_]]:
+        """``_attribute_pairs``' previous-step operand for pairs of worlds ``b``: the boxes
+        and footprints the previous step built for the owners and intruders (the same
+        ``_arow_geometry`` on the same state), rows ``0…K−1`` owners and ``K…2K−1``
+        intruders."""
+        k = b.shape[0]
+        bb = np.concatenate([b, b])
+        ss = np.concatenate([owner_slot, intruder_slot])
+        x, y, th, v = (arr[bb, ss] for arr in self._prev_state)
+        boxes, _, fps, _ = _arow_geometry(
+            x,
+            y,
+            th,
+            v,
+            np.full(2 * k, LENGTH_M),
+            np.full(2 * k, WIDTH_M),
+            self._prev_density[bb],
+            self.config.arow,
+            (np.cos(th), np.sin(th)),
+        )
+        return boxes, fps, np.arange(k), np.arange(k, 2 * k), seen
 
     def _compact(self) -> None:
         """Drop the events of finished episodes (the active ones keep their order)."""
@@ -471,13 +457,6 @@ class BatchedRowLayer:
         new_row[kept] = np.arange(kept.shape[0])
         self._events.keep(kept)
         self._act_row = new_row[self._act_row]
-
-
-_INITIAL: dict[str, float] = {
-    **{name: float(init) for name, (_, init) in _RECORDER_STATE.items()},
-    "peak_area": 0.0,
-}
-"""The accumulators' initial values (``EpisodeRecorder``'s)."""
 
 
 __all__ = ["BatchedRowLayer"]
