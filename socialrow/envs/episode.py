@@ -580,46 +580,57 @@ class Episode:
         ids = np.array([self.agent_id[a] for a in self.agents], dtype=np.int64)
         committed, suffered, headway, failures = self.counts(ids)
         boxes = state["boxes"]
-        leader, gap = state["leader"], state["gap"]
+        leader, gap = state["leader"][rows], state["gap"][rows]
         length = state["snapshot"].length
         speed = state["snapshot"].speed
-        out: dict[str, dict[str, Any]] = {}
-        for i, agent in enumerate(self.agents):
-            k, vid = rows[i], int(ids[i])
-            lead = int(leader[k])
-            out[agent] = {
-                "arow_box": boxes.corners[k].astype(np.float32),
-                "arow_length_m": float(boxes.length_m[k]),
-                "row_violations": int(committed[i]),
-                "row_violations_suffered": int(suffered[i]),
-                "headway_intrusions": int(headway[i]),
-                "yield_failures": int(failures[i]),
-                "thw_s": float(state["thw"][k]),
-                "ttc_s": float(state["ttc"][k]),
-                "pet_s": _inf_if_none(self.pet.last_pet(vid)),
-                "min_pet_s": float(self.pet.min_pet(vid)),
-                "leader_distance_m": (
-                    float(gap[k] + 0.5 * (length[k] + length[lead])) if lead >= 0 else np.inf
-                ),
-                "leader_speed_mps": float(speed[lead]) if lead >= 0 else 0.0,
-                "must_yield": bool(status.must_yield[i]),
-                "lane_index": int(status.lane_index[i]),
-                "target_lane_index": int(status.target_lane_index[i]),
-                "lanes_count": int(status.lanes_count[i]),
-                "lane_width_m": float(status.lane_width_m[i]),
-                "lane_straight": bool(status.lane_straight[i]),
-                "scenario_index": self.scenario_index,
-                "speed_mps": float(status.speed_mps[i]),
-                "progress_m": float(status.progress_m[i]),
-                "crashed": bool(status.crashed[i]),
-                "offroad": bool(status.offroad[i]),
-                "arrived": bool(status.arrived[i]),
-                **{
-                    key: float(terms[key][i]) if terms is not None else 0.0
-                    for key in ("r_v", "r_c", "r_s", "r_d", "r_t")
-                },
+        has = leader >= 0
+        lead = np.maximum(leader, 0)
+        pet = self.pet
+        if pet.measurements:
+            pets = [(_inf_if_none(pet.last_pet(v)), pet.min_pet(v)) for v in ids.tolist()]
+            last_pet, min_pet = [p[0] for p in pets], [float(p[1]) for p in pets]
+        else:  # no crossing paths measured yet (always, on the highway)
+            last_pet = min_pet = [float("inf")] * ids.shape[0]
+        # one column per key, converted to Python scalars at once (.tolist()): the same
+        # values and types as float()/int()/bool() per agent and key, without ~120 calls
+        columns: dict[str, list[Any]] = {
+            "arow_length_m": boxes.length_m[rows].tolist(),
+            "row_violations": committed.tolist(),
+            "row_violations_suffered": suffered.tolist(),
+            "headway_intrusions": headway.tolist(),
+            "yield_failures": failures.tolist(),
+            "thw_s": state["thw"][rows].tolist(),
+            "ttc_s": state["ttc"][rows].tolist(),
+            "pet_s": last_pet,
+            "min_pet_s": min_pet,
+            "leader_distance_m": np.where(
+                has, gap + 0.5 * (length[rows] + length[lead]), np.inf
+            ).tolist(),
+            "leader_speed_mps": np.where(has, speed[lead], 0.0).tolist(),
+            "must_yield": np.asarray(status.must_yield, dtype=bool).tolist(),
+            "lane_index": np.asarray(status.lane_index, dtype=np.int64).tolist(),
+            "target_lane_index": np.asarray(status.target_lane_index, dtype=np.int64).tolist(),
+            "lanes_count": np.asarray(status.lanes_count, dtype=np.int64).tolist(),
+            "lane_width_m": np.asarray(status.lane_width_m, dtype=np.float64).tolist(),
+            "lane_straight": np.asarray(status.lane_straight, dtype=bool).tolist(),
+            "scenario_index": [self.scenario_index] * ids.shape[0],
+            "speed_mps": np.asarray(status.speed_mps, dtype=np.float64).tolist(),
+            "progress_m": np.asarray(status.progress_m, dtype=np.float64).tolist(),
+            "crashed": np.asarray(status.crashed, dtype=bool).tolist(),
+            "offroad": np.asarray(status.offroad, dtype=bool).tolist(),
+            "arrived": np.asarray(status.arrived, dtype=bool).tolist(),
+        }
+        for key in ("r_v", "r_c", "r_s", "r_d", "r_t"):
+            term = terms[key] if terms is not None else np.zeros(ids.shape[0])
+            columns[key] = np.asarray(term, np.float64).tolist()
+        corners = boxes.corners[rows].astype(np.float32)
+        return {
+            agent: {
+                "arow_box": corners[i],
+                **{key: column[i] for key, column in columns.items()},
             }
-        return out
+            for i, agent in enumerate(self.agents)
+        }
 
     def observations(self, state: dict[str, Any], status: AgentStatus) -> dict[str, np.ndarray]:
         """The Table I observation of every live agent."""
