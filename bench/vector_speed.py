@@ -28,7 +28,10 @@ Usage::
 
     python bench/vector_speed.py                 # 50/100/150 vehicles, 60 timed steps
     python bench/vector_speed.py --quick         # 50 vehicles, 15 steps: a smoke run
-    python bench/vector_speed.py --json bench/results/vector_speed.json
+    python bench/vector_speed.py --json bench/results/vector_speed.json --readme README.md
+    python bench/vector_speed.py --from-json bench/results/vector_speed.json --readme README.md
+
+The last line regenerates the README's table from the committed JSON without measuring.
 """
 
 from __future__ import annotations
@@ -204,6 +207,8 @@ def run_cell(n_vehicles: int, steps: int, steps_b64: int) -> dict[str, Any]:
     _, vec64_lean = timed_rate(
         stock_world, vector_env_stepper(n_vehicles, WORLDS, metrics=False), steps_b64
     )
+    vec64_full_best = best_rate(vector_env_stepper(n_vehicles, WORLDS))
+    vec64_lean_best = best_rate(vector_env_stepper(n_vehicles, WORLDS, metrics=False))
     return {
         "vehicles": total,
         "agents": AGENTS,
@@ -220,7 +225,127 @@ def run_cell(n_vehicles: int, steps: int, steps_b64: int) -> dict[str, Any]:
         "vec_b64_lean_vehicle_steps_s": vec64_lean * WORLDS * total,
         "vec_b1_world_best_steps_s": vec1_world_best,
         "vec_b64_world_best_vehicle_steps_s": vec64_world_best * WORLDS * total,
+        "vec_b64_full_best_vehicle_steps_s": vec64_full_best * WORLDS * total,
+        "vec_b64_lean_best_vehicle_steps_s": vec64_lean_best * WORLDS * total,
     }
+
+
+def preset_cell(steps: int) -> dict[str, Any]:
+    """The call a trainer makes: ``vector_env(num_worlds=64, n_agents=4, density="medium")``
+    (its default stretch, 40 vehicles a world, 40 s episodes with resets), ``step`` with the
+    metrics on and off, interleaved and best of 7 blocks; vehicle-steps/s counts the vehicles
+    on the road at each step."""
+    from socialrow.envs import vector_env
+
+    venvs = {
+        m: vector_env(num_worlds=WORLDS, n_agents=AGENTS, density="medium", seed=0, metrics=m)
+        for m in (True, False)
+    }
+    counted = {m: {"t": 0.0, "vehicle_steps": 0} for m in venvs}
+    maneuver = np.ones((WORLDS, AGENTS), dtype=np.int64)
+
+    def stepper(metrics: bool) -> Callable[[], None]:
+        venv, timer = venvs[metrics], counted[metrics]
+        venv.reset()
+        world = venv.world
+        bw = np.arange(WORLDS)[:, None]
+
+        def step() -> None:
+            accel = np.clip(world.idm()[bw, world.agent_slots], -5.0, 5.0)
+            control = np.stack([np.zeros_like(accel), accel], axis=-1)
+            vehicles = int(world.state.alive.sum())
+            start = time.perf_counter()
+            venv.step({"maneuver": maneuver, "control": control})
+            timer["t"] += time.perf_counter() - start
+            timer["vehicle_steps"] += vehicles
+
+        step.timer = timer  # type: ignore[attr-defined]
+        return step
+
+    full, lean = stepper(True), stepper(False)
+    for _ in range(WARMUP):
+        full()
+        lean()
+    for timer in counted.values():
+        timer.update(t=0.0, vehicle_steps=0)
+    for _ in range(steps):  # alternating single steps: load hits both alike
+        full()
+        lean()
+    rates = {m: counted[m]["vehicle_steps"] / counted[m]["t"] for m in venvs}
+    best = {}
+    for metrics, step in ((True, full), (False, lean)):
+        timer = counted[metrics]
+        fastest = 0.0
+        for _ in range(7):
+            timer.update(t=0.0, vehicle_steps=0)
+            for _ in range(10):
+                step()
+            fastest = max(fastest, timer["vehicle_steps"] / timer["t"])
+        best[metrics] = fastest
+    return {
+        "worlds": WORLDS,
+        "agents": AGENTS,
+        "density": "medium",
+        "vehicles_per_world": float(np.mean(venvs[True].world.state.alive.sum(axis=1))),
+        "full_vehicle_steps_s": rates[True],
+        "lean_vehicle_steps_s": rates[False],
+        "full_best_vehicle_steps_s": best[True],
+        "lean_best_vehicle_steps_s": best[False],
+    }
+
+
+def markdown(payload: dict[str, Any]) -> str:
+    """The README's table (between the ``vector_speed table`` markers) from the JSON."""
+    lines = [
+        "| vehicles (4 controlled) | stock `env.step` | vectorized B=1 `env.step` | **ratio** "
+        "| stock world step | vectorized B=1 world step | **ratio** | B=64 world step "
+        "[vehicle-steps/s] | **vs stock** | B=64 `vector_env` step, metrics on / off "
+        "[vehicle-steps/s] | best of 7 blocks: B=64 `vector_env` step, metrics on / off |",
+        "|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
+    ]
+    for r in payload["rows"]:
+        lines.append(
+            f"| {r['vehicles']} | {r['stock_full_steps_s']:.1f} | {r['vec_b1_full_steps_s']:.0f} "
+            f"| **{r['b1_full_ratio']:.1f}×** | {r['stock_world_steps_s']:.1f} "
+            f"| {r['vec_b1_world_steps_s']:.0f} | **{r['b1_world_ratio']:.0f}×** "
+            f"| {r['vec_b64_world_vehicle_steps_s']:,.0f} | **{r['b64_world_ratio']:.0f}×** "
+            f"| {r['vec_b64_full_vehicle_steps_s']:,.0f} / "
+            f"{r['vec_b64_lean_vehicle_steps_s']:,.0f} "
+            f"| {r['vec_b64_full_best_vehicle_steps_s']:,.0f} / "
+            f"{r['vec_b64_lean_best_vehicle_steps_s']:,.0f} |"
+        )
+    out = "\n".join(lines) + "\n"
+    preset = payload.get("preset")
+    if preset:
+        out += (
+            f'\n`vector_env(num_worlds=64, n_agents=4, density="medium").step` '
+            f"({preset['vehicles_per_world']:.0f} vehicles a world, episodes resetting): "
+            f"**{preset['full_vehicle_steps_s']:,.0f} vehicle-steps/s with the metrics on** "
+            f"({preset['full_best_vehicle_steps_s']:,.0f} in the best block of 10 steps), "
+            f"{preset['lean_vehicle_steps_s']:,.0f} with `metrics=False` "
+            f"({preset['lean_best_vehicle_steps_s']:,.0f}).\n"
+        )
+    load = payload["meta"].get("load_average")
+    if load:
+        out += (
+            f"\nRates in steps/s unless marked, one process on the shared 2-core development "
+            f"machine (load average {load[0]:.1f} at the end of the run); the ratios, measured "
+            f"in alternating blocks, are what counts.\n"
+        )
+    return out
+
+
+README_BEGIN, README_END = "<!-- vector_speed table -->", "<!-- /vector_speed table -->"
+
+
+def write_readme(path: Path, payload: dict[str, Any]) -> None:
+    """Replace the block between the markers of ``path`` with :func:`markdown`."""
+    text = path.read_text()
+    if README_BEGIN not in text or README_END not in text:
+        raise SystemExit(f"{path}: no {README_BEGIN} … {README_END} block to replace")
+    head, rest = text.split(README_BEGIN, 1)
+    _, tail = rest.split(README_END, 1)
+    path.write_text(f"{head}{README_BEGIN}\n{markdown(payload)}{README_END}{tail}")
 
 
 HEADER = (
@@ -250,7 +375,21 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--quick", action="store_true", help="50 vehicles, 15 steps")
     parser.add_argument("--steps", type=int, default=None, help="timed steps per measurement")
     parser.add_argument("--json", type=Path, default=None, help="write the results here")
+    parser.add_argument(
+        "--readme", type=Path, default=None, help="rewrite this README's vector_speed table"
+    )
+    parser.add_argument(
+        "--from-json",
+        type=Path,
+        default=None,
+        help="do not measure: regenerate --readme from this JSON",
+    )
     args = parser.parse_args(argv)
+    if args.from_json is not None:
+        if args.readme is None:
+            parser.error("--from-json needs --readme")
+        write_readme(args.readme, json.loads(args.from_json.read_text()))
+        return 0
     steps = args.steps or (15 if args.quick else 60)
     vehicles = (50,) if args.quick else VEHICLES
     print(
@@ -263,23 +402,33 @@ def main(argv: Sequence[str] | None = None) -> int:
         row = run_cell(n_vehicles, steps, max(steps // 3, 5))
         rows.append(row)
         print(format_row(row), flush=True)
+    preset = preset_cell(steps)
+    print(
+        f"vector_env(64, n_agents=4, density='medium'): metrics on "
+        f"{preset['full_vehicle_steps_s']:,.0f} (best {preset['full_best_vehicle_steps_s']:,.0f})"
+        f", off {preset['lean_vehicle_steps_s']:,.0f} "
+        f"(best {preset['lean_best_vehicle_steps_s']:,.0f}) vehicle-steps/s"
+    )
+    payload = {
+        "meta": {
+            "steps": steps,
+            "worlds": WORLDS,
+            "density_veh_km": DENSITY_VEH_KM,
+            "python": platform.python_version(),
+            "highway_env": version("highway-env"),
+            "numpy": np.__version__,
+            "machine": platform.machine(),
+            "cpu_count": os.cpu_count(),
+            "load_average": os.getloadavg(),
+        },
+        "rows": rows,
+        "preset": preset,
+    }
     if args.json is not None:
-        payload = {
-            "meta": {
-                "steps": steps,
-                "worlds": WORLDS,
-                "density_veh_km": DENSITY_VEH_KM,
-                "python": platform.python_version(),
-                "highway_env": version("highway-env"),
-                "numpy": np.__version__,
-                "machine": platform.machine(),
-                "cpu_count": os.cpu_count(),
-                "load_average": os.getloadavg(),
-            },
-            "rows": rows,
-        }
         args.json.parent.mkdir(parents=True, exist_ok=True)
         args.json.write_text(json.dumps(payload, indent=2) + "\n")
+    if args.readme is not None:
+        write_readme(args.readme, payload)
     return 0
 
 
