@@ -346,40 +346,66 @@ class VectorEnv:
                 self._fill_info(info, b, i, inf[agent])
 
     def _zeros_obs(self) -> np.ndarray:
-        return np.zeros(
-            (self.num_worlds, self.n_agents, *self.single_observation_space.shape), np.float32
-        )
+        return zeros_obs(self.num_worlds, self.n_agents, self.single_observation_space.shape)
 
     def _empty_info(self) -> dict[str, Any]:
-        shape = (self.num_worlds, self.n_agents)
-        info: dict[str, Any] = {key: np.zeros(shape) for key in _FLOAT_KEYS}
-        info["arow_box"] = np.zeros((*shape, 4, 2), np.float32)
-        info["active"] = np.zeros(shape, dtype=bool)
-        info["reset"] = np.zeros(self.num_worlds, dtype=bool)
-        info["final_obs"] = self._zeros_obs()
-        info["episodes"] = []
-        return info
+        return empty_info(self.num_worlds, self.n_agents, self.single_observation_space.shape)
 
     @staticmethod
     def _fill_info(info: dict[str, Any], b: int, i: int, values: dict[str, Any]) -> None:
-        for key in _FLOAT_KEYS:
-            info[key][b, i] = values[key]
-        info["arow_box"][b, i] = values["arow_box"]
+        fill_info(info, b, i, values)
 
     def _parse(self, actions: dict[str, Any] | np.ndarray) -> tuple[np.ndarray, ...]:
-        shape = (self.num_worlds, self.n_agents)
-        if isinstance(actions, dict):
-            maneuver = np.asarray(actions["maneuver"]).reshape(shape)
-            control = np.asarray(actions["control"], dtype=np.float64).reshape((*shape, 2))
-        else:
-            flat = np.asarray(actions, dtype=np.float64).reshape((*shape, 3))
-            maneuver, control = np.rint(flat[..., 0]), flat[..., 1:]
-        maneuver = maneuver.astype(np.int64)
-        if not np.isin(maneuver, (0, 1, 2)).all():
-            raise ValueError("maneuver must be 0 (left), 1 (keep) or 2 (right) everywhere")
-        if not np.isfinite(control).all():
-            raise ValueError("control must be finite")
+        maneuver, control = parse_actions(actions, self.num_worlds, self.n_agents)
         return maneuver, control[..., 0], control[..., 1]
 
 
-__all__ = ["VectorEnv"]
+def zeros_obs(num_worlds: int, n_agents: int, obs_shape: tuple[int, ...]) -> np.ndarray:
+    """``(B, A, 1 + K, 10)`` float32 zeros."""
+    return np.zeros((num_worlds, n_agents, *obs_shape), np.float32)
+
+
+def empty_info(num_worlds: int, n_agents: int, obs_shape: tuple[int, ...]) -> dict[str, Any]:
+    """A step's ``info`` before it is filled (module docstring's keys, all zero)."""
+    shape = (num_worlds, n_agents)
+    info: dict[str, Any] = {key: np.zeros(shape) for key in _FLOAT_KEYS}
+    info["arow_box"] = np.zeros((*shape, 4, 2), np.float32)
+    info["active"] = np.zeros(shape, dtype=bool)
+    info["reset"] = np.zeros(num_worlds, dtype=bool)
+    info["final_obs"] = zeros_obs(num_worlds, n_agents, obs_shape)
+    info["episodes"] = []
+    return info
+
+
+def fill_info(info: dict[str, Any], b: int, i: int, values: dict[str, Any]) -> None:
+    """Agent ``i`` of world ``b``'s ``infos`` dict into the ``info`` arrays."""
+    for key in _FLOAT_KEYS:
+        info[key][b, i] = values[key]
+    info["arow_box"][b, i] = values["arow_box"]
+
+
+def parse_actions(
+    actions: dict[str, Any] | np.ndarray, num_worlds: int, n_agents: int
+) -> tuple[np.ndarray, np.ndarray]:
+    """``(maneuver (B, A) int64, control (B, A, 2) float64)`` of the module docstring's two
+    action forms.
+
+    Raises:
+        ValueError: for a maneuver outside {0, 1, 2} or a non-finite control.
+    """
+    shape = (num_worlds, n_agents)
+    if isinstance(actions, dict):
+        maneuver = np.asarray(actions["maneuver"]).reshape(shape)
+        control = np.asarray(actions["control"], dtype=np.float64).reshape((*shape, 2))
+    else:
+        flat = np.asarray(actions, dtype=np.float64).reshape((*shape, 3))
+        maneuver, control = np.rint(flat[..., 0]), flat[..., 1:]
+    maneuver = maneuver.astype(np.int64)
+    if not np.isin(maneuver, (0, 1, 2)).all():
+        raise ValueError("maneuver must be 0 (left), 1 (keep) or 2 (right) everywhere")
+    if not np.isfinite(control).all():
+        raise ValueError("control must be finite")
+    return maneuver, control
+
+
+__all__ = ["VectorEnv", "empty_info", "fill_info", "parse_actions", "zeros_obs"]
