@@ -14,6 +14,8 @@ each vehicle of a ``RegulatedRoad``:
   it at the vehicle's start (``socialrow_start_m``, for the progress of agents);
 * ``RegulatedRoad``'s yielding flags (``is_yielding``, ``yield_timer``) and its step counter
   per world (``regulation_steps``, the cadence of ``enforce_road_rules``);
+* the route lane :func:`~socialrow.envs.scenarios.network.route_position` last matched
+  (``route_k``: ``vehicle.socialrow_route_k``);
 * the crash-clearing clock of :meth:`NetworkScenario.maintain
   <socialrow.envs.scenarios.network.NetworkScenario.maintain>` (``crashed_s``);
 * the agents' last decision (``AgentVehicle.command``: maneuver, heading offset,
@@ -117,6 +119,10 @@ class GraphState:
     """``(B, N)`` an agent's acceleration command [m/s²]."""
     regulation_steps: IntArray
     """``(B,)`` ``RegulatedRoad.steps`` of each world."""
+    route_k: IntArray
+    """``(B, N)`` ``vehicle.socialrow_route_k``: the lane of ``path`` that
+    :func:`~socialrow.envs.scenarios.network.route_position` last matched (its fallback inside
+    junctions starts there)."""
 
     @classmethod
     def empty(cls, num_worlds: int, num_slots: int, route_size: int, path_size: int) -> GraphState:
@@ -162,6 +168,7 @@ class GraphState:
             steering_offset=zeros(),
             acceleration_command=zeros(),
             regulation_steps=np.zeros(num_worlds, dtype=np.int64),
+            route_k=zeros(np.int64),
         )
 
     @property
@@ -264,6 +271,7 @@ def load_road(
         state.is_yielding[b, k] = bool(getattr(v, "is_yielding", False))
         state.yield_timer[b, k] = int(getattr(v, "yield_timer", 0))
         state.crashed_s[b, k] = float(getattr(v, "socialrow_crashed_s", 0.0))
+        state.route_k[b, k] = int(getattr(v, "socialrow_route_k", 0))
         if agent:
             state.maneuver[b, k] = int(v.maneuver)
             state.steering_offset[b, k] = float(v.steering_offset_rad)
@@ -310,7 +318,7 @@ def road_view(
         ]
         path = state.path[b, k, : int(state.path_length[b, k])]
         v.socialrow_route = tuple(lanes.lane_index[int(c)] for c in path)
-        v.socialrow_route_k = 0
+        v.socialrow_route_k = int(state.route_k[b, k])
         v.socialrow_start_m = float(state.start_m[b, k])
         if state.is_yielding[b, k]:
             v.is_yielding = True
@@ -345,4 +353,12 @@ _EMPTY: dict[str, object] = {
 """Values of a dead slot (0 elsewhere)."""
 
 
-__all__ = ["GraphState", "free_slot", "load_road", "road_view"]
+__all__ = ["GraphState", "clear_slot", "free_slot", "load_road", "road_view"]
+
+
+def clear_slot(state: GraphState, b: int, k: int) -> None:
+    """Give slot ``k`` of world ``b`` the values of a dead slot (those :func:`load_road` leaves
+    in unused slots): a new vehicle starts from them (``alive`` stays False until it is set)."""
+    for f in fields(state):
+        if f.name != "regulation_steps":
+            getattr(state, f.name)[b, k] = _EMPTY.get(f.name, 0)
