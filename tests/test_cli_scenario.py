@@ -392,13 +392,18 @@ def test_sfhldm_refuses_what_the_vectorized_engine_cannot_run(
     assert list(tmp_path.iterdir()) == []
 
 
-def test_vectorized_engine_refuses_other_scenarios_and_schedules() -> None:
-    from socialrow.envs import parallel_env, vector_env
+def test_vectorized_highway_refuses_schedules_and_batch_jobs_other_scenarios() -> None:
+    """The vectorized highway holds a constant density; the batch jobs run the highway only."""
+    from socialrow.envs import EnvConfig, parallel_env, vector_env
 
-    with pytest.raises(ValueError, match="runs the highway scenario only"):
-        parallel_env(scenario="merge", engine="vectorized")
+    with pytest.raises(ValueError, match="batch jobs run the vectorized highway"):
+        EnvConfig.build(scenario="merge").check_engine("vectorized", batched=True)
+    with pytest.raises(ValueError, match="metrics=False"):
+        vector_env(2, scenario="merge", metrics=False)
     with pytest.raises(ValueError, match="constant density"):
         vector_env(2, density="60-150")
+    with pytest.raises(ValueError, match="constant density"):
+        parallel_env(density="60-150", engine="vectorized")
 
 
 @pytest.mark.parametrize("agent", ["sf-hldm", "ddqn"])

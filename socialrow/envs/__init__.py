@@ -49,8 +49,10 @@ def parallel_env(
         render_mode: ``None`` or ``"rgb_array"``.
         seed: default seed of the first ``reset()`` without one.
         engine: ``"highway-env"`` (highway-env's ``Road`` and vehicle objects) or
-            ``"vectorized"`` (:class:`~socialrow.envs.vectorized.VectorizedHighwayEnv`: the
-            same models on NumPy arrays, same API, spaces and infos).
+            ``"vectorized"`` (the same models on NumPy arrays, same API, spaces and infos:
+            :class:`~socialrow.envs.vectorized.VectorizedHighwayEnv` on the highway,
+            :class:`~socialrow.envs.vectorized.network_env.VectorizedNetworkEnv` on the network
+            scenarios).
         **config: any other :class:`EnvConfig` field (``lanes_count``, ``duration_s``, …);
             an unknown name raises ``TypeError``.
     """
@@ -58,6 +60,11 @@ def parallel_env(
         raise ValueError(f"unknown engine {engine!r}: use one of {ENGINES}")
     cfg = EnvConfig.build(scenario=scenario, density=density, n_agents=n_agents, **config)
     if engine == "vectorized":
+        cfg.check_engine(engine)
+        if cfg.scenario != "highway":
+            from socialrow.envs.vectorized.network_env import VectorizedNetworkEnv
+
+            return VectorizedNetworkEnv(cfg, render_mode=render_mode, seed=seed)
         from socialrow.envs.vectorized import VectorizedHighwayEnv
 
         return VectorizedHighwayEnv(cfg, render_mode=render_mode, seed=seed)
@@ -83,14 +90,27 @@ def vector_env(
         density: ``low``/``medium``/``high`` or vehicles per km (all lanes); constant on the
             vectorized engine.
         seed: world b is seeded with ``seed + b`` (None: fresh entropy).
-        scenario: road layout (the vectorized engine runs ``highway``).
-        metrics: True: the whole metrics layer per world, exactly as ``parallel_env``; False:
-            no A_ROW tracking (r_d = 0, no violation counts), everything batched.
+        scenario: road layout: ``highway`` (:class:`~socialrow.envs.vectorized.VectorEnv`) or a
+            network scenario
+            (:class:`~socialrow.envs.vectorized.network_vector.NetworkVectorEnv`, the same
+            arrays).
+        metrics: True: the whole metrics layer, exactly as ``parallel_env``; False (highway
+            only): no A_ROW tracking (r_d = 0, no violation counts).
         **config: any other :class:`EnvConfig` field.
     """
+    cfg = EnvConfig.build(scenario=scenario, density=density, n_agents=n_agents, **config)
+    cfg.check_engine("vectorized")
+    if cfg.scenario != "highway":
+        if not metrics:
+            raise ValueError(
+                "metrics=False is the highway's batched path; the network "
+                "scenarios run the whole metrics layer"
+            )
+        from socialrow.envs.vectorized.network_vector import NetworkVectorEnv
+
+        return NetworkVectorEnv(cfg, num_worlds, seed=seed)  # type: ignore[return-value]
     from socialrow.envs.vectorized import VectorEnv
 
-    cfg = EnvConfig.build(scenario=scenario, density=density, n_agents=n_agents, **config)
     return VectorEnv(cfg, num_worlds, seed=seed, metrics=metrics)
 
 

@@ -154,25 +154,33 @@ class EnvConfig:
                 f"t = 0 ({points[0][1]:g})"
             )
 
-    def check_engine(self, engine: str) -> None:
+    def check_engine(self, engine: str, *, batched: bool = False) -> None:
         """Whether ``engine`` can run this configuration.
 
+        Args:
+            engine: ``"highway-env"`` or ``"vectorized"``.
+            batched: for socialrow's batch jobs on ``vector_env`` (SF-HLDM's collection, the
+                GA's fitness, intention datasets), which read the highway world's arrays.
+
         Raises:
-            ValueError: the vectorized engine runs the ``highway`` scenario at a constant
-                density only (its world keeps a fixed vehicle count); everything runs on
-                ``highway-env``.
+            ValueError: the vectorized engine's highway world keeps a fixed vehicle count (a
+                constant density only); the batch jobs run the highway only (the network
+                scenarios run on the vectorized engine in ``parallel_env`` and ``vector_env``).
+                Everything runs on ``highway-env``.
         """
         if engine != "vectorized":
             return
-        if self.scenario != "highway":
+        if self.scenario == "highway":
+            if self.density_schedule:
+                raise ValueError(
+                    "the vectorized engine holds a constant density: a density schedule needs "
+                    "the highway-env engine"
+                )
+            return
+        if batched:
             raise ValueError(
-                f"the vectorized engine runs the highway scenario only, not {self.scenario!r} "
-                "(use the highway-env engine)"
-            )
-        if self.density_schedule:
-            raise ValueError(
-                "the vectorized engine holds a constant density: a density schedule needs the "
-                "highway-env engine"
+                f"socialrow's batch jobs run the vectorized highway scenario only, not "
+                f"{self.scenario!r} (use the highway-env engine)"
             )
 
     @property

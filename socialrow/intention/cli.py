@@ -349,7 +349,7 @@ def _check_dataset_options(
                 raise bad("--density", part, str(exc)) from None
             if engine != "auto":
                 try:
-                    env_config.check_engine(engine)
+                    env_config.check_engine(engine, batched=True)
                 except ValueError as exc:
                     raise bad("--engine", engine, str(exc)) from None
     check_output("--out", out, kind="file", suffixes=(".parquet",))

@@ -34,6 +34,7 @@ from socialrow.envs.vectorized.lanes import (
     ROAD,
     ROAD_COUNT,
     ROAD_FROM,
+    SINE,
     STRAIGHT,
     TO_NODE,
     LaneArrays,
@@ -242,7 +243,7 @@ class AgentRoad(NamedTuple):
     on_road: BoolArray
     """``vehicle.on_road``: on its lane without margin."""
     lane_straight: BoolArray
-    """Its lane is a ``StraightLane``."""
+    """Its lane is a ``StraightLane`` (highway-env's ``SineLane`` is a subclass of it)."""
     lane_id: IntArray
     """``lane_index[2]``."""
     target_lane_id: IntArray
@@ -262,7 +263,8 @@ def agent_road(state: GraphState, b: int, slots: IntArray, lanes: LaneArrays) ->
         lanes_count=t.road_graph[t.lane_graph[code, ROAD], LANE_COUNT].astype(np.int64),
         lane_width_m=width_at_many(t, code, s),
         on_road=on_lane_many(t, code, x, y, 0.0),
-        lane_straight=t.kind[code] == STRAIGHT,
+        # isinstance(lane, StraightLane), as the highway-env engine asks: SineLane is one
+        lane_straight=(t.kind[code] == STRAIGHT) | (t.kind[code] == SINE),
         lane_id=lane_id,
         target_lane_id=t.lane_graph[state.target_lane[b, slots], LANE_ID].astype(np.int64),
     )

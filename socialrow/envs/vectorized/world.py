@@ -116,6 +116,11 @@ class BatchedWorld:
     """
 
     def __init__(self, config: EnvConfig, num_worlds: int) -> None:
+        if config.scenario != "highway":
+            raise ValueError(
+                f"BatchedWorld holds highway worlds, not {config.scenario!r} (the network "
+                "scenarios run on graph_world.GraphWorld)"
+            )
         config.check_engine("vectorized")
         if num_worlds < 1:
             raise ValueError(f"num_worlds must be at least 1, got {num_worlds}")

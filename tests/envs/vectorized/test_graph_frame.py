@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from highway_env.road.lane import StraightLane
 
 from socialrow.envs.config import EnvConfig
 from socialrow.envs.lane_graph import LaneGraph
@@ -66,9 +67,8 @@ def test_frame_from_the_arrays_equals_the_lane_graphs_frame(
     np.testing.assert_array_equal(where.on_road, [v.on_road for v in vehicles])
     np.testing.assert_array_equal(where.lane_id, [v.lane_index[2] for v in vehicles])
     np.testing.assert_array_equal(where.target_lane_id, [v.target_lane_index[2] for v in vehicles])
-    straight = [
-        type(road.network.get_lane(v.lane_index)).__name__ == "StraightLane" for v in vehicles
-    ]
+    # the highway-env engine's isinstance(lane, StraightLane): a SineLane counts
+    straight = [isinstance(road.network.get_lane(v.lane_index), StraightLane) for v in vehicles]
     np.testing.assert_array_equal(where.lane_straight, straight)
     assert any(isinstance(v, AgentVehicle) for v in vehicles)
 

@@ -1,0 +1,347 @@
+"""The network scenarios (merge, intersection, roundabout, town) as a PettingZoo env on arrays.
+
+:class:`VectorizedNetworkEnv` is the highway-env engine's
+:class:`~socialrow.envs.highway.HighwayParallelEnv` with the world held as arrays (one
+:class:`~.graph_world.GraphWorld` world): the same agents, spaces, observation, reward,
+terminations, ``infos`` keys and ``episode_metrics``, from the same episode layer
+(:class:`~socialrow.envs.episode.Episode`), and with the same seed the same episode:
+
+* reset: the scenario's own ``make_road`` and ``populate`` on a highway-env road (the same
+  generators, the same draws), read into the arrays (:func:`~.graph_state.load_road`) and
+  dropped;
+* step: ``RegulatedRoad.act(); RegulatedRoad.step(dt)`` on the arrays
+  (:meth:`GraphWorld.step <socialrow.envs.vectorized.graph_world.GraphWorld.step>`), then
+  ``NetworkScenario.maintain`` on the arrays with the same draws
+  (:func:`~.graph_traffic.maintain_world`);
+* observe: the frame of :meth:`LaneGraph.frame <socialrow.envs.lane_graph.LaneGraph.frame>`
+  and the agents' status from the arrays (:mod:`.graph_frame`, :mod:`.graph_traffic`).
+
+``env.road`` is a *view*: a highway-env ``RegulatedRoad`` rebuilt from the arrays on each access
+(for drawing and inspection; changing it does not change the world).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium
+import numpy as np
+from highway_env.road.road import Road
+
+from socialrow.envs.config import EnvConfig
+from socialrow.envs.episode import AgentStatus, Episode
+from socialrow.envs.highway import HighwayParallelEnv, _lane_graph, parse_action
+from socialrow.envs.lane_graph import LaneGraph
+from socialrow.envs.scenarios import SCENARIOS, get_scenario
+from socialrow.envs.scenarios.network import NetworkScenario
+from socialrow.envs.vectorized.graph_frame import (
+    FrameTables,
+    agent_road,
+    frame_tables,
+    lane_frame,
+)
+from socialrow.envs.vectorized.graph_state import load_road, road_view
+from socialrow.envs.vectorized.graph_traffic import (
+    TrafficTables,
+    maintain_world,
+    progress_and_arrival,
+)
+from socialrow.envs.vectorized.graph_world import GraphWorld
+
+
+class NetworkWorldEpisode:
+    """World ``b`` of a :class:`GraphWorld`: its traffic and its agents' episode (the
+    highway-env engine's ``reset``/``step`` logic on the arrays, see the module docstring).
+
+    Args:
+        world: the worlds (one network).
+        b: this world.
+        config: the env configuration (a network scenario).
+        agent_names: ``vehicle_0 …``.
+        traffic: the scenario's :class:`TrafficTables` (shared by the worlds).
+    """
+
+    def __init__(
+        self,
+        world: GraphWorld,
+        b: int,
+        config: EnvConfig,
+        agent_names: list[str],
+        traffic: TrafficTables,
+    ) -> None:
+        self.world = world
+        self.b = b
+        self.config = config
+        self.scenario = get_scenario(config.scenario)
+        self.possible_agents = list(agent_names)
+        self.traffic = traffic
+        self.agents: list[str] = []
+        self.agent_slot: dict[str, int] = {}
+        self.intention: Any = None
+        self.episode_metrics: dict[str, Any] = {}
+        self.steps = 0
+        self._graph: LaneGraph | None = None
+        self._frame_tables: FrameTables | None = None
+        self._np_random: np.random.RandomState | None = None
+        self._rng: np.random.Generator | None = None
+        self.last: dict[str, Any] = {}
+
+    @property
+    def time_s(self) -> float:
+        """Simulated time since reset [s]."""
+        return self.steps * self.config.dt_s
+
+    def reset(
+        self, rng: np.random.Generator
+    ) -> tuple[dict[str, np.ndarray], dict[str, dict[str, Any]]]:
+        """A new episode from ``rng`` (the highway-env engine's draws); first outputs."""
+        cfg, scenario, b = self.config, self.scenario, self.b
+        self._rng = rng
+        road = scenario.make_road(cfg, np.random.RandomState(int(rng.integers(2**31 - 1))))
+        agent_vehicles, _ = scenario.populate(road, cfg, rng, cfg.total_vehicles)
+        for k, vehicle in enumerate(road.vehicles):
+            vehicle.metrics_id = k
+        self.next_id = len(road.vehicles)
+        lanes = self.world.lanes
+        load_road(self.world.state, b, road, lanes)
+        slot_of = {id(v): k for k, v in enumerate(road.vehicles)}
+        self.agent_slot = {
+            a: slot_of[id(v)] for a, v in zip(self.possible_agents, agent_vehicles, strict=True)
+        }
+        self._np_random = road.np_random  # randomize_behavior's generator of later spawns
+        if self._graph is None or self._graph.network is not road.network:
+            self._graph = _lane_graph(scenario, road)
+            self._frame_tables = frame_tables(lanes, self._graph)
+        assert self._graph is not None
+        self.episode = Episode(
+            cfg,
+            self.possible_agents,
+            priorities=scenario.has_priorities,
+            zones=self._graph.zones,
+            scenario_index=SCENARIOS.index(scenario.name),
+        )
+        self.episode.intention = self.intention
+        s = self.world.state
+        self.episode.start({a: int(s.ids[b, k]) for a, k in self.agent_slot.items()})
+        self.agents = list(self.possible_agents)
+        self.steps = 0
+        self._finished = 0
+        self.episode_metrics = self.episode.episode_metrics
+        state = self._observe()
+        status = self._status()
+        return self.episode.observations(state, status), self.episode.infos(state, status)
+
+    def command(self, actions: dict[str, Any]) -> None:
+        """Store the live agents' actions (others are ignored, as torchrl sends them)."""
+        for agent, action in actions.items():
+            if agent not in self.agents:
+                continue
+            maneuver, steering, acceleration = parse_action(agent, action)
+            self.world.command(self.b, self.agent_slot[agent], maneuver, steering, acceleration)
+
+    def after_step(
+        self,
+    ) -> tuple[
+        dict[str, np.ndarray],
+        dict[str, float],
+        dict[str, bool],
+        dict[str, bool],
+        dict[str, dict[str, Any]],
+    ]:
+        """The traffic and the outputs of the step the world has just made."""
+        cfg, b = self.config, self.b
+        self.steps += 1
+        assert self._rng is not None and self._np_random is not None
+        wanted = cfg.vehicles_at(self.time_s) - self._finished
+        live = np.array([self.agent_slot[a] for a in self.agents], dtype=np.int64)
+        s = self.world.state
+        for slot in maintain_world(
+            s, b, self.traffic, cfg, self._rng, self._np_random, live, wanted
+        ):
+            s.ids[b, slot] = self.next_id
+            self.next_id += 1
+        state = self._observe()
+        out = self.episode.outputs(state, self._status())
+        _, _, terminations, truncations, infos = out
+        finished = [a for a in self.agents if terminations[a] or truncations[a]]
+        if finished:
+            self.episode.finish({a: bool(infos[a]["arrived"]) for a in finished})
+            for agent in finished:
+                s.alive[b, self.agent_slot[agent]] = False  # off the road
+                s.order[b, self.agent_slot[agent]] = -1
+            self._finished += len(finished)
+            self.agents = list(self.episode.agents)
+        return out
+
+    def _observe(self) -> dict[str, Any]:
+        """One frame of every vehicle from the arrays, the episode layer's metrics on it."""
+        s, b = self.world.state, self.b
+        assert self._frame_tables is not None
+        frame, slots = lane_frame(
+            s, b, self.world.lanes, self._frame_tables, self.scenario.path_lanes
+        )
+        self.rows = slots
+        ids = s.ids[b, slots].copy()
+        density = slots.shape[0] / (self.config.road_length_m / 1000.0)
+        live = np.array([self.agent_slot[a] for a in self.agents], dtype=np.int64)
+        self._where = agent_road(s, b, live, self.world.lanes)
+        crashed = {int(s.ids[b, k]): bool(s.crashed[b, k]) for k in live.tolist()}
+        offroad = {
+            int(s.ids[b, k]): not bool(on)
+            for k, on in zip(live.tolist(), self._where.on_road.tolist(), strict=True)
+        }
+        self.last = self.episode.observe(self.time_s, ids, frame, density, crashed, offroad)
+        return self.last
+
+    def _status(self) -> AgentStatus:
+        """The live agents' :class:`AgentStatus` from the arrays."""
+        s, b = self.world.state, self.b
+        slots = np.array([self.agent_slot[a] for a in self.agents], dtype=np.int64)
+        where = self._where
+        crashed = s.crashed[b, slots].copy()
+        offroad = ~where.on_road
+        progress, done = progress_and_arrival(s, b, slots, self.traffic)
+        n = slots.shape[0]
+        arrived = done & ~crashed & ~offroad if self.steps else np.zeros(n, dtype=bool)
+        return AgentStatus(
+            crashed=crashed,
+            offroad=offroad,
+            arrived=arrived,
+            progress_m=progress,
+            lateral_m=where.lateral_m,
+            lane_index=where.lane_id,
+            target_lane_index=where.target_lane_id,
+            lanes_count=where.lanes_count,
+            lane_width_m=where.lane_width_m,
+            lane_straight=where.lane_straight,
+            speed_mps=s.speed[b, slots].copy(),
+            must_yield=s.is_yielding[b, slots].copy(),
+        )
+
+
+class VectorizedNetworkEnv(HighwayParallelEnv):
+    """PettingZoo parallel env of a network scenario on the vectorized engine (one world)."""
+
+    def __init__(
+        self,
+        config: EnvConfig | None = None,
+        render_mode: str | None = None,
+        seed: int | None = None,
+    ) -> None:
+        super().__init__(config, render_mode=render_mode, seed=seed)
+        if not isinstance(self.scenario, NetworkScenario):
+            raise ValueError(f"{self.scenario.name!r} is not a network scenario")
+        self._world = make_graph_world(self.config, 1)
+        self._world_episode = NetworkWorldEpisode(
+            self._world,
+            0,
+            self.config,
+            self.possible_agents,
+            TrafficTables.for_scenario(self.scenario, self._world.lanes),
+        )
+        self._started = False
+
+    @property
+    def road(self) -> Road:
+        """A highway-env ``RegulatedRoad`` view of the vehicles (rebuilt from the arrays)."""
+        if not self._started:
+            raise RuntimeError("call reset() before accessing the road")
+        return road_view(self._world.state, 0, self._world.network, self._world.lanes)
+
+    @property
+    def episode(self) -> Episode:
+        """The episode layer of the current episode."""
+        return self._world_episode.episode
+
+    @property
+    def world(self) -> GraphWorld:
+        """The underlying one-world :class:`GraphWorld`."""
+        return self._world
+
+    @property
+    def time_s(self) -> float:
+        """Simulated time since reset [s]."""
+        return self._world_episode.time_s if self._started else 0.0
+
+    def set_intention_model(self, model: Any) -> None:
+        """Attach a model that fills every observation's intention slots SI_i (None detaches)."""
+        self._intention = model
+        self._world_episode.intention = model
+        if self._started:
+            self._world_episode.episode.intention = model
+
+    def reset(
+        self, seed: int | None = None, options: dict | None = None
+    ) -> tuple[dict[str, np.ndarray], dict[str, dict[str, Any]]]:
+        if seed is not None or self._rng is None:
+            self._rng, _ = gymnasium.utils.seeding.np_random(
+                seed if seed is not None else self._seed
+            )
+        assert self._rng is not None
+        out = self._world_episode.reset(self._rng)
+        self._started = True
+        self.agents = list(self._world_episode.agents)
+        self.episode_metrics = self._world_episode.episode_metrics
+        return out
+
+    def step(
+        self, actions: dict[str, Any]
+    ) -> tuple[
+        dict[str, np.ndarray],
+        dict[str, float],
+        dict[str, bool],
+        dict[str, bool],
+        dict[str, dict[str, Any]],
+    ]:
+        if not self._started:
+            raise RuntimeError("call reset() before step()")
+        self._world_episode.command(actions)
+        self._world.step()
+        out = self._world_episode.after_step()
+        self.agents = list(self._world_episode.agents)
+        self.episode_metrics = self._world_episode.episode_metrics
+        return out
+
+    def render(self) -> np.ndarray | None:
+        """An RGB frame (H, W, 3) of the road around the agents, A_ROW boxes drawn in."""
+        from socialrow.envs.rendering import renderer_for
+
+        self._viewer = renderer_for(self.render_mode, self._viewer)
+        if self._viewer is None:
+            return None
+        road = self.road
+        episode = self._world_episode
+        state = episode.last
+        s = self._world.state
+        live = [episode.agent_slot[a] for a in episode.agents]
+        if live:
+            centre = np.array([s.x[0, live].mean(), s.y[0, live].mean()])
+        else:
+            centre = np.mean([v.position for v in road.vehicles], axis=0)
+        # the last step's boxes of the vehicles still on the road, in the view's list order
+        row_of = {int(k): r for r, k in enumerate(episode.rows.tolist())}
+        on_road = [k for k in s.listed(0).tolist() if k in row_of]
+        corners = state["boxes"].corners[[row_of[k] for k in on_road]]
+        agent_rows = {r for r, k in enumerate(on_road) if k in live}
+        return self._viewer.render(
+            road,
+            centre,
+            corners,
+            agent_rows,
+            scenario=self.config.scenario,
+            events=state["violations"],
+        )
+
+
+def make_graph_world(config: EnvConfig, num_worlds: int) -> GraphWorld:
+    """``num_worlds`` worlds of the network scenario ``config.scenario``, with room for every
+    vehicle its road can hold."""
+    scenario = get_scenario(config.scenario)
+    assert isinstance(scenario, NetworkScenario)
+    route_size = max(len(route) for route in scenario.routes)
+    # the road's capacity, the agents, and one step's spawns before the leavers go
+    slots = scenario.capacity(config) + config.n_agents + 8
+    return GraphWorld(scenario.geometry.template, num_worlds, slots, route_size, config.dt_s)
+
+
+__all__ = ["NetworkWorldEpisode", "VectorizedNetworkEnv", "make_graph_world"]
