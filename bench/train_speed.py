@@ -11,13 +11,22 @@ alike) and the ratio of the median rates is printed.
 Then a short real training run of the full ``sf-hldm`` network (LSTM over 8 decisions,
 history-MLP critics) on 16 medium-density worlds of the vectorized engine (the training
 default) reports simulation steps per second during training (all worlds together), gradient
-updates per second, and decisions per second overall (env + policy + updates).
+updates per second, and decisions per second overall (env + policy + updates). ``overall``
+is the whole ``train()`` call, so it includes the one-off start (importing the engine, its
+numba kernels' first load, the first reset: ≈ 1–2 s, a sizeable share of a 1500-step run);
+``setup_s``, ``loop_s`` and ``transitions_per_s_loop`` split it into that start and the TD3
+loop itself (timed from ``train``'s progress callback).
 
 Usage::
 
     python bench/train_speed.py                    # 7 rounds of 300 updates, 1500 train steps
     python bench/train_speed.py --quick            # a smoke run
     python bench/train_speed.py --json bench/results/train_speed.json
+    python bench/train_speed.py --threads 2        # the training run on 2 torch threads
+
+The TD3 comparison always runs on one torch thread; ``--threads`` (default 1) sets the training
+run's (``sf-hldm train --threads``): more only pays on otherwise idle cores, a busy core makes
+every parallel region wait for its turn.
 """
 
 from __future__ import annotations
@@ -175,17 +184,28 @@ def training_speed(steps: int) -> dict[str, Any]:
         eval_period_steps=0,
         intention_checkpoint=None,
     )
+    marks: dict[str, float] = {}
+
+    def progress(stage: str, done: int, total: int) -> None:
+        if stage == "td3":  # called once before the first TD3 step, then after every round
+            marks.setdefault("loop_start", time.perf_counter())
+            marks["loop_end"] = time.perf_counter()
+
     with tempfile.TemporaryDirectory() as tmp:
         start = time.perf_counter()
-        path = train(config, tmp)
+        path = train(config, tmp, progress=progress)
         wall = time.perf_counter() - start
         checkpoint = read_checkpoint(path)
+    loop = marks["loop_end"] - marks["loop_start"]
     return {
         "network": "sf-hldm (LSTM 64 over 8 observations, MLP 128x128 critics)",
         "steps": steps,
         "env_steps_per_s": checkpoint["env_steps_per_s"],
         "updates_per_s": checkpoint["updates_per_s"],
         "transitions_per_s_overall": steps / wall,
+        "setup_s": marks["loop_start"] - start,
+        "loop_s": loop,
+        "transitions_per_s_loop": steps / loop,
     }
 
 
@@ -195,6 +215,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--updates", type=int, default=300, help="updates per timed round")
     parser.add_argument("--train-steps", type=int, default=1500)
     parser.add_argument("--quick", action="store_true", help="3 rounds of 50, 300 train steps")
+    parser.add_argument("--threads", type=int, default=1, help="torch threads of the training run")
     parser.add_argument("--json", type=Path, default=Path("bench/results/train_speed.json"))
     args = parser.parse_args(argv)
     if args.quick:
@@ -209,12 +230,15 @@ def main(argv: list[str] | None = None) -> int:
         f"ratio socialrow / sb3 {updates['ratio_socialrow_over_sb3']:.2f}x  "
         f"(torchrl stock / sb3 {updates['ratio_torchrl_stock_over_sb3']:.2f}x)"
     )
-    train = training_speed(args.train_steps)
+    torch.set_num_threads(args.threads)
+    train = {**training_speed(args.train_steps), "torch_threads": args.threads}
+    torch.set_num_threads(1)
     env_rate, update_rate = train["env_steps_per_s"] or 0.0, train["updates_per_s"] or 0.0
     print(
         f"training (sf-hldm network, medium density): env {env_rate:.1f} steps/s, "
         f"updates {update_rate:.1f}/s, overall {train['transitions_per_s_overall']:.1f} "
-        "transitions/s"
+        f"transitions/s (start {train['setup_s']:.1f} s, then the loop "
+        f"{train['transitions_per_s_loop']:.1f} transitions/s)"
     )
     result = {
         "updates": updates,

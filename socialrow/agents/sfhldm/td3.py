@@ -1,9 +1,9 @@
 """TD3 with torchrl's own pieces: ``TD3Loss``, ``SoftUpdate`` and a ``TensorDictReplayBuffer``.
 
 :class:`TD3` owns the actor, the twin critics (``TD3Loss`` keeps them as one stacked parameter
-set; :class:`TwinCriticTD3Loss` evaluates both with one batched matrix product per layer), their
-delayed targets, the optimizers and the replay buffer. One :meth:`TD3.update` is one TD3
-iteration (Fujimoto et al. 2018):
+set; :class:`TwinCriticTD3Loss` evaluates both from it, their shared first layer as one matrix
+product), their delayed targets, the optimizers and the replay buffer. One :meth:`TD3.update`
+is one TD3 iteration (Fujimoto et al. 2018):
 
 1. sample a batch; critic targets ``y = r + γ (1 − terminated) min_k Q'_k(s', clip(π'(s') + ε))``
    with clipped Gaussian smoothing noise ε (``TD3Loss.value_loss``);
@@ -23,7 +23,7 @@ by ``reward_scale``), ``("next", "done")`` and ``("next", "terminated") (N, 1)``
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 import torch
@@ -42,6 +42,30 @@ from socialrow.agents.sfhldm.networks import (
     control_l2,
     saturation_penalty,
 )
+
+_BATCH_KEYS: tuple[Any, ...] = (
+    "observation",
+    "action",
+    ("next", "observation"),
+    ("next", "reward"),
+    ("next", "terminated"),
+)
+"""The stored tensors one update reads, in :class:`Batch`'s order."""
+
+
+class Batch(NamedTuple):
+    """One replay batch as plain tensors (the fields of :data:`_BATCH_KEYS`)."""
+
+    observation: Tensor
+    """``(B, H, D)`` histories before the step."""
+    action: Tensor
+    """``(B, 5)`` actions taken."""
+    next_observation: Tensor
+    """``(B, H, D)`` histories after it."""
+    reward: Tensor
+    """``(B, 1)`` scaled rewards."""
+    terminated: Tensor
+    """``(B, 1)`` bool: no bootstrap."""
 
 
 class ForeachSoftUpdate(SoftUpdate):
@@ -73,22 +97,34 @@ class TwinCriticTD3Loss(TD3Loss):
     """torchrl's ``TD3Loss`` with the same two losses computed with fewer TensorDict trips.
 
     Parameters, targets (and so ``SoftUpdate``), action bounds, smoothing noise, discount and
-    distance loss are ``TD3Loss``'s own; only the two loss computations are re-routed:
+    distance loss are ``TD3Loss``'s own; only the two loss computations are re-routed
+    (:meth:`critic_loss` and :meth:`policy_loss` on plain tensors, what :meth:`TD3.update`
+    calls; :meth:`value_loss` and :meth:`actor_loss` are their TensorDict forms):
 
-    * :meth:`value_loss` reads the batch's tensors once, runs the target actor with
-      ``torch.func.functional_call`` on the target weights and both critics at once with
-      :meth:`~socialrow.agents.sfhldm.networks.Critic.stacked` (one batched matrix product per
-      layer on ``TD3Loss``'s stacked critic parameters), instead of cloning, ``step_mdp``-ing,
-      selecting and expanding TensorDicts and swapping parameters in around each call;
-    * :meth:`actor_loss` evaluates only ``Q_1``, the critic whose value it uses
-      (``TD3Loss.actor_loss`` evaluates both and keeps the first), and adds
-      ``saturation_weight`` × :func:`~socialrow.agents.sfhldm.networks.saturation_penalty` of
-      the actor's pre-tanh outputs (0 by default, so the stock losses; :class:`TD3` sets it
-      from ``TD3Config.saturation_weight``).
+    * the critic loss reads the batch's tensors once, runs the target actor on the target
+      weights with :meth:`~socialrow.agents.sfhldm.networks.Actor.preactivation_with` (no
+      parameter swapping) and both critics at once with
+      :meth:`~socialrow.agents.sfhldm.networks.Critic.stacked` on ``TD3Loss``'s stacked critic
+      parameters (their first layers, the update's largest product, as one), the targets
+      under ``no_grad``, instead of cloning, ``step_mdp``-ing, selecting and expanding
+      TensorDicts and swapping parameters in around each call;
+    * the actor loss evaluates only ``Q_1``, the critic whose value it uses
+      (``TD3Loss.actor_loss`` evaluates both and keeps the first), with its first layer split
+      so that the backward pass reaches the action through its 5 columns only
+      (:meth:`~socialrow.agents.sfhldm.networks.Critic.stacked_split`), and adds
+      ``saturation_weight`` × :func:`~socialrow.agents.sfhldm.networks.saturation_penalty` and
+      ``control_l2_weight`` × :func:`~socialrow.agents.sfhldm.networks.control_l2` of the
+      actor's pre-tanh outputs (0 by default, so the stock losses; :class:`TD3` sets them from
+      its config);
+    * every linear layer's product (forward and backward) runs in oneDNN
+      (:func:`~socialrow.agents.sfhldm.networks.fast_linear`: ≈ 2× MKL's SGEMM on AMD CPUs).
 
-    Both give ``TD3Loss``'s values and gradients (tested against it); the update is ~1.5×
-    faster on CPU for the 128 × 128 networks (``bench/train_speed.py``). No prioritised
-    weights (the buffer samples uniformly) and the ``mean`` reduction, as :class:`TD3` uses.
+    Both give ``TD3Loss``'s values and gradients up to float rounding (tested against it,
+    ``tests/agents/sfhldm/test_sfhldm_fast_update.py``). No prioritised weights (the buffer
+    samples uniformly) and the ``mean`` reduction, as :class:`TD3` uses. The LSTM is encoded
+    once per loss and batch (target actor on the next histories, actor on the histories):
+    their weights differ, so the 7 shared rows of a history and its successor give nothing to
+    share.
     """
 
     saturation_weight: float = 0.0
@@ -100,6 +136,7 @@ class TwinCriticTD3Loss(TD3Loss):
     _first_critic: Any = None
     _cached_params: tuple[Any, Any, Any, Any] | None = None
     _target_actor_flat: dict[str, Tensor] | None = None
+    _online_actor_flat: dict[str, Tensor] | None = None
 
     def _params(self) -> tuple[Any, Any, Any, Any]:
         """(actor, target actor, critics, target critics) parameters.
@@ -116,49 +153,89 @@ class TwinCriticTD3Loss(TD3Loss):
             )
         return self._cached_params
 
-    def _critics(self, params: Any, observation: Tensor, action: Tensor) -> Tensor:
-        """``(2, B)`` Q-values of both critics from ``TD3Loss``'s stacked critic parameters."""
-        return self.qvalue_network.module.stacked(params["module"], observation, action)
+    def _target_actor(self) -> dict[str, Tensor]:
+        """The target actor's weights keyed like the actor's ``state_dict`` (views, in place)."""
+        if self._target_actor_flat is None:
+            self._target_actor_flat = _flat(self._params()[1])
+        return self._target_actor_flat
+
+    def _online_actor(self) -> dict[str, Tensor]:
+        """The actor's parameters (those its optimizer steps) keyed like its ``state_dict``."""
+        if self._online_actor_flat is None:
+            self._online_actor_flat = _flat(self._params()[0])
+        return self._online_actor_flat
+
+    def critic_loss(
+        self,
+        observation: Tensor,
+        action: Tensor,
+        next_observation: Tensor,
+        reward: Tensor,
+        terminated: Tensor,
+    ) -> tuple[Tensor, Tensor, Tensor]:
+        """:meth:`value_loss` on plain tensors: ``(loss, (2, B) Q-values, (B,) targets)``.
+
+        Args:
+            observation: ``(B, H, D)``.
+            action: ``(B, 5)``.
+            next_observation: ``(B, H, D)``.
+            reward: ``(B, 1)`` scaled rewards.
+            terminated: ``(B, 1)`` bool.
+        """
+        noise = (torch.randn_like(action) * self.policy_noise).clamp(
+            -self.noise_clip, self.noise_clip
+        )
+        _, _, critics, target_critics = self._params()
+        critic = self.qvalue_network.module
+        with torch.no_grad():  # the targets: no graph is recorded for the target networks
+            z = self.actor_network.module.preactivation_with(self._target_actor(), next_observation)
+            next_action = (torch.tanh(z) + noise).clamp(self.min_action, self.max_action)
+            next_q = critic.stacked(target_critics["module"], next_observation, next_action)
+            reward = reward.squeeze(-1)
+            not_terminated = (~terminated).squeeze(-1).to(reward.dtype)
+            target = reward + self.value_estimator.gamma * not_terminated * next_q.min(0)[0]
+        current = critic.stacked(critics["module"], observation, action)
+        loss = distance_loss(current, target.expand_as(current), self.loss_function).sum(0)
+        return loss.mean(), current, target
 
     def value_loss(self, tensordict: TensorDict) -> tuple[Tensor, dict[str, Tensor]]:
-        obs = tensordict.get("observation")
-        act = tensordict.get(self.tensor_keys.action)
         nxt = tensordict.get("next")
-        noise = (torch.randn_like(act) * self.policy_noise).clamp(-self.noise_clip, self.noise_clip)
-        _, target_actor, critics, target_critics = self._params()
-        if self._target_actor_flat is None:  # name -> tensor views, updated in place
-            self._target_actor_flat = {
-                key.removeprefix("module."): value
-                for key, value in target_actor.flatten_keys(".").items()
-            }
-        with torch.no_grad():
-            next_action = torch.func.functional_call(
-                self.actor_network.module, self._target_actor_flat, (nxt.get("observation"),)
-            )
-            next_action = (next_action + noise).clamp(self.min_action, self.max_action)
-            next_q = self._critics(target_critics, nxt.get("observation"), next_action).min(0)[0]
-            reward = nxt.get(self.tensor_keys.reward).squeeze(-1)
-            not_terminated = (~nxt.get(self.tensor_keys.terminated)).squeeze(-1).to(reward.dtype)
-            target = reward + self.value_estimator.gamma * not_terminated * next_q
-        current = self._critics(critics, obs, act)
-        loss = distance_loss(current, target.expand_as(current), self.loss_function).sum(0)
-        return loss.mean(), {"pred_value": current.detach(), "target_value": target}
+        loss, current, target = self.critic_loss(
+            tensordict.get("observation"),
+            tensordict.get(self.tensor_keys.action),
+            nxt.get("observation"),
+            nxt.get(self.tensor_keys.reward),
+            nxt.get(self.tensor_keys.terminated),
+        )
+        return loss, {"pred_value": current.detach(), "target_value": target}
 
-    def actor_loss(self, tensordict: TensorDict) -> tuple[Tensor, dict[str, Tensor]]:
-        """``−mean Q₁(s, π(s))`` plus ``saturation_weight`` × the pre-tanh saturation penalty."""
+    def policy_loss(self, observation: Tensor) -> tuple[Tensor, Tensor, Tensor]:
+        """:meth:`actor_loss` on a ``(B, H, D)`` tensor: ``(loss, (B,) Q₁, saturation)``."""
         if self._first_critic is None:  # views of the detached critic weights, updated in place
-            self._first_critic = self._cached_detach_qvalue_network_params[0:1]
-        # the online actor parameters are the actor module's own (no swap needed)
-        z = self.actor_network.module.preactivation(tensordict.get("observation"))
+            self._first_critic = self._cached_detach_qvalue_network_params[0:1]["module"]
+        critic = self.qvalue_network.module
+        z = self.actor_network.module.preactivation_with(self._online_actor(), observation)
         action = torch.tanh(z)
-        q = self._critics(self._first_critic, tensordict.get("observation"), action)[0]
+        with torch.no_grad():  # Q₁'s history share: constant here (detached critic weights)
+            history_part = critic.history_part(self._first_critic, observation)
+        q = critic.stacked_split(self._first_critic, history_part, action)[0]
         loss = -q.mean()
         penalty = saturation_penalty(z, self.saturation_bound)
         if self.saturation_weight > 0:
             loss = loss + self.saturation_weight * penalty
         if self.control_l2_weight > 0:
             loss = loss + self.control_l2_weight * control_l2(z)
+        return loss, q, penalty
+
+    def actor_loss(self, tensordict: TensorDict) -> tuple[Tensor, dict[str, Tensor]]:
+        """``−mean Q₁(s, π(s))`` plus ``saturation_weight`` × the pre-tanh saturation penalty."""
+        loss, q, penalty = self.policy_loss(tensordict.get("observation"))
         return loss, {"state_action_value_actor": q.detach(), "saturation": penalty.detach()}
+
+
+def _flat(params: Any) -> dict[str, Tensor]:
+    """A loss module's ``module.<name>`` parameter TensorDict as ``{<name>: tensor}``."""
+    return {key.removeprefix("module."): value for key, value in params.flatten_keys(".").items()}
 
 
 def _adam(params: Any, lr: float) -> torch.optim.Adam:
@@ -303,6 +380,18 @@ class TD3:
         )
         return self.buffer.storage[index]  # the storage directly: 0.07 ms, the buffer 0.11
 
+    def sample_tensors(self) -> Batch:
+        """:meth:`sample`'s batch (the same indices) as plain tensors.
+
+        Gathers each stored tensor with one ``index_select`` instead of indexing the
+        storage's TensorDict (≈ 0.3 ms of TensorDict bookkeeping per batch).
+        """
+        index = torch.randint(
+            len(self.buffer), (self.config.batch_size,), generator=self.sample_generator
+        )
+        data = self.buffer.storage._storage  # the preallocated (capacity,) TensorDict
+        return Batch(*(data.get(key).index_select(0, index) for key in _BATCH_KEYS))
+
     # ------------------------------------------------------------------ learning
     def _anneal(self) -> None:
         frac = min(1.0, self.updates / self.total_updates)
@@ -321,6 +410,31 @@ class TD3:
         Returns:
             ``{"loss_qvalue": …, "loss_actor": …}`` (the actor entry only on actor steps).
         """
+        if not self.lean:
+            return self._stock_update(batch)
+        if batch is None:
+            tensors = self.sample_tensors()
+        else:
+            tensors = Batch(*(batch.get(key) for key in _BATCH_KEYS))
+        assert isinstance(self.loss, TwinCriticTD3Loss)
+        self._anneal()
+        loss_qvalue, _, _ = self.loss.critic_loss(*tensors)
+        self.critic_optimizer.zero_grad(set_to_none=True)
+        loss_qvalue.backward()
+        self.critic_optimizer.step()
+        self.updates += 1
+        out = {"loss_qvalue": float(loss_qvalue.detach())}
+        if self.updates % self.config.policy_delay == 0:
+            loss_actor, _, _ = self.loss.policy_loss(tensors.observation)
+            self.actor_optimizer.zero_grad(set_to_none=True)
+            loss_actor.backward()
+            self.actor_optimizer.step()
+            self.target_updater.step()
+            out["loss_actor"] = float(loss_actor.detach())
+        return out
+
+    def _stock_update(self, batch: TensorDict | None) -> dict[str, float]:
+        """:meth:`update` through torchrl's stock ``TD3Loss`` (``lean=False``)."""
         if batch is None:
             batch = self.sample()
         self._anneal()
@@ -332,11 +446,11 @@ class TD3:
         out = {"loss_qvalue": float(loss_qvalue.detach())}
         if self.updates % self.config.policy_delay == 0:
             loss_actor, _ = self.loss.actor_loss(batch)
-            if not self.lean:  # stock TD3Loss has neither term
-                z = self.actor.preactivation(batch.get("observation"))
-                penalty = saturation_penalty(z, self.config.saturation_bound)
-                loss_actor = loss_actor + self.config.saturation_weight * penalty
-                loss_actor = loss_actor + self.config.control_l2_weight * control_l2(z)
+            # stock TD3Loss has neither term
+            z = self.actor.preactivation(batch.get("observation"))
+            penalty = saturation_penalty(z, self.config.saturation_bound)
+            loss_actor = loss_actor + self.config.saturation_weight * penalty
+            loss_actor = loss_actor + self.config.control_l2_weight * control_l2(z)
             self.actor_optimizer.zero_grad(set_to_none=True)
             loss_actor.backward()
             self.actor_optimizer.step()
