@@ -98,6 +98,12 @@ CONFLICT_COLUMNS: tuple[tuple[str, str], ...] = (
 paths: the conflict scenarios)."""
 
 
+EVALUATE_ENGINE = "highway-env"
+"""The engine of an evaluation that names none (``socialrow evaluate --engine``'s default): the
+reference, so that a journal's fingerprint, and its resume, mean the same engine as before the
+vectorized engine became ``parallel_env``'s default."""
+
+
 RATE_COLUMNS: tuple[str, ...] = (
     "vehicle_km",
     "vehicle_hours",
@@ -302,7 +308,7 @@ class EvaluationPlan:
         from socialrow.envs import ENGINES, EnvConfig
 
         options = dict(self.env_options)
-        engine = options.pop("engine", ENGINES[0])
+        engine = options.pop("engine", EVALUATE_ENGINE)
         if engine not in ENGINES:
             raise EvaluationError(
                 f"--engine {engine!r} is unknown; use one of {', '.join(ENGINES)}"
@@ -481,7 +487,7 @@ def run_job(job: Job, record: bool = False) -> dict[str, Any]:
         density=env_density(job.density),
         n_agents=n_agents,
         render_mode="rgb_array" if record else None,
-        **dict(job.env_options),
+        **{"engine": EVALUATE_ENGINE, **dict(job.env_options)},
     )
     owners: list[AgentSpec] = [spec for spec in job.specs for _ in range(spec.count)]
     agents = {}

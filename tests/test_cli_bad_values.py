@@ -72,7 +72,6 @@ EVALUATE_CASES = [
     *_cases(EVALUATE, "--scenario", SCENARIOS),
     *_cases(EVALUATE, "--density", SCHEDULES),
     *_cases([*EVALUATE, "--engine", "vectorized"], "--density", ["60-150"]),
-    *_cases([*EVALUATE, "--engine", "vectorized"], "--scenario", ["merge"]),
     *_cases(EVALUATE, "--lanes", ["0", "-1", "x", "13", "1e9"]),
     *_cases(EVALUATE, "--lane-width", ["0", "1.5", "-4", "x", "nan", "inf", "11"]),
     *_cases(EVALUATE, "--out", OUT_DIRS),

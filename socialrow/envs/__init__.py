@@ -26,8 +26,27 @@ if TYPE_CHECKING:
     from socialrow.envs.torchrl_batched import SocialRowTorchEnv, torchrl_env
     from socialrow.envs.vectorized import VectorEnv
 
-ENGINES: tuple[str, ...] = ("highway-env", "vectorized")
-"""World engines: highway-env's Python objects (the reference, default) or socialrow's arrays."""
+ENGINES: tuple[str, ...] = ("vectorized", "highway-env")
+"""World engines: socialrow's arrays (the default wherever they run) or highway-env's Python
+objects (the reference: unmodified highway-env vehicles on a live ``env.road``)."""
+
+
+def resolve_engine(engine: str | None, config: EnvConfig) -> str:
+    """The engine that runs ``config``: ``engine`` as given, or for ``None`` the vectorized
+    engine wherever it runs (everything but a highway density schedule), else highway-env.
+
+    Raises:
+        ValueError: for an unknown engine.
+    """
+    if engine is None:
+        try:
+            config.check_engine("vectorized")
+        except ValueError:
+            return "highway-env"
+        return "vectorized"
+    if engine not in ENGINES:
+        raise ValueError(f"unknown engine {engine!r}: use one of {ENGINES}")
+    return engine
 
 
 def parallel_env(
@@ -36,7 +55,7 @@ def parallel_env(
     n_agents: int = 1,
     render_mode: str | None = None,
     seed: int | None = None,
-    engine: str = "highway-env",
+    engine: str | None = None,
     **config: Any,
 ) -> HighwayParallelEnv:
     """A PettingZoo ``ParallelEnv`` of ``n_agents`` controlled vehicles among NPC traffic.
@@ -48,17 +67,21 @@ def parallel_env(
         n_agents: controlled vehicles ``vehicle_0 …``.
         render_mode: ``None`` or ``"rgb_array"``.
         seed: default seed of the first ``reset()`` without one.
-        engine: ``"highway-env"`` (highway-env's ``Road`` and vehicle objects) or
-            ``"vectorized"`` (the same models on NumPy arrays, same API, spaces and infos:
+        engine: ``"vectorized"`` (highway-env's models on NumPy arrays, tested equal to the
+            reference; same API, spaces and infos:
             :class:`~socialrow.envs.vectorized.VectorizedHighwayEnv` on the highway,
             :class:`~socialrow.envs.vectorized.network_env.VectorizedNetworkEnv` on the network
-            scenarios).
+            scenarios) or ``"highway-env"`` (the reference: highway-env's ``Road`` and vehicle
+            objects, ``env.road`` the live world, a user's own highway-env vehicle classes
+            behave as highway-env defines them). ``None``: the vectorized engine wherever it
+            runs (all but a density schedule on the highway), else highway-env.
         **config: any other :class:`EnvConfig` field (``lanes_count``, ``duration_s``, …);
             an unknown name raises ``TypeError``.
     """
-    if engine not in ENGINES:
+    if engine is not None and engine not in ENGINES:
         raise ValueError(f"unknown engine {engine!r}: use one of {ENGINES}")
     cfg = EnvConfig.build(scenario=scenario, density=density, n_agents=n_agents, **config)
+    engine = resolve_engine(engine, cfg)
     if engine == "vectorized":
         cfg.check_engine(engine)
         if cfg.scenario != "highway":
@@ -147,6 +170,7 @@ __all__ = [
     "parallel_env",
     "parse_density",
     "register_envs",
+    "resolve_engine",
     "torchrl_env",
     "vector_env",
 ]

@@ -109,7 +109,7 @@ class SocialRowEnv(gymnasium.Env[np.ndarray, Any]):
         density: DensitySpec = "medium",
         action: str = "hierarchical",
         render_mode: str | None = None,
-        engine: str = "highway-env",
+        engine: str | None = None,
         **config: Any,
     ) -> None:
         from socialrow.envs import parallel_env  # the package imports this module first

@@ -838,6 +838,7 @@ def record_env(config: DatasetConfig, progress: ProgressCallback | None = None) 
             density=density,
             n_agents=1,
             seed=seed,
+            engine="highway-env",  # this path records highway-env's vehicle objects
             duration_s=config.episode_s,
             route_length_m=1e9,
             lanes_count=config.lanes_count,

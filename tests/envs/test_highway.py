@@ -17,7 +17,7 @@ def keep(accel: float = 0.0) -> dict:
     ("density", "expected"), [("low", 24), ("medium", 40), ("high", 60), (80, 32)]
 )
 def test_vehicle_count_follows_density_and_is_kept(density: object, expected: int) -> None:
-    env = parallel_env(density=density, n_agents=2, seed=0, duration_s=30.0)
+    env = parallel_env(density=density, n_agents=2, seed=0, duration_s=30.0, engine="highway-env")
     env.reset(seed=0)
     assert len(env.road.vehicles) == expected  # 400 m stretch: veh/km × 0.4
     for _ in range(150):
@@ -133,7 +133,7 @@ def test_same_seed_same_episode_and_other_seed_differs() -> None:
 
 
 def test_zero_heading_offset_steers_exactly_like_highway_env() -> None:
-    env = parallel_env(density="medium", n_agents=1, seed=1)
+    env = parallel_env(density="medium", n_agents=1, seed=1, engine="highway-env")
     env.reset(seed=1)
     vehicle = env._agent_vehicle["vehicle_0"]
     for lane_id in range(4):

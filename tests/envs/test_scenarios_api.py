@@ -17,7 +17,7 @@ import pytest
 from pettingzoo.test import parallel_api_test, parallel_seed_test
 
 from socialrow.agents.rule_based import IDMAgent
-from socialrow.envs import DENSITY_PRESETS, SCENARIOS, parallel_env
+from socialrow.envs import DENSITY_PRESETS, ENGINES, SCENARIOS, parallel_env
 from socialrow.envs.episode import INFO_KEYS
 
 DENSITIES = list(DENSITY_PRESETS)
@@ -28,12 +28,20 @@ KEEP = {"maneuver": 1, "control": np.zeros(2, np.float32)}
 SCHEDULES: list[Any] = ["60-150", [(0.0, 60.0), (2.0, 150.0), (4.0, 80.0)]]
 
 
+@pytest.mark.parametrize("engine", ENGINES)
 @pytest.mark.parametrize("n_agents", [1, 4])
 @pytest.mark.parametrize("density", DENSITIES)
 @pytest.mark.parametrize("scenario", SCENARIOS)
-def test_parallel_api(scenario: str, density: str, n_agents: int) -> None:
+def test_parallel_api(scenario: str, density: str, n_agents: int, engine: str) -> None:
     parallel_api_test(
-        parallel_env(scenario=scenario, density=density, n_agents=n_agents, seed=1, **API_SHORT),
+        parallel_env(
+            scenario=scenario,
+            density=density,
+            n_agents=n_agents,
+            seed=1,
+            engine=engine,
+            **API_SHORT,
+        ),
         num_cycles=15,
     )
 
@@ -57,10 +65,22 @@ FULL = [
 """Every scenario × low/medium/high × 1 and 4 agents, and a density ramp on each."""
 
 
-@pytest.mark.parametrize(("scenario", "density", "n_agents"), FULL, ids=str)
-def test_parallel_seed(scenario: str, density: str, n_agents: int) -> None:
+@pytest.mark.parametrize(
+    ("scenario", "density", "n_agents", "engine"),
+    [
+        (*cell, engine)
+        for cell in FULL
+        for engine in ENGINES
+        # the vectorized highway holds a constant density (a schedule runs on highway-env)
+        if not (engine == "vectorized" and cell[0] == "highway" and cell[1] == "60-150")
+    ],
+    ids=str,
+)
+def test_parallel_seed(scenario: str, density: str, n_agents: int, engine: str) -> None:
     parallel_seed_test(
-        lambda: parallel_env(scenario=scenario, density=density, n_agents=n_agents, **SHORT),
+        lambda: parallel_env(
+            scenario=scenario, density=density, n_agents=n_agents, engine=engine, **SHORT
+        ),
         num_cycles=25,
     )
 
