@@ -163,8 +163,11 @@ def running_speed_reward(
     k = np.asarray(step)
     first = k == 0
     weighted = np.where(first, 0.0, weighted + k * dev)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        r_v = np.where(first, -w.speed * dev, -w.speed * weighted / (k * (k + 1) / 2.0))
+    # the first step's term is -ω_v·dev; a denominator of 1 there spares np.errstate's cost
+    # (the other entries divide by k(k+1)/2 exactly as before)
+    r_v = np.where(
+        first, -w.speed * dev, -w.speed * weighted / np.where(first, 1.0, k * (k + 1) / 2.0)
+    )
     return r_v, weighted
 
 

@@ -716,3 +716,44 @@ def max_alive_x(
         if alive[i] and x[i] > best:
             best = x[i]
     return best
+
+
+@njit(cache=True)
+def world_lane_leaders(
+    x: FloatArray, lane: IntArray, alive: BoolArray, lanes: int, length: float
+) -> tuple[IntArray, FloatArray]:
+    """Same-lane leaders of every slot of every world (``metrics.lane_leaders`` per world).
+
+    In each world and lane, the live slots ordered by ``x`` (ties in slot order: a stable
+    sort); each slot's leader is the next one, its gap ``(x_lead − L/2) − (x + L/2)`` [m].
+    A hand loop: one small sort per (world, lane) instead of two sorts of all B·N rows.
+
+    Args:
+        x: ``(B, N)`` centre x [m]; ``lane``: ``(B, N)`` lanes; ``alive``: ``(B, N)``.
+        lanes: lanes of the road; ``length``: vehicle length [m].
+
+    Returns:
+        ``(leader, gap)``: flat ``(B·N,)`` leader slots (−1 without) and gaps (inf without).
+    """
+    n_worlds, n = x.shape
+    leader = np.full(n_worlds * n, -1, dtype=np.int64)
+    gap = np.full(n_worlds * n, np.inf)
+    rows = np.empty(n, dtype=np.int64)
+    keys = np.empty(n)
+    half = 0.5 * length
+    for b in range(n_worlds):
+        for ln in range(lanes):
+            m = 0
+            for k in range(n):
+                if alive[b, k] and lane[b, k] == ln:
+                    rows[m] = k
+                    keys[m] = x[b, k]
+                    m += 1
+            if m < 2:
+                continue
+            order = np.argsort(keys[:m], kind="mergesort")  # stable: ties in slot order
+            for q in range(m - 1):
+                fol, lead = rows[order[q]], rows[order[q + 1]]
+                leader[b * n + fol] = b * n + lead
+                gap[b * n + fol] = (x[b, lead] - half) - (x[b, fol] + half)
+    return leader, gap

@@ -16,8 +16,8 @@ from typing import Any
 import numpy as np
 
 from socialrow.envs.observation import build_observations_batched
+from socialrow.envs.vectorized.kernels import world_lane_leaders
 from socialrow.envs.vectorized.kinematics import LENGTH_M, on_road
-from socialrow.envs.vectorized.neighbours import argsort_rows
 from socialrow.envs.vectorized.world import BatchedWorld
 from socialrow.metrics.headway import time_headway, time_to_collision
 from socialrow.metrics.rewards import (
@@ -94,23 +94,7 @@ class LeanOutputs:
         )
 
         # same-lane leaders (lane_leaders on every world at once)
-        flat = np.nonzero(s.alive.ravel())[0]
-        world_of, lane = flat // n, s.lane.ravel()[flat]
-        x = s.x.ravel()[flat]
-        # by world, lane, then s, ties in row order: np.lexsort((x, lane, world_of)), as one
-        # sort by x and a stable (radix) sort by the (world, lane) group, twice as fast
-        group = world_of * w.lanes_count + lane
-        order = argsort_rows(x)  # stable where x ties
-        order = order[np.argsort(group[order], kind="stable")]
-        grouped = group[order]
-        follows = grouped[:-1] == grouped[1:]
-        follows &= lane[order][:-1] >= 0
-        leader = np.full(n_worlds * n, -1, dtype=np.int64)
-        gap = np.full(n_worlds * n, np.inf)
-        fol, lead = flat[order[:-1][follows]], flat[order[1:][follows]]
-        leader[fol] = lead
-        xs = s.x.ravel()
-        gap[fol] = (xs[lead] - 0.5 * LENGTH_M) - (xs[fol] + 0.5 * LENGTH_M)
+        leader, gap = world_lane_leaders(s.x, s.lane, s.alive, w.lanes_count, LENGTH_M)
         speed = s.speed.ravel()
         thw = time_headway(gap, speed).reshape(n_worlds, n)
         lead_speed = np.where(leader >= 0, speed[np.maximum(leader, 0)], 0.0)
