@@ -349,7 +349,7 @@ def _check_dataset_options(
                 raise bad("--density", part, str(exc)) from None
             if engine != "auto":
                 try:
-                    env_config.check_engine(engine, batched=True)
+                    env_config.check_engine(engine)
                 except ValueError as exc:
                     raise bad("--engine", engine, str(exc)) from None
     check_output("--out", out, kind="file", suffixes=(".parquet",))
@@ -426,7 +426,8 @@ def dataset(
                 constant = all(
                     isinstance(parse_density(d), float) for d in densities
                 )  # presets and numbers
-                engine = "vectorized" if scenario == "highway" and constant else "highway-env"
+                # the vectorized highway holds a constant density; the network scenarios take any
+                engine = "vectorized" if scenario != "highway" or constant else "highway-env"
             cfg = DatasetConfig(
                 scenario=scenario,
                 total_s=total_s,

@@ -149,9 +149,10 @@ class DatasetConfig:
     agent: str = "idm"
     """Driver of the env's one controlled vehicle (it is traffic too, but never a target)."""
     engine: str = "vectorized"
-    """Traffic engine: ``vectorized`` runs all episodes of a density at once on
-    :func:`socialrow.envs.vector_env` (the same trajectories, tested equal), ``highway-env``
-    one ``parallel_env`` episode after the other."""
+    """Traffic engine: ``vectorized`` runs the highway's episodes of a density at once on
+    :func:`socialrow.envs.vector_env` and a network scenario's episodes one after the other on
+    ``parallel_env(engine="vectorized")`` (the same trajectories, tested equal);
+    ``highway-env`` one ``parallel_env`` episode after the other on highway-env's objects."""
 
     def __post_init__(self) -> None:
         densities = tuple(
@@ -823,7 +824,7 @@ def record_env(config: DatasetConfig, progress: ProgressCallback | None = None) 
     Returns:
         The rows of all episodes; ``scene == episode == k``.
     """
-    if config.engine == "vectorized":
+    if config.engine == "vectorized" and config.scenario == "highway":
         return _record_vectorized(config, progress)
     from socialrow.agents import load
     from socialrow.envs import parallel_env
@@ -838,7 +839,7 @@ def record_env(config: DatasetConfig, progress: ProgressCallback | None = None) 
             density=density,
             n_agents=1,
             seed=seed,
-            engine="highway-env",  # this path records highway-env's vehicle objects
+            engine=config.engine,
             duration_s=config.episode_s,
             route_length_m=1e9,
             lanes_count=config.lanes_count,
@@ -848,11 +849,18 @@ def record_env(config: DatasetConfig, progress: ProgressCallback | None = None) 
         observations, infos = env.reset(seed=seed)
         agent.reset(seed)
         recorder = _EpisodeRecorder.for_episode(config, k, env.config)
-        recorder.record(env.road.vehicles)
+        record = _graph_recording(recorder, env) if config.engine == "vectorized" else None
+        if record is None:
+            recorder.record(env.road.vehicles)
+        else:
+            record()
         while env.agents:
             actions = {a: agent.act(observations[a], infos[a]) for a in env.agents}
             observations, _, _, _, infos = env.step(actions)
-            recorder.record(env.road.vehicles)
+            if record is None:
+                recorder.record(env.road.vehicles)
+            else:
+                record()
         env.close()
         parts.append(recorder.frames())
         if progress is not None:
@@ -877,6 +885,28 @@ def _record_vectorized(config: DatasetConfig, progress: ProgressCallback | None)
             if progress is not None:
                 progress("episodes", len(parts), total)
     return Frames.concatenate([parts[k] for k in range(total)])
+
+
+def _graph_recording(recorder: _EpisodeRecorder, env: Any) -> Callable[[], None]:
+    """One step of a network scenario's vectorized world into ``recorder``: the vehicles on
+    the road in list order, followed by their metrics id (unique per vehicle, as the object
+    identity the highway-env engine's recording follows)."""
+    world = env.world
+    lane_id = world.lanes.lane_id
+
+    def record() -> None:
+        s = world.state
+        slots = s.listed(0)
+        recorder.record_arrays(
+            s.ids[0, slots].tolist(),
+            np.stack([s.x[0, slots], s.y[0, slots]], axis=1),
+            s.heading[0, slots],
+            s.speed[0, slots],
+            lane_id[s.lane[0, slots]].astype(np.int64),
+            ~s.is_agent[0, slots],
+        )
+
+    return record
 
 
 _Rows = tuple[list[int], np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]

@@ -99,3 +99,22 @@ def test_vectorized_recording_equals_the_highway_env_engine() -> None:
         )
     with pytest.raises(ValueError, match="engine must be"):
         DatasetConfig(engine="sumo")
+
+
+@pytest.mark.parametrize("scenario", ["merge", "roundabout"])
+def test_vectorized_recording_of_a_network_scenario_equals_the_highway_env_engine(
+    scenario: str,
+) -> None:
+    """On a network scenario the vectorized engine records the very rows of the highway-env
+    engine (vehicles entering and leaving, tracks followed by metrics id)."""
+    base = dict(
+        scenario=scenario, total_s=12, episode_s=6, densities=("medium", "60-150"),
+        windows=WindowConfig(lookback_s=1.0, horizon_s=1.0, stride_s=0.5), seed=5,
+    )  # fmt: skip
+    fast = record_env(DatasetConfig(**base, engine="vectorized"))  # type: ignore[arg-type]
+    stock = record_env(DatasetConfig(**base, engine="highway-env"))  # type: ignore[arg-type]
+    assert len(np.unique(fast.episode)) == 2 and len(fast) == len(stock) > 0
+    for f in dataclasses.fields(Frames):
+        np.testing.assert_allclose(
+            getattr(fast, f.name), getattr(stock, f.name), rtol=0, atol=1e-9, err_msg=f.name
+        )
