@@ -658,8 +658,8 @@ def reproduce(
         raise bad(
             "--scenario",
             scenario,
-            "--train trains on the highway only (the learned models "
-            "collect on the vectorized engine, which runs the highway)",
+            "--train reproduces the paper's highway training only (the shipped checkpoints' "
+            "budgets; train another road with socialrow train NAME --scenario)",
         )
     if intention_data is not None:
         check_input("--intention-data", intention_data, suffixes=(".parquet",))

@@ -215,7 +215,7 @@ def _sfhldm_cases(variant: str, few: bool) -> list[object]:
 
     return [
         *cases("--density", ["0", "-1", "jam", "1000", "nan", "", "0.1", *SCHEDULES, "60-150"]),
-        *cases("--scenario", [*SCENARIOS, "merge"]),  # merge: not on the vectorized engine
+        *cases("--scenario", SCENARIOS),
         *cases("--steps", SIZES),
         *cases("--generations", SIZES),
         *cases("--population", ["1", *COUNTS]),
@@ -248,7 +248,7 @@ def _baseline_cases(algo: str, demos: bool, few: bool) -> list[object]:
 
     found = [
         *cases("--density", ["0", "-1", "jam", "1000", "nan", "", "0.1", *SCHEDULES, "60-150"]),
-        *cases("--scenario", [*SCENARIOS, "merge"]),
+        *cases("--scenario", SCENARIOS),
         *cases("--steps", SIZES),
         *cases("--seed", SEEDS),
         *cases("--out", OUT_DIRS),

@@ -137,9 +137,7 @@ def test_too_dense_schedule_is_refused(
 
 
 @pytest.mark.parametrize("command", [3, 4, 5])  # the DQN family
-@pytest.mark.parametrize(
-    ("option", "value"), [("--scenario", "merge"), ("--scenario", "town"), ("--density", "60-150")]
-)
+@pytest.mark.parametrize(("option", "value"), [("--density", "60-150")])
 def test_baselines_refuse_what_their_trainer_cannot_build_yet(
     command: int,
     option: str,
@@ -148,9 +146,8 @@ def test_baselines_refuse_what_their_trainer_cannot_build_yet(
     tripwires: None,
     capsys: pytest.CaptureFixture[str],
 ) -> None:
-    """The DQN family collects on the vectorized engine, which runs the highway at a constant
-    density only: another scenario or a schedule is refused in one line rather than trained on
-    the highway."""
+    """The DQN family collects on the vectorized engine, whose highway holds a constant density:
+    a schedule there is refused in one line rather than trained on a constant one."""
     argv = [*_commands(tmp_path)[command], option, value]
     assert main(argv) == 2
     assert _one_line(capsys).startswith(f"error: {option} {value}: the DQN-family trainers")
@@ -374,7 +371,7 @@ def test_pending_env_dataset_merge(tmp_path: Path) -> None:
 
 
 @pytest.mark.parametrize("command", [1, 2])  # train sf-hldm, sf-hldm-e
-@pytest.mark.parametrize(("option", "value"), [("--scenario", "merge"), ("--density", "60-150")])
+@pytest.mark.parametrize(("option", "value"), [("--density", "60-150")])
 def test_sfhldm_refuses_what_the_vectorized_engine_cannot_run(
     command: int,
     option: str,
@@ -383,8 +380,8 @@ def test_sfhldm_refuses_what_the_vectorized_engine_cannot_run(
     tripwires: None,
     capsys: pytest.CaptureFixture[str],
 ) -> None:
-    """TD3 and the GA collect on the vectorized engine (highway, constant density): another
-    scenario or a schedule is one line before any work, not a crash after the GA."""
+    """TD3 and the GA collect on the vectorized engine, whose highway holds a constant density:
+    a schedule there is one line before any work, not a crash after the GA."""
     argv = [*_commands(tmp_path)[command], option, value]
     assert main(argv) == 2
     line = _one_line(capsys)
@@ -392,12 +389,11 @@ def test_sfhldm_refuses_what_the_vectorized_engine_cannot_run(
     assert list(tmp_path.iterdir()) == []
 
 
-def test_vectorized_highway_refuses_schedules_and_batch_jobs_other_scenarios() -> None:
-    """The vectorized highway holds a constant density; the batch jobs run the highway only."""
-    from socialrow.envs import EnvConfig, parallel_env, vector_env
+def test_vectorized_highway_refuses_schedules() -> None:
+    """The vectorized highway holds a constant density; the network scenarios have no lean
+    path."""
+    from socialrow.envs import parallel_env, vector_env
 
-    with pytest.raises(ValueError, match="batch jobs run the vectorized highway"):
-        EnvConfig.build(scenario="merge").check_engine("vectorized", batched=True)
     with pytest.raises(ValueError, match="metrics=False"):
         vector_env(2, scenario="merge", metrics=False)
     with pytest.raises(ValueError, match="constant density"):

@@ -66,8 +66,6 @@ class EnvConfig:
     """Surrounding vehicles in each observation (nearest first)."""
     observation_range_m: float = 100.0
     """Vehicles farther than this from the ego are not observed [m]."""
-    fast_road: bool = True
-    """Use socialrow's accelerated highway-env ``Road`` (identical trajectories) when available."""
     arow: ArowConfig = field(default_factory=ArowConfig)
     """A_ROW geometry: maximum deceleration, density coefficient, box form."""
     reward: RewardWeights = field(default_factory=RewardWeights)
@@ -154,33 +152,18 @@ class EnvConfig:
                 f"t = 0 ({points[0][1]:g})"
             )
 
-    def check_engine(self, engine: str, *, batched: bool = False) -> None:
+    def check_engine(self, engine: str) -> None:
         """Whether ``engine`` can run this configuration.
 
-        Args:
-            engine: ``"highway-env"`` or ``"vectorized"``.
-            batched: for socialrow's batch jobs on ``vector_env`` (SF-HLDM's collection, the
-                GA's fitness, intention datasets), which read the highway world's arrays.
-
         Raises:
-            ValueError: the vectorized engine's highway world keeps a fixed vehicle count (a
-                constant density only); the batch jobs run the highway only (the network
-                scenarios run on the vectorized engine in ``parallel_env`` and ``vector_env``).
-                Everything runs on ``highway-env``.
+            ValueError: the vectorized engine's highway world keeps a fixed vehicle count, so
+                it runs the highway at a constant density only; everything else (the network
+                scenarios at any density, everything on ``highway-env``) runs.
         """
-        if engine != "vectorized":
-            return
-        if self.scenario == "highway":
-            if self.density_schedule:
-                raise ValueError(
-                    "the vectorized engine holds a constant density: a density schedule needs "
-                    "the highway-env engine"
-                )
-            return
-        if batched:
+        if engine == "vectorized" and self.scenario == "highway" and self.density_schedule:
             raise ValueError(
-                f"socialrow's batch jobs run the vectorized highway scenario only, not "
-                f"{self.scenario!r} (use the highway-env engine)"
+                "the vectorized engine holds a constant density: a density schedule on the "
+                "highway needs the highway-env engine"
             )
 
     @property

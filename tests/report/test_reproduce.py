@@ -171,7 +171,7 @@ def test_a_second_run_resumes_and_gives_the_same_tables(run: Path) -> None:
     [
         (["--episodes", "0"], "--episodes 0"),
         (["--record", "-1"], "--record -1"),
-        (["--scenario", "merge", "--train"], "--scenario merge: --train trains on the highway"),
+        (["--scenario", "merge", "--train"], "--scenario merge: --train reproduces the paper"),
         (["--scenario", "nowhere"], "--scenario"),
         (["--intention-data", "missing.parquet"], "--intention-data missing.parquet"),
     ],

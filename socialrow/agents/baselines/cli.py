@@ -41,6 +41,7 @@ from socialrow.cli_support import (
     fail,
     run_app,
 )
+from socialrow.envs.scenarios import SCENARIOS
 
 console = Console()
 
@@ -121,10 +122,9 @@ LIMITS: dict[str, tuple[int, int]] = {
 """Allowed range of each integer option (by its keyword name)."""
 
 
-BASELINE_SCENARIOS: tuple[str, ...] = ("highway",)
+BASELINE_SCENARIOS: tuple[str, ...] = SCENARIOS
 """Scenarios the baseline trainer can collect on: it steps ``num_worlds`` worlds of the
-vectorized engine, which runs the ``highway`` scenario only (lane graphs on that engine are the
-next step); another ``--scenario`` is refused rather than trained on the highway."""
+vectorized engine (``vector_env``), which runs every scenario."""
 
 
 def _check_options(threads: int, options: dict[str, Any]) -> None:
@@ -144,12 +144,13 @@ def _check_options(threads: int, options: dict[str, Any]) -> None:
     from socialrow.envs.densities import parse_density
 
     density = options["density"]
-    if not isinstance(parse_density(check_density("--density", density)), float):
+    constant = isinstance(parse_density(check_density("--density", density)), float)
+    if scenario == "highway" and not constant:
         raise bad(
             "--density",
             density,
-            "the DQN-family trainers collect on the vectorized engine, which holds a constant "
-            "density so far",
+            "the DQN-family trainers collect on the vectorized engine, whose highway holds a "
+            "constant density (the other scenarios take a schedule)",
         )
     check_seed("--seed", options["seed"])
     check_int("--threads", threads, 1, THREADS_MAX)

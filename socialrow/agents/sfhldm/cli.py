@@ -187,7 +187,7 @@ def _check_env(config: TrainConfig, density: str) -> None:
         raise bad("--density", density, f"{exc} (--agents {config.n_agents})") from None
     # TD3 and the GA's fitness collect on the vectorized engine's worlds
     try:
-        env.check_engine("vectorized", batched=True)
+        env.check_engine("vectorized")
     except ValueError as exc:
         option, value = (
             ("--scenario", config.scenario)
