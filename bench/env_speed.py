@@ -1,20 +1,27 @@
-"""Steps per second of stock highway-env against socialrow's FastRoad, on identical traffic.
+"""Steps per second of stock highway-env against socialrow's env on both engines, in one run.
 
-For every (vehicles, controlled vehicles) cell, two ``HighwayEnv`` s are reset with the same seed,
-one on highway-env's ``Road`` and one on :class:`socialrow.envs.fast_road.FastRoad`
-(:class:`~socialrow.envs.fast_road.FastHighwayEnv`), and stepped in alternating blocks of a few
-steps, so that load changes on the machine hit both alike. Two measurements:
+For every (vehicles, controlled vehicles) cell, three step functions are run in alternating
+blocks of a few steps (round robin), so that load changes on the machine hit all of them alike:
 
-* ``world``: the world step only, ``road.act(); road.step(dt)`` (IDM/MOBIL traffic, kinematics,
-  collisions);
-* ``full``: ``env.step(action)`` with the fixed action IDLE for every controlled vehicle,
-  Kinematics observation (``MultiAgentObservation`` of Kinematics for several), rewards, info.
+* ``stock``: highway-env's ``highway-v0`` (``HighwayEnv``) ``env.step(action)`` with the fixed
+  action IDLE for every controlled vehicle, Kinematics observation (``MultiAgentObservation``
+  of Kinematics for several), rewards, info; ``vehicles`` is its ``vehicles_count`` (NPCs; the
+  controlled vehicles come on top) at the default ``vehicles_density = 1``;
+* ``vectorized``: ``socialrow.envs.parallel_env(engine="vectorized")``'s ``env.step``
+  (highway-env's models on NumPy arrays, one world);
+* ``highway_env``: ``socialrow.envs.parallel_env(engine="highway-env")``'s ``env.step`` (the
+  reference engine: unmodified highway-env ``Road`` and vehicle objects).
 
-10 Hz simulation and policy (``simulation_frequency = policy_frequency = 10``); ``vehicles`` is
-highway-env's ``vehicles_count`` (NPCs; the controlled vehicles come on top) at the default
-``vehicles_density = 1``. The two envs must end in the same state (``identical`` in the output).
-If ``socialrow.envs.parallel_env`` imports, :func:`bench_socialrow_env` also times socialrow's
-own PettingZoo env with as many vehicles.
+Both socialrow envs hold as many vehicles as the stock road on their simulated stretch
+(``density = 1000 · (vehicles + agents) / stretch_m`` veh/km), their agents are driven by the
+``idm`` rule agent (its decisions are not timed) and their step includes socialrow's
+observation, SCE reward and the whole metrics layer (A_ROW boxes and violation events of every
+vehicle, THW/TTC, episode recorder; its share is the ``metrics`` column). Each side's world
+step is timed apart (``world ms``): stock's and socialrow-on-highway-env's ``road.act()`` +
+``road.step(dt)``, the vectorized engine's ``env.world.step()`` (``BatchedWorld.step``:
+IDM/MOBIL, controller, kinematics, collisions and the traffic recycling, which the highway-env
+engine does outside its road step). 10 Hz simulation and policy
+(``simulation_frequency = policy_frequency = 10``).
 
 Usage::
 
@@ -23,10 +30,15 @@ Usage::
     python bench/env_speed.py --steps 200 --json bench/results/env_speed.json
     python bench/env_speed.py --skip-grid --scenarios merge,roundabout   # conflict rows only
 
+``--json PATH`` writes ``{"meta", "cells", "presets"}``: every :class:`Cell` (rates in steps/s,
+ratios against ``stock``, world times in ms, metrics shares, mean vehicle counts) and the same
+measurement at socialrow's density presets (one dict per preset and agent count).
+
 Conflict scenarios (``--scenarios``, default all): socialrow's env on ``merge``,
-``intersection`` and ``roundabout`` against stock ``merge-v0``, ``intersection-v0`` and
-``roundabout-v0`` (10 Hz), the stock road topped up to as many vehicles (:func:`bench_scenario`);
-``--json PATH`` writes those rows to ``<stem>_scenarios.json`` beside ``PATH``.
+``intersection`` and ``roundabout``, on each engine, against stock ``merge-v0``,
+``intersection-v0`` and ``roundabout-v0`` (10 Hz), the stock road topped up to as many vehicles
+(:func:`bench_scenario`); ``--json PATH`` writes those rows to ``<stem>_scenarios.json`` beside
+``PATH``.
 """
 
 from __future__ import annotations
@@ -49,16 +61,16 @@ from highway_env.envs.highway_env import HighwayEnv
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # run from a checkout
 
-from socialrow.envs.fast_road import FastHighwayEnv
-
 VEHICLES: tuple[int, ...] = (10, 50, 100, 150)
 AGENTS: tuple[int, ...] = (1, 4, 8)
 QUICK_VEHICLES: tuple[int, ...] = (10, 50)
 QUICK_AGENTS: tuple[int, ...] = (1, 4)
+ENGINES: tuple[str, ...] = ("vectorized", "highway-env")
+"""socialrow's engines, each measured against stock highway-env."""
 IDLE = 1
 """``DiscreteMetaAction`` index of IDLE."""
 BLOCK = 5
-"""Steps run on one env before switching to the other [steps]."""
+"""Steps run on one env before switching to the next [steps]."""
 WARMUP = 3
 """Untimed steps before each measurement [steps]."""
 CLOCK: Callable[[], float] = time.process_time
@@ -68,26 +80,39 @@ jobs, which stretch wall time but not the work done); ``--clock wall`` for wall 
 
 @dataclass
 class Cell:
-    """One cell of the table (rates in steps/s)."""
+    """One cell of the table (rates in steps/s, world times in ms per step)."""
 
     vehicles: int
+    """Stock highway-env's ``vehicles_count`` (NPCs; the agents come on top)."""
     agents: int
     steps: int
-    world_stock: float
-    world_fast: float
-    world_ratio: float
-    full_stock: float
-    full_fast: float
-    full_ratio: float
-    identical: bool
-    socialrow: float | None = None
-    """socialrow's env, steps/s (idm agents, env.step only)."""
-    socialrow_stock: float | None = None
-    """Stock highway-env's full step, steps/s, measured interleaved with socialrow's env."""
-    socialrow_ratio: float | None = None
-    """socialrow's env against stock highway-env's full step (same interleaved run)."""
-    metrics_share: float | None = None
-    """Share of socialrow's step spent in the metrics layer."""
+    stock: float
+    """Stock ``highway-v0`` ``env.step``, steps/s."""
+    stock_world_ms: float
+    """Stock's ``road.act()`` + ``road.step(dt)`` per step [ms]."""
+    vehicles_stock: float
+    """Mean number of vehicles on stock's road over the timed steps."""
+    vectorized: float | None = None
+    """socialrow's ``parallel_env(engine="vectorized")`` ``env.step``, steps/s (``None``: the
+    env rejects the cell)."""
+    vectorized_ratio: float | None = None
+    """``vectorized / stock`` (> 1: socialrow is faster)."""
+    vectorized_world_ms: float | None = None
+    """The vectorized engine's ``env.world.step()`` per step [ms]."""
+    vectorized_metrics_share: float | None = None
+    """Share of the vectorized env's step spent in the metrics layer."""
+    vehicles_vectorized: float | None = None
+    """Mean number of vehicles in the vectorized world over the timed steps."""
+    highway_env: float | None = None
+    """socialrow's ``parallel_env(engine="highway-env")`` ``env.step``, steps/s."""
+    highway_env_ratio: float | None = None
+    """``highway_env / stock``."""
+    highway_env_world_ms: float | None = None
+    """The highway-env engine's ``road.act()`` + ``road.step(dt)`` per step [ms]."""
+    highway_env_metrics_share: float | None = None
+    """Share of the highway-env engine's step spent in the metrics layer."""
+    vehicles_highway_env: float | None = None
+    """Mean number of vehicles on the highway-env engine's road over the timed steps."""
 
 
 def highway_config(n_vehicles: int, n_agents: int) -> dict[str, Any]:
@@ -111,21 +136,30 @@ def highway_config(n_vehicles: int, n_agents: int) -> dict[str, Any]:
     return config
 
 
-def make_pair(n_vehicles: int, n_agents: int, seed: int) -> tuple[HighwayEnv, HighwayEnv]:
-    """A stock and a FastRoad ``HighwayEnv``, reset with the same seed."""
-    config = highway_config(n_vehicles, n_agents)
-    stock, fast = HighwayEnv(config=config), FastHighwayEnv(config=config)
-    stock.reset(seed=seed)
-    fast.reset(seed=seed)
-    return stock, fast
-
-
-def world_state(env: HighwayEnv) -> list[tuple[Any, ...]]:
-    """Position, heading, speed, lane and crash flag of every vehicle."""
-    return [
-        (*v.position.tolist(), float(v.heading), float(v.speed), v.lane_index, v.crashed)
-        for v in env.road.vehicles
-    ]
+def _round_robin(
+    steppers: Sequence[Callable[[], object]],
+    steps: int,
+    on_start: Callable[[], None] | None = None,
+) -> list[float]:
+    """Run every step function ``steps`` times in alternating blocks of ``BLOCK`` steps;
+    steps/s of each (its whole call timed). ``on_start`` is called after the untimed warm-up
+    steps."""
+    for _ in range(WARMUP):
+        for step in steppers:
+            step()
+    if on_start is not None:
+        on_start()
+    times = [0.0] * len(steppers)
+    done = 0
+    while done < steps:
+        block = min(BLOCK, steps - done)
+        for k, step in enumerate(steppers):
+            start = CLOCK()
+            for _ in range(block):
+                step()
+            times[k] += CLOCK() - start
+        done += block
+    return [steps / t for t in times]
 
 
 def _interleaved(
@@ -136,60 +170,21 @@ def _interleaved(
 ) -> tuple[float, float]:
     """Run both step functions ``steps`` times in alternating blocks; steps/s of each.
     ``on_start`` is called after the untimed warm-up steps."""
-    for _ in range(WARMUP):
-        step_a()
-        step_b()
-    if on_start is not None:
-        on_start()
-    time_a = time_b = 0.0
-    done = 0
-    while done < steps:
-        block = min(BLOCK, steps - done)
-        start = CLOCK()
-        for _ in range(block):
-            step_a()
-        middle = CLOCK()
-        for _ in range(block):
-            step_b()
-        time_b += CLOCK() - middle
-        time_a += middle - start
-        done += block
-    return steps / time_a, steps / time_b
-
-
-def bench_world(n_vehicles: int, n_agents: int, steps: int, seed: int = 0) -> tuple[float, ...]:
-    """World-step rates ``(stock, fast)`` [steps/s] and whether the end states agree."""
-    stock, fast = make_pair(n_vehicles, n_agents, seed)
-    dt = 1 / stock.config["simulation_frequency"]  # [s]
-
-    def world(env: HighwayEnv) -> Callable[[], None]:
-        def step() -> None:
-            env.road.act()
-            env.road.step(dt)
-
-        return step
-
-    rate_stock, rate_fast = _interleaved(world(stock), world(fast), steps)
-    return rate_stock, rate_fast, float(world_state(stock) == world_state(fast))
-
-
-def bench_full(n_vehicles: int, n_agents: int, steps: int, seed: int = 0) -> tuple[float, ...]:
-    """``env.step`` rates ``(stock, fast)`` [steps/s] and whether the end states agree."""
-    stock, fast = make_pair(n_vehicles, n_agents, seed)
-    action: int | tuple[int, ...] = IDLE if n_agents == 1 else (IDLE,) * n_agents
-    rate_stock, rate_fast = _interleaved(
-        lambda: stock.step(action), lambda: fast.step(action), steps
-    )
-    return rate_stock, rate_fast, float(world_state(stock) == world_state(fast))
+    rate_a, rate_b = _round_robin((step_a, step_b), steps, on_start)
+    return rate_a, rate_b
 
 
 # ------------------------------------------------------------------------------------------------
-# socialrow's own PettingZoo env, stepped in alternating blocks with stock highway-env.
+# Stock highway-v0 and socialrow's PettingZoo env, stepped in alternating blocks.
 # ------------------------------------------------------------------------------------------------
 def _timer(times: list[float]) -> Callable[[Callable[..., Any], int], Callable[..., Any]]:
-    """``timed_into(method, k)``: ``method`` adding its ``CLOCK`` time to ``times[k]``."""
+    """``timed_into(method, k)``: ``method`` adding its ``CLOCK`` time to ``times[k]`` (a method
+    already timed is returned as it is, so that hooking an object twice counts once)."""
 
     def timed_into(method: Callable[..., Any], k: int) -> Callable[..., Any]:
+        if getattr(method, "_bench_timed", False):
+            return method
+
         def wrapper(*args: Any, **kwargs: Any) -> Any:
             start = CLOCK()
             try:
@@ -197,9 +192,36 @@ def _timer(times: list[float]) -> Callable[[Callable[..., Any], int], Callable[.
             finally:
                 times[k] += CLOCK() - start
 
+        wrapper._bench_timed = True  # type: ignore[attr-defined]
         return wrapper
 
     return timed_into
+
+
+def highway_stepper(
+    n_vehicles: int, n_agents: int, counts: list[int] | None = None, seed: int = 0
+) -> tuple[Callable[[], None], list[float]]:
+    """A step function of stock ``highway-v0`` (:func:`highway_config`, IDLE for every
+    controlled vehicle). The returned list accumulates ``[env.step time, world time]`` [s], the
+    world being ``road.act()`` and ``road.step(dt)``; ``counts``, when given, gets the number of
+    vehicles on the road after every step."""
+    env = HighwayEnv(config=highway_config(n_vehicles, n_agents))
+    env.reset(seed=seed)
+    action: int | tuple[int, ...] = IDLE if n_agents == 1 else (IDLE,) * n_agents
+    times = [0.0, 0.0]
+    timed_into = _timer(times)
+    env.road.act = timed_into(env.road.act, 1)
+    env.road.step = timed_into(env.road.step, 1)
+
+    def step() -> None:
+        start = CLOCK()
+        env.step(action)
+        times[0] += CLOCK() - start
+        if counts is not None:
+            counts.append(len(env.road.vehicles))
+
+    step.env = env  # type: ignore[attr-defined]
+    return step, times
 
 
 def socialrow_stepper(
@@ -208,19 +230,23 @@ def socialrow_stepper(
     density: str | float | None = None,
     scenario: str = "highway",
     counts: list[int] | None = None,
+    engine: str | None = None,
 ) -> tuple[Callable[[], None], list[float]] | None:
     """A step function of ``socialrow.envs.parallel_env`` driven by ``idm`` agents.
 
     The density is chosen so that the env's simulated stretch holds ``n_vehicles`` vehicles
     (agents included): ``density = 1000 · n_vehicles / stretch_m`` [vehicles/km], unless a
-    preset is given. The returned list accumulates ``[env.step time, metrics time, world time]``
-    [s] of
-    the calls (``CLOCK``): the metrics are ``ViolationTracker.update_snapshot`` (A_ROW boxes and
-    violation events of every vehicle) and ``EpisodeRecorder.update`` (THW, TTC, lanes), the
-    world highway-env's ``road.act()`` and ``road.step(dt)``. The
-    agents' own decisions and resets are not timed. ``None`` when the cell is outside the
-    env's valid configurations. ``scenario`` picks the road (then give ``density``);
-    ``counts``, when given, gets the number of vehicles on the road after every step.
+    preset is given. ``engine`` is ``parallel_env``'s (``None``: its default, the vectorized
+    engine wherever it runs). The returned list accumulates ``[env.step time, metrics time,
+    world time]`` [s] of the calls (``CLOCK``): the metrics are
+    ``ViolationTracker.update_snapshot`` (A_ROW boxes and violation events of every vehicle)
+    and ``EpisodeRecorder.update`` (THW, TTC, lanes); the world is highway-env's
+    ``road.act()`` and ``road.step(dt)`` on the highway-env engine (``env.road`` is the live
+    road there) and ``env.world.step()`` on the vectorized engine (where ``env.road`` is a view
+    rebuilt on each access). The agents' own decisions and resets are not timed. ``None`` when
+    the cell is outside the env's valid configurations. ``scenario`` picks the road (then give
+    ``density``); ``counts``, when given, gets the number of vehicles on the road after every
+    step. The step function's ``env`` attribute is the env.
     """
     from socialrow.agents import load
     from socialrow.envs import parallel_env
@@ -234,22 +260,19 @@ def socialrow_stepper(
             n_agents=n_agents,
             seed=0,
             duration_s=1e4,
+            engine=engine,
         )
     except (ValueError, TypeError):
         return None
+    vectorized = hasattr(type(env), "world")  # the vectorized envs expose their arrays' world
     drivers = {a: load("idm") for a in env.possible_agents}
     times = [0.0, 0.0, 0.0]
     timed_into = _timer(times)
 
-    def timed(method: Callable[..., Any]) -> Callable[..., Any]:
-        def wrapper(*args: Any, **kwargs: Any) -> Any:
-            start = CLOCK()
-            try:
-                return method(*args, **kwargs)
-            finally:
-                times[1] += CLOCK() - start
-
-        return wrapper
+    def vehicle_count() -> int:
+        if vectorized:
+            return int(env.world.state.alive[0].sum())
+        return len(env.road.vehicles)
 
     episode = [0]
 
@@ -259,11 +282,15 @@ def socialrow_stepper(
         out = env.reset(seed=episode[0])
         episode[0] += 1
         tracker, recorder = env.episode.tracker, env.episode.recorder  # new ones per episode
-        tracker.update_snapshot = timed(tracker.update_snapshot)  # type: ignore[method-assign]
-        recorder.update = timed(recorder.update)  # type: ignore[method-assign]
-        road = env.road  # a new one per episode: its world step is timed apart
-        road.act = timed_into(road.act, 2)  # type: ignore[method-assign]
-        road.step = timed_into(road.step, 2)  # type: ignore[method-assign]
+        tracker.update_snapshot = timed_into(tracker.update_snapshot, 1)  # type: ignore[method-assign]
+        recorder.update = timed_into(recorder.update, 1)  # type: ignore[method-assign]
+        if vectorized:  # one world for every episode: hooked once
+            world = env.world
+            world.step = timed_into(world.step, 2)
+        else:  # a new live road per episode
+            road = env.road
+            road.act = timed_into(road.act, 2)
+            road.step = timed_into(road.step, 2)
         return out
 
     state = list(reset())
@@ -278,30 +305,82 @@ def socialrow_stepper(
         times[0] += CLOCK() - start
         state[:] = [out[0], out[4]]
         if counts is not None:
-            counts.append(len(env.road.vehicles))
+            counts.append(vehicle_count())
 
     step.env = env  # type: ignore[attr-defined]
     return step, times
 
 
+def bench_cell(
+    n_vehicles: int,
+    n_agents: int,
+    steps: int,
+    density: str | float | None = None,
+    engines: Sequence[str] = ENGINES,
+) -> Cell:
+    """Stock ``highway-v0`` with ``n_vehicles`` NPCs and ``n_agents`` controlled vehicles
+    against socialrow's env on each of ``engines`` with as many vehicles (or at the preset
+    ``density``), round robin in blocks of ``BLOCK`` steps; only ``env.step`` is timed."""
+    counts_stock: list[int] = []
+    step_stock, times_stock = highway_stepper(n_vehicles, n_agents, counts_stock)
+    sides: dict[str, tuple[Callable[[], None], list[float], list[int]]] = {}
+    for engine in engines:
+        counts: list[int] = []
+        made = socialrow_stepper(
+            n_vehicles + n_agents, n_agents, density, counts=counts, engine=engine
+        )
+        if made is not None:
+            sides[engine] = (*made, counts)
+
+    def restart() -> None:  # the warm-up steps do not count
+        for times in [times_stock] + [side[1] for side in sides.values()]:
+            times[:] = [0.0] * len(times)
+        counts_stock.clear()
+        for side in sides.values():
+            side[2].clear()
+
+    _round_robin([step_stock] + [side[0] for side in sides.values()], steps, on_start=restart)
+    stock = steps / times_stock[0]
+    cell = Cell(
+        vehicles=n_vehicles,
+        agents=n_agents,
+        steps=steps,
+        stock=stock,
+        stock_world_ms=1e3 * times_stock[1] / steps,
+        vehicles_stock=float(np.mean(counts_stock)),
+    )
+    for engine, (_, times, counts) in sides.items():
+        key = engine.replace("-", "_")
+        rate = steps / times[0]
+        setattr(cell, key, rate)
+        setattr(cell, f"{key}_ratio", rate / stock)
+        setattr(cell, f"{key}_world_ms", 1e3 * times[2] / steps)
+        setattr(cell, f"{key}_metrics_share", times[1] / times[0])
+        setattr(cell, f"vehicles_{key}", float(np.mean(counts)))
+    return cell
+
+
 def bench_socialrow_env(
-    n_vehicles: int, n_agents: int, steps: int, density: str | float | None = None
+    n_vehicles: int,
+    n_agents: int,
+    steps: int,
+    density: str | float | None = None,
+    engine: str | None = None,
 ) -> tuple[float, float, float] | None:
     """``(stock, socialrow, metrics share)``: steps/s of stock ``highway-v0`` (its full step)
-    with as many vehicles and of socialrow's env, in alternating blocks of ``BLOCK`` steps, and
-    the metrics layer's share of socialrow's step. ``None`` outside the env's configurations."""
-    made = socialrow_stepper(n_vehicles, n_agents, density)
+    with as many vehicles and of socialrow's env on ``engine``, in alternating blocks of
+    ``BLOCK`` steps, and the metrics layer's share of socialrow's step. ``None`` outside the
+    env's configurations."""
+    made = socialrow_stepper(n_vehicles, n_agents, density, engine=engine)
     if made is None:
         return None
     step, times = made
-    stock = HighwayEnv(config=highway_config(n_vehicles - n_agents, n_agents))
-    stock.reset(seed=0)
-    action: int | tuple[int, ...] = IDLE if n_agents == 1 else (IDLE,) * n_agents
+    step_stock, _ = highway_stepper(n_vehicles - n_agents, n_agents)
 
     def restart() -> None:  # the warm-up steps do not count
-        times[0] = times[1] = 0.0
+        times[:] = [0.0] * len(times)
 
-    rate_stock, _ = _interleaved(lambda: stock.step(action), step, steps, on_start=restart)
+    rate_stock, _ = _interleaved(step_stock, step, steps, on_start=restart)
     return rate_stock, steps / times[0], times[1] / times[0]
 
 
@@ -312,24 +391,7 @@ def run(
     cells = []
     for n_vehicles in vehicles:
         for n_agents in agents:
-            world_stock, world_fast, same_world = bench_world(n_vehicles, n_agents, steps)
-            full_stock, full_fast, same_full = bench_full(n_vehicles, n_agents, steps)
-            cell = Cell(
-                vehicles=n_vehicles,
-                agents=n_agents,
-                steps=steps,
-                world_stock=world_stock,
-                world_fast=world_fast,
-                world_ratio=world_fast / world_stock,
-                full_stock=full_stock,
-                full_fast=full_fast,
-                full_ratio=full_fast / full_stock,
-                identical=bool(same_world and same_full),
-            )
-            measured = bench_socialrow_env(n_vehicles + n_agents, n_agents, steps)
-            if measured is not None:
-                cell.socialrow_stock, cell.socialrow, cell.metrics_share = measured
-                cell.socialrow_ratio = cell.socialrow / cell.socialrow_stock
+            cell = bench_cell(n_vehicles, n_agents, steps)
             cells.append(cell)
             if progress:
                 print(format_row(cell), flush=True)
@@ -337,63 +399,53 @@ def run(
 
 
 HEADER = (
-    f"{'vehicles':>8} {'agents':>6} | {'world stock':>11} {'fast':>8} {'ratio':>6} | "
-    f"{'full stock':>10} {'fast':>8} {'ratio':>6} | {'same':>4} | {'socialrow':>9} "
-    f"{'vs stock':>8} {'metrics':>7}"
+    f"{'vehicles':>8} {'agents':>6} | {'stock':>7} {'world ms':>8} | "
+    f"{'vectorized':>10} {'vs stock':>8} {'world ms':>8} {'metrics':>7} | "
+    f"{'highway-env':>11} {'vs stock':>8} {'world ms':>8} {'metrics':>7}"
 )
+
+
+def _engine_columns(cell: Cell, key: str, width: int) -> str:
+    rate = getattr(cell, key)
+    if rate is None:
+        return f"{'-':>{width}} {'-':>8} {'-':>8} {'-':>7}"
+    return (
+        f"{rate:{width}.1f} {getattr(cell, f'{key}_ratio'):7.1f}x "
+        f"{getattr(cell, f'{key}_world_ms'):8.2f} "
+        f"{100 * getattr(cell, f'{key}_metrics_share'):6.1f}%"
+    )
 
 
 def format_row(cell: Cell) -> str:
     """One table row; rates in steps/s."""
-    if cell.socialrow is not None:
-        socialrow = (
-            f"{cell.socialrow:9.1f} {cell.socialrow_ratio:7.1f}x {100 * cell.metrics_share:6.1f}%"
-        )
-    else:
-        socialrow = f"{'-':>9} {'-':>8} {'-':>7}"
     return (
-        f"{cell.vehicles:8d} {cell.agents:6d} | {cell.world_stock:11.1f} {cell.world_fast:8.1f} "
-        f"{cell.world_ratio:5.1f}x | {cell.full_stock:10.1f} {cell.full_fast:8.1f} "
-        f"{cell.full_ratio:5.1f}x | {'yes' if cell.identical else 'NO':>4} | {socialrow}"
+        f"{cell.vehicles:8d} {cell.agents:6d} | {cell.stock:7.1f} {cell.stock_world_ms:8.2f} | "
+        f"{_engine_columns(cell, 'vectorized', 10)} | {_engine_columns(cell, 'highway_env', 11)}"
     )
 
 
 def run_presets(agents: Sequence[int], steps: int) -> list[dict[str, Any]]:
-    """socialrow's env at the density presets against stock with as many vehicles."""
+    """socialrow's env at the density presets, on both engines, against stock with as many
+    vehicles; one dict per (preset, agents): ``density`` and the :class:`Cell` fields."""
     from socialrow.envs import DENSITY_PRESETS
     from socialrow.envs.config import EnvConfig
 
     print(
-        "\ndensity presets (400 m stretch): socialrow env vs stock highway-env, same vehicle count"
+        "\ndensity presets (400 m stretch): socialrow env on both engines vs stock highway-env, "
+        "same vehicle count"
     )
-    print(
-        f"{'density':>8} {'vehicles':>8} {'agents':>6} | {'stock':>7} {'socialrow':>9} "
-        f"{'ratio':>6} {'metrics':>7}"
-    )
+    print(f"{'density':>8} {HEADER}")
     rows = []
     for name, density in DENSITY_PRESETS.items():
         total = EnvConfig(density_veh_km=density).total_vehicles
         for n_agents in agents:
-            measured = bench_socialrow_env(total, n_agents, steps, density=name)
-            if measured is None:
+            if total <= n_agents:
                 continue
-            stock, rate, share = measured
-            rows.append(
-                {
-                    "density": name,
-                    "vehicles": total,
-                    "agents": n_agents,
-                    "stock": stock,
-                    "socialrow": rate,
-                    "ratio": rate / stock,
-                    "metrics_share": share,
-                }
-            )
-            print(
-                f"{name:>8} {total:8d} {n_agents:6d} | {stock:7.1f} {rate:9.1f} "
-                f"{rate / stock:5.1f}x {100 * share:6.1f}%",
-                flush=True,
-            )
+            cell = bench_cell(total - n_agents, n_agents, steps, density=name)
+            if cell.vectorized is None and cell.highway_env is None:
+                continue
+            rows.append({"density": name, "total_vehicles": total, **asdict(cell)})
+            print(f"{name:>8} {format_row(cell)}", flush=True)
     return rows
 
 
@@ -415,7 +467,8 @@ SPAWN_GAP_M = 12.0
 
 @dataclass
 class ScenarioRow:
-    """One conflict scenario: socialrow's env and stock highway-env's, interleaved."""
+    """One conflict scenario: socialrow's env on one engine and stock highway-env's,
+    interleaved."""
 
     scenario: str
     stock_id: str
@@ -439,13 +492,17 @@ class ScenarioRow:
     world_stock_ms: float = 0.0
     """Stock's world step (``road.act()`` + ``road.step(dt)``) per env step [ms]."""
     world_socialrow_ms: float = 0.0
-    """socialrow's world step per env step [ms]: highway-env's ``RegulatedRoad`` (priorities
-    enforced; merge-v0 and roundabout-v0 use a plain ``Road``, nobody yields there)."""
+    """socialrow's world step per env step [ms]: on the highway-env engine highway-env's
+    ``RegulatedRoad`` (priorities enforced; merge-v0 and roundabout-v0 use a plain ``Road``,
+    nobody yields there), on the vectorized engine ``env.world.step()`` (its ``GraphWorld``,
+    traffic upkeep included)."""
     rest_stock_ms: float = 0.0
     """The rest of stock's ``env.step`` [ms]: its Kinematics observation, reward, info."""
     rest_socialrow_ms: float = 0.0
     """The rest of socialrow's ``env.step`` [ms]: the episode layer (lane-graph frame,
     observation, A_ROW, priorities, PET, recorder, reward, infos) and traffic upkeep."""
+    engine: str = "highway-env"
+    """socialrow's engine (``parallel_env(engine=…)``)."""
 
 
 def stock_config(scenario: str) -> dict[str, Any]:
@@ -539,9 +596,11 @@ def stock_stepper(
     return step, times
 
 
-def bench_scenario(scenario: str, steps: int, n_agents: int = 1) -> ScenarioRow:
-    """socialrow's ``parallel_env(scenario=…, engine="highway-env")`` (``idm`` agents, metrics
-    on) against stock highway-env's env of that road with as many vehicles, in alternating
+def bench_scenario(
+    scenario: str, steps: int, n_agents: int = 1, engine: str = "highway-env"
+) -> ScenarioRow:
+    """socialrow's ``parallel_env(scenario=…, engine=engine)`` (``idm`` agents, metrics on)
+    against stock highway-env's env of that road with as many vehicles, in alternating
     blocks of ``BLOCK`` steps; only ``env.step`` is timed on either side."""
     from socialrow.envs.config import EnvConfig
 
@@ -550,7 +609,9 @@ def bench_scenario(scenario: str, steps: int, n_agents: int = 1) -> ScenarioRow:
     ).total_vehicles
     counts_socialrow: list[int] = []
     counts_stock: list[int] = []
-    made = socialrow_stepper(target, n_agents, SCENARIO_DENSITY, scenario, counts_socialrow)
+    made = socialrow_stepper(
+        target, n_agents, SCENARIO_DENSITY, scenario, counts_socialrow, engine=engine
+    )
     if made is None:
         raise ValueError(f"socialrow rejects scenario {scenario!r}")
     step_socialrow, times_socialrow = made
@@ -580,11 +641,13 @@ def bench_scenario(scenario: str, steps: int, n_agents: int = 1) -> ScenarioRow:
         world_socialrow_ms=1e3 * times_socialrow[2] / steps,
         rest_stock_ms=1e3 * (times_stock[0] - times_stock[1]) / steps,
         rest_socialrow_ms=1e3 * (times_socialrow[0] - times_socialrow[2]) / steps,
+        engine=engine,
     )
 
 
 SCENARIO_HEADER = (
-    f"{'scenario':>12} {'stock env':>15} | {'vehicles stock':>14} {'socialrow':>9} | "
+    f"{'scenario':>12} {'engine':>11} {'stock env':>15} | "
+    f"{'vehicles stock':>14} {'socialrow':>9} | "
     f"{'stock':>7} {'socialrow':>9} {'ratio':>6} {'metrics':>7} | "
     f"{'world ms stock':>14} {'socialrow':>9} | {'rest ms stock':>13} {'socialrow':>9} "
     f"{'ratio':>6}"
@@ -594,7 +657,7 @@ SCENARIO_HEADER = (
 def format_scenario_row(row: ScenarioRow) -> str:
     """One row of the scenario table; rates in steps/s."""
     return (
-        f"{row.scenario:>12} {row.stock_id:>15} | {row.vehicles_stock:14.1f} "
+        f"{row.scenario:>12} {row.engine:>11} {row.stock_id:>15} | {row.vehicles_stock:14.1f} "
         f"{row.vehicles_socialrow:9.1f} | {row.stock:7.1f} {row.socialrow:9.1f} "
         f"{row.ratio:5.2f}x {100 * row.metrics_share:6.1f}% | {row.world_stock_ms:14.2f} "
         f"{row.world_socialrow_ms:9.2f} | {row.rest_stock_ms:13.2f} "
@@ -602,8 +665,10 @@ def format_scenario_row(row: ScenarioRow) -> str:
     )
 
 
-def run_scenarios(scenarios: Sequence[str], steps: int) -> list[ScenarioRow]:
-    """One row per conflict scenario, printed as it is measured."""
+def run_scenarios(
+    scenarios: Sequence[str], steps: int, engines: Sequence[str] = ENGINES
+) -> list[ScenarioRow]:
+    """One row per conflict scenario and socialrow engine, printed as it is measured."""
     print(
         f"\nconflict scenarios ({SCENARIO_DENSITY} density, 1 agent): socialrow env vs stock "
         "highway-env env of the same road, same vehicle count"
@@ -611,9 +676,10 @@ def run_scenarios(scenarios: Sequence[str], steps: int) -> list[ScenarioRow]:
     print(SCENARIO_HEADER)
     rows = []
     for scenario in scenarios:
-        row = bench_scenario(scenario, steps)
-        rows.append(row)
-        print(format_scenario_row(row), flush=True)
+        for engine in engines:
+            row = bench_scenario(scenario, steps, engine=engine)
+            rows.append(row)
+            print(format_scenario_row(row), flush=True)
     return rows
 
 
@@ -697,7 +763,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                 "rows": [asdict(row) for row in rows],
             }
             path.write_text(json.dumps(payload, indent=2) + "\n")
-    return 0 if all(cell.identical for cell in cells) else 1
+    return 0
 
 
 if __name__ == "__main__":

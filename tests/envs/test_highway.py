@@ -141,33 +141,13 @@ def test_zero_heading_offset_steers_exactly_like_highway_env() -> None:
         assert vehicle.offset_steering_control(target, 0.0) == vehicle.steering_control(target)
 
 
-@pytest.mark.parametrize(("density", "n_agents", "seed"), [("low", 1, 0), ("high", 4, 1)])
-def test_fast_road_gives_the_stock_trajectories(density: str, n_agents: int, seed: int) -> None:
-    """socialrow's world with FastRoad vs with highway-env's own Road: identical, exactly."""
-    from socialrow.agents import load
+def test_the_reference_engine_runs_on_highway_envs_own_road() -> None:
+    """The highway-env engine's highway is a plain, unmodified ``highway_env`` ``Road``; the
+    retired ``fast_road`` option is an unknown option now."""
+    from highway_env.road.road import Road
 
-    def run(fast: bool) -> list[np.ndarray]:
-        env = parallel_env(density=density, n_agents=n_agents, fast_road=fast, duration_s=40.0)
-        agents = {
-            a: load("aggressive" if k % 2 else "idm") for k, a in enumerate(env.possible_agents)
-        }
-        for k, agent in enumerate(agents.values()):
-            agent.reset(seed=seed + k)
-        obs, infos = env.reset(seed=seed)
-        states = []
-        while env.agents:
-            obs, _, _, _, infos = env.step({a: agents[a].act(obs[a], infos[a]) for a in env.agents})
-            states.append(
-                np.array(
-                    [
-                        [v.metrics_id, *v.position, v.heading, v.speed, v.lane_index[2]]
-                        for v in env.road.vehicles
-                    ]
-                )
-            )
-        return states
-
-    stock, fast = run(False), run(True)
-    assert len(stock) == len(fast) >= 100
-    for a, b in zip(stock, fast, strict=True):
-        np.testing.assert_array_equal(a, b)  # bit-identical, not merely close
+    env = parallel_env(density="medium", n_agents=2, seed=0, engine="highway-env")
+    env.reset(seed=0)
+    assert type(env.road) is Road
+    with pytest.raises(TypeError, match="fast_road"):
+        parallel_env(fast_road=True)

@@ -162,11 +162,9 @@ def test_vector_env_infos_carry_the_configured_road(metrics: bool) -> None:
 
 def test_both_engines_drive_the_narrow_road_alike() -> None:
     """Same seed and actions on 3 lanes of 3.5 m: the vectorized engine follows the reference
-    (observations to 1e-6, rewards to 1e-9, the same terminations and episode metrics), and
-    the reference's FastRoad equals stock highway-env's Road exactly."""
+    (observations to 1e-6, rewards to 1e-9, the same terminations and episode metrics)."""
     runs: dict[str, dict[str, Any]] = {
         "reference": {"engine": "highway-env"},
-        "stock": {"engine": "highway-env", "fast_road": False},
         "vectorized": {"engine": "vectorized"},
     }
     traces = {}
@@ -187,20 +185,16 @@ def test_both_engines_drive_the_narrow_road_alike() -> None:
             trace.append((obs, rewards, terms))
         traces[name] = (trace, {a: m.as_dict() for a, m in env.episode_metrics.items()})
     ref, ref_metrics = traces["reference"]
-    for name in ("stock", "vectorized"):
-        other, other_metrics = traces[name]
-        assert len(other) == len(ref), name
-        for step, ((o_r, r_r, t_r), (o, r, t)) in enumerate(zip(ref, other, strict=True)):
-            assert o.keys() == o_r.keys() and t == t_r, (name, step)
-            for agent in o_r:
-                if name == "stock":
-                    assert np.array_equal(o[agent], o_r[agent]) and r[agent] == r_r[agent]
-                else:
-                    np.testing.assert_allclose(o[agent], o_r[agent], atol=1e-6)
-                    assert r[agent] == pytest.approx(r_r[agent], abs=1e-9)
-        for agent, values in ref_metrics.items():
-            for key, value in values.items():
-                assert other_metrics[agent][key] == pytest.approx(value, abs=1e-9), (name, key)
+    other, other_metrics = traces["vectorized"]
+    assert len(other) == len(ref)
+    for step, ((o_r, r_r, t_r), (o, r, t)) in enumerate(zip(ref, other, strict=True)):
+        assert o.keys() == o_r.keys() and t == t_r, step
+        for agent in o_r:
+            np.testing.assert_allclose(o[agent], o_r[agent], atol=1e-6)
+            assert r[agent] == pytest.approx(r_r[agent], abs=1e-9)
+    for agent, values in ref_metrics.items():
+        for key, value in values.items():
+            assert other_metrics[agent][key] == pytest.approx(value, abs=1e-9), key
 
 
 # ------------------------------------------------------------------------------ agents

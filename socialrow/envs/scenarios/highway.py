@@ -2,13 +2,12 @@
 
 Road: highway-env's ``RoadNetwork.straight_road_network`` layout (:func:`make_network`) —
 ``lanes_count`` ``StraightLane`` s of ``lane_width_m`` from x = 0 to :data:`ROAD_LENGTH_M`,
-nodes ``"0"`` → ``"1"``, lane 0 leftmost — with highway-env's ``Road`` (or socialrow's
-accelerated ``FastRoad``, same trajectories). Traffic: ``density × stretch_m / 1000`` vehicles
-(100 veh/km on the default 400 m stretch: 40 vehicles over all lanes) spread over the stretch
-centred on the agents; an NPC that falls out of the window re-enters at its other end
-(:mod:`socialrow.envs.traffic`). Progress is ``x − x₀``; an agent arrives after
-``route_length_m``. There are no priorities: the only conflict is a lane change, charged
-geometrically.
+nodes ``"0"`` → ``"1"``, lane 0 leftmost — with highway-env's own, unmodified ``Road``.
+Traffic: ``density × stretch_m / 1000`` vehicles (100 veh/km on the default 400 m stretch: 40
+vehicles over all lanes) spread over the stretch centred on the agents; an NPC that falls out
+of the window re-enters at its other end (:mod:`socialrow.envs.traffic`). Progress is
+``x − x₀``; an agent arrives after ``route_length_m``. There are no priorities: the only
+conflict is a lane change, charged geometrically.
 """
 
 from __future__ import annotations
@@ -111,16 +110,7 @@ class HighwayScenario(Scenario):
         return int(config.stretch_m * config.lanes_count / 8.0)
 
     def make_road(self, config: EnvConfig, np_random: np.random.RandomState) -> Road:
-        network = make_network(config)
-        road_cls: type[Road] = Road
-        if config.fast_road:
-            try:
-                from socialrow.envs.fast_road import FastRoad
-            except ImportError:  # pragma: no cover - FastRoad ships with socialrow
-                pass
-            else:
-                road_cls = FastRoad
-        return road_cls(network=network, np_random=np_random)
+        return Road(network=make_network(config), np_random=np_random)
 
     def populate(
         self, road: Road, config: EnvConfig, rng: np.random.Generator, n_vehicles: int

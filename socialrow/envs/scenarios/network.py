@@ -14,7 +14,7 @@ the right of way; the rear one on ties) of each possible conflict yield. highway
 run unmodified (the reference engine; fast paths for these roads belong to the vectorized
 engine). The network is built once per scenario and shared by every road
 :meth:`NetworkScenario.make_road` makes (highway-env never mutates a network), so its lane graph
-and conflict zones are computed once. ``EnvConfig.fast_road``, ``lanes_count`` and
+and conflict zones are computed once. ``EnvConfig.lanes_count`` and
 ``lane_width_m`` are ``highway``'s: these layouts keep highway-env's 4 m lanes and their own lane
 counts.
 
