@@ -54,7 +54,15 @@ from highway_env.envs.highway_env import HighwayEnv
 sys.path.insert(0, str(Path(__file__).resolve().parent))  # env_speed's helpers
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # run from a checkout
 
-from env_speed import IDLE, WARMUP, _interleaved, highway_config
+from env_speed import (
+    IDLE,
+    SCENARIO_DENSITY,
+    STOCK_IDS,
+    WARMUP,
+    _interleaved,
+    highway_config,
+    stock_stepper,
+)
 
 from socialrow.agents import load
 from socialrow.envs import parallel_env
@@ -294,6 +302,123 @@ def preset_cell(steps: int) -> dict[str, Any]:
     }
 
 
+def scenario_env_stepper(
+    scenario: str, engine: str, n_agents: int, counts: list[int] | None = None
+) -> Callable[[], None]:
+    """``env.step`` of ``parallel_env(scenario=…, engine=…)`` (medium density, idm agents, no
+    time limit); only ``env.step`` is timed (``step.timer``); ``counts`` gets the vehicles on
+    the road after each step."""
+    env = parallel_env(
+        scenario=scenario, density=SCENARIO_DENSITY, n_agents=n_agents, seed=0, engine=engine,
+        duration_s=1e4,
+    )  # fmt: skip
+    drivers = {a: load("idm") for a in env.possible_agents}
+    state: dict[str, Any] = {"episode": 0}
+
+    def reset() -> None:
+        for k, driver in enumerate(drivers.values()):
+            driver.reset(seed=k)
+        state["obs"], state["infos"] = env.reset(seed=state["episode"])
+        state["episode"] += 1
+
+    reset()
+    timer = {"t": 0.0}
+
+    def step() -> None:
+        if not env.agents:
+            reset()
+        actions = {a: drivers[a].act(state["obs"][a], state["infos"][a]) for a in env.agents}
+        start = time.perf_counter()
+        state["obs"], _, _, _, state["infos"] = env.step(actions)
+        timer["t"] += time.perf_counter() - start
+        if counts is not None:
+            counts.append(
+                int(env.world.state.alive.sum())
+                if engine == "vectorized"
+                else len(env.road.vehicles)
+            )
+
+    step.timer = timer  # type: ignore[attr-defined]
+    return step
+
+
+def scenario_vector_stepper(scenario: str, n_agents: int) -> Callable[[], None]:
+    """``vector_env(64, scenario=…).step`` (medium density, keep-lane agents at zero command);
+    ``step.timer`` holds the time and the vehicle-steps."""
+    from socialrow.envs import vector_env
+
+    venv = vector_env(
+        num_worlds=WORLDS, scenario=scenario, density=SCENARIO_DENSITY, n_agents=n_agents,
+        seed=0, duration_s=1e4,
+    )  # fmt: skip
+    venv.reset()
+    action = {"maneuver": np.ones((WORLDS, n_agents), np.int64),
+              "control": np.zeros((WORLDS, n_agents, 2))}  # fmt: skip
+    timer = {"t": 0.0, "vehicle_steps": 0}
+
+    def step() -> None:
+        vehicles = int(venv.world.state.alive.sum())
+        start = time.perf_counter()
+        venv.step(action)
+        timer["t"] += time.perf_counter() - start
+        timer["vehicle_steps"] += vehicles
+
+    step.timer = timer  # type: ignore[attr-defined]
+    return step
+
+
+def scenario_cell(scenario: str, steps: int, n_agents: int = 1) -> dict[str, Any]:
+    """One network scenario: stock highway-env's env of that road (topped up to as many
+    vehicles, ``bench/env_speed.py``'s :func:`stock_stepper`), socialrow's ``parallel_env``
+    on the highway-env engine and on the vectorized engine (B = 1), interleaved; then
+    ``vector_env(64, …)`` (B = 64, metrics on: the network scenarios have no lean path)."""
+    from socialrow.envs.config import EnvConfig
+
+    target = EnvConfig.build(
+        scenario=scenario, density=SCENARIO_DENSITY, n_agents=n_agents
+    ).total_vehicles
+    counts_stock: list[int] = []
+    counts_vec: list[int] = []
+    stock, stock_times = stock_stepper(scenario, target, counts_stock)
+    vec = scenario_env_stepper(scenario, "vectorized", n_agents, counts_vec)
+    ref = scenario_env_stepper(scenario, "highway-env", n_agents)
+
+    def restart() -> None:
+        stock_times[:] = [0.0] * len(stock_times)
+        vec.timer["t"] = ref.timer["t"] = 0.0  # type: ignore[attr-defined]
+        counts_stock.clear()
+        counts_vec.clear()
+
+    def both() -> None:
+        vec()
+        ref()
+
+    _interleaved(stock, both, steps, on_start=restart)
+    stock_rate = steps / stock_times[0]
+    vec_rate = steps / vec.timer["t"]  # type: ignore[attr-defined]
+    ref_rate = steps / ref.timer["t"]  # type: ignore[attr-defined]
+    b64 = scenario_vector_stepper(scenario, n_agents)
+    for _ in range(WARMUP):
+        b64()
+    b64.timer.update(t=0.0, vehicle_steps=0)  # type: ignore[attr-defined]
+    for _ in range(max(steps // 10, 5)):
+        b64()
+    timer = b64.timer  # type: ignore[attr-defined]
+    return {
+        "scenario": scenario,
+        "stock_id": STOCK_IDS[scenario],
+        "agents": n_agents,
+        "vehicles_stock": float(np.mean(counts_stock)),
+        "vehicles_vectorized": float(np.mean(counts_vec)),
+        "stock_steps_s": stock_rate,
+        "reference_steps_s": ref_rate,
+        "vec_b1_steps_s": vec_rate,
+        "b1_vs_stock": vec_rate / stock_rate,
+        "b1_vs_reference": vec_rate / ref_rate,
+        "vec_b64_vehicle_steps_s": timer["vehicle_steps"] / timer["t"],
+    }
+
+
 def markdown(payload: dict[str, Any]) -> str:
     """The README's table (between the ``vector_speed table`` markers) from the JSON."""
     lines = [
@@ -315,6 +440,21 @@ def markdown(payload: dict[str, Any]) -> str:
             f"{r['vec_b64_lean_best_vehicle_steps_s']:,.0f} |"
         )
     out = "\n".join(lines) + "\n"
+    scenarios = payload.get("scenarios")
+    if scenarios:
+        out += (
+            "\n| scenario (medium, 1 controlled) | stock env | vehicles | stock `env.step` "
+            "| socialrow highway-env engine | vectorized B=1 `env.step` | **vs stock** "
+            "| vs highway-env engine | B=64 `vector_env` step [vehicle-steps/s] |\n"
+            "|---|---|---:|---:|---:|---:|---:|---:|---:|\n"
+        )
+        for r in scenarios:
+            out += (
+                f"| {r['scenario']} | `{r['stock_id']}` | {r['vehicles_vectorized']:.0f} "
+                f"| {r['stock_steps_s']:.1f} | {r['reference_steps_s']:.1f} "
+                f"| {r['vec_b1_steps_s']:.0f} | **{r['b1_vs_stock']:.0f}×** "
+                f"| {r['b1_vs_reference']:.0f}× | {r['vec_b64_vehicle_steps_s']:,.0f} |\n"
+            )
     preset = payload.get("preset")
     if preset:
         out += (
@@ -379,6 +519,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         "--readme", type=Path, default=None, help="rewrite this README's vector_speed table"
     )
     parser.add_argument(
+        "--scenarios",
+        default="merge,intersection,roundabout",
+        help="network scenarios with a stock env to measure (comma-separated; none: highway only)",
+    )
+    parser.add_argument(
         "--from-json",
         type=Path,
         default=None,
@@ -402,6 +547,20 @@ def main(argv: Sequence[str] | None = None) -> int:
         row = run_cell(n_vehicles, steps, max(steps // 3, 5))
         rows.append(row)
         print(format_row(row), flush=True)
+    scenarios = []
+    names = [] if args.scenarios == "none" else [n.strip() for n in args.scenarios.split(",")]
+    if args.quick:
+        names = names[:1]
+    for name in names:
+        row = scenario_cell(name, steps)
+        scenarios.append(row)
+        print(
+            f"{name:>12}: stock {row['stock_steps_s']:.1f}, highway-env engine "
+            f"{row['reference_steps_s']:.1f}, vectorized B=1 {row['vec_b1_steps_s']:.0f} steps/s "
+            f"({row['b1_vs_stock']:.0f}x stock); B=64 {row['vec_b64_vehicle_steps_s']:,.0f} "
+            "vehicle-steps/s",
+            flush=True,
+        )
     preset = preset_cell(steps)
     print(
         f"vector_env(64, n_agents=4, density='medium'): metrics on "
@@ -423,6 +582,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         },
         "rows": rows,
         "preset": preset,
+        "scenarios": scenarios,
     }
     if args.json is not None:
         args.json.parent.mkdir(parents=True, exist_ok=True)
