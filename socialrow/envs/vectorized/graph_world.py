@@ -78,7 +78,7 @@ from socialrow.envs.vectorized.graph_kernels import (
     steering_control,
 )
 from socialrow.envs.vectorized.graph_state import GraphState, load_road, road_view
-from socialrow.envs.vectorized.kernels import _corners, sat
+from socialrow.envs.vectorized.kernels import _corners, handle_pair
 from socialrow.envs.vectorized.kinematics import LENGTH_M, WIDTH_M
 from socialrow.envs.vectorized.lanes import (
     FIRST_LANE,
@@ -365,18 +365,7 @@ def collide_world(
                 continue
             if poly_i.shape[0] == 0:
                 poly_i = _corners(x[i], y[i], heading[i])
-            poly_j = _corners(x[j], y[j], heading[j])
-            hit, will, tx, ty = sat(
-                poly_i, poly_j,
-                speed[i] * math.cos(heading[i]) * dt, speed[i] * math.sin(heading[i]) * dt,
-                speed[j] * math.cos(heading[j]) * dt, speed[j] * math.sin(heading[j]) * dt,
-            )  # fmt: skip
-            if will:
-                impact[i, 0], impact[i, 1] = tx / 2, ty / 2
-                impact[j, 0], impact[j, 1] = -tx / 2, -ty / 2
-                has_impact[i] = has_impact[j] = True
-            if hit:
-                crashed[i] = crashed[j] = True
+            handle_pair(i, j, poly_i, x, y, heading, speed, crashed, impact, has_impact, dt)
 
 
 @njit(cache=True)

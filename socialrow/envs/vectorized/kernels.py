@@ -585,6 +585,40 @@ def sat(
 
 
 @njit(cache=True)
+def handle_pair(
+    i: int,
+    j: int,
+    poly_i: FloatArray,
+    x: FloatArray,
+    y: FloatArray,
+    heading: FloatArray,
+    speed: FloatArray,
+    crashed: BoolArray,
+    impact: FloatArray,
+    has_impact: BoolArray,
+    dt: float,
+) -> None:
+    """``Vehicle.handle_collisions(other, dt)`` of one pair past the spherical pre-check, in
+    place: the swept SAT test of the two boxes (``poly_i`` is ``i``'s), half the translation as
+    each one's pending impact [m], both crashed when they intersect now."""
+    poly_j = _corners(x[j], y[j], heading[j])
+    hit, will, tx, ty = sat(
+        poly_i,
+        poly_j,
+        speed[i] * math.cos(heading[i]) * dt,
+        speed[i] * math.sin(heading[i]) * dt,
+        speed[j] * math.cos(heading[j]) * dt,
+        speed[j] * math.sin(heading[j]) * dt,
+    )
+    if will:
+        impact[i, 0], impact[i, 1] = tx / 2, ty / 2
+        impact[j, 0], impact[j, 1] = -tx / 2, -ty / 2
+        has_impact[i] = has_impact[j] = True
+    if hit:
+        crashed[i] = crashed[j] = True
+
+
+@njit(cache=True)
 def _collide(
     x: FloatArray,
     y: FloatArray,
@@ -619,23 +653,7 @@ def _collide(
                     continue
                 if poly_i.shape[0] == 0:
                     poly_i = _corners(x[i], y[i], heading[i])
-                poly_j = _corners(x[j], y[j], heading[j])
-                ci, si = math.cos(heading[i]), math.sin(heading[i])
-                cj, sj = math.cos(heading[j]), math.sin(heading[j])
-                hit, will, tx, ty = sat(
-                    poly_i,
-                    poly_j,
-                    speed[i] * ci * dt,
-                    speed[i] * si * dt,
-                    speed[j] * cj * dt,
-                    speed[j] * sj * dt,
-                )
-                if will:
-                    impact[i, 0], impact[i, 1] = tx / 2, ty / 2
-                    impact[j, 0], impact[j, 1] = -tx / 2, -ty / 2
-                    has_impact[i] = has_impact[j] = True
-                if hit:
-                    crashed[i] = crashed[j] = True
+                handle_pair(i, j, poly_i, x, y, heading, speed, crashed, impact, has_impact, dt)
 
 
 @njit(cache=True)
