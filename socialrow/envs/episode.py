@@ -492,8 +492,13 @@ class Episode:
             )
             self.last = {"snapshot": snapshot, **metrics}
             return self.last
-        position = np.stack([frame.x, frame.y], axis=1)
-        direction = np.stack([np.cos(heading), np.sin(heading)], axis=1)
+        # (N, 2) columns filled in place: np.stack's Python-level checks cost more than the
+        # arithmetic at a few dozen vehicles
+        position = np.empty((n, 2))
+        position[:, 0], position[:, 1] = frame.x, frame.y
+        direction = np.empty((n, 2))
+        np.cos(heading, out=direction[:, 0])
+        np.sin(heading, out=direction[:, 1])
         velocity = speed[:, None] * direction
         # Acceleration from the previous step's velocity of the same id (0 for new ids).
         prev_ids, prev_velocity = self._prev_velocity
@@ -504,7 +509,7 @@ class Episode:
             acceleration[seen] = (velocity[seen] - prev_velocity[at[seen]]) / cfg.dt_s
         by_id = np.argsort(ids)
         self._prev_velocity = (ids[by_id], velocity[by_id])
-        accel_long = np.einsum("ij,ij->i", acceleration, direction)
+        accel_long = acceleration[:, 0] * direction[:, 0] + acceleration[:, 1] * direction[:, 1]
         metrics = self.metrics.observe(snapshot, frame, density_veh_km, tracked, crashed, offroad)
         self.last = {
             "snapshot": snapshot,
@@ -512,7 +517,7 @@ class Episode:
             "velocity": velocity,
             "acceleration": acceleration,
             "accel_long": accel_long,
-            "row_of": {int(vid): k for k, vid in enumerate(ids.tolist())},
+            "row_of": dict(zip(ids.tolist(), range(n), strict=True)),
             **metrics,
         }
         return self.last
@@ -624,12 +629,12 @@ class Episode:
             term = terms[key] if terms is not None else np.zeros(ids.shape[0])
             columns[key] = np.asarray(term, np.float64).tolist()
         corners = boxes.corners[rows].astype(np.float32)
+        keys = ("arow_box", *columns)
+        # one row of values per agent (zip transposes the columns), then one dict per agent
+        rows_of_values = zip(corners, *columns.values(), strict=True)
         return {
-            agent: {
-                "arow_box": corners[i],
-                **{key: column[i] for key, column in columns.items()},
-            }
-            for i, agent in enumerate(self.agents)
+            agent: dict(zip(keys, values, strict=True))
+            for agent, values in zip(self.agents, rows_of_values, strict=True)
         }
 
     def observations(self, state: dict[str, Any], status: AgentStatus) -> dict[str, np.ndarray]:
@@ -671,8 +676,17 @@ class Episode:
         return np.array([self.possible_agents.index(a) for a in self.agents], dtype=np.int64)
 
     def _rows(self, state: dict[str, Any]) -> IntArray:
+        """The frame rows of the live agents (kept in ``state`` for the agents it was built
+        for: the reward, the infos and the observation of a step ask for the same rows)."""
+        agents = tuple(self.agents)
+        hit = state.get("_agent_rows")
+        if hit is not None and hit[0] == agents:
+            rows: IntArray = hit[1]
+            return rows
         row_of = state["row_of"]
-        return np.array([row_of[self.agent_id[a]] for a in self.agents], dtype=np.int64)
+        rows = np.array([row_of[self.agent_id[a]] for a in agents], dtype=np.int64)
+        state["_agent_rows"] = (agents, rows)
+        return rows
 
 
 def _inf_if_none(value: float | None) -> float:

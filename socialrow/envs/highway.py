@@ -34,6 +34,7 @@ speed, progress and the reward terms. The Table IV summary of a finished agent i
 from __future__ import annotations
 
 import functools
+import math
 from typing import Any, ClassVar
 
 import gymnasium
@@ -338,9 +339,10 @@ def parse_action(agent: str, action: Any) -> tuple[int, float, float]:
         raise ValueError(
             f"maneuver for {agent} must be 0 (left), 1 (keep) or 2 (right), got {maneuver}"
         )
-    if not np.all(np.isfinite(control)):
+    steering, acceleration = control.tolist()
+    if not (math.isfinite(steering) and math.isfinite(acceleration)):
         raise ValueError(f"control for {agent} must be finite, got {control.tolist()}")
-    return maneuver, float(control[0]), float(control[1])
+    return maneuver, steering, acceleration
 
 
 RoadParallelEnv = HighwayParallelEnv

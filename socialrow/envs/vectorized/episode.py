@@ -40,6 +40,7 @@ class WorldEpisode:
         self.possible_agents = list(agent_names)
         self.layer = Episode(world.config, self.possible_agents)
         self.last: dict[str, Any] = {}
+        self._slots_of: tuple[tuple[str, ...], np.ndarray] | None = None
 
     @property
     def agents(self) -> list[str]:
@@ -71,6 +72,7 @@ class WorldEpisode:
         s, b = self.world.state, self.b
         slots = self.world.agent_slots[b]
         self._slot = dict(zip(self.possible_agents, slots.tolist(), strict=True))
+        self._slots_of = None
         self._start_x = {a: float(s.x[b, k]) for a, k in self._slot.items()}
         self.layer.start({a: int(s.ids[b, k]) for a, k in self._slot.items()})
         state = self._observe(0)
@@ -131,27 +133,43 @@ class WorldEpisode:
         )
         row_of_slot = np.full(s.shape[1], -1, dtype=np.int64)
         row_of_slot[rows] = np.arange(n)
-        road_ok = on_road(x, y, lane, self.world.lane_width_m, self.world.lane_length_m)
-        live = [(self.layer.agent_id[a], self._slot[a]) for a in self.agents]
-        crashed = {vid: bool(s.crashed[b, k]) for vid, k in live}
-        offroad = {vid: not bool(road_ok[row_of_slot[k]]) for vid, k in live}
+        # on the road and crashed: only the live agents' are read (their slots are alive)
+        agents, slots = self._agent_slots()
+        agent_on_road = on_road(
+            s.x[b, slots], s.y[b, slots], s.lane[b, slots], self.world.lane_width_m,
+            self.world.lane_length_m,
+        )  # fmt: skip
+        vids = [self.layer.agent_id[a] for a in agents]
+        crashed = dict(zip(vids, s.crashed[b, slots].tolist(), strict=True))
+        offroad = dict(zip(vids, (~agent_on_road).tolist(), strict=True))
         density = n / (cfg.road_length_m / 1000.0)
         state = self.layer.observe(
             steps * cfg.dt_s, s.ids[b, rows], frame, density, crashed, offroad, kinematics
         )
-        state.update(rows=rows, row_of_slot=row_of_slot, on_road=road_ok)
+        state.update(rows=rows, row_of_slot=row_of_slot, agent_on_road=(agents, agent_on_road))
         self.last = state
         return state
+
+    def _agent_slots(self) -> tuple[tuple[str, ...], np.ndarray]:
+        """The live agents and their slots (kept until the agents change)."""
+        agents = tuple(self.agents)
+        hit = self._slots_of
+        if hit is None or hit[0] != agents:
+            hit = self._slots_of = (
+                agents, np.array([self._slot[a] for a in agents], dtype=np.int64)
+            )  # fmt: skip
+        return hit
 
     def _status(self, state: dict[str, Any], stepped: bool) -> AgentStatus:
         """The live agents' :class:`AgentStatus` from the arrays."""
         cfg = self.world.config
         s, b = self.world.state, self.b
-        slots = np.array([self._slot[a] for a in self.agents], dtype=np.int64)
-        k = state["row_of_slot"][slots]
+        agents, slots = self._agent_slots()
+        on_road_agents, agent_on_road = state["agent_on_road"]
+        assert on_road_agents == agents, "the status of the agents the frame was observed for"
         a = slots.size
         crashed = s.crashed[b, slots]
-        offroad = ~state["on_road"][k]
+        offroad = ~agent_on_road
         progress = s.x[b, slots] - np.array([self._start_x[n] for n in self.agents])
         arrived = (
             (progress >= cfg.route_length_m) & ~crashed & ~offroad
@@ -166,11 +184,8 @@ class WorldEpisode:
             lateral_m=s.y[b, slots],
             lane_index=s.lane[b, slots],
             target_lane_index=s.target_lane[b, slots],
-            lanes_count=np.full(a, self.world.lanes_count),
-            lane_width_m=np.full(a, self.world.lane_width_m),
-            lane_straight=np.ones(a, dtype=bool),
             speed_mps=s.speed[b, slots],
-            must_yield=np.zeros(a, dtype=bool),
+            **_status_constants(a, self.world.lanes_count, self.world.lane_width_m),
         )
 
 
@@ -190,6 +205,21 @@ def _constants(n: int) -> dict[str, Any]:
     for value in out.values():
         if isinstance(value, np.ndarray):
             value.flags.writeable = False
+    return out
+
+
+@functools.cache
+def _status_constants(a: int, lanes_count: int, lane_width_m: float) -> dict[str, Any]:
+    """The :class:`AgentStatus` columns that are the same for every highway agent (read only:
+    the episode layer never writes them)."""
+    out: dict[str, Any] = {
+        "lanes_count": np.full(a, lanes_count),
+        "lane_width_m": np.full(a, lane_width_m),
+        "lane_straight": np.ones(a, dtype=bool),
+        "must_yield": np.zeros(a, dtype=bool),
+    }
+    for value in out.values():
+        value.flags.writeable = False
     return out
 
 
