@@ -40,6 +40,7 @@ from socialrow.cli_support import (
     run_app,
 )
 from socialrow.envs.config import VEHICLE_WIDTH_M, EnvConfig
+from socialrow.evaluate import AUTO_ENGINE
 from socialrow.metrics.readers.formats import ALL_FORMATS
 from socialrow.metrics.recording_lanes import LANE_MODES
 from socialrow.metrics.road_users import SELECTABLE
@@ -146,10 +147,12 @@ def evaluate(
     engine: Annotated[
         str,
         typer.Option(
-            help="Traffic engine: highway-env (the reference) or vectorized (the same models "
-            "on NumPy arrays; same episodes, ~2x faster)."
+            help="Traffic engine: vectorized (highway-env's models on NumPy arrays: the same "
+            "episodes, faster), highway-env (the reference, highway-env's own objects), or "
+            "auto: the --out journal's engine on a resume, else vectorized wherever it runs "
+            "(highway-env for a density schedule on the highway)."
         ),
-    ] = "highway-env",
+    ] = AUTO_ENGINE,
     lanes: Annotated[int, typer.Option(help="Lanes of the highway.")] = EnvConfig.lanes_count,
     lane_width: Annotated[
         float, typer.Option(help="Width of every lane (m); at least a vehicle's width.")
@@ -186,10 +189,12 @@ def evaluate(
     from socialrow.envs import ENGINES
     from socialrow.evaluate import (
         BACKENDS,
+        EPISODES_FILE,
         AgentSpec,
         EvaluationError,
         EvaluationPlan,
         check_ray_address,
+        choose_engine,
         import_ray,
         parse_densities,
         summary_rows,
@@ -212,7 +217,7 @@ def evaluate(
     check_seed("--seed", seed)
     check_int("--workers", workers, 1, THREADS_MAX)
     check_float("--duration", duration, MAX_DURATION_S)
-    check_choice("--engine", engine, ENGINES)
+    check_choice("--engine", engine, (AUTO_ENGINE, *ENGINES))
     check_int("--lanes", lanes, 1, MAX_LANES)
     check_float(
         "--lane-width", lane_width, MAX_LANE_WIDTH_M, low=VEHICLE_WIDTH_M, low_inclusive=True
@@ -225,9 +230,12 @@ def evaluate(
         except (AgentLoadError, EvaluationError) as exc:
             raise about("--agent", text, str(exc)) from None
     try:  # the plan builds every world's EnvConfig: a density it refuses is one line here
+        densities = parse_densities(density)
+        journal_path = None if out is None else out / EPISODES_FILE
+        engine = choose_engine(engine, densities, scenario, journal_path)
         plan = EvaluationPlan(
             agents=tuple(specs),
-            densities=parse_densities(density),
+            densities=densities,
             episodes=episodes,
             seed=seed,
             each=each,

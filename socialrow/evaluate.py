@@ -99,9 +99,12 @@ paths: the conflict scenarios)."""
 
 
 EVALUATE_ENGINE = "highway-env"
-"""The engine of an evaluation that names none (``socialrow evaluate --engine``'s default): the
-reference, so that a journal's fingerprint, and its resume, mean the same engine as before the
-vectorized engine became ``parallel_env``'s default."""
+"""The engine of an :class:`EvaluationPlan` whose ``env_options`` name none (the Python API):
+the reference, so that a journal written without an engine resumes on the engine that wrote
+it. ``socialrow evaluate`` always names one (:func:`choose_engine`)."""
+
+AUTO_ENGINE = "auto"
+"""``socialrow evaluate --engine``'s default: :func:`choose_engine` picks the engine."""
 
 
 RATE_COLUMNS: tuple[str, ...] = (
@@ -368,6 +371,46 @@ class EvaluationPlan:
 def episode_seed(seed: int, density_index: int, episode: int) -> int:
     """The traffic seed of one episode; independent of agents and workers."""
     return int(np.random.SeedSequence([seed, density_index, episode]).generate_state(1)[0])
+
+
+def choose_engine(
+    engine: str, densities: Sequence[Density], scenario: str, journal_path: Path | None
+) -> str:
+    """The engine an evaluation runs on: ``engine`` itself unless it is ``auto``
+    (:data:`AUTO_ENGINE`), which means the engine of the journal at ``journal_path`` when it
+    exists (a resume goes on where it stopped, on the engine that wrote it), else the
+    vectorized engine wherever it runs every density (``parallel_env``'s default: the same
+    episodes, faster), else highway-env (a density schedule on the highway).
+
+    Raises:
+        EvaluationError: ``--engine`` names no engine (one of ``auto`` and
+            :data:`socialrow.envs.ENGINES`).
+    """
+    from socialrow.envs import ENGINES, EnvConfig, resolve_engine
+
+    if engine != AUTO_ENGINE:
+        if engine not in ENGINES:
+            raise EvaluationError(
+                f"--engine {engine!r} is unknown; use one of {', '.join((AUTO_ENGINE, *ENGINES))}"
+            )
+        return engine
+    if journal_path is not None and journal_path.is_file():
+        try:
+            with journal_path.open(encoding="utf-8") as fh:
+                header = json.loads(fh.readline())
+            written = header["run"]["env"].get("engine", EVALUATE_ENGINE)
+        except (OSError, ValueError, KeyError, TypeError, AttributeError):
+            written = None  # not a journal: the resume refuses it with its own line
+        if written in ENGINES:
+            return str(written)
+    for density in densities:
+        try:
+            config = EnvConfig.build(density=env_density(density), scenario=scenario)
+        except (TypeError, ValueError):
+            continue  # EvaluationPlan refuses it with its own line
+        if resolve_engine(None, config) != "vectorized":
+            return "highway-env"
+    return "vectorized"
 
 
 def parse_densities(text: str) -> tuple[Density, ...]:

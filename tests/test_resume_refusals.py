@@ -6,6 +6,7 @@ naming the option and both values, and that nothing already in --out changed.
 
 from __future__ import annotations
 
+import json
 import shutil
 from pathlib import Path
 
@@ -44,7 +45,7 @@ def snapshot(out: Path) -> dict[str, bytes]:
         ("--duration", "2", "--duration 1.0 there, 2.0 now"),
         ("--density", "medium", "--density low there, medium now"),
         ("--density", "low,medium", "--density low there, low,medium now"),
-        ("--engine", "vectorized", "--engine highway-env there, vectorized now"),
+        ("--engine", "highway-env", "--engine vectorized there, highway-env now"),
         ("--lanes", "3", "--lanes 4 there, 3 now"),
         ("--lane-width", "3.5", "--lane-width 4.0 there, 3.5 now"),
         ("--agent", "aggressive", "driven by --agent idm, not aggressive"),
@@ -94,3 +95,23 @@ def test_each_mode_keeps_a_new_agent_apart_in_its_own_world(tmp_path: Path) -> N
     assert len(lines) == 3 and '"key": "aggressive|low|0"' in lines[2]
     summary = (out / "summary.csv").read_text().splitlines()
     assert [row.split(",")[:2] for row in summary[1:]] == [["idm", "low"], ["aggressive", "low"]]
+
+
+def test_engine_auto_picks_vectorized_and_resumes_on_the_journals_engine(
+    finished: Path, tmp_path: Path
+) -> None:
+    """``--engine auto`` (the default) wrote the base journal on the vectorized engine; a
+    journal written with ``--engine highway-env`` resumes under ``auto`` on highway-env (no
+    refusal, nothing run again), and a fresh --out with a density schedule gets highway-env
+    (the vectorized highway holds a constant density)."""
+    header = json.loads((finished / "episodes.jsonl").read_text().splitlines()[0])
+    assert header["run"]["env"]["engine"] == "vectorized"
+    out = tmp_path / "reference"
+    assert main(["evaluate", *with_option("--engine", "highway-env"), "--out", str(out)]) == 0
+    before = snapshot(out)
+    assert main(["evaluate", *BASE, "--out", str(out)]) == 0  # auto: the journal's engine
+    assert snapshot(out) == before
+    scheduled = tmp_path / "schedule"
+    assert main(["evaluate", *with_option("--density", "60-150"), "--out", str(scheduled)]) == 0
+    header = json.loads((scheduled / "episodes.jsonl").read_text().splitlines()[0])
+    assert header["run"]["env"]["engine"] == "highway-env"
