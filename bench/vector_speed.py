@@ -19,7 +19,12 @@ blocks of a few steps so that load changes on the machine hit both sides alike (
   SCE terms batched, no A_ROW tracking); reported as vehicle-steps/s (worlds × vehicles ×
   steps / s) next to stock highway-env's world step in vehicle-steps/s;
 * ``best of 7``: the fastest of 7 blocks of 10 ``BatchedWorld.step`` (B = 1 and B = 64), not
-  interleaved — the uncontended speed when other jobs load the machine unevenly.
+  interleaved — the uncontended speed when other jobs load the machine unevenly;
+* ``ratio, best blocks``: the B = 1 ``env.step`` ratio of both sides' fastest blocks (stock:
+  7 blocks of 3 steps; socialrow: 15 blocks of 20), one after the other. Interleaving makes
+  each socialrow block follow a stock block, whose ~30 ms of Python evict the caches socialrow's
+  step then refills (0.57 ms against 0.37 ms per step measured at 50 vehicles); this column
+  is the step a user's loop sees, the interleaved one the stricter figure.
 
 The vectorized worlds hold the same number of vehicles as the stock road: socialrow's density
 preset ``medium`` (100 veh/km over all lanes) on a stretch of ``1000 · vehicles / 100`` m.
@@ -204,7 +209,19 @@ def run_cell(n_vehicles: int, steps: int, steps_b64: int) -> dict[str, Any]:
         stock.road.act()
         stock.road.step(dt)
 
-    full_stock, vec1_full = timed_rate(stock_full, vec_env_stepper(n_vehicles), steps)
+    vec1_stepper = vec_env_stepper(n_vehicles)
+    full_stock, vec1_full = timed_rate(stock_full, vec1_stepper, steps)
+    stock_timer = {"t": 0.0}
+
+    def stock_full_timed() -> None:
+        start = time.perf_counter()
+        stock.step(action)
+        stock_timer["t"] += time.perf_counter() - start
+
+    stock_full_timed.timer = stock_timer  # type: ignore[attr-defined]
+    # uncontended B = 1 ratio: each side's fastest block (stock's steps are ~100x longer)
+    stock_full_best = best_rate(stock_full_timed, block=3)
+    vec1_full_best = best_rate(vec1_stepper, repeats=15, block=20)
     world_stock, vec1_world = timed_rate(stock_world, world_stepper(n_vehicles, 1), steps)
     world_stock_b, vec64_world = timed_rate(
         stock_world, world_stepper(n_vehicles, WORLDS), steps_b64
@@ -223,6 +240,9 @@ def run_cell(n_vehicles: int, steps: int, steps_b64: int) -> dict[str, Any]:
         "stock_full_steps_s": full_stock,
         "vec_b1_full_steps_s": vec1_full,
         "b1_full_ratio": vec1_full / full_stock,
+        "stock_full_best_steps_s": stock_full_best,
+        "vec_b1_full_best_steps_s": vec1_full_best,
+        "b1_full_best_ratio": vec1_full_best / stock_full_best,
         "stock_world_steps_s": world_stock,
         "vec_b1_world_steps_s": vec1_world,
         "b1_world_ratio": vec1_world / world_stock,
@@ -419,19 +439,26 @@ def scenario_cell(scenario: str, steps: int, n_agents: int = 1) -> dict[str, Any
     }
 
 
+def _best_ratio(row: dict[str, Any]) -> str:
+    """The B = 1 ratio of both sides' fastest blocks (absent from older JSONs)."""
+    ratio = row.get("b1_full_best_ratio")
+    return "–" if ratio is None else f"{ratio:.0f}×"
+
+
 def markdown(payload: dict[str, Any]) -> str:
     """The README's table (between the ``vector_speed table`` markers) from the JSON."""
     lines = [
         "| vehicles (4 controlled) | stock `env.step` | vectorized B=1 `env.step` | **ratio** "
-        "| stock world step | vectorized B=1 world step | **ratio** | B=64 world step "
-        "[vehicle-steps/s] | **vs stock** | B=64 `vector_env` step, metrics on / off "
-        "[vehicle-steps/s] | best of 7 blocks: B=64 `vector_env` step, metrics on / off |",
-        "|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
+        "| ratio, best blocks | stock world step | vectorized B=1 world step | **ratio** "
+        "| B=64 world step [vehicle-steps/s] | **vs stock** "
+        "| B=64 `vector_env` step, metrics on / off [vehicle-steps/s] "
+        "| best of 7 blocks: B=64 `vector_env` step, metrics on / off |",
+        "|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
     ]
     for r in payload["rows"]:
         lines.append(
             f"| {r['vehicles']} | {r['stock_full_steps_s']:.1f} | {r['vec_b1_full_steps_s']:.0f} "
-            f"| **{r['b1_full_ratio']:.1f}×** | {r['stock_world_steps_s']:.1f} "
+            f"| **{r['b1_full_ratio']:.1f}×** | {_best_ratio(r)} | {r['stock_world_steps_s']:.1f} "
             f"| {r['vec_b1_world_steps_s']:.0f} | **{r['b1_world_ratio']:.0f}×** "
             f"| {r['vec_b64_world_vehicle_steps_s']:,.0f} | **{r['b64_world_ratio']:.0f}×** "
             f"| {r['vec_b64_full_vehicle_steps_s']:,.0f} / "
@@ -492,7 +519,7 @@ HEADER = (
     f"{'veh':>4} | {'stock full':>10} {'vec B=1':>8} {'ratio':>7} | {'stock world':>11} "
     f"{'vec B=1':>8} {'ratio':>7} | {'B=64 world veh-st/s':>19} {'vs stock':>8} | "
     f"{'B=64 full veh-st/s':>18} {'metrics=False':>13} | best of 7: {'B=1 world':>9} "
-    f"{'B=64 world veh-st/s':>19}"
+    f"{'B=64 world veh-st/s':>19} | best blocks: {'B=1 full':>8} {'ratio':>7}"
 )
 
 
@@ -505,7 +532,8 @@ def format_row(row: dict[str, Any]) -> str:
         f"{row['vec_b64_world_vehicle_steps_s']:19,.0f} {row['b64_world_ratio']:7.0f}x | "
         f"{row['vec_b64_full_vehicle_steps_s']:18,.0f} {row['vec_b64_lean_vehicle_steps_s']:13,.0f}"
         f" | {'':>10} {row['vec_b1_world_best_steps_s']:9.0f} "
-        f"{row['vec_b64_world_best_vehicle_steps_s']:19,.0f}"
+        f"{row['vec_b64_world_best_vehicle_steps_s']:19,.0f} | {'':>12} "
+        f"{row['vec_b1_full_best_steps_s']:8.1f} {row['b1_full_best_ratio']:6.1f}x"
     )
 
 
