@@ -378,7 +378,8 @@ def choose_engine(
 ) -> str:
     """The engine an evaluation runs on: ``engine`` itself unless it is ``auto``
     (:data:`AUTO_ENGINE`), which means the engine of the journal at ``journal_path`` when it
-    exists (a resume goes on where it stopped, on the engine that wrote it), else the
+    exists and runs these options (a resume goes on where it stopped, on the engine that wrote
+    it; one with options the journal's engine cannot run is refused for the options), else the
     vectorized engine wherever it runs every density (``parallel_env``'s default: the same
     episodes, faster), else highway-env (a density schedule on the highway).
 
@@ -394,6 +395,14 @@ def choose_engine(
                 f"--engine {engine!r} is unknown; use one of {', '.join((AUTO_ENGINE, *ENGINES))}"
             )
         return engine
+    fitting = "vectorized"
+    for density in densities:
+        try:
+            config = EnvConfig.build(density=env_density(density), scenario=scenario)
+        except (TypeError, ValueError):
+            continue  # EvaluationPlan refuses it with its own line
+        if resolve_engine(None, config) != "vectorized":
+            fitting = "highway-env"
     if journal_path is not None and journal_path.is_file():
         try:
             with journal_path.open(encoding="utf-8") as fh:
@@ -401,16 +410,11 @@ def choose_engine(
             written = header["run"]["env"].get("engine", EVALUATE_ENGINE)
         except (OSError, ValueError, KeyError, TypeError, AttributeError):
             written = None  # not a journal: the resume refuses it with its own line
-        if written in ENGINES:
+        # the journal's engine, unless it cannot run these options: then the resume is
+        # refused for the options that changed, with the journal's own line
+        if written in ENGINES and (written == "highway-env" or fitting == "vectorized"):
             return str(written)
-    for density in densities:
-        try:
-            config = EnvConfig.build(density=env_density(density), scenario=scenario)
-        except (TypeError, ValueError):
-            continue  # EvaluationPlan refuses it with its own line
-        if resolve_engine(None, config) != "vectorized":
-            return "highway-env"
-    return "vectorized"
+    return fitting
 
 
 def parse_densities(text: str) -> tuple[Density, ...]:
