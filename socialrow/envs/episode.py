@@ -213,23 +213,13 @@ class RoadMetrics:
             ``gap`` (bumper gap along the path [m]), and with ``headways`` ``thw`` and ``ttc``
             [s], all in frame order.
         """
-        ids, speed, length = snapshot.ids, frame.speed, frame.length
+        ids, speed = snapshot.ids, frame.speed
         violations: StepViolations = self.tracker.update_snapshot(snapshot, density_veh_km)
         if self.priorities:
             violations = self._judge_priority(violations, ids, frame)
         recorded = snapshot
-        if frame.path_codes.shape[1] == 1:
-            leader, gap = lane_leaders(frame.path_codes[:, 0], frame.s, length, check=False)
-        else:
-            leader, gap = path_leaders(
-                frame.path_codes,
-                frame.path_offsets,
-                frame.path_codes[:, 0],
-                frame.s,
-                length,
-                frame.path_max_s,
-                check=False,
-            )
+        leader, gap = frame_leaders(frame)
+        if frame.path_codes.shape[1] > 1:
             # a lane graph: only moves between lanes of one road are lane changes
             recorded = dataclasses.replace(snapshot, lane=self._lane_change_keys(ids, frame))
         self.recorder.update(
@@ -239,11 +229,7 @@ class RoadMetrics:
             self._update_pet(snapshot.t_s, ids, frame)
         out = {"violations": violations, "boxes": self.tracker.boxes, "leader": leader, "gap": gap}
         if headways:
-            lead_speed = np.where(leader >= 0, speed[np.maximum(leader, 0)], 0.0)
-            out["thw"] = time_headway(gap, speed, check=False)
-            out["ttc"] = np.where(
-                leader >= 0, time_to_collision(gap, speed, lead_speed, check=False), np.inf
-            )
+            out["thw"], out["ttc"] = leader_headways(leader, gap, speed)
         return out
 
     def counts(self, ids: IntArray) -> tuple[IntArray, IntArray, IntArray, IntArray]:
@@ -369,6 +355,34 @@ class RoadMetrics:
         on_b = (codes[:, :, None] == zones.lanes[None, None, :, 1]).any(axis=1)
         side = np.where(on_a, 0, np.where(on_b, 1, -1))
         self.pet.update(t_s, ids, entry, exit_, side)
+
+
+def frame_leaders(frame: LaneFrame) -> tuple[IntArray, FloatArray]:
+    """The leader of every vehicle of ``frame`` and the bumper gap to it along the path [m]:
+    the same lane's on a road of single-lane paths (the highway), else along each vehicle's
+    path on the lane graph (:func:`~socialrow.metrics.headway.path_leaders`)."""
+    if frame.path_codes.shape[1] == 1:
+        return lane_leaders(frame.path_codes[:, 0], frame.s, frame.length, check=False)
+    return path_leaders(
+        frame.path_codes,
+        frame.path_offsets,
+        frame.path_codes[:, 0],
+        frame.s,
+        frame.length,
+        frame.path_max_s,
+        check=False,
+    )
+
+
+def leader_headways(
+    leader: IntArray, gap: FloatArray, speed: FloatArray
+) -> tuple[FloatArray, FloatArray]:
+    """THW and TTC [s] of every vehicle to its leader (row ``leader``, -1 for none; bumper
+    ``gap`` [m]; ``speed`` [m/s] of every vehicle): inf where there is none."""
+    lead_speed = np.where(leader >= 0, speed[np.maximum(leader, 0)], 0.0)
+    thw = time_headway(gap, speed, check=False)
+    ttc = np.where(leader >= 0, time_to_collision(gap, speed, lead_speed, check=False), np.inf)
+    return thw, ttc
 
 
 class Episode:
@@ -701,4 +715,6 @@ __all__ = [
     "IntentionModel",
     "PriorityRecord",
     "RoadMetrics",
+    "frame_leaders",
+    "leader_headways",
 ]

@@ -32,6 +32,8 @@ The network scenarios (merge, intersection, roundabout, town: lane graphs):
 * :mod:`.graph_traffic` — ``NetworkScenario.maintain`` (leaving, crash clearing, spawning)
   and the agents' progress;
 * :mod:`.graph_frame` — the episode layer's lane-graph frame from the arrays;
+* :mod:`.network_row_layer` — the A_ROW tracker, priority verdicts, path leaders, recorder
+  and PET inputs of every world at once (:class:`~.network_row_layer.NetworkRowLayer`);
 * :mod:`.network_env` — :class:`~.network_env.VectorizedNetworkEnv` (B = 1);
 * :mod:`.network_vector` — :class:`~.network_vector.NetworkVectorEnv` (B worlds).
 

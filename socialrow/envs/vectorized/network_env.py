@@ -22,7 +22,7 @@ terminations, ``infos`` keys and ``episode_metrics``, from the same episode laye
 
 from __future__ import annotations
 
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import gymnasium
 import numpy as np
@@ -31,7 +31,7 @@ from highway_env.road.road import Road
 from socialrow.envs.config import EnvConfig
 from socialrow.envs.episode import AgentStatus, Episode
 from socialrow.envs.highway import HighwayParallelEnv, _lane_graph, parse_action
-from socialrow.envs.lane_graph import LaneGraph
+from socialrow.envs.lane_graph import LaneFrame, LaneGraph
 from socialrow.envs.scenarios import SCENARIOS, get_scenario
 from socialrow.envs.scenarios.network import NetworkScenario
 from socialrow.envs.vectorized.graph_frame import (
@@ -47,6 +47,9 @@ from socialrow.envs.vectorized.graph_traffic import (
     progress_and_arrival,
 )
 from socialrow.envs.vectorized.graph_world import GraphWorld
+
+if TYPE_CHECKING:
+    from socialrow.envs.vectorized.network_row_layer import NetworkRowLayer
 
 
 class NetworkWorldEpisode:
@@ -85,6 +88,14 @@ class NetworkWorldEpisode:
         self._np_random: np.random.RandomState | None = None
         self._rng: np.random.Generator | None = None
         self.last: dict[str, Any] = {}
+        self.row: NetworkRowLayer | None = None
+        """The batched tracker and priority layer of all worlds (set by
+        :class:`~.network_vector.NetworkVectorEnv`; None: this world's own ``RoadMetrics``),
+        taken up at the next :meth:`reset`."""
+        self.frame: tuple[LaneFrame, np.ndarray] | None = None
+        """The frame of the last :meth:`advance` (or reset) and each row's slot."""
+        self.offroad = np.zeros(len(self.possible_agents), dtype=bool)
+        """``(A,)`` whether each live agent is off the road in :attr:`frame` (agent order)."""
 
     @property
     def time_s(self) -> float:
@@ -121,6 +132,11 @@ class NetworkWorldEpisode:
             scenario_index=SCENARIOS.index(scenario.name),
         )
         self.episode.intention = self.intention
+        if self.row is not None:  # the batched layer's view of this world
+            self.row.reset_world(
+                b, np.array([self.agent_slot[a] for a in self.possible_agents], dtype=np.int64)
+            )
+            self.episode.metrics = self.row.view(b, self.episode.zones)
         s = self.world.state
         self.episode.start({a: int(s.ids[b, k]) for a, k in self.agent_slot.items()})
         self.agents = list(self.possible_agents)
@@ -149,6 +165,12 @@ class NetworkWorldEpisode:
         dict[str, dict[str, Any]],
     ]:
         """The traffic and the outputs of the step the world has just made."""
+        self.advance()
+        return self.respond()
+
+    def advance(self) -> None:
+        """The traffic after the step the world has just made, and its frame (the first half
+        of :meth:`after_step`: the batched layer runs between the halves)."""
         cfg, b = self.config, self.b
         self.steps += 1
         assert self._rng is not None and self._np_random is not None
@@ -160,7 +182,22 @@ class NetworkWorldEpisode:
         ):
             s.ids[b, slot] = self.next_id
             self.next_id += 1
-        state = self._observe()
+        self._frame()
+
+    def respond(
+        self,
+    ) -> tuple[
+        dict[str, np.ndarray],
+        dict[str, float],
+        dict[str, bool],
+        dict[str, bool],
+        dict[str, dict[str, Any]],
+    ]:
+        """The outputs of the step on the frame of :meth:`advance` (the second half of
+        :meth:`after_step`)."""
+        b = self.b
+        s = self.world.state
+        state = self._observe_frame()
         out = self.episode.outputs(state, self._status())
         _, _, terminations, truncations, infos = out
         finished = [a for a in self.agents if terminations[a] or truncations[a]]
@@ -175,21 +212,47 @@ class NetworkWorldEpisode:
 
     def _observe(self) -> dict[str, Any]:
         """One frame of every vehicle from the arrays, the episode layer's metrics on it."""
+        self._frame()
+        return self._observe_frame()
+
+    def _frame(self) -> None:
+        """One frame of every vehicle from the arrays (:attr:`frame`) and the live agents'
+        place on the road (:attr:`offroad`)."""
         s, b = self.world.state, self.b
         assert self._frame_tables is not None
-        frame, slots = lane_frame(
+        self.frame = lane_frame(
             s, b, self.world.lanes, self._frame_tables, self.scenario.path_lanes
         )
+        live = np.array([self.agent_slot[a] for a in self.agents], dtype=np.int64)
+        self._where = agent_road(s, b, live, self.world.lanes)
+        self.offroad = np.zeros(len(self.possible_agents), dtype=bool)
+        self.offroad[[self.possible_agents.index(a) for a in self.agents]] = ~self._where.on_road
+
+    def _observe_frame(self) -> dict[str, Any]:
+        """The episode layer's metrics on :attr:`frame` (the batched layer's results where
+        it runs; it advances this world alone when :meth:`advance` was not followed by its
+        update, as after a reset)."""
+        s, b = self.world.state, self.b
+        assert self.frame is not None
+        frame, slots = self.frame
         self.rows = slots
         ids = s.ids[b, slots].copy()
         density = slots.shape[0] / (self.config.road_length_m / 1000.0)
         live = np.array([self.agent_slot[a] for a in self.agents], dtype=np.int64)
-        self._where = agent_road(s, b, live, self.world.lanes)
         crashed = {int(s.ids[b, k]): bool(s.crashed[b, k]) for k in live.tolist()}
         offroad = {
             int(s.ids[b, k]): not bool(on)
             for k, on in zip(live.tolist(), self._where.on_road.tolist(), strict=True)
         }
+        if self.row is not None and not self.row.fresh[b]:
+            worlds = s.shape[0]
+            only = np.zeros(worlds, dtype=bool)
+            only[b] = True
+            frames: list[tuple[LaneFrame, np.ndarray] | None] = [None] * worlds
+            frames[b] = self.frame
+            off = np.zeros((worlds, self.offroad.shape[0]), dtype=bool)
+            off[b] = self.offroad
+            self.row.update(only, frames, np.full(worlds, self.time_s), off)
         self.last = self.episode.observe(self.time_s, ids, frame, density, crashed, offroad)
         return self.last
 

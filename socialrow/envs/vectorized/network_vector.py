@@ -5,7 +5,10 @@ the same arrays, shapes, auto-reset and ``info`` keys as the highway's
 :class:`~.vector.VectorEnv` (see its module docstring). The worlds step together
 (:meth:`GraphWorld.step <socialrow.envs.vectorized.graph_world.GraphWorld.step>`: one
 compiled pass); each world's traffic and episode layer
-(:class:`~.network_env.NetworkWorldEpisode`) run world by world. World ``b`` is seeded with
+(:class:`~.network_env.NetworkWorldEpisode`) run world by world, except the A_ROW tracker and
+the priority verdicts of every world, which run once per step for all worlds
+(:class:`~.network_row_layer.NetworkRowLayer`, equal to the per-world layer event for event;
+``per_world = True`` runs each world's own ``RoadMetrics`` instead). World ``b`` is seeded with
 ``seed + b`` at :meth:`NetworkVectorEnv.reset` and draws its later episodes from its own
 generator — world ``b``'s episodes are those of ``parallel_env(..., engine="vectorized")``
 reset first with ``seed + b`` and then without a seed.
@@ -25,6 +28,7 @@ from socialrow.envs.observation import N_FEATURES
 from socialrow.envs.scenarios import get_scenario
 from socialrow.envs.vectorized.graph_traffic import TrafficTables
 from socialrow.envs.vectorized.network_env import NetworkWorldEpisode, make_graph_world
+from socialrow.envs.vectorized.network_row_layer import NetworkRowLayer
 from socialrow.envs.vectorized.vector import empty_info, fill_info, parse_actions, zeros_obs
 from socialrow.envs.vehicles import ACCELERATION_BOUND_MPS2, STEERING_BOUND_RAD
 
@@ -37,6 +41,11 @@ class NetworkVectorEnv:
         num_worlds: B.
         seed: seed of world 0 (world b gets ``seed + b``); None draws fresh entropy.
     """
+
+    per_world = False
+    """Run each world's own ``RoadMetrics`` (tracker and priority verdicts world by world)
+    instead of the batched :attr:`row` layer: the reference of the batched layer's tests;
+    set (on the class or the instance) before :meth:`reset`."""
 
     metrics = True
     """The whole metrics layer runs in every world (the network scenarios have no lean path)."""
@@ -54,6 +63,12 @@ class NetworkVectorEnv:
             NetworkWorldEpisode(self.world, b, config, self.agent_names, traffic)
             for b in range(num_worlds)
         ]
+        self.row = NetworkRowLayer(
+            self.world, config, priorities=get_scenario(config.scenario).has_priorities
+        )
+        """The A_ROW tracker and priority layer of every world (unless :attr:`per_world`)."""
+        self._batched = False
+        """Whether :attr:`row` serves the worlds' episodes (decided at :meth:`reset`)."""
         self._seed = seed
         self._rngs: list[np.random.Generator] = []
         self.on_world_done: Callable[[int], None] | None = None
@@ -90,6 +105,9 @@ class NetworkVectorEnv:
             base = seed if seed is not None else self._seed
             world_seeds = [None if base is None else base + b for b in range(self.num_worlds)]
         self._rngs = [gymnasium.utils.seeding.np_random(s)[0] for s in world_seeds]
+        self._batched = not self.per_world
+        for episode in self.episodes:
+            episode.row = self.row if self._batched else None
         obs = self._zeros_obs()
         info = self._empty_info()
         for b in range(self.num_worlds):
@@ -116,6 +134,15 @@ class NetworkVectorEnv:
                     commands[agent] = {"maneuver": int(maneuver[b, i]), "control": control[b, i]}
             episode.command(commands)
         self.world.step()
+        if self._batched:  # every world's traffic and frame, then the layer once for all
+            for episode in self.episodes:
+                episode.advance()
+            self.row.update(
+                np.ones(b_count, dtype=bool),
+                [episode.frame for episode in self.episodes],
+                np.array([episode.time_s for episode in self.episodes]),
+                np.array([episode.offroad for episode in self.episodes]),
+            )
         obs = self._zeros_obs()
         reward = np.zeros((b_count, a_count))
         terminated = np.zeros((b_count, a_count), dtype=bool)
@@ -123,7 +150,7 @@ class NetworkVectorEnv:
         info = self._empty_info()
         info["active"] = active
         for b, episode in enumerate(self.episodes):
-            o, r, te, tr, inf = episode.after_step()
+            o, r, te, tr, inf = episode.respond() if self._batched else episode.after_step()
             for agent, value in r.items():
                 i = self.agent_names.index(agent)
                 obs[b, i] = o[agent]
