@@ -362,15 +362,19 @@ def scenario_env_stepper(
     return step
 
 
-def scenario_vector_stepper(scenario: str, n_agents: int) -> Callable[[], None]:
-    """``vector_env(64, scenario=…).step`` (medium density, keep-lane agents at zero command);
+def scenario_vector_stepper(
+    scenario: str, n_agents: int, metrics: bool = True, per_world: bool = False
+) -> Callable[[], None]:
+    """``vector_env(64, scenario=…, metrics=…).step`` (medium density, keep-lane agents at zero
+    command; ``per_world``: each world's own metrics layer instead of the batched one);
     ``step.timer`` holds the time and the vehicle-steps."""
     from socialrow.envs import vector_env
 
     venv = vector_env(
         num_worlds=WORLDS, scenario=scenario, density=SCENARIO_DENSITY, n_agents=n_agents,
-        seed=0, duration_s=1e4,
+        seed=0, duration_s=1e4, metrics=metrics,
     )  # fmt: skip
+    venv.per_world = per_world  # type: ignore[attr-defined]
     venv.reset()
     action = {"maneuver": np.ones((WORLDS, n_agents), np.int64),
               "control": np.zeros((WORLDS, n_agents, 2))}  # fmt: skip
@@ -391,7 +395,9 @@ def scenario_cell(scenario: str, steps: int, n_agents: int = 1) -> dict[str, Any
     """One network scenario: stock highway-env's env of that road (topped up to as many
     vehicles, ``bench/env_speed.py``'s :func:`stock_stepper`), socialrow's ``parallel_env``
     on the highway-env engine and on the vectorized engine (B = 1), interleaved; then
-    ``vector_env(64, …)`` (B = 64, metrics on: the network scenarios have no lean path)."""
+    ``vector_env(64, …)`` (B = 64) with the batched metrics layer, with the metrics world by
+    world (``per_world``, the layer before it was batched) and with ``metrics=False``,
+    alternating single steps."""
     from socialrow.envs.config import EnvConfig
 
     target = EnvConfig.build(
@@ -417,13 +423,22 @@ def scenario_cell(scenario: str, steps: int, n_agents: int = 1) -> dict[str, Any
     stock_rate = steps / stock_times[0]
     vec_rate = steps / vec.timer["t"]  # type: ignore[attr-defined]
     ref_rate = steps / ref.timer["t"]  # type: ignore[attr-defined]
-    b64 = scenario_vector_stepper(scenario, n_agents)
-    for _ in range(WARMUP):
-        b64()
-    b64.timer.update(t=0.0, vehicle_steps=0)  # type: ignore[attr-defined]
+    b64 = {
+        "full": scenario_vector_stepper(scenario, n_agents),
+        "per_world": scenario_vector_stepper(scenario, n_agents, per_world=True),
+        "lean": scenario_vector_stepper(scenario, n_agents, metrics=False),
+    }
+    for stepper in b64.values():
+        for _ in range(WARMUP):
+            stepper()
+        stepper.timer.update(t=0.0, vehicle_steps=0)  # type: ignore[attr-defined]
     for _ in range(max(steps // 10, 5)):
-        b64()
-    timer = b64.timer  # type: ignore[attr-defined]
+        for stepper in b64.values():
+            stepper()
+    rate = {
+        name: stepper.timer["vehicle_steps"] / stepper.timer["t"]  # type: ignore[attr-defined]
+        for name, stepper in b64.items()
+    }
     return {
         "scenario": scenario,
         "stock_id": STOCK_IDS[scenario],
@@ -435,8 +450,16 @@ def scenario_cell(scenario: str, steps: int, n_agents: int = 1) -> dict[str, Any
         "vec_b1_steps_s": vec_rate,
         "b1_vs_stock": vec_rate / stock_rate,
         "b1_vs_reference": vec_rate / ref_rate,
-        "vec_b64_vehicle_steps_s": timer["vehicle_steps"] / timer["t"],
+        "vec_b64_vehicle_steps_s": rate["full"],
+        "vec_b64_per_world_vehicle_steps_s": rate["per_world"],
+        "vec_b64_lean_vehicle_steps_s": rate["lean"],
     }
+
+
+def _rate(row: dict[str, Any], key: str) -> str:
+    """A vehicle-steps/s column absent from older JSONs."""
+    value = row.get(key)
+    return "–" if value is None else f"{value:,.0f}"
 
 
 def _best_ratio(row: dict[str, Any]) -> str:
@@ -472,7 +495,8 @@ def markdown(payload: dict[str, Any]) -> str:
         out += (
             "\n| scenario (medium, 1 controlled) | stock env | vehicles | stock `env.step` "
             "| socialrow highway-env engine | vectorized B=1 `env.step` | **vs stock** "
-            "| vs highway-env engine | B=64 `vector_env` step [vehicle-steps/s] |\n"
+            "| vs highway-env engine | B=64 `vector_env` step, metrics on / per world / off "
+            "[vehicle-steps/s] |\n"
             "|---|---|---:|---:|---:|---:|---:|---:|---:|\n"
         )
         for r in scenarios:
@@ -480,7 +504,9 @@ def markdown(payload: dict[str, Any]) -> str:
                 f"| {r['scenario']} | `{r['stock_id']}` | {r['vehicles_vectorized']:.0f} "
                 f"| {r['stock_steps_s']:.1f} | {r['reference_steps_s']:.1f} "
                 f"| {r['vec_b1_steps_s']:.0f} | **{r['b1_vs_stock']:.0f}×** "
-                f"| {r['b1_vs_reference']:.0f}× | {r['vec_b64_vehicle_steps_s']:,.0f} |\n"
+                f"| {r['b1_vs_reference']:.0f}× | {r['vec_b64_vehicle_steps_s']:,.0f} / "
+                f"{_rate(r, 'vec_b64_per_world_vehicle_steps_s')} / "
+                f"{_rate(r, 'vec_b64_lean_vehicle_steps_s')} |\n"
             )
     preset = payload.get("preset")
     if preset:
@@ -586,7 +612,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             f"{name:>12}: stock {row['stock_steps_s']:.1f}, highway-env engine "
             f"{row['reference_steps_s']:.1f}, vectorized B=1 {row['vec_b1_steps_s']:.0f} steps/s "
             f"({row['b1_vs_stock']:.0f}x stock); B=64 {row['vec_b64_vehicle_steps_s']:,.0f} "
-            "vehicle-steps/s",
+            f"(per world {row['vec_b64_per_world_vehicle_steps_s']:,.0f}, metrics=False "
+            f"{row['vec_b64_lean_vehicle_steps_s']:,.0f}) vehicle-steps/s",
             flush=True,
         )
     preset = preset_cell(steps)

@@ -390,12 +390,9 @@ def test_sfhldm_refuses_what_the_vectorized_engine_cannot_run(
 
 
 def test_vectorized_highway_refuses_schedules() -> None:
-    """The vectorized highway holds a constant density; the network scenarios have no lean
-    path."""
+    """The vectorized highway holds a constant density."""
     from socialrow.envs import parallel_env, vector_env
 
-    with pytest.raises(ValueError, match="metrics=False"):
-        vector_env(2, scenario="merge", metrics=False)
     with pytest.raises(ValueError, match="constant density"):
         vector_env(2, density="60-150")
     with pytest.raises(ValueError, match="constant density"):

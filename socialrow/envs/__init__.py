@@ -117,21 +117,17 @@ def vector_env(
             network scenario
             (:class:`~socialrow.envs.vectorized.network_vector.NetworkVectorEnv`, the same
             arrays).
-        metrics: True: the whole metrics layer, exactly as ``parallel_env``; False (highway
-            only): no A_ROW tracking (r_d = 0, no violation counts).
+        metrics: True: the whole metrics layer, exactly as ``parallel_env``; False: no A_ROW
+            tracking, priority verdicts or PET (r_d = 0, no violation counts, episode metrics
+            ``None``).
         **config: any other :class:`EnvConfig` field.
     """
     cfg = EnvConfig.build(scenario=scenario, density=density, n_agents=n_agents, **config)
     cfg.check_engine("vectorized")
     if cfg.scenario != "highway":
-        if not metrics:
-            raise ValueError(
-                "metrics=False is the highway's batched path; the network "
-                "scenarios run the whole metrics layer"
-            )
         from socialrow.envs.vectorized.network_vector import NetworkVectorEnv
 
-        return NetworkVectorEnv(cfg, num_worlds, seed=seed)  # type: ignore[return-value]
+        return NetworkVectorEnv(cfg, num_worlds, seed=seed, metrics=metrics)  # type: ignore[return-value]
     from socialrow.envs.vectorized import VectorEnv
 
     return VectorEnv(cfg, num_worlds, seed=seed, metrics=metrics)

@@ -38,7 +38,7 @@ import numpy as np
 
 from socialrow.envs.lane_graph import LaneFrame
 from socialrow.envs.observation import build_observations
-from socialrow.metrics.arow import ArowConfig
+from socialrow.metrics.arow import ArowBoxes, ArowConfig
 from socialrow.metrics.geometry import FloatArray, IntArray
 from socialrow.metrics.headway import lane_leaders, path_leaders, time_headway, time_to_collision
 from socialrow.metrics.pet import ConflictZones, PetTracker, zone_gaps
@@ -53,7 +53,7 @@ from socialrow.metrics.rewards import (
     terminal_rewards,
 )
 from socialrow.metrics.snapshot import Snapshot
-from socialrow.metrics.violations import StepViolations, ViolationTracker
+from socialrow.metrics.violations import StepViolations, ViolationTracker, _no_violations
 
 if TYPE_CHECKING:
     from socialrow.envs.config import EnvConfig
@@ -355,6 +355,39 @@ class RoadMetrics:
         on_b = (codes[:, :, None] == zones.lanes[None, None, :, 1]).any(axis=1)
         side = np.where(on_a, 0, np.where(on_b, 1, -1))
         self.pet.update(t_s, ids, entry, exit_, side)
+
+
+class LeanRoadMetrics(RoadMetrics):
+    """:class:`RoadMetrics` without the A_ROW layer (``vector_env(..., metrics=False)``): the
+    leaders along each path and THW/TTC to them — what the observation's reward and infos need
+    — but no A_ROW boxes (zero boxes), no violation events (r_d = 0, counts 0), no priority
+    verdicts, no PET (inf) and no episode recorder (:meth:`finish` returns no metrics)."""
+
+    def observe(
+        self,
+        snapshot: Snapshot,
+        frame: LaneFrame,
+        density_veh_km: float | FloatArray,
+        tracked: list[int],
+        crashed: dict[int, bool],
+        offroad: dict[int, bool],
+        headways: bool = True,
+    ) -> dict[str, Any]:
+        """:meth:`RoadMetrics.observe`'s keys: no violations, zero boxes, the leaders and (with
+        ``headways``) THW and TTC."""
+        n = snapshot.ids.shape[0]
+        leader, gap = frame_leaders(frame)
+        zeros = np.zeros(n)
+        boxes = ArowBoxes(np.zeros((n, 4, 2)), np.zeros((n, 2)), zeros, zeros, zeros, zeros)
+        out = {"violations": _no_violations(snapshot.t_s), "boxes": boxes, "leader": leader}
+        out["gap"] = gap
+        if headways:
+            out["thw"], out["ttc"] = leader_headways(leader, gap, frame.speed)
+        return out
+
+    def finish(self, arrived: dict[int, bool]) -> dict[int, EpisodeMetrics]:
+        """No episode metrics (nothing was recorded)."""
+        return {}
 
 
 def frame_leaders(frame: LaneFrame) -> tuple[IntArray, FloatArray]:
@@ -676,7 +709,8 @@ class Episode:
             return []
         metrics = self.metrics.finish({self.agent_id[a]: v for a, v in arrived.items()})
         for agent in arrived:
-            self.episode_metrics[agent] = metrics[self.agent_id[agent]]
+            if self.agent_id[agent] in metrics:  # a lean layer records none
+                self.episode_metrics[agent] = metrics[self.agent_id[agent]]
         self.agents = [a for a in self.agents if a not in arrived]
         return list(arrived)
 
@@ -713,6 +747,7 @@ __all__ = [
     "AgentStatus",
     "Episode",
     "IntentionModel",
+    "LeanRoadMetrics",
     "PriorityRecord",
     "RoadMetrics",
     "frame_leaders",

@@ -29,7 +29,7 @@ import numpy as np
 from highway_env.road.road import Road
 
 from socialrow.envs.config import EnvConfig
-from socialrow.envs.episode import AgentStatus, Episode
+from socialrow.envs.episode import AgentStatus, Episode, LeanRoadMetrics
 from socialrow.envs.highway import HighwayParallelEnv, _lane_graph, parse_action
 from socialrow.envs.lane_graph import LaneFrame, LaneGraph
 from socialrow.envs.scenarios import SCENARIOS, get_scenario
@@ -88,6 +88,9 @@ class NetworkWorldEpisode:
         self._np_random: np.random.RandomState | None = None
         self._rng: np.random.Generator | None = None
         self.last: dict[str, Any] = {}
+        self.lean = False
+        """Run the episode layer without the A_ROW layer (:class:`LeanRoadMetrics`:
+        ``vector_env(..., metrics=False)``), taken up at the next :meth:`reset`."""
         self.row: NetworkRowLayer | None = None
         """The batched tracker and priority layer of all worlds (set by
         :class:`~.network_vector.NetworkVectorEnv`; None: this world's own ``RoadMetrics``),
@@ -132,7 +135,15 @@ class NetworkWorldEpisode:
             scenario_index=SCENARIOS.index(scenario.name),
         )
         self.episode.intention = self.intention
-        if self.row is not None:  # the batched layer's view of this world
+        if self.lean:
+            self.episode.metrics = LeanRoadMetrics(
+                cfg.arow,
+                cfg.dt_s,
+                priorities=False,
+                zones=None,
+                attribution=self.episode.attribution,
+            )
+        elif self.row is not None:  # the batched layer's view of this world
             self.row.reset_world(
                 b, np.array([self.agent_slot[a] for a in self.possible_agents], dtype=np.int64)
             )

@@ -47,13 +47,17 @@ class NetworkVectorEnv:
     instead of the batched :attr:`row` layer: the reference of the batched layer's tests;
     set (on the class or the instance) before :meth:`reset`."""
 
-    metrics = True
-    """The whole metrics layer runs in every world (the network scenarios have no lean path)."""
-
-    def __init__(self, config: EnvConfig, num_worlds: int, seed: int | None = None) -> None:
+    def __init__(
+        self, config: EnvConfig, num_worlds: int, seed: int | None = None, metrics: bool = True
+    ) -> None:
         if num_worlds < 1:
             raise ValueError(f"num_worlds must be at least 1, got {num_worlds}")
         self.config = config
+        self.metrics = metrics
+        """True: the whole metrics layer in every world (A_ROW events, priority verdicts, PET,
+        episode metrics); False: the episode layer without it (:class:`LeanRoadMetrics`: r_d =
+        0, violation counts 0, zero A_ROW boxes, no PET, no intention slots, episode metrics
+        ``None``), as the highway's ``VectorEnv(metrics=False)``."""
         self.num_worlds = num_worlds
         self.n_agents = config.n_agents
         self.agent_names = [f"vehicle_{i}" for i in range(config.n_agents)]
@@ -84,7 +88,13 @@ class NetworkVectorEnv:
         """The space of one agent's action."""
 
     def set_intention_model(self, model: Any) -> None:
-        """Attach a model filling the intention slots SI_i in every world (None detaches)."""
+        """Attach a model filling the intention slots SI_i in every world (None detaches).
+
+        Raises:
+            ValueError: with ``metrics=False`` (no intention slots, as on the highway).
+        """
+        if model is not None and not self.metrics:
+            raise ValueError("intention models need the per-world snapshots of metrics=True")
         for episode in self.episodes:
             episode.intention = model
 
@@ -105,9 +115,10 @@ class NetworkVectorEnv:
             base = seed if seed is not None else self._seed
             world_seeds = [None if base is None else base + b for b in range(self.num_worlds)]
         self._rngs = [gymnasium.utils.seeding.np_random(s)[0] for s in world_seeds]
-        self._batched = not self.per_world
+        self._batched = self.metrics and not self.per_world
         for episode in self.episodes:
             episode.row = self.row if self._batched else None
+            episode.lean = not self.metrics
         obs = self._zeros_obs()
         info = self._empty_info()
         for b in range(self.num_worlds):
@@ -160,7 +171,11 @@ class NetworkVectorEnv:
                 fill_info(info, b, i, inf[agent])
                 if te[agent] or tr[agent]:
                     info["episodes"].append(
-                        {"world": b, "agent": agent, "metrics": episode.episode_metrics[agent]}
+                        {
+                            "world": b,
+                            "agent": agent,
+                            "metrics": episode.episode_metrics.get(agent),  # lean: None
+                        }
                     )
             if not episode.agents:
                 info["final_obs"][b] = obs[b]
