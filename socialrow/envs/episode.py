@@ -40,7 +40,8 @@ from socialrow.envs.lane_graph import LaneFrame
 from socialrow.envs.observation import build_observations
 from socialrow.metrics.arow import ArowBoxes, ArowConfig
 from socialrow.metrics.geometry import FloatArray, IntArray
-from socialrow.metrics.headway import lane_leaders, path_leaders, time_headway, time_to_collision
+from socialrow.metrics.headway import lane_leaders, time_headway, time_to_collision
+from socialrow.metrics.map_kernels import frame_path_leaders
 from socialrow.metrics.pet import ConflictZones, PetTracker, zone_gaps
 from socialrow.metrics.priority import RULES, owner_has_priority, paths_cross, priority_rules
 from socialrow.metrics.recorder import EpisodeMetrics, EpisodeRecorder
@@ -393,17 +394,21 @@ class LeanRoadMetrics(RoadMetrics):
 def frame_leaders(frame: LaneFrame) -> tuple[IntArray, FloatArray]:
     """The leader of every vehicle of ``frame`` and the bumper gap to it along the path [m]:
     the same lane's on a road of single-lane paths (the highway), else along each vehicle's
-    path on the lane graph (:func:`~socialrow.metrics.headway.path_leaders`)."""
-    if frame.path_codes.shape[1] == 1:
-        return lane_leaders(frame.path_codes[:, 0], frame.s, frame.length, check=False)
-    return path_leaders(
-        frame.path_codes,
+    path on the lane graph — :func:`~socialrow.metrics.headway.path_leaders`, through its
+    compiled equal (:func:`~socialrow.metrics.map_kernels.frame_path_leaders`, tested against
+    it; no lane appears twice in a frame's path)."""
+    codes = frame.path_codes
+    if codes.shape[1] == 1:
+        return lane_leaders(codes[:, 0], frame.s, frame.length, check=False)
+    n = codes.shape[0]
+    return frame_path_leaders(
+        np.array([0, n], dtype=np.int64),
+        np.where(codes[:, 0] >= 0, np.arange(n), -1),  # lane −1: no leader, leads nobody
+        codes,
         frame.path_offsets,
-        frame.path_codes[:, 0],
+        frame.path_max_s,
         frame.s,
         frame.length,
-        frame.path_max_s,
-        check=False,
     )
 
 

@@ -48,7 +48,6 @@ from collections.abc import Mapping, Sequence
 from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
-from numba import njit
 from numpy.typing import ArrayLike, NDArray
 
 from socialrow.envs.episode import PriorityRecord, RoadMetrics, leader_headways
@@ -69,6 +68,7 @@ from socialrow.metrics.batch import _KERNEL_STATE
 from socialrow.metrics.batch import _STATE as _RECORDER_STATE
 from socialrow.metrics.geometry import FloatArray, IntArray
 from socialrow.metrics.kernels import record_samples
+from socialrow.metrics.map_kernels import frame_path_leaders
 from socialrow.metrics.pet import ConflictZones, PetTracker, zone_gaps
 from socialrow.metrics.priority import RULES, owner_has_priority, paths_cross, priority_rules
 from socialrow.metrics.recorder import _MAX_GAP_STEPS, SHORT_THW_S, EpisodeMetrics, EpisodeRecorder
@@ -318,7 +318,7 @@ class NetworkRowLayer(_EventLayer):
         """Leaders along the paths (``path_leaders``) and PET's zone gaps and sides
         (``RoadMetrics._update_pet``) of the advanced worlds, all at once: the frames' paths
         padded to one width (no lane −1, offset 0, no limit inf: what ``lane_frame`` pads a
-        frame with) for one :func:`_frames_path_leaders` pass, the rows of the worlds on the
+        frame with) for one :func:`~socialrow.metrics.map_kernels.frame_path_leaders` pass, the rows of the worlds on the
         first world's zones in one ``zone_gaps`` call. Returns every row's leader (row of
         its frame, −1 for none) and gap [m]."""
         if not parts:
@@ -337,11 +337,11 @@ class NetworkRowLayer(_EventLayer):
             max_s[r0:r1, :hk] = frame.path_max_s
         s = _concat([p[0].s for p in parts], np.float64)
         length = state[4]
-        leader = np.full(rows, -1, dtype=np.int64)
-        gap = np.full(rows, np.inf)
-        _frames_path_leaders(
-            starts, codes, offsets, max_s, codes[:, 0].copy(), s, length, leader, gap
-        )
+        # the scorer's compiled path_leaders (one table row per frame row; lane −1: none)
+        path_index = np.where(codes[:, 0] >= 0, np.arange(rows), -1)
+        leader, gap = frame_path_leaders(starts, path_index, codes, offsets, max_s, s, length)
+        first = np.repeat(starts[:-1], sizes)  # each row's frame start: rows within the frame
+        leader = np.where(leader >= 0, leader - first, -1)
         reference = self._zones[int(ws[0])]
         group = self._zone_group[ws]
         same = (group >= 0) & (group == group[0])
@@ -768,55 +768,6 @@ class BatchedRoadMetrics(RoadMetrics):
     ) -> StepViolations:
         """Judged (and re-charged) by the layer already."""
         return step
-
-
-@njit(cache=True)
-def _frames_path_leaders(
-    starts: IntArray,
-    codes: IntArray,
-    offsets: FloatArray,
-    max_s: FloatArray,
-    lane: IntArray,
-    s: FloatArray,
-    length: FloatArray,
-    leader: IntArray,
-    gap: FloatArray,
-) -> None:  # pragma: no cover - compiled
-    """``headway._path_leaders`` of every frame (rows ``starts[f] … starts[f+1]−1``): into
-    ``leader`` the row of each row's leader within its frame (−1 for none) and into ``gap``
-    the bumper gap [m] (inf).
-
-    ``codes``, ``offsets`` [m] and ``max_s`` [m] ``(R, H)`` are the frames' paths, ``lane``
-    the first path lane, ``s`` [m] and ``length`` [m] ``(R,)``. The same decisions from the
-    same IEEE operations as the NumPy pass (a candidate's position along the path is the
-    smallest ``offset + s`` over the path lanes it is on; the nearest candidate ahead wins,
-    the lowest row among equal positions; the gap ``(pos − len_l/2) − (s_f + len_f/2)``),
-    without its ``(N, N, H)`` temporaries."""
-    h = codes.shape[1]
-    for f in range(starts.shape[0] - 1):
-        r0, r1 = starts[f], starts[f + 1]
-        if r1 - r0 < 2:
-            continue
-        for i in range(r0, r1):
-            if lane[i] < 0:
-                continue
-            best, best_pos = -1, np.inf
-            for k in range(r0, r1):
-                if k == i or lane[k] < 0:
-                    continue
-                pos = np.inf
-                for q in range(h):
-                    if codes[i, q] == lane[k] and s[k] <= max_s[i, q]:
-                        p = offsets[i, q] + s[k]
-                        if p < pos:
-                            pos = p
-                if not np.isfinite(pos):
-                    continue
-                if (pos > s[i] or (pos == s[i] and k > i)) and pos < best_pos:
-                    best, best_pos = k, pos
-            if best >= 0:
-                leader[i] = best - r0
-                gap[i] = (best_pos - 0.5 * length[best]) - (s[i] + 0.5 * length[i])
 
 
 def _same_zones(zones: ConflictZones | None, reference: ConflictZones) -> bool:
