@@ -318,9 +318,9 @@ class NetworkRowLayer(_EventLayer):
         """Leaders along the paths (``path_leaders``) and PET's zone gaps and sides
         (``RoadMetrics._update_pet``) of the advanced worlds, all at once: the frames' paths
         padded to one width (no lane −1, offset 0, no limit inf: what ``lane_frame`` pads a
-        frame with) for one :func:`~socialrow.metrics.map_kernels.frame_path_leaders` pass, the rows of the worlds on the
-        first world's zones in one ``zone_gaps`` call. Returns every row's leader (row of
-        its frame, −1 for none) and gap [m]."""
+        frame with) for one :func:`~socialrow.metrics.map_kernels.frame_path_leaders` pass,
+        the rows of the worlds on the first world's zones in one ``zone_gaps`` call. Returns
+        every row's leader (row of its frame, −1 for none) and gap [m]."""
         if not parts:
             return np.zeros(0, dtype=np.int64), np.zeros(0)
         sizes = np.array([p[0].s.shape[0] for p in parts], dtype=np.int64)
