@@ -59,6 +59,7 @@ from socialrow.metrics.kernels import (
     frame_overlaps,
     lane_leaders,
     record_samples,
+    rows_in_frame,
 )
 from socialrow.metrics.overlap import DEGENERATE_AREA_M2, Bounds
 from socialrow.metrics.recorder import (
@@ -424,8 +425,11 @@ class BatchViolationTracker:
             oa, ob = ia[first[new]], ib[first[new]]
             has_prev = kn > 0
             prev_frame = np.maximum(kn - 1, 0)
-            ja, fa = _rows_in_frame(work.ids, work.starts, prev_frame, work.ids[oa])
-            jb, fb = _rows_in_frame(work.ids, work.starts, prev_frame, work.ids[ob])
+            # compiled binary searches (_rows_in_frame's ~15 NumPy calls per step of its
+            # vectorized search cost a batch as much as its pairs' attribution)
+            row_ids = np.ascontiguousarray(work.ids, dtype=np.int64)
+            ja, fa = rows_in_frame(row_ids, work.starts, prev_frame, row_ids[oa])
+            jb, fb = rows_in_frame(row_ids, work.starts, prev_frame, row_ids[ob])
             headway = _attribute_pairs(boxes, fps, oa, ob, (boxes, fps, ja, jb, has_prev & fa & fb))
             rows[new] = table.append(r_owner[new], r_intruder[new], headway, work.t_s[kn])
 

@@ -114,6 +114,45 @@ def track_zones(
     return zones, row_lanes
 
 
+@dataclass(frozen=True)
+class PetColumns:
+    """PETs as columns, in :class:`~socialrow.metrics.pet.PetTracker` order: each row one
+    :class:`~socialrow.metrics.pet.PetMeasurement` (:meth:`measurements` builds them).
+
+    Attributes:
+        zone: ``(N,)`` row of the zone in the :class:`~socialrow.metrics.pet.ConflictZones`.
+        first_id: ``(N,)`` the vehicle that passed first.
+        second_id: ``(N,)`` the vehicle that entered after it.
+        pet_s: ``(N,)`` entry of the second minus exit of the first [s].
+        t_s: ``(N,)`` time of the frame at which the second vehicle entered [s].
+    """
+
+    zone: IntArray
+    first_id: IntArray
+    second_id: IntArray
+    pet_s: FloatArray
+    t_s: FloatArray
+
+    @classmethod
+    def empty(cls) -> PetColumns:
+        """No PETs."""
+        none_i, none_f = np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.float64)
+        return cls(none_i, none_i, none_i, none_f, none_f)
+
+    @property
+    def size(self) -> int:
+        """Number of PETs."""
+        return int(self.pet_s.shape[0])
+
+    def measurements(self) -> list[PetMeasurement]:
+        """One :class:`~socialrow.metrics.pet.PetMeasurement` per row, in order."""
+        cols = (self.zone, self.first_id, self.second_id, self.pet_s, self.t_s)
+        return [
+            PetMeasurement(z, a, b, p, t)
+            for z, a, b, p, t in zip(*(c.tolist() for c in cols), strict=True)
+        ]
+
+
 def pet_measurements(
     zones: ConflictZones,
     row_lanes: IntArray,
@@ -131,7 +170,33 @@ def pet_measurements(
     vehicle_rows: tuple[IntArray, IntArray] | None = None,
 ) -> list[PetMeasurement]:
     """The PETs a :class:`~socialrow.metrics.pet.PetTracker` fed every frame would measure
-    (module docstring), in its order.
+    (module docstring), in its order: :func:`pet_columns` (same arguments) as objects."""
+    return pet_columns(
+        zones, row_lanes, vehicle_id, frame_index, frame_t_s, x_m, y_m, heading_rad, length_m,
+        row_path=row_path, heading_cos_sin=heading_cos_sin, horizon_s=horizon_s,
+        vehicle_rows=vehicle_rows,
+    ).measurements()  # fmt: skip
+
+
+def pet_columns(
+    zones: ConflictZones,
+    row_lanes: IntArray,
+    vehicle_id: IntArray,
+    frame_index: IntArray,
+    frame_t_s: FloatArray,
+    x_m: FloatArray,
+    y_m: FloatArray,
+    heading_rad: FloatArray,
+    length_m: FloatArray,
+    *,
+    row_path: IntArray | None = None,
+    heading_cos_sin: tuple[FloatArray, FloatArray] | None = None,
+    horizon_s: float = PET_HORIZON_S,
+    vehicle_rows: tuple[IntArray, IntArray] | None = None,
+) -> PetColumns:
+    """The PETs a :class:`~socialrow.metrics.pet.PetTracker` fed every frame would measure
+    (module docstring), in its order, as columns (a recording's tens of thousands of PETs
+    cost more as objects than to measure).
 
     A row drives towards side 0 of zone z when ``zones.lanes[z, 0]`` is among its lanes,
     else towards side 1 when ``zones.lanes[z, 1]`` is.
@@ -162,7 +227,7 @@ def pet_measurements(
         lanes = lanes.reshape(vehicle_id.shape[0], -1)
         row_path = np.arange(vehicle_id.shape[0], dtype=np.int64)
     if nz == 0 or vehicle_id.size == 0 or not (lanes >= 0).any():
-        return []
+        return PetColumns.empty()
     n_lanes = int(max(lanes.max(), zones.lanes.max())) + 1
     # lane -> zones (CSR)
     zl = zones.lanes.reshape(-1)
@@ -186,7 +251,7 @@ def pet_measurements(
         np.ascontiguousarray(zones.point), reach,
     )  # fmt: skip
     if ez.size == 0:
-        return []
+        return PetColumns.empty()
     srt = np.lexsort((ev, ep, ef, ez))
     oz, o1, o2, op, of = zone_pets(
         ez[srt], ef[srt], ep[srt], ev[srt], et[srt], es[srt], ek[srt],
@@ -194,10 +259,13 @@ def pet_measurements(
     )  # fmt: skip
     # the tracker's order: by frame, then entering vehicle (row order), then zone
     out = np.lexsort((oz, o2, of))
-    return [
-        PetMeasurement(int(oz[k]), int(o1[k]), int(o2[k]), float(op[k]), float(frame_t_s[of[k]]))
-        for k in out.tolist()
-    ]
+    return PetColumns(
+        np.asarray(oz[out], dtype=np.int64),
+        np.asarray(o1[out], dtype=np.int64),
+        np.asarray(o2[out], dtype=np.int64),
+        np.asarray(op[out], dtype=np.float64),
+        np.asarray(frame_t_s, dtype=np.float64)[of[out]],
+    )
 
 
 @dataclass(frozen=True)

@@ -372,6 +372,67 @@ def _sweep_order(
 
 
 @njit(cache=True)
+def _carry_order(
+    ids: IntArray,
+    prev_r0: int,
+    prev_m: int,
+    r0: int,
+    m: int,
+    order: IntArray,
+    remap: IntArray,
+    taken: np.ndarray,
+    start: IntArray,
+) -> int:
+    """Rewrites ``order`` (the previous frame's sorted row offsets, rows ``prev_r0 …``) as a
+    permutation of this frame's offsets ``0 … m − 1`` (rows ``r0 …``): the vehicles of both
+    frames in the previous order, then this frame's new vehicles in row order. Matches by a
+    merge of the two frames' ids (ascending); with ids out of order some vehicles count as
+    new, and the result is still a permutation (each row is matched at most once).
+
+    Returns:
+        The number of vehicles in both frames; with none ``order`` is left as it was (the
+        caller sorts afresh, as for frames that share no vehicle, e.g. the simulator's
+        worlds passed as frames).
+    """
+    for a in range(prev_m):
+        remap[a] = -1
+    for b in range(m):
+        taken[b] = False
+    a, b = 0, 0
+    while a < prev_m and b < m:
+        id_a, id_b = ids[prev_r0 + a], ids[r0 + b]
+        if id_a == id_b:
+            remap[a] = b
+            taken[b] = True
+            a += 1
+            b += 1
+        elif id_a < id_b:
+            a += 1
+        else:
+            b += 1
+    q = 0
+    for k in range(prev_m):
+        if remap[k] >= 0:
+            q += 1
+    if q == 0:
+        return 0
+    matched = q
+    q = 0
+    for k in range(prev_m):
+        o = remap[order[k]]
+        if o >= 0:
+            start[q] = o
+            q += 1
+    for b in range(m):
+        if not taken[b]:
+            start[q] = b
+            q += 1
+    for k in range(m):
+        order[k] = start[k]
+    return matched
+
+
+@njit(cache=True)
 def frame_overlaps(
     starts: IntArray,
     first_frame: int,
@@ -424,6 +485,9 @@ def frame_overlaps(
         widest = max(widest, starts[f + 1] - starts[f])
     order = np.empty(widest, dtype=np.int64)  # the sweep's row offsets and values
     sorted_lo = np.empty(widest)
+    remap = np.empty(widest, dtype=np.int64)  # previous frame's offsets -> this frame's
+    taken = np.empty(widest, dtype=np.bool_)
+    start = np.empty(widest, dtype=np.int64)
     prev_r0, prev_m, prev_x = -1, -1, True  # the last frame swept, its axis
     n = 0
     for f in range(first_frame, starts.shape[0] - 1):
@@ -452,6 +516,13 @@ def frame_overlaps(
             while reuse and q < m:
                 reuse = ids[prev_r0 + q] == ids[r0 + q]
                 q += 1
+            if not reuse and prev_x == along_x and prev_m > 0 and prev_r0 + prev_m == r0:
+                # The previous frame's vehicles, less those gone, plus those new: its sorted
+                # order mapped onto this frame's rows (ids ascend in both) and the new rows
+                # after it is nearly sorted too; any order the insertion sort then finishes
+                # is a valid sweep (at a junction vehicles come and go in most frames: a fresh
+                # sort of each of those cost ~10 % of this loop there).
+                reuse = _carry_order(ids, prev_r0, prev_m, r0, m, order, remap, taken, start) > 0
             _sweep_order(r0, m, fp_lx if along_x else fp_ly, order, sorted_lo, reuse)
             prev_r0, prev_m, prev_x = r0, m, along_x
         for i in range(r0, r1):
@@ -846,6 +917,99 @@ def nearest_direction(heading: FloatArray, directions: FloatArray) -> IntArray:
                 best = dist
                 out[r] = g
     return out
+
+
+@njit(cache=True, inline="always")
+def _mod_two_pi(x: float) -> float:
+    """``x % (2π)`` (Python's float modulo: ``fmod``, plus 2π where negative) up to the sign
+    of a zero result, without ``fmod`` (~20 ns) in the ranges that headings and directions
+    in [-π, π] give: ``fmod`` is exact, so on [0, 2π) it is ``x`` itself, on [2π, 4π) it is
+    ``x − 2π`` (exact by Sterbenz's lemma), and on (−2π, 0) the modulo adds 2π to ``x``."""
+    two_pi = 2 * np.pi
+    if 0.0 <= x < two_pi:
+        return x
+    if two_pi <= x < 2.0 * two_pi:
+        return x - two_pi
+    if -two_pi < x < 0.0:
+        return x + two_pi
+    return x % two_pi
+
+
+@njit(cache=True)
+def direction_frames(
+    heading: FloatArray,
+    x: FloatArray,
+    y: FloatArray,
+    directions: FloatArray,
+    cos_d: FloatArray,
+    sin_d: FloatArray,
+) -> tuple[IntArray, FloatArray, FloatArray, FloatArray]:
+    """:func:`~socialrow.metrics.lanes.road_frames` after the directions, in one pass: each
+    row's group (:func:`nearest_direction`; 0 with one direction), its :func:`along_across`
+    with its group's ``cos_d``, ``sin_d`` (of ``directions`` [rad], as NumPy computed them)
+    and each group's ``stretch``: max − min of its rows' along [m] (0 for a group without
+    rows) — the same bits as those passes, without the per-row gathers of the group's cosine
+    and sine and one masked copy of ``along`` per group.
+
+    Returns:
+        ``(group (R,), along (R,) [m], across (R,) [m], stretch (G,) [m])``.
+    """
+    n = x.shape[0]
+    g = directions.shape[0]
+    group = np.zeros(n, dtype=np.int64)
+    along = np.empty(n)
+    across = np.empty(n)
+    lo = np.full(g, np.inf)
+    hi = np.full(g, -np.inf)
+    seen = np.zeros(g, dtype=np.bool_)
+    for r in range(n):
+        k = 0
+        if g > 1:  # nearest_direction's loop
+            best = np.inf
+            for q in range(g):
+                dist = abs(_mod_two_pi(heading[r] - directions[q] + np.pi) - np.pi)
+                if dist < best:
+                    best = dist
+                    k = q
+        group[r] = k
+        cr, sr = cos_d[k], sin_d[k]
+        a = x[r] * cr + y[r] * sr
+        along[r] = a
+        across[r] = -x[r] * sr + y[r] * cr
+        lo[k] = _min(lo[k], a)
+        hi[k] = _max(hi[k], a)
+        seen[k] = True
+    stretch = np.zeros(g)
+    for k in range(g):
+        if seen[k]:
+            stretch[k] = hi[k] - lo[k]
+    return group, along, across, stretch
+
+
+@njit(cache=True)
+def rows_in_frame(
+    ids: IntArray, starts: IntArray, frame: IntArray, query: IntArray
+) -> tuple[IntArray, np.ndarray]:
+    """Row of vehicle ``query[k]`` in frame ``frame[k]`` (ids ascending within each frame)
+    and whether it is there: the first row of the frame whose id is >= the query (a binary
+    search; the frame's end where none is), as :func:`~socialrow.metrics.batch._rows_in_frame`
+    gives it."""
+    m = query.shape[0]
+    row = np.empty(m, dtype=np.int64)
+    found = np.zeros(m, dtype=np.bool_)
+    for q in range(m):
+        lo, end = starts[frame[q]], starts[frame[q] + 1]
+        hi = end
+        want = query[q]
+        while lo < hi:
+            mid = (lo + hi) >> 1
+            if ids[mid] < want:
+                lo = mid + 1
+            else:
+                hi = mid
+        row[q] = lo
+        found[q] = lo < end and ids[lo] == want
+    return row, found
 
 
 @njit(cache=True)

@@ -35,11 +35,10 @@ from numpy.typing import ArrayLike, NDArray
 
 from socialrow.metrics.batch import stable_argsort
 from socialrow.metrics.kernels import (
-    along_across,
     count_below,
+    direction_frames,
     heading_histogram,
     near_direction,
-    nearest_direction,
     offset_histogram,
     smooth_visits,
 )
@@ -166,21 +165,14 @@ def road_frames(
     if n == 0:
         z = np.zeros(0)
         return RoadFrames(np.zeros(1), np.zeros(0, np.int64), z, z.copy(), np.zeros(1))
-    directions = _direction_centres(th, v + 0.1, group_gap_rad, heading_cos_sin)
-    group = np.zeros(n, dtype=np.int64)
-    if directions.size > 1:  # nearest direction (compiled: one pass, no temporaries)
-        group = nearest_direction(th, np.ascontiguousarray(directions, dtype=np.float64))
-    g = directions.size
-    if g == 1:  # one direction: one cos/sin for every row, no per-row gathers
-        c, s = np.cos(directions[:1]), np.sin(directions[:1])
-    else:  # a group's cos/sin once, gathered per row (the same values as per row)
-        c, s = np.cos(directions)[group], np.sin(directions)[group]
-    s_m, lat = along_across(x, y, c, s)  # x·c + y·s, −x·s + y·c
-    stretch = np.zeros(g)
-    for k in range(g):  # a few groups: masked min/max beat np.minimum.at's per-row loop
-        s_k = s_m if g == 1 else s_m[group == k]
-        if s_k.size:
-            stretch[k] = float(s_k.max()) - float(s_k.min())
+    directions = np.ascontiguousarray(
+        _direction_centres(th, v + 0.1, group_gap_rad, heading_cos_sin), dtype=np.float64
+    )
+    # Nearest direction, x·c + y·s and −x·s + y·c with the group's cos/sin (computed once
+    # per group), and each group's range of s: one compiled pass (direction_frames).
+    group, s_m, lat, stretch = direction_frames(
+        th, x, y, directions, np.cos(directions), np.sin(directions)
+    )
     return RoadFrames(directions, group, s_m, lat, stretch)
 
 

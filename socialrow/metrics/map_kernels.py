@@ -369,6 +369,214 @@ def chosen_lanes(
 
 
 @njit(cache=True)
+def match_vehicle_lanes(
+    order: IntArray,
+    vehicle_start: IntArray,
+    x: FloatArray,
+    y: FloatArray,
+    cos_h: FloatArray,
+    sin_h: FloatArray,
+    seg_ax: FloatArray,
+    seg_ay: FloatArray,
+    seg_ux: FloatArray,
+    seg_uy: FloatArray,
+    seg_len: FloatArray,
+    seg_s0: FloatArray,
+    seg_lane: IntArray,
+    lane_half_width: FloatArray,
+    lane_length: FloatArray,
+    cell_start: IntArray,
+    cell_segments: IntArray,
+    x0: float,
+    y0: float,
+    cell: float,
+    nx: int,
+    ny: int,
+    tolerance_m: float,
+    max_heading_rad: float,
+    k_max: int,
+    transition: FloatArray,
+    off_map_cost: float,
+) -> tuple[IntArray, FloatArray, FloatArray]:
+    """:func:`lane_candidates`, :func:`choose_lanes` and :func:`chosen_lanes` in one pass,
+    one vehicle at a time: the same lane, ``s`` [m] and lateral offset [m] of every row.
+
+    The three-step form keeps every row's ``K`` candidates, four ``(R, K)`` arrays (128 MB
+    for a million rows, pages that a fresh process faults in: a third of a junction's
+    matching); here a vehicle's candidates live in scratch rows reused by the next vehicle.
+    The candidates come from :func:`lane_candidates`' statements for each row and the Viterbi
+    pass repeats :func:`choose_lanes`', in the same order, so the results are the same bits
+    (``tests/metrics/test_map_matching.py`` compares them). (Not one shared helper: a numba
+    call of that many arguments compiles to a call through an argument tuple, and the loop
+    ran twice as slow.)
+
+    Args:
+        order, vehicle_start: as for :func:`choose_lanes`.
+        x, y … max_heading_rad, k_max: as for :func:`lane_candidates`.
+        transition, off_map_cost: as for :func:`choose_lanes`.
+
+    Returns:
+        ``(lane (R,), s (R,) [m], lateral (R,) [m])``: -1, 0, 0 off the map.
+    """
+    n = x.shape[0]
+    k = k_max
+    k1 = k + 1
+    off = transition.shape[0] - 1
+    lane_out = np.full(n, -1, dtype=np.int64)
+    s_out = np.zeros(n)
+    lat_out = np.zeros(n)
+    n_lanes = lane_half_width.shape[0]
+    best_d = np.full(n_lanes, np.inf)
+    best_s = np.zeros(n_lanes)
+    best_lat = np.zeros(n_lanes)
+    best_cos = np.zeros(n_lanes)
+    touched = np.empty(n_lanes, dtype=np.int64)
+    cos_max = math.cos(max_heading_rad)
+    m_max = 0
+    for v in range(vehicle_start.shape[0] - 1):
+        m_max = max(m_max, vehicle_start[v + 1] - vehicle_start[v])
+    cl = np.empty((m_max, k), dtype=np.int64)  # the vehicle's candidates, row t of its rows
+    cs = np.empty((m_max, k))
+    clat = np.empty((m_max, k))
+    cc = np.empty((m_max, k))
+    back = np.empty((m_max, k1), dtype=np.int64)
+    choice = np.empty(m_max, dtype=np.int64)
+    cost = np.empty(k1)
+    new = np.empty(k1)
+    for v in range(vehicle_start.shape[0] - 1):
+        a, b = vehicle_start[v], vehicle_start[v + 1]
+        m = b - a
+        if m == 0:
+            continue
+        for t in range(m):
+            for c in range(k):
+                cl[t, c], cs[t, c], clat[t, c], cc[t, c] = -1, 0.0, 0.0, np.inf
+            r = order[a + t]
+            # lane_candidates' loop body for row r into scratch row t (the same statements;
+            # its t, a and cost renamed along, u and row_cost)
+            px, py = x[r], y[r]
+            i = math.floor((px - x0) / cell)
+            j = math.floor((py - y0) / cell)
+            if i < 0 or i >= nx or j < 0 or j >= ny:
+                continue
+            cell_k = i * ny + j
+            nt = 0
+            ch, sh = cos_h[r], sin_h[r]
+            for q in range(cell_start[cell_k], cell_start[cell_k + 1]):
+                sg = cell_segments[q]
+                ux, uy = seg_ux[sg], seg_uy[sg]
+                cos_err = ux * ch + uy * sh
+                if cos_err < cos_max:
+                    continue  # another direction: not a lane this row drives on
+                lane = seg_lane[sg]
+                dx, dy = px - seg_ax[sg], py - seg_ay[sg]
+                lat = -dx * uy + dy * ux
+                lim = lane_half_width[lane] + tolerance_m
+                if abs(lat) > lim:
+                    continue
+                along = dx * ux + dy * uy
+                # farther along than lim before or beyond the segment: its distance exceeds lim
+                # too (the test below would drop it; this one skips the arithmetic)
+                if along < -lim or along - seg_len[sg] > lim:
+                    continue
+                s_on = seg_s0[sg] + along
+                if along < 0.0:
+                    over = -along if seg_s0[sg] == 0.0 else 0.0
+                    tt = 0.0
+                elif along > seg_len[sg]:
+                    end = seg_s0[sg] + seg_len[sg]
+                    over = along - seg_len[sg] if end >= lane_length[lane] - 1e-9 else 0.0
+                    tt = seg_len[sg]
+                else:
+                    over = 0.0
+                    tt = along
+                if over > tolerance_m:
+                    continue
+                ex, ey = dx - tt * seg_ux[sg], dy - tt * seg_uy[sg]
+                # squared distances: math.hypot (overflow-safe, slow) took a third of the kernel
+                d = ex * ex + ey * ey
+                if d > lim * lim:
+                    continue
+                if best_d[lane] == np.inf:
+                    touched[nt] = lane
+                    nt += 1
+                if d < best_d[lane]:
+                    best_d[lane] = d
+                    best_s[lane] = min(max(s_on, 0.0), lane_length[lane])
+                    best_lat[lane] = lat
+                    best_cos[lane] = cos_err
+            # keep the K cheapest of the touched lanes (insertion into a sorted row)
+            for u in range(nt):  # every touched lane points within max_heading_rad
+                lane = touched[u]
+                hw = lane_half_width[lane]
+                # heading term: 1 - cos(error), scaled to 1 at max_heading_rad
+                turn = (1.0 - best_cos[lane]) / (1.0 - cos_max)
+                row_cost = (best_lat[lane] / hw) ** 2 + turn
+                pos = k_max
+                while pos > 0 and row_cost < cc[t, pos - 1]:
+                    pos -= 1
+                if pos < k_max:
+                    for mm in range(k_max - 1, pos, -1):
+                        cl[t, mm] = cl[t, mm - 1]
+                        cs[t, mm] = cs[t, mm - 1]
+                        clat[t, mm] = clat[t, mm - 1]
+                        cc[t, mm] = cc[t, mm - 1]
+                    cl[t, pos] = lane
+                    cs[t, pos] = best_s[lane]
+                    clat[t, pos] = best_lat[lane]
+                    cc[t, pos] = row_cost
+                best_d[lane] = np.inf
+        # choose_lanes' pass over this vehicle (rows t of the scratch for rows order[a + t])
+        for c in range(k1):
+            cost[c] = np.inf
+        for c in range(k):
+            if cl[0, c] >= 0:
+                cost[c] = cc[0, c]
+        cost[k] = off_map_cost
+        for t in range(1, m):
+            for c in range(k1):
+                if c < k:
+                    lane = cl[t, c]
+                    if lane < 0:
+                        new[c] = np.inf
+                        back[t, c] = k
+                        continue
+                    own = cc[t, c]
+                else:
+                    lane = off
+                    own = off_map_cost
+                best, arg = np.inf, k
+                for p in range(k1):
+                    if cost[p] == np.inf:
+                        continue
+                    prev = cl[t - 1, p] if p < k else off
+                    if prev < 0:
+                        continue
+                    val = cost[p] + transition[prev, lane]
+                    if val < best:
+                        best, arg = val, p
+                new[c] = best + own
+                back[t, c] = arg
+            for c in range(k1):
+                cost[c] = new[c]
+        best, arg = np.inf, k
+        for c in range(k1):
+            if cost[c] < best:
+                best, arg = cost[c], c
+        for t in range(m - 1, -1, -1):
+            choice[t] = arg
+            if t > 0:
+                arg = back[t, arg]
+        # chosen_lanes of this vehicle's rows
+        for t in range(m):
+            c = choice[t]
+            if c < k:
+                r = order[a + t]
+                lane_out[r], s_out[r], lat_out[r] = cl[t, c], cs[t, c], clat[t, c]
+    return lane_out, s_out, lat_out
+
+
+@njit(cache=True)
 def frame_path_leaders(
     starts: IntArray,
     path_index: IntArray,

@@ -46,9 +46,7 @@ from socialrow.metrics.batch import stable_argsort
 from socialrow.metrics.lane_map import LaneMap
 from socialrow.metrics.map_kernels import (
     OFF_MAP_COST,
-    choose_lanes,
-    chosen_lanes,
-    lane_candidates,
+    match_vehicle_lanes,
     segment_grid,
 )
 
@@ -250,18 +248,16 @@ def match_lanes(
     n = vid.shape[0]
     segs = _Segments(lane_map, tolerance_m)
     ch, sh = heading_cos_sin if heading_cos_sin is not None else (np.cos(th), np.sin(th))
-    cand_lane, cand_s, cand_lat, cand_cost = lane_candidates(
-        x, y, np.ascontiguousarray(ch), np.ascontiguousarray(sh), segs.ax, segs.ay,
-        segs.ux, segs.uy, segs.length, segs.s0, segs.lane, segs.half_width,
+    order, vstart = vehicle_groups(vid)
+    # lane_candidates, choose_lanes and chosen_lanes fused, one vehicle at a time (the same
+    # lanes; no (R, K) candidate arrays)
+    lane, s, lat = match_vehicle_lanes(
+        order, vstart, x, y, np.ascontiguousarray(ch), np.ascontiguousarray(sh), segs.ax,
+        segs.ay, segs.ux, segs.uy, segs.length, segs.s0, segs.lane, segs.half_width,
         segs.lane_length, segs.cell_start, segs.cell_segments,
         segs.x0, segs.y0, _CELL_M, segs.nx, segs.ny, float(tolerance_m),
-        float(max_heading_rad), CANDIDATES,
+        float(max_heading_rad), CANDIDATES, transition_costs(lane_map), OFF_MAP_COST,
     )  # fmt: skip
-    order, vstart = vehicle_groups(vid)
-    choice = choose_lanes(
-        order, vstart, cand_lane, cand_cost, transition_costs(lane_map), OFF_MAP_COST
-    )
-    lane, s, lat = chosen_lanes(choice, cand_lane, cand_s, cand_lat)
     on = lane >= 0
     index, table, key, changing = _paths(lane_map, lane, t, order, vstart, max(1, int(horizon)))
     prio = np.where(lane >= 0, lane_map.priority[np.maximum(lane, 0)], -1)
@@ -336,14 +332,8 @@ def _paths(
             np.full((0, width), -1, np.int64), np.zeros((0, width)), np.zeros((0, width))
         )
         return np.zeros(0, dtype=np.int64), empty, key, changing
-    lv = lane[order]
-    veh = np.repeat(np.arange(vstart.size - 1), np.diff(vstart))
-    new = np.ones(n, dtype=bool)
-    new[1:] = (lv[1:] != lv[:-1]) | (veh[1:] != veh[:-1])
-    v_start = np.flatnonzero(new)
-    v_len = np.diff(np.append(v_start, n)).astype(np.int64)
-    v_lane, v_veh = lv[v_start], veh[v_start]
-    nv = v_start.size
+    v_len, v_lane, v_veh = _visits(order, vstart, lane)
+    nv = v_len.size
     # the next `horizon` visits' lanes of the same vehicle; -2 past its last visit
     nxt = np.full((nv, horizon + 1), -2, dtype=np.int64)
     nxt[:, 0] = v_lane
@@ -364,10 +354,47 @@ def _paths(
         lanes_k, off_k, max_k = _visit_path(lane_map, pat[0], later, horizon, ended)
         m = min(len(lanes_k), width)
         p_lane[k, :m], p_off[k, :m], p_max[k, :m] = lanes_k[:m], off_k[:m], max_k[:m]
-    index = np.empty(n, dtype=np.int64)
-    index[order] = np.repeat(which, v_len)  # visits are consecutive in `order`
-    index[p_lane[index, 0] < 0] = -1
+    index = _spread_visits(order, v_len, p_lane[:, 0] < 0, which)
     return index, PathTable(p_lane, p_off, p_max), key, changing
+
+
+@njit(cache=True)
+def _visits(
+    order: IntArray, vstart: IntArray, lane: IntArray
+) -> tuple[IntArray, IntArray, IntArray]:
+    """The visits (maximal runs of a vehicle's rows on one lane, consecutive in ``order``):
+    each one's number of rows, lane and vehicle (its index in ``vstart``). One compiled pass
+    instead of six row-sized NumPy temporaries (a gather, a repeat, masks)."""
+    n = order.shape[0]
+    v_len = np.empty(n, dtype=np.int64)
+    v_lane = np.empty(n, dtype=np.int64)
+    v_veh = np.empty(n, dtype=np.int64)
+    nv = 0
+    for v in range(vstart.shape[0] - 1):
+        for i in range(vstart[v], vstart[v + 1]):
+            ln = lane[order[i]]
+            if i == vstart[v] or ln != v_lane[nv - 1]:
+                v_lane[nv], v_veh[nv], v_len[nv] = ln, v, 0
+                nv += 1
+            v_len[nv - 1] += 1
+    return v_len[:nv].copy(), v_lane[:nv].copy(), v_veh[:nv].copy()
+
+
+@njit(cache=True)
+def _spread_visits(
+    order: IntArray, v_len: IntArray, no_lane: BoolArray, which: IntArray
+) -> IntArray:
+    """Per row, the path of its visit (``which[visit]``), or -1 where that path has no lane
+    (``no_lane[path]``: a visit off the map)."""
+    index = np.empty(order.shape[0], dtype=np.int64)
+    i = 0
+    for k in range(v_len.shape[0]):
+        w = which[k]
+        value = -1 if no_lane[w] else w
+        for _ in range(v_len[k]):
+            index[order[i]] = value
+            i += 1
+    return index
 
 
 def _visit_path(

@@ -32,7 +32,7 @@ from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field, fields
 from functools import cached_property
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import pyarrow as pa
@@ -70,6 +70,9 @@ from socialrow.metrics.road_users import (
 from socialrow.metrics.snapshot import Snapshot
 from socialrow.metrics.summary import flatten, pet_distribution, reference_rates
 from socialrow.metrics.violations import ViolationEvent, ViolationTracker
+
+if TYPE_CHECKING:
+    from socialrow.metrics.conflicts import PetColumns
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -528,7 +531,7 @@ def _score(
         stretch_m=tuple(float(d) for d in rl.frames.stretch_m),
         num_lanes=_count_distinct(rl.lane[rl.lane >= 0]),
         obstacles=obstacles,
-        pet_s=tuple(float(m.pet_s) for m in pets),
+        pet_s=tuple(pets.pet_s.tolist()),
         priority_rules=has_rules,
     )
 
@@ -634,10 +637,10 @@ def _pets(
     rl: RecordingLanes,
     starts: IntArray,
     heading_cos_sin: tuple[FloatArray, FloatArray] | None = None,
-) -> list[Any]:
+) -> PetColumns:
     """PET of every pair whose paths cross: the map's conflict zones, or without a map the
     crossings of the tracks — none where no two travel directions cross (motorways)."""
-    from socialrow.metrics.conflicts import driven_lanes, pet_measurements, track_zones
+    from socialrow.metrics.conflicts import PetColumns, driven_lanes, pet_columns, track_zones
 
     if rl.source == "map" and rl.matched is not None and tr.lane_map is not None:
         zones = tr.lane_map.zones
@@ -648,8 +651,8 @@ def _pets(
         zones, lanes = track_zones(tr.vehicle_id, tr.x_m, tr.y_m, tr.t_s, tr.width_m, tr.speed_mps)
         row_path, groups = None, None
     else:  # one direction, or two opposite ones: no paths cross
-        return []
-    return pet_measurements(
+        return PetColumns.empty()
+    return pet_columns(
         zones, lanes, tr.vehicle_id, _frame_index(starts), _frame_times(tr, starts), tr.x_m, tr.y_m,
         tr.heading_rad, tr.length_m, row_path=row_path, heading_cos_sin=heading_cos_sin,
         vehicle_rows=groups,
@@ -804,7 +807,7 @@ def _vehicle_table(
     metrics: Mapping[str, NDArray[Any]],
     events: pa.Table,
     yield_failures: Mapping[int, int] | None = None,
-    pets: Sequence[Any] = (),
+    pets: PetColumns | None = None,
 ) -> pa.Table:
     """One row per vehicle, sorted by id, from the recorder's columns (any vehicle order),
     which may hold each vehicle's ``frames``, ``first_row`` and ``last_row`` already; with
@@ -840,11 +843,11 @@ def _vehicle_table(
     type_names: list[str] = np.array(ROAD_USER_TYPES, dtype=object)[code_of].tolist()
     failures = yield_failures or {}
     cols["yield_failures"] = np.array([failures.get(int(v), 0) for v in vids], dtype=np.int64)
-    min_pet: dict[int, float] = {}
-    for m in pets:
-        for v in (m.first_id, m.second_id):
-            min_pet[v] = min(min_pet.get(v, np.inf), m.pet_s)
-    cols["min_pet_s"] = np.array([min_pet.get(int(v), np.inf) for v in vids], dtype=np.float64)
+    min_pet = np.full(vids.size, np.inf)
+    if pets is not None and pets.size:  # both parties of every PET (vids: sorted, unique)
+        who = np.searchsorted(vids, np.concatenate([pets.first_id, pets.second_id]))
+        np.minimum.at(min_pet, who, np.tile(pets.pet_s, 2))
+    cols["min_pet_s"] = min_pet
     arrays = {
         c: pa.array(cols[c], pa.int64() if c in _INT_COLUMNS else pa.float64())
         for c in SCORE_COLUMNS

@@ -381,3 +381,65 @@ def test_nearest_direction_equals_the_numpy_passes() -> None:
         want[closer] = k
         best = np.where(closer, dist, best)
     np.testing.assert_array_equal(nearest_direction(th, directions), want)
+
+
+@pytest.mark.parametrize("g", [1, 2, 5])
+def test_direction_frames_equals_the_separate_passes(g: int) -> None:
+    """One pass gives nearest_direction's groups, along_across with the gathered group
+    cos/sin, and the masked max - min of each group's along, bit for bit."""
+    rng = np.random.default_rng(g)
+    n = 20_000
+    th = rng.uniform(-10, 10, n)
+    th[: n // 2] = rng.uniform(-np.pi, np.pi, n // 2)  # headings as the readers give them
+    th[:8] = [np.pi, -np.pi, 0.0, np.pi / 2, -np.pi / 2, 1.4, np.nextafter(np.pi, 0), 1e-300]
+    x, y = rng.uniform(-1e5, 1e5, n), rng.uniform(-50, 50, n)
+    directions = np.array([0.1, 1.7, -3.0, 2.9, 1.4 + np.pi])[:g]
+    if g == 5:  # a group no row is nearest to
+        directions[4] = directions[3] + 1e-9
+    cos_d, sin_d = np.cos(directions), np.sin(directions)
+    group, along, across, stretch = kernels.direction_frames(th, x, y, directions, cos_d, sin_d)
+    want_group = kernels.nearest_direction(th, directions) if g > 1 else np.zeros(n, np.int64)
+    np.testing.assert_array_equal(group, want_group)
+    c, s = (cos_d, sin_d) if g == 1 else (cos_d[group], sin_d[group])
+    want_along, want_across = kernels.along_across(x, y, c, s)
+    assert along.tobytes() == want_along.tobytes()
+    assert across.tobytes() == want_across.tobytes()
+    for k in range(g):
+        s_k = want_along[group == k]
+        want = float(s_k.max()) - float(s_k.min()) if s_k.size else 0.0
+        assert stretch[k] == want
+
+
+def test_mod_two_pi_is_python_float_modulo() -> None:
+    from numba import njit
+
+    mod = njit(lambda v: kernels._mod_two_pi(v))
+    two_pi = 2 * np.pi
+    rng = np.random.default_rng(8)
+    values = np.concatenate(
+        [
+            rng.uniform(-3 * np.pi, 5 * np.pi, 20_000),
+            [0.0, -0.0, two_pi, -two_pi, 2 * two_pi, np.nextafter(two_pi, 0), 1e-300, -1e-300],
+            [np.nextafter(2 * two_pi, 0), np.nextafter(-two_pi, 0), 3 * np.pi, -np.pi],
+        ]
+    )
+    for v in values.tolist():
+        assert abs(mod(v)) == abs(v % two_pi), v
+
+
+def test_rows_in_frame_equals_the_vectorized_search() -> None:
+    from socialrow.metrics.batch import _rows_in_frame
+
+    rng = np.random.default_rng(5)
+    counts = rng.integers(0, 12, 300)
+    counts[:3] = 0  # empty frames first
+    starts = np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
+    ids = np.concatenate([np.sort(rng.choice(40, c, replace=False)) for c in counts])
+    ids = ids.astype(np.int64)
+    frame = rng.integers(0, counts.size, 5000).astype(np.int64)
+    query = rng.integers(-2, 42, 5000).astype(np.int64)
+    want_row, want_found = _rows_in_frame(ids, starts, frame, query)
+    got_row, got_found = kernels.rows_in_frame(ids, starts, frame, query)
+    np.testing.assert_array_equal(got_found, want_found)
+    np.testing.assert_array_equal(got_row[want_found], want_row[want_found])
+    np.testing.assert_array_equal(got_row, want_row)

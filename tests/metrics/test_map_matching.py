@@ -8,14 +8,24 @@ import itertools
 
 import numpy as np
 import pytest
-from urban_scenes import LANE_W, Drive, drive_rows, intersection_map, route
+from urban_scenes import LANE_W, Drive, busy_junction, drive_rows, intersection_map, route
 
 from socialrow.metrics import map_kernels
 from socialrow.metrics.conflicts import driven_lanes, pet_measurements, track_zones
 from socialrow.metrics.headway import path_leaders
 from socialrow.metrics.lane_map import LaneMap
 from socialrow.metrics.map_kernels import frame_path_leaders
-from socialrow.metrics.map_matching import match_lanes, transition_costs
+from socialrow.metrics.map_matching import (
+    _CELL_M,
+    CANDIDATES,
+    MAX_HEADING_RAD,
+    OFF_MAP_COST,
+    TOLERANCE_M,
+    _Segments,
+    match_lanes,
+    transition_costs,
+    vehicle_groups,
+)
 from socialrow.metrics.pet import PetTracker, zone_gaps
 
 
@@ -82,6 +92,37 @@ def test_transition_costs_rank_staying_successors_lane_changes_and_jumps() -> No
     adj, far = m.lane_ids.index("in_W_1"), m.lane_ids.index("out_S_0")
     assert c[a, a] == 0.0 < c[a, succ] < c[a, adj] < c[a, far]
     assert c[a, m.num_lanes] == c[m.num_lanes, a] > 0.0
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_fused_matching_equals_candidates_then_viterbi(seed: int) -> None:
+    """match_vehicle_lanes (one vehicle at a time) gives the three-step kernels' lanes, s and
+    lateral offsets bit for bit, with rows pushed off their lanes, turned and off the map."""
+    m, table = busy_junction(6000, per_frame=12, seed=seed)
+    rng = np.random.default_rng(seed)
+    vid = np.asarray(table["vehicle_id"], dtype=np.int64)
+    n = vid.size
+    x = np.asarray(table["x_m"]) + rng.normal(0.0, 0.8, n)
+    y = np.asarray(table["y_m"]) + rng.normal(0.0, 0.8, n)
+    th = np.asarray(table["heading_rad"]) + rng.normal(0.0, 0.3, n)
+    away = rng.random(n) < 0.02  # some rows far off the map
+    x[away] += 500.0
+    segs = _Segments(m, TOLERANCE_M)
+    grid = (
+        x, y, np.cos(th), np.sin(th), segs.ax, segs.ay, segs.ux, segs.uy, segs.length,
+        segs.s0, segs.lane, segs.half_width, segs.lane_length, segs.cell_start,
+        segs.cell_segments, segs.x0, segs.y0, _CELL_M, segs.nx, segs.ny, TOLERANCE_M,
+        float(MAX_HEADING_RAD), CANDIDATES,
+    )  # fmt: skip
+    order, vstart = vehicle_groups(vid)
+    cost = transition_costs(m)
+    cand_lane, cand_s, cand_lat, cand_cost = map_kernels.lane_candidates(*grid)
+    choice = map_kernels.choose_lanes(order, vstart, cand_lane, cand_cost, cost, OFF_MAP_COST)
+    ref = map_kernels.chosen_lanes(choice, cand_lane, cand_s, cand_lat)
+    got = map_kernels.match_vehicle_lanes(order, vstart, *grid, cost, OFF_MAP_COST)
+    assert (ref[0] < 0).any() and (ref[0] >= 0).mean() > 0.5
+    for a, b in zip(got, ref, strict=True):
+        np.testing.assert_array_equal(a, b)
 
 
 @pytest.mark.parametrize("seed", range(6))

@@ -289,7 +289,7 @@ def finalize(
             key = (vid - vmin) * span + (frame - fmin)
             # Recordings mostly come sorted by vehicle and frame (highD's, NGSIM's and
             # INTERACTION's tracks): strictly increasing keys need no sort and no gathers.
-            order = None if bool((key[1:] > key[:-1]).all()) else np.argsort(key, kind="stable")
+            order = None if bool((key[1:] > key[:-1]).all()) else _key_order(key, vid, frame)
             del key
         else:  # pragma: no cover - astronomically sparse ids and frames
             order = np.lexsort((frame, vid))
@@ -485,6 +485,19 @@ def finalize(
 _A = TypeVar("_A", bound=NDArray[Any])
 _EMPTY = np.zeros(0)
 _EMPTY_INT = np.zeros(0, dtype=np.int64)
+
+
+def _key_order(key: IntArray, vid: IntArray, frame: IntArray) -> IntArray:
+    """``np.argsort(key, kind="stable")`` of the (vehicle, frame) keys: where the frames never
+    decrease (recordings sorted by frame, e.g. Argoverse's and junction exports) a stable sort
+    by vehicle alone gives the same permutation — rows of one vehicle keep their (frame) order
+    — and vehicle ids span little, which takes a counting sort (several times faster than
+    NumPy's merge sort of 64-bit keys)."""
+    if bool((frame[1:] >= frame[:-1]).all()):
+        from socialrow.metrics.batch import stable_argsort  # compiled: imported when needed
+
+        return stable_argsort(vid)
+    return np.argsort(key, kind="stable")
 
 
 def _take(values: _A, order: IntArray | None) -> _A:
