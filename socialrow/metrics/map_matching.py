@@ -6,10 +6,11 @@ ones the simulator's :class:`~socialrow.envs.lane_graph.LaneFrame` carries:
 
 1. **Candidates.** A row may be on every lane whose centre line passes within half the lane's
    width (+ ``tolerance_m``) of its centre, in a direction within ``max_heading_rad`` of its
-   heading (:func:`~socialrow.metrics.map_kernels.lane_candidates`). Inside an intersection
+   heading. Inside an intersection
    several connectors overlap (the straight one and the turns leaving the same stop line).
 2. **One sequence per vehicle.** Of all lane sequences through its candidates, a vehicle gets
-   the one of least cost (:func:`~socialrow.metrics.map_kernels.choose_lanes`): each row costs
+   the one of least cost (a Viterbi pass; steps 1 and 2 are one compiled pass per vehicle,
+   :func:`~socialrow.metrics.map_kernels.match_vehicle_lanes`): each row costs
    its squared lateral offset and heading error, and each move costs by what it means on the
    map — staying 0, driving on into a successor :data:`SUCCESSOR_COST`, a lane change to an
    adjacent lane :data:`LANE_CHANGE_COST`, leaving or re-entering the map
@@ -162,7 +163,8 @@ def transition_costs(lane_map: LaneMap) -> FloatArray:
 
 
 class _Segments:
-    """The map's centre lines as segments in a grid (what :func:`lane_candidates` reads)."""
+    """The map's centre lines as segments in a grid (what
+    :func:`~socialrow.metrics.map_kernels.match_vehicle_lanes` reads)."""
 
     def __init__(self, lane_map: LaneMap, tolerance_m: float) -> None:
         a_list, b_list, lane_list, s0_list = [], [], [], []
@@ -249,8 +251,8 @@ def match_lanes(
     segs = _Segments(lane_map, tolerance_m)
     ch, sh = heading_cos_sin if heading_cos_sin is not None else (np.cos(th), np.sin(th))
     order, vstart = vehicle_groups(vid)
-    # lane_candidates, choose_lanes and chosen_lanes fused, one vehicle at a time (the same
-    # lanes; no (R, K) candidate arrays)
+    # candidates, Viterbi and the chosen lane fused, one vehicle at a time (no (R, K)
+    # candidate arrays)
     lane, s, lat = match_vehicle_lanes(
         order, vstart, x, y, np.ascontiguousarray(ch), np.ascontiguousarray(sh), segs.ax,
         segs.ay, segs.ux, segs.uy, segs.length, segs.s0, segs.lane, segs.half_width,

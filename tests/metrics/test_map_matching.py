@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import itertools
 
+import map_matching_reference as reference
 import numpy as np
 import pytest
 from urban_scenes import LANE_W, Drive, busy_junction, drive_rows, intersection_map, route
@@ -116,9 +117,9 @@ def test_fused_matching_equals_candidates_then_viterbi(seed: int) -> None:
     )  # fmt: skip
     order, vstart = vehicle_groups(vid)
     cost = transition_costs(m)
-    cand_lane, cand_s, cand_lat, cand_cost = map_kernels.lane_candidates(*grid)
-    choice = map_kernels.choose_lanes(order, vstart, cand_lane, cand_cost, cost, OFF_MAP_COST)
-    ref = map_kernels.chosen_lanes(choice, cand_lane, cand_s, cand_lat)
+    cand_lane, cand_s, cand_lat, cand_cost = reference.lane_candidates(*grid)
+    choice = reference.choose_lanes(order, vstart, cand_lane, cand_cost, cost, OFF_MAP_COST)
+    ref = reference.chosen_lanes(choice, cand_lane, cand_s, cand_lat)
     got = map_kernels.match_vehicle_lanes(order, vstart, *grid, cost, OFF_MAP_COST)
     assert (ref[0] < 0).any() and (ref[0] >= 0).mean() > 0.5
     for a, b in zip(got, ref, strict=True):
