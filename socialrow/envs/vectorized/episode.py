@@ -131,8 +131,6 @@ class WorldEpisode:
             path_max_s=const["max_s"],
             road=const["road"],
         )
-        row_of_slot = np.full(s.shape[1], -1, dtype=np.int64)
-        row_of_slot[rows] = np.arange(n)
         # on the road and crashed: only the live agents' are read (their slots are alive)
         agents, slots = self._agent_slots()
         agent_on_road = on_road(
@@ -146,7 +144,7 @@ class WorldEpisode:
         state = self.layer.observe(
             steps * cfg.dt_s, s.ids[b, rows], frame, density, crashed, offroad, kinematics
         )
-        state.update(rows=rows, row_of_slot=row_of_slot, agent_on_road=(agents, agent_on_road))
+        state.update(rows=rows, agent_on_road=(agents, agent_on_road))
         self.last = state
         return state
 

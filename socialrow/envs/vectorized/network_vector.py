@@ -5,13 +5,14 @@ the same arrays, shapes, auto-reset and ``info`` keys as the highway's
 :class:`~.vector.VectorEnv` (see its module docstring). The worlds step together
 (:meth:`GraphWorld.step <socialrow.envs.vectorized.graph_world.GraphWorld.step>`: one
 compiled pass); each world's traffic and episode layer
-(:class:`~.network_env.NetworkWorldEpisode`) run world by world, except the A_ROW tracker and
-the priority verdicts of every world, which run once per step for all worlds
-(:class:`~.network_row_layer.NetworkRowLayer`, equal to the per-world layer event for event;
-``per_world = True`` runs each world's own ``RoadMetrics`` instead). World ``b`` is seeded with
-``seed + b`` at :meth:`NetworkVectorEnv.reset` and draws its later episodes from its own
-generator — world ``b``'s episodes are those of ``parallel_env(..., engine="vectorized")``
-reset first with ``seed + b`` and then without a seed.
+(:class:`~.network_env.NetworkWorldEpisode`) run world by world, except the metrics layer —
+A_ROW events, priority verdicts, path leaders, the recorder and PET's inputs — which runs once
+per step for all worlds (:class:`~.network_row_layer.NetworkRowLayer`, equal to the per-world
+layer event for event; ``per_world = True`` runs each world's own ``RoadMetrics`` instead).
+World ``b`` is seeded with ``seed + b`` at :meth:`NetworkVectorEnv.reset` and draws its later
+episodes from its own generator — world ``b``'s episodes are those of
+``parallel_env(..., engine="vectorized")`` reset first with ``seed + b`` and then without a
+seed.
 """
 
 from __future__ import annotations
@@ -70,7 +71,7 @@ class NetworkVectorEnv:
         self.row = NetworkRowLayer(
             self.world, config, priorities=get_scenario(config.scenario).has_priorities
         )
-        """The A_ROW tracker and priority layer of every world (unless :attr:`per_world`)."""
+        """The metrics layer of every world (unless :attr:`per_world` or ``metrics=False``)."""
         self._batched = False
         """Whether :attr:`row` serves the worlds' episodes (decided at :meth:`reset`)."""
         self._seed = seed
