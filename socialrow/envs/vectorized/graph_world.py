@@ -78,7 +78,7 @@ from socialrow.envs.vectorized.graph_kernels import (
     steering_control,
 )
 from socialrow.envs.vectorized.graph_state import GraphState, load_road, road_view
-from socialrow.envs.vectorized.kernels import _corners, handle_pair
+from socialrow.envs.vectorized.kernels import collide_span
 from socialrow.envs.vectorized.kinematics import LENGTH_M, WIDTH_M
 from socialrow.envs.vectorized.lanes import (
     FIRST_LANE,
@@ -351,21 +351,11 @@ def collide_world(
 ) -> None:
     """``handle_collisions(other, dt)`` of every live pair ``i < j`` of one world in list
     order, in place (later pairs overwrite an earlier impact [m]; ``dt`` [s])."""
-    n = x.size
-    for i in range(n):  # the pair loop of Road.step: the overwrite order depends on it
-        if not alive[i]:
-            continue
-        reach = _REACH + speed[i] * dt
-        poly_i = np.empty((0, 2))
-        for j in range(i + 1, n):
-            if not alive[j]:
-                continue
-            dx, dy = x[j] - x[i], y[j] - y[i]
-            if math.sqrt(dx * dx + dy * dy) > reach:  # fast spherical pre-check
-                continue
-            if poly_i.shape[0] == 0:
-                poly_i = _corners(x[i], y[i], heading[i])
-            handle_pair(i, j, poly_i, x, y, heading, speed, crashed, impact, has_impact, dt)
+    n = x.size  # the pair loop of Road.step: the overwrite order depends on it
+    corners = np.empty((n, 4, 2))
+    filled = np.empty(n, dtype=np.bool_)
+    collide_span(x, y, heading, speed, crashed, impact, has_impact, alive, 0, n, _REACH, dt,
+                 corners, filled)  # fmt: skip
 
 
 @njit(cache=True)

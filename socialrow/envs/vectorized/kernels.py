@@ -518,16 +518,14 @@ def advance(
 
 
 @njit(cache=True)
-def _corners(x: float, y: float, heading: float) -> np.ndarray:
-    """``RoadObject.polygon()`` without the closing point, ``(4, 2)``."""
+def _corners_into(x: float, y: float, heading: float, out: FloatArray) -> None:
+    """``RoadObject.polygon()`` without the closing point into ``out`` ``(4, 2)`` [m]."""
     c, s = math.cos(heading), math.sin(heading)
-    out = np.empty((4, 2))
     lx = (-_HALF_LENGTH, -_HALF_LENGTH, _HALF_LENGTH, _HALF_LENGTH)
     ly = (-_HALF_WIDTH, _HALF_WIDTH, _HALF_WIDTH, -_HALF_WIDTH)
     for p in range(4):
         out[p, 0] = c * lx[p] + (-s) * ly[p] + x
         out[p, 1] = s * lx[p] + c * ly[p] + y
-    return out
 
 
 @njit(cache=True)
@@ -543,7 +541,6 @@ def sat(
     ``d_a``, ``d_b``: ``(intersecting, will_intersect, tx, ty)`` (see :mod:`.collisions`)."""
     rel_x, rel_y = da_x - db_x, da_y - db_y
     intersecting = True
-    will = True
     best_abs = np.inf
     best_distance = 0.0
     best_nx = best_ny = 0.0
@@ -572,16 +569,16 @@ def sat(
             max_a = max_a + vp
         distance = min_b - max_a if min_a < min_b else min_a - max_b
         if distance > 0:
-            will = False
+            # will_intersect is False: separated when swept, so also now (the swept interval
+            # holds the static one, rounding included); highway-env stops here too
+            return False, False, 0.0, 0.0
         if abs(distance) < best_abs:  # first smallest, as np.argmin
             best_abs, best_distance, best_nx, best_ny = abs(distance), distance, nx, ny
-    if not will:
-        return intersecting, will, 0.0, 0.0
     cx = (a[0, 0] + a[1, 0] + a[2, 0] + a[3, 0]) / 4 - (b[0, 0] + b[1, 0] + b[2, 0] + b[3, 0]) / 4
     cy = (a[0, 1] + a[1, 1] + a[2, 1] + a[3, 1]) / 4 - (b[0, 1] + b[1, 1] + b[2, 1] + b[3, 1]) / 4
     sign = 1.0 if cx * best_nx + cy * best_ny > 0 else -1.0
     size = abs(best_distance) * sign
-    return intersecting, will, size * best_nx, size * best_ny
+    return intersecting, True, size * best_nx, size * best_ny
 
 
 @njit(cache=True)
@@ -589,19 +586,17 @@ def handle_pair(
     i: int,
     j: int,
     poly_i: FloatArray,
-    x: FloatArray,
-    y: FloatArray,
-    heading: FloatArray,
+    poly_j: FloatArray,
     speed: FloatArray,
+    heading: FloatArray,
     crashed: BoolArray,
     impact: FloatArray,
     has_impact: BoolArray,
     dt: float,
 ) -> None:
     """``Vehicle.handle_collisions(other, dt)`` of one pair past the spherical pre-check, in
-    place: the swept SAT test of the two boxes (``poly_i`` is ``i``'s), half the translation as
-    each one's pending impact [m], both crashed when they intersect now."""
-    poly_j = _corners(x[j], y[j], heading[j])
+    place: the swept SAT test of the two boxes ``poly_i``, ``poly_j`` [m], half the
+    translation as each one's pending impact [m], both crashed when they intersect now."""
     hit, will, tx, ty = sat(
         poly_i,
         poly_j,
@@ -619,6 +614,60 @@ def handle_pair(
 
 
 @njit(cache=True)
+def collide_span(
+    x: FloatArray,
+    y: FloatArray,
+    heading: FloatArray,
+    speed: FloatArray,
+    crashed: BoolArray,
+    impact: FloatArray,
+    has_impact: BoolArray,
+    alive: BoolArray,
+    lo: int,
+    hi: int,
+    reach_m: float,
+    dt: float,
+    corners: FloatArray,
+    filled: BoolArray,
+) -> None:
+    """``Road.step``'s ``handle_collisions(other, dt)`` of every live pair ``lo <= i < j < hi``
+    (one world's slots) in list order, in place: later pairs overwrite an earlier impact.
+
+    A pair is tested when its centres are within ``reach_m + speed[i]·dt`` [m] (highway-env's
+    spherical pre-check, ``reach_m`` the mean of the two diagonals). Each vehicle's box is
+    computed once, when a first pair needs it, into ``corners[i − lo]`` (``filled`` marks
+    them; both are scratch of at least ``hi − lo`` rows): positions do not change during the
+    loop, so every pair sees the bits a fresh ``polygon()`` would give.
+    """
+    for k in range(hi - lo):
+        filled[k] = False
+    for i in range(lo, hi):
+        if not alive[i]:
+            continue
+        reach = reach_m + speed[i] * dt
+        # |dx| bounds the distance from below up to rounding: a pair this far apart in x
+        # is out of reach without the square root (the margin keeps the verdict exact)
+        skip = reach * (1.0 + 1e-9)
+        for j in range(i + 1, hi):
+            if not alive[j]:
+                continue
+            dx, dy = x[j] - x[i], y[j] - y[i]
+            if abs(dx) > skip:
+                continue
+            if math.sqrt(dx * dx + dy * dy) > reach:
+                continue
+            a, b = i - lo, j - lo
+            if not filled[a]:
+                _corners_into(x[i], y[i], heading[i], corners[a])
+                filled[a] = True
+            if not filled[b]:
+                _corners_into(x[j], y[j], heading[j], corners[b])
+                filled[b] = True
+            handle_pair(i, j, corners[a], corners[b], speed, heading, crashed, impact,
+                        has_impact, dt)  # fmt: skip
+
+
+@njit(cache=True)
 def _collide(
     x: FloatArray,
     y: FloatArray,
@@ -633,27 +682,12 @@ def _collide(
     dt: float,
     diagonal: float,
 ) -> None:
-    """``handle_collisions`` of every pair ``i < j`` in list order (later pairs overwrite)."""
+    """:func:`collide_span` of every world (``n`` slots each)."""
+    corners = np.empty((n, 4, 2))
+    filled = np.empty(n, dtype=np.bool_)
     for b in range(n_worlds):
-        base = b * n
-        for ki in range(n):
-            i = base + ki
-            if not alive[i]:
-                continue
-            reach = diagonal + speed[i] * dt
-            poly_i = np.empty((0, 2))
-            for kj in range(ki + 1, n):
-                j = base + kj
-                if not alive[j]:
-                    continue
-                dx, dy = x[j] - x[i], y[j] - y[i]
-                if abs(dx) > reach:  # the distance is at least |dx|: the same verdict
-                    continue
-                if math.sqrt(dx * dx + dy * dy) > reach:
-                    continue
-                if poly_i.shape[0] == 0:
-                    poly_i = _corners(x[i], y[i], heading[i])
-                handle_pair(i, j, poly_i, x, y, heading, speed, crashed, impact, has_impact, dt)
+        collide_span(x, y, heading, speed, crashed, impact, has_impact, alive, b * n,
+                     (b + 1) * n, diagonal, dt, corners, filled)  # fmt: skip
 
 
 @njit(cache=True)
@@ -775,3 +809,69 @@ def world_lane_leaders(
                 leader[b * n + fol] = b * n + lead
                 gap[b * n + fol] = (x[b, lead] - half) - (x[b, fol] + half)
     return leader, gap
+
+
+@njit(cache=True)
+def world_frame(
+    alive: BoolArray,
+    x: FloatArray,
+    y: FloatArray,
+    heading: FloatArray,
+    speed: FloatArray,
+    lane: IntArray,
+    ids: IntArray,
+    target_lane: IntArray,
+    crashed: BoolArray,
+    slots: IntArray,
+    start_x: FloatArray,
+    lane_width: float,
+    half_lane_width: float,
+    x_min: float,
+    x_max: float,
+) -> tuple[IntArray, FloatArray, IntArray, FloatArray, IntArray, NDArray[np.bool_]]:
+    """One world's frame for the episode layer (:class:`~.episode.WorldEpisode`): the live
+    slots' columns and its agents' columns, in one pass instead of ~20 gathers.
+
+    Args:
+        alive, x, y, heading, speed, lane, ids, target_lane, crashed: ``(N,)`` one world's
+            slots (centres [m], headings [rad], speeds [m/s]).
+        slots: ``(A,)`` the live agents' slots; ``start_x``: ``(A,)`` their x at reset [m].
+        lane_width: lane width [m]; ``half_lane_width``: its half, and ``x_min``, ``x_max``
+            the x bounds of ``on_road`` [m] (as :func:`.kinematics.on_road` computes them).
+
+    Returns:
+        ``rows`` ``(n,)``: the live slots in slot order (``np.nonzero``); ``frame``
+        ``(5, n)``: their x, y, heading, speed and x again (the lane coordinate ``s``);
+        ``frame_int`` ``(2, n)``: their lanes and metrics ids; ``agent`` ``(3, A)``: the
+        agents' y, speed and progress ``x − start_x`` [m]; ``agent_int`` ``(2, A)``: their
+        lanes and target lanes; ``agent_flags`` ``(2, A)``: crashed and ``on_road``
+        (``|y − lane · width| <= width/2`` and ``x_min <= x < x_max``).
+    """
+    m = 0
+    for k in range(alive.shape[0]):
+        if alive[k]:
+            m += 1
+    rows = np.empty(m, dtype=np.int64)
+    frame = np.empty((5, m))
+    frame_int = np.empty((2, m), dtype=np.int64)
+    r = 0
+    for k in range(alive.shape[0]):
+        if alive[k]:
+            rows[r] = k
+            frame[0, r], frame[1, r], frame[4, r] = x[k], y[k], x[k]
+            frame[2, r], frame[3, r] = heading[k], speed[k]
+            frame_int[0, r], frame_int[1, r] = lane[k], ids[k]
+            r += 1
+    a = slots.shape[0]
+    agent = np.empty((3, a))
+    agent_int = np.empty((2, a), dtype=np.int64)
+    agent_flags = np.empty((2, a), dtype=np.bool_)
+    for i in range(a):
+        k = slots[i]
+        agent[0, i], agent[1, i] = y[k], speed[k]
+        agent[2, i] = x[k] - start_x[i]
+        agent_int[0, i], agent_int[1, i] = lane[k], target_lane[k]
+        agent_flags[0, i] = crashed[k]
+        lateral = y[k] - lane[k] * lane_width
+        agent_flags[1, i] = abs(lateral) <= half_lane_width and x_min <= x[k] and x[k] < x_max
+    return rows, frame, frame_int, agent, agent_int, agent_flags
