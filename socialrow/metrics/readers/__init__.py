@@ -150,6 +150,12 @@ def _detect(src: Source, rename: dict[str, str]) -> str:
     return fmt
 
 
+_RELEASE_ROWS = 1 << 20
+"""Rows from which the reader hands pyarrow's freed parse buffers back to the system: a large
+table's would otherwise stay resident beside its NumPy copy, while a small table's are
+reused by the next read (handing them back cost ~150 page faults, ~0.4 ms, a 10k-row read)."""
+
+
 def read_trajectories(
     source: TrajectorySource,
     format: str = "auto",
@@ -244,7 +250,8 @@ def read_trajectories(
         raise TrajectoryError(src.label, f"a .pkl scenario cannot be read as format {fmt!r}")
     assert fmt in TABLE_FORMATS
     raw = read_fields(src, FIELDS[fmt], fmt, rename, FILLABLE.get(fmt, frozenset()))
-    pa.default_memory_pool().release_unused()  # the parsed batches are numpy arrays now
+    if raw.num_rows >= _RELEASE_ROWS:  # the parsed batches are numpy arrays now
+        pa.default_memory_pool().release_unused()
     prepared = prepare(
         raw,
         fmt,
