@@ -68,11 +68,15 @@ from highway_env.vehicle.kinematics import Vehicle
 from numba import njit
 
 from socialrow.envs.vectorized.lanes import (
+    BOUND_SLACK_M,
     LANE_ID,
     ROAD,
     SPEED_LIMIT,
+    VEHICLE_LENGTH_M,
+    WIDTH,
     LaneTables,
     after_end,
+    box_distance,
     heading_at,
     is_reachable_from,
     local_coordinates,
@@ -166,6 +170,11 @@ def neighbour_vehicles(
         for k in range(searched):
             search = lane if k == 0 else t.connected_lanes[lane, k - 1]
             offset = 0.0 if k == 0 else t.connected_offset[lane, k - 1]
+            # a vehicle outside the lane's box by more than on_lane's reach is not on it: the
+            # test skips most lanes' coordinates at a junction (box_distance)
+            reach = t.geometry[search, WIDTH] / 2 + ON_LANE_MARGIN_M + VEHICLE_LENGTH_M
+            if box_distance(t, search, x[j], y[j]) > reach + BOUND_SLACK_M:
+                continue
             s_v, r_v = local_coordinates(t, search, x[j], y[j])
             if not on_lane_at(t, search, s_v, r_v, ON_LANE_MARGIN_M):
                 continue
@@ -197,7 +206,9 @@ def neighbour_vehicles_many(
     return front, rear
 
 
-@njit(cache=True)
+# inlined into its callers (as follow_road): a compiled call passing the lane tables and six
+# arrays costs ~0.3 µs of reference counting, more than the formula
+@njit(cache=True, inline="always")
 def idm_acceleration(
     t: LaneTables,
     x: FloatArray,
@@ -612,7 +623,7 @@ def steering_control_many(
     return out
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def follow_road(
     t: LaneTables,
     x: float,

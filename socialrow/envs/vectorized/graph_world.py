@@ -334,7 +334,8 @@ def move_world(
         if agent and new_speed < 0.0:  # AgentVehicle.step: −1e-17 of rounding → 0
             new_speed = 0.0
         x[i], y[i], heading[i], speed[i] = new_x, new_y, new_heading, new_speed
-        lane[i] = closest_lane(t, new_x, new_y, new_heading, True)  # on_state_update
+        # on_state_update; the lane it was on is the likely answer: a bound to start from
+        lane[i] = closest_lane(t, new_x, new_y, new_heading, True, lane[i])
 
 
 @njit(cache=True)

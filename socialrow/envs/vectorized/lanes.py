@@ -103,7 +103,8 @@ DIRECTION_X, DIRECTION_Y, LATERAL_X, LATERAL_Y = 4, 5, 6, 7
 HEADING, LENGTH, WIDTH, AMPLITUDE, PULSATION, PHASE = 8, 9, 10, 11, 12, 13
 CENTER_X, CENTER_Y, RADIUS, START_PHASE, END_PHASE, CLOCKWISE = 14, 15, 16, 17, 18, 19
 SPEED_LIMIT = 20
-GEOMETRY_COLUMNS = 21
+BOX_X_LO, BOX_X_HI, BOX_Y_LO, BOX_Y_HI = 21, 22, 23, 24
+GEOMETRY_COLUMNS = 25
 ROAD, LANE_ID, FROM_NODE, TO_NODE, PRIORITY, FORBIDDEN, LEFT_LINE, RIGHT_LINE = range(8)
 LANE_GRAPH_COLUMNS = 8
 # columns of LaneTables.road_graph and LaneTables.node_graph
@@ -123,7 +124,8 @@ class LaneTables(NamedTuple):
     """``(L,)`` :data:`STRAIGHT`, :data:`SINE` or :data:`CIRCULAR`."""
     geometry: FloatArray
     """``(L, GEOMETRY_COLUMNS)`` the lane formulas' parameters (columns :data:`START_X` …
-    :data:`SPEED_LIMIT`; NaN where a kind has no such parameter)."""
+    :data:`SPEED_LIMIT`; NaN where a kind has no such parameter), then a box holding the
+    centre line (:data:`BOX_X_LO` … :data:`BOX_Y_HI` [m], :func:`closest_lane`'s bound)."""
     lane_graph: IntArray
     """``(L, LANE_GRAPH_COLUMNS)`` road code, lane id, from and to node codes, priority,
     forbidden (0/1), left and right ``LineType``."""
@@ -303,6 +305,9 @@ class LaneArrays:
                 g[CENTER_X], g[CENTER_Y] = lane.center
                 g[RADIUS], g[CLOCKWISE] = lane.radius, lane.direction
                 g[START_PHASE], g[END_PHASE] = lane.start_phase, lane.end_phase
+                # the whole circle's box holds the arc
+                g[BOX_X_LO], g[BOX_X_HI] = g[CENTER_X] - g[RADIUS], g[CENTER_X] + g[RADIUS]
+                g[BOX_Y_LO], g[BOX_Y_HI] = g[CENTER_Y] - g[RADIUS], g[CENTER_Y] + g[RADIUS]
                 continue
             assert isinstance(lane, StraightLane)
             kind[code] = SINE if isinstance(lane, SineLane) else STRAIGHT
@@ -311,6 +316,16 @@ class LaneArrays:
             g[DIRECTION_X], g[DIRECTION_Y] = lane.direction
             g[LATERAL_X], g[LATERAL_Y] = lane.direction_lateral
             g[HEADING] = lane.heading
+            # the segment's box, widened by a sine lane's amplitude on every side
+            reach = abs(lane.amplitude) if isinstance(lane, SineLane) else 0.0
+            g[BOX_X_LO], g[BOX_X_HI] = (
+                min(g[START_X], g[END_X]) - reach,
+                max(g[START_X], g[END_X]) + reach,
+            )
+            g[BOX_Y_LO], g[BOX_Y_HI] = (
+                min(g[START_Y], g[END_Y]) - reach,
+                max(g[START_Y], g[END_Y]) + reach,
+            )
             if isinstance(lane, SineLane):
                 g[AMPLITUDE], g[PULSATION], g[PHASE] = lane.amplitude, lane.pulsation, lane.phase
 
@@ -469,14 +484,21 @@ class LaneArrays:
         return out
 
     def closest_lane(
-        self, x: FloatArray, y: FloatArray, heading: FloatArray | None = None
+        self,
+        x: FloatArray,
+        y: FloatArray,
+        heading: FloatArray | None = None,
+        hint: IntArray | None = None,
     ) -> IntArray:
-        """``RoadNetwork.get_closest_lane_index((x, y), heading)`` as lane codes."""
+        """``RoadNetwork.get_closest_lane_index((x, y), heading)`` as lane codes; ``hint``:
+        a lane code per point to start the search from (−1: none; the answer is the same)."""
         a, b = (np.ravel(np.asarray(v, np.float64)) for v in np.broadcast_arrays(x, y))
         h = np.zeros_like(a) if heading is None else np.ravel(np.broadcast_to(heading, a.shape))
+        start = np.full(a.shape, -1) if hint is None else np.ravel(np.broadcast_to(hint, a.shape))
         out: IntArray = closest_lane_many(
-            self.tables, a, b, np.asarray(h, np.float64), heading is not None
-        )
+            self.tables, a, b, np.asarray(h, np.float64), heading is not None,
+            np.asarray(start, np.int64),
+        )  # fmt: skip
         return out.reshape(np.shape(np.broadcast_arrays(x, y)[0]))
 
 
@@ -631,12 +653,52 @@ def distance_with_heading(t: LaneTables, code: int, x: float, y: float, heading:
     return abs(r) + _overshoot(s, t.geometry[code, LENGTH]) + HEADING_WEIGHT * angle
 
 
+BOUND_SLACK_M = 1e-6
+"""Margin of :func:`closest_lane`'s bound [m]: far above the rounding of the bound and of a
+lane's distance (~1e-12 m at road coordinates), so a lane skipped is a lane not chosen."""
+
+
+@njit(cache=True, inline="always")
+def box_distance(t: LaneTables, code: int, x: float, y: float) -> float:
+    """Euclidean distance from ``(x, y)`` to lane ``code``'s box [m] (0 inside it).
+
+    A lower bound of :func:`distance` (so of :func:`distance_with_heading`): ``|r|`` plus the
+    overshoot of ``s`` is the length of a path from the point to the centre line (across to
+    it, then along it: an arc is longer than its chord), at least the straight distance to
+    the line, which lies in the box (a sine lane's box widened by the amplitude, the most its
+    ``r`` differs from the straight one's). So a point farther than ``width/2 + margin +
+    VEHICLE_LENGTH`` (plus :data:`BOUND_SLACK_M`) is not :func:`on_lane_at` either.
+    """
+    g = t.geometry
+    dx = max(g[code, BOX_X_LO] - x, x - g[code, BOX_X_HI], 0.0)
+    dy = max(g[code, BOX_Y_LO] - y, y - g[code, BOX_Y_HI], 0.0)
+    return math.sqrt(dx * dx + dy * dy)
+
+
 @njit(cache=True)
-def closest_lane(t: LaneTables, x: float, y: float, heading: float, use_heading: bool) -> int:
+def closest_lane(
+    t: LaneTables, x: float, y: float, heading: float, use_heading: bool, hint: int = -1
+) -> int:
     """``RoadNetwork.get_closest_lane_index((x, y), heading)``: the first lane code of least
-    :func:`distance_with_heading` (:func:`distance` if not ``use_heading``), as ``np.argmin``."""
+    :func:`distance_with_heading` (:func:`distance` if not ``use_heading``), as ``np.argmin``.
+
+    A lane whose box is farther than a distance already known cannot be the first minimum
+    and is skipped (:func:`box_distance`): on a junction most lanes are, and their
+    coordinates (``atan2``, two ``fmod`` on a circular lane) were most of a vehicle's step.
+    ``hint`` (a lane code, −1 for none; e.g. the lane the vehicle was on) gives a distance
+    to start from: only the lanes skipped change, not the answer.
+    """
+    limit = np.inf
+    if hint >= 0:
+        if use_heading:
+            limit = distance_with_heading(t, hint, x, y, heading)
+        else:
+            limit = distance(t, hint, x, y)
     best, best_distance = -1, np.inf
     for code in range(t.kind.size):  # graph order: argmin's first minimum
+        bound = box_distance(t, code, x, y) - BOUND_SLACK_M
+        if bound > limit or (best >= 0 and bound > best_distance):
+            continue
         if use_heading:
             d = distance_with_heading(t, code, x, y, heading)
         else:
@@ -813,12 +875,17 @@ def distance_with_heading_many(
 
 @njit(cache=True)
 def closest_lane_many(
-    t: LaneTables, x: FloatArray, y: FloatArray, heading: FloatArray, use_heading: bool
+    t: LaneTables,
+    x: FloatArray,
+    y: FloatArray,
+    heading: FloatArray,
+    use_heading: bool,
+    hint: IntArray,
 ) -> IntArray:
-    """:func:`closest_lane` of each point ``(P,)`` (lane codes)."""
+    """:func:`closest_lane` of each point ``(P,)`` (lane codes; ``hint`` ``(P,)``, −1: none)."""
     out = np.empty(x.size, np.int64)
     for i in range(x.size):  # an L-lane scan per point: a hand loop (module docstring)
-        out[i] = closest_lane(t, x[i], y[i], heading[i], use_heading)
+        out[i] = closest_lane(t, x[i], y[i], heading[i], use_heading, hint[i])
     return out
 
 

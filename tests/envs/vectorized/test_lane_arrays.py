@@ -21,7 +21,7 @@ from socialrow.envs.config import EnvConfig
 from socialrow.envs.scenarios import SCENARIOS, get_scenario
 from socialrow.envs.scenarios import highway as highway_scenario
 from socialrow.envs.vectorized import lanes as la
-from socialrow.envs.vectorized.lanes import LaneArrays
+from socialrow.envs.vectorized.lanes import BOX_X_HI, BOX_X_LO, BOX_Y_HI, BOX_Y_LO, LaneArrays
 
 TOL = 1e-9
 POINTS = 120
@@ -218,6 +218,40 @@ def test_closest_lane_matches_get_closest_lane_index(network: RoadNetwork) -> No
             assert abs(mine - lanes_of[e].distance_with_heading(point, hk)) <= TOL, (k, c, e)
             ties += 1
         assert ties <= len(extra) // 4
+
+
+def test_closest_lane_pruned_search_is_the_full_argmin(network: RoadNetwork) -> None:
+    """The search skips lanes by their boxes and may start from a hint; the answer must stay
+    the first minimum of every lane's distance, bit for bit, near lanes and far from all."""
+    arrays = LaneArrays.from_network(network)
+    lanes = network.lanes_list()
+    rng = np.random.default_rng(11)
+    _, _, _, x, y, heading = random_points(arrays, lanes, rng, POINTS)
+    lo = np.array([x.min(), y.min()]) - 60.0
+    hi = np.array([x.max(), y.max()]) + 60.0
+    spread = rng.uniform(lo, hi, (POINTS, 2))  # also far outside every lane's box
+    x, y = np.concatenate([x, spread[:, 0]]), np.concatenate([y, spread[:, 1]])
+    heading = np.concatenate([heading, rng.uniform(-4.0, 4.0, POINTS)])
+    n, codes = x.size, np.arange(arrays.count)
+    for use_heading in (True, False):
+        h = heading if use_heading else None
+        each = np.stack(
+            [
+                arrays.distance_with_heading(np.full(n, c), x, y, heading)
+                if use_heading
+                else arrays.distance(np.full(n, c), x, y)
+                for c in codes
+            ]
+        )
+        expected = np.argmin(each, axis=0)  # the first minimum, as get_closest_lane_index
+        for hint in (None, np.full(n, -1), rng.integers(-1, arrays.count, n), expected):
+            np.testing.assert_array_equal(arrays.closest_lane(x, y, h, hint), expected)
+    # the boxes do prune: most far points are outside most lanes' boxes
+    g = arrays.tables.geometry
+    px, py = spread[:, :1], spread[:, 1:]
+    outside = (px < g[:, BOX_X_LO]) | (px > g[:, BOX_X_HI])
+    outside |= (py < g[:, BOX_Y_LO]) | (py > g[:, BOX_Y_HI])
+    assert outside.mean() > 0.3
 
 
 def highway_env_routes(name: str) -> list[list[tuple[str, str, int | None]]]:
