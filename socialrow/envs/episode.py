@@ -36,6 +36,12 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from socialrow.envs.episode_kernels import (
+    agent_leader_columns,
+    frame_kinematics,
+    lane_leader_headways,
+    sce_terms,
+)
 from socialrow.envs.lane_graph import LaneFrame
 from socialrow.envs.observation import build_observations
 from socialrow.metrics.arow import ArowBoxes, ArowConfig
@@ -219,7 +225,15 @@ class RoadMetrics:
         if self.priorities:
             violations = self._judge_priority(violations, ids, frame)
         recorded = snapshot
-        leader, gap = frame_leaders(frame)
+        thw = ttc = None
+        if frame.path_codes.shape[1] == 1 and headways:
+            # a road of single-lane paths (the highway): leaders, THW and TTC in one compiled
+            # pass, the same numbers as frame_leaders and leader_headways
+            leader, gap, thw, ttc = lane_leader_headways(
+                frame.path_codes[:, 0], frame.s, frame.length, speed
+            )
+        else:
+            leader, gap = frame_leaders(frame)
         if frame.path_codes.shape[1] > 1:
             # a lane graph: only moves between lanes of one road are lane changes
             recorded = dataclasses.replace(snapshot, lane=self._lane_change_keys(ids, frame))
@@ -230,7 +244,9 @@ class RoadMetrics:
             self._update_pet(snapshot.t_s, ids, frame)
         out = {"violations": violations, "boxes": self.tracker.boxes, "leader": leader, "gap": gap}
         if headways:
-            out["thw"], out["ttc"] = leader_headways(leader, gap, speed)
+            if thw is None:
+                thw, ttc = leader_headways(leader, gap, speed)
+            out["thw"], out["ttc"] = thw, ttc
         return out
 
     def counts(self, ids: IntArray) -> tuple[IntArray, IntArray, IntArray, IntArray]:
@@ -239,7 +255,10 @@ class RoadMetrics:
         committed, suffered, headway = self.tracker.count_arrays(ids)
         if self.attribution == "priority" and self._exempt:
             committed = committed - np.array([self._exempt.get(int(v), 0) for v in ids])
-        failures = np.array([self._yield_failures.get(int(v), 0) for v in ids], dtype=np.int64)
+        if self._yield_failures:
+            failures = np.array([self._yield_failures.get(int(v), 0) for v in ids], dtype=np.int64)
+        else:  # none judged yet (always, on the highway)
+            failures = np.zeros(ids.shape[0], dtype=np.int64)
         return committed, suffered, headway, failures
 
     def finish(self, arrived: dict[int, bool]) -> dict[int, EpisodeMetrics]:
@@ -454,6 +473,9 @@ class Episode:
         )
         self.intention: IntentionModel | None = None
         self.agents: list[str] = []
+        self.agent_id: dict[str, int] = {}
+        self._agent_cache: tuple[tuple[str, ...], dict[str, int], IntArray, IntArray] | None
+        self._agent_cache = None
         self.episode_metrics: dict[str, EpisodeMetrics] = {}
         self.last: dict[str, Any] = {}
         self.metrics = RoadMetrics(
@@ -489,6 +511,7 @@ class Episode:
         """A new episode of the agents with these metrics ids (``possible_agents`` order)."""
         self.agents = list(self.possible_agents)
         self.agent_id = dict(agent_ids)
+        self._agent_cache = None
         self.steps = 0
         self.metrics.start()
         self._speed_weighted = np.zeros(len(self.possible_agents))
@@ -544,24 +567,19 @@ class Episode:
             )
             self.last = {"snapshot": snapshot, **metrics}
             return self.last
-        # (N, 2) columns filled in place: np.stack's Python-level checks cost more than the
-        # arithmetic at a few dozen vehicles
-        position = np.empty((n, 2))
-        position[:, 0], position[:, 1] = frame.x, frame.y
-        direction = np.empty((n, 2))
-        np.cos(heading, out=direction[:, 0])
-        np.sin(heading, out=direction[:, 1])
-        velocity = speed[:, None] * direction
-        # Acceleration from the previous step's velocity of the same id (0 for new ids).
+        # velocities, accelerations from the previous step's velocity of the same id (0 for
+        # new ids) and their component along the heading: one compiled pass (the NumPy
+        # formulation was ~15 calls, mostly call overhead at a few dozen vehicles); cos and
+        # sin stay NumPy's
         prev_ids, prev_velocity = self._prev_velocity
-        acceleration = np.zeros_like(velocity)
-        if prev_ids.size and n:
-            at = np.minimum(np.searchsorted(prev_ids, ids), prev_ids.size - 1)
-            seen = prev_ids[at] == ids
-            acceleration[seen] = (velocity[seen] - prev_velocity[at[seen]]) / cfg.dt_s
-        by_id = np.argsort(ids)
-        self._prev_velocity = (ids[by_id], velocity[by_id])
-        accel_long = acceleration[:, 0] * direction[:, 0] + acceleration[:, 1] * direction[:, 1]
+        position, velocity, acceleration, accel_long, by_id = frame_kinematics(
+            ids, frame.x, frame.y, speed, np.cos(heading), np.sin(heading), prev_ids,
+            prev_velocity, float(cfg.dt_s),
+        )  # fmt: skip
+        if by_id is None:  # repeated ids: NumPy's own order of them
+            order = np.argsort(ids)
+            by_id = (ids[order], velocity[order])
+        self._prev_velocity = by_id
         metrics = self.metrics.observe(snapshot, frame, density_veh_km, tracked, crashed, offroad)
         self.last = {
             "snapshot": snapshot,
@@ -591,14 +609,29 @@ class Episode:
         idx = self._agent_index()
         rows = self._rows(state)
         accel = state["accel_long"][rows]
-        r_v, self._speed_weighted[idx] = running_speed_reward(
-            state["snapshot"].speed[rows], self._speed_weighted[idx], self.steps - 1, w
-        )
-        r_c = comfort_reward(accel, self._prev_accel[idx], self.config.dt_s, w)
-        r_s = safety_reward(state["ttc"][rows], w)
+        speed, weighted = state["snapshot"].speed[rows], self._speed_weighted[idx]
+        prev_accel, ttc = self._prev_accel[idx], state["ttc"][rows]
         r_d = self.row_rewards(state["violations"])
-        r_t = terminal_rewards(status.arrived, status.crashed, status.offroad, w)
-        total = 0 + r_v + r_c + r_s + r_d + r_t  # sum(parts.values()), in sce_reward's order
+        # the five terms and their sum in one compiled pass (in NumPy, ~25 calls a step);
+        # where comfort_reward or safety_reward would reject an operand (not ok), the NumPy
+        # formulation runs instead and raises their error
+        r_v, weighted, r_c, r_s, r_t, total, ok = sce_terms(
+            speed, weighted, self.steps - 1, accel, prev_accel, ttc, r_d,
+            np.asarray(status.arrived, dtype=np.bool_), np.asarray(status.crashed, dtype=np.bool_),
+            np.asarray(status.offroad, dtype=np.bool_), float(self.config.dt_s),
+            w.v_ref_mps, w.speed, w.comfort, w.safety, w.ttc_threshold_s,
+            w.terminal * w.collision, w.terminal * w.offroad, w.terminal * w.arrived,
+        )  # fmt: skip
+        if not ok:  # the NumPy formulation, in its order: raises where it raised
+            r_v, self._speed_weighted[idx] = running_speed_reward(
+                speed, self._speed_weighted[idx], self.steps - 1, w
+            )
+            r_c = comfort_reward(accel, prev_accel, self.config.dt_s, w)
+            r_s = safety_reward(ttc, w)
+            r_t = terminal_rewards(status.arrived, status.crashed, status.offroad, w)
+            total = 0 + r_v + r_c + r_s + r_d + r_t  # sum(parts.values()), sce_reward's order
+        else:
+            self._speed_weighted[idx] = weighted
         self._prev_accel[idx] = accel
         return {"r_v": r_v, "r_c": r_c, "r_s": r_s, "r_d": r_d, "r_t": r_t}, total
 
@@ -615,13 +648,16 @@ class Episode:
         PettingZoo ``step`` return), for the live agents of :meth:`observe`'s frame."""
         self.steps += 1
         terms, total = self.reward_terms(state, status)
-        done = status.crashed | status.offroad | status.arrived
+        done = np.asarray(status.crashed | status.offroad | status.arrived, dtype=bool)
         infos = self.infos(state, status, terms)
         rewards, terminations, truncations = {}, {}, {}
-        for i, agent in enumerate(self.agents):
-            rewards[agent] = float(total[i])
-            terminations[agent] = bool(done[i])
-            truncations[agent] = self.steps >= self.config.max_steps and not terminations[agent]
+        out_of_time = self.steps >= self.config.max_steps  # a property: read once a step
+        for agent, reward, terminated in zip(
+            self.agents, total.tolist(), done.tolist(), strict=True
+        ):
+            rewards[agent] = reward
+            terminations[agent] = terminated
+            truncations[agent] = out_of_time and not terminated
         observations = self.observations(state, status)
         return observations, rewards, terminations, truncations, infos
 
@@ -634,14 +670,15 @@ class Episode:
         """``infos`` of the live agents (keys :data:`INFO_KEYS`; zero reward terms when
         ``terms`` is None, as after a reset)."""
         rows = self._rows(state)
-        ids = np.array([self.agent_id[a] for a in self.agents], dtype=np.int64)
+        ids = self._agent_ids()
         committed, suffered, headway, failures = self.counts(ids)
         boxes = state["boxes"]
-        leader, gap = state["leader"][rows], state["gap"][rows]
-        length = state["snapshot"].length
-        speed = state["snapshot"].speed
-        has = leader >= 0
-        lead = np.maximum(leader, 0)
+        snapshot = state["snapshot"]
+        # the columns read at the agents' rows and their leaders' in one compiled pass
+        box_length, thw, ttc, leader_distance, leader_speed = agent_leader_columns(
+            rows, state["leader"], state["gap"], snapshot.length, snapshot.speed, state["thw"],
+            state["ttc"], boxes.length_m,
+        ).tolist()  # fmt: skip
         pet = self.pet
         if pet.measurements:
             pets = [(_inf_if_none(pet.last_pet(v)), pet.min_pet(v)) for v in ids.tolist()]
@@ -651,19 +688,17 @@ class Episode:
         # one column per key, converted to Python scalars at once (.tolist()): the same
         # values and types as float()/int()/bool() per agent and key, without ~120 calls
         columns: dict[str, list[Any]] = {
-            "arow_length_m": boxes.length_m[rows].tolist(),
+            "arow_length_m": box_length,
             "row_violations": committed.tolist(),
             "row_violations_suffered": suffered.tolist(),
             "headway_intrusions": headway.tolist(),
             "yield_failures": failures.tolist(),
-            "thw_s": state["thw"][rows].tolist(),
-            "ttc_s": state["ttc"][rows].tolist(),
+            "thw_s": thw,
+            "ttc_s": ttc,
             "pet_s": last_pet,
             "min_pet_s": min_pet,
-            "leader_distance_m": np.where(
-                has, gap + 0.5 * (length[rows] + length[lead]), np.inf
-            ).tolist(),
-            "leader_speed_mps": np.where(has, speed[lead], 0.0).tolist(),
+            "leader_distance_m": leader_distance,
+            "leader_speed_mps": leader_speed,
             "must_yield": np.asarray(status.must_yield, dtype=bool).tolist(),
             "lane_index": np.asarray(status.lane_index, dtype=np.int64).tolist(),
             "target_lane_index": np.asarray(status.target_lane_index, dtype=np.int64).tolist(),
@@ -721,12 +756,30 @@ class Episode:
 
     def row_rewards(self, violations: StepViolations) -> FloatArray:
         """r_d (eq. 12) of every live agent from this step's violations (episode's charge)."""
-        ids = [self.agent_id[a] for a in self.agents]
+        ids = self._agent_ids().tolist()
         return self.metrics.row_rewards(violations, ids, self.config.reward)
 
     # ------------------------------------------------------------------ internals
     def _agent_index(self) -> IntArray:
-        return np.array([self.possible_agents.index(a) for a in self.agents], dtype=np.int64)
+        """The live agents' indices in ``possible_agents``."""
+        return self._agent_arrays()[0]
+
+    def _agent_ids(self) -> IntArray:
+        """The live agents' metrics ids."""
+        return self._agent_arrays()[1]
+
+    def _agent_arrays(self) -> tuple[IntArray, IntArray]:
+        """``(index, ids)`` of the live agents, kept until the agents (or their ids) change:
+        the reward and the infos ask for them every step."""
+        agents = tuple(self.agents)
+        hit = self._agent_cache
+        if hit is None or hit[0] != agents or hit[1] is not self.agent_id:
+            index = np.array([self.possible_agents.index(a) for a in agents], dtype=np.int64)
+            ids = np.array([self.agent_id[a] for a in agents], dtype=np.int64)
+            # read only: the callers index with them, and a write would corrupt the cache
+            index.flags.writeable = ids.flags.writeable = False
+            hit = self._agent_cache = (agents, self.agent_id, index, ids)
+        return hit[2], hit[3]
 
     def _rows(self, state: dict[str, Any]) -> IntArray:
         """The frame rows of the live agents (kept in ``state`` for the agents it was built
