@@ -319,9 +319,29 @@ def _lane_graph(scenario: Scenario, road: Road) -> LaneGraph:
     return graph
 
 
+_FLOAT_CONTROLS = (np.dtype(np.float32), np.dtype(np.float64))
+"""Control dtypes whose ``tolist()`` are the float64 values ``parse_action`` reads."""
+
+
+def _is_agent_action(action: dict[str, Any]) -> bool:
+    """Whether ``action`` is ``{"maneuver": int, "control": (2,) float32/64 array}``, which
+    ``parse_action`` reads as it is (``tolist`` gives the float64 values exactly)."""
+    control = action.get("control")
+    return (
+        type(action.get("maneuver")) is int
+        and type(control) is np.ndarray
+        and control.shape == (2,)
+        and control.dtype in _FLOAT_CONTROLS
+    )
+
+
 def parse_action(agent: str, action: Any) -> tuple[int, float, float]:
     """Read ``{"maneuver", "control"}`` (or a flat ``[maneuver, steering, acceleration]``)."""
-    if isinstance(action, dict):
+    if type(action) is dict and _is_agent_action(action):
+        # the agents' own actions (make_action: an int and a float32 pair): the values of
+        # the general path below without its ~10 NumPy calls per agent and step
+        maneuver, control = action["maneuver"], action["control"]
+    elif isinstance(action, dict):
         try:
             maneuver = int(np.asarray(action["maneuver"]).reshape(()))
             control = np.asarray(action["control"], dtype=np.float64).reshape(2)

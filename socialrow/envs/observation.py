@@ -74,23 +74,37 @@ def build_observations(
         (A, 1 + K, 10) float32 observations.
     """
     n_egos = len(ego_rows)
-    rows = np.asarray(ego_rows, dtype=np.int64)
+    rows = np.ascontiguousarray(ego_rows, dtype=np.int64)
     position = np.ascontiguousarray(position, dtype=np.float64)
     n = position.shape[0]
-    ego_y = position[rows, 1] if ego_lateral_m is None else np.asarray(ego_lateral_m)
-    out = build_observations_batched(
-        rows[None],
-        position[None],
-        np.asarray(velocity, dtype=np.float64).reshape(1, n, 2),
-        np.asarray(acceleration, dtype=np.float64).reshape(1, n, 2),
+    ego_y = position[rows, 1] if ego_lateral_m is None else ego_lateral_m
+    out = np.zeros((1, n_egos, 1 + k_neighbours, N_FEATURES), dtype=np.float32)
+    if n_egos == 0:
+        return out[0]
+    # build_observations_batched's call for one world, without its second round of
+    # conversions (this runs every step of the PettingZoo envs)
+    with_intention = intention is not None
+    _fill_observations(
+        out,
+        rows.reshape(1, n_egos),
+        np.ascontiguousarray(ego_y, dtype=np.float64).reshape(1, n_egos),
+        position.reshape(1, n, 2),
+        np.ascontiguousarray(velocity, dtype=np.float64).reshape(1, n, 2),
+        np.ascontiguousarray(acceleration, dtype=np.float64).reshape(1, n, 2),
         np.ones((1, n), dtype=bool),
-        np.asarray(progress_m, dtype=np.float64).reshape(1, n_egos),
-        np.asarray(ego_y, dtype=np.float64).reshape(1, n_egos),
-        None if intention is None else np.asarray(intention).reshape(1, n, 3),
-        k_neighbours,
-        range_m,
+        np.ascontiguousarray(progress_m, dtype=np.float64).reshape(1, n_egos),
+        np.ascontiguousarray(
+            np.asarray(intention).reshape(1, n, 3) if with_intention else _NO_INTENTION,
+            dtype=np.float64,
+        ),
+        with_intention,
+        float(range_m),
     )
     return out[0]
+
+
+_NO_INTENTION = np.zeros((1, 0, 3))
+"""``_fill_observations``' intention operand without a model (never read)."""
 
 
 def build_observations_batched(

@@ -16,10 +16,12 @@ import functools
 from typing import Any
 
 import numpy as np
+from highway_env.road.lane import AbstractLane
 
 from socialrow.envs.episode import TERM_NAMES, AgentStatus, Episode, IntentionModel
 from socialrow.envs.lane_graph import LaneFrame
-from socialrow.envs.vectorized.kinematics import LENGTH_M, WIDTH_M, on_road
+from socialrow.envs.vectorized.kernels import world_frame
+from socialrow.envs.vectorized.kinematics import LENGTH_M, WIDTH_M
 from socialrow.envs.vectorized.world import BatchedWorld
 from socialrow.metrics.recorder import EpisodeMetrics
 
@@ -41,6 +43,16 @@ class WorldEpisode:
         self.layer = Episode(world.config, self.possible_agents)
         self.last: dict[str, Any] = {}
         self._slots_of: tuple[tuple[str, ...], np.ndarray] | None = None
+        self._start_x_cache: tuple[tuple[str, ...], np.ndarray] | None = None
+        self._vids_cache: tuple[tuple[str, ...], list[int]] | None = None
+        self._agent_columns: tuple[dict[str, Any], np.ndarray, np.ndarray, np.ndarray] | None
+        self._agent_columns = None
+        self._road_km = world.config.road_length_m / 1000.0
+        length = float(AbstractLane.VEHICLE_LENGTH)
+        # on_road's bounds, computed as kinematics.on_road computes them
+        self._on_road_bounds = (
+            world.lane_width_m / 2, -length, world.lane_length_m + length
+        )  # fmt: skip
 
     @property
     def agents(self) -> list[str]:
@@ -72,7 +84,9 @@ class WorldEpisode:
         s, b = self.world.state, self.b
         slots = self.world.agent_slots[b]
         self._slot = dict(zip(self.possible_agents, slots.tolist(), strict=True))
-        self._slots_of = None
+        self._slots_of = self._start_x_cache = self._vids_cache = None
+        # the config's road length is a property that asks the scenario: read once an episode
+        self._road_km = self.world.config.road_length_m / 1000.0
         self._start_x = {a: float(s.x[b, k]) for a, k in self._slot.items()}
         self.layer.start({a: int(s.ids[b, k]) for a, k in self._slot.items()})
         state = self._observe(0)
@@ -110,20 +124,26 @@ class WorldEpisode:
         layer's metrics."""
         cfg = self.world.config
         s, b = self.world.state, self.b
-        rows = np.nonzero(s.alive[b])[0]
+        agents, slots = self._agent_slots()
+        # the live slots' columns and the agents' in one compiled pass (views of its blocks)
+        rows, columns, int_columns, agent, agent_int, agent_flags = world_frame(
+            s.alive[b], s.x[b], s.y[b], s.heading[b], s.speed[b], s.lane[b], s.ids[b],
+            s.target_lane[b], s.crashed[b], slots, self._start_x_of(agents),
+            self.world.lane_width_m, *self._on_road_bounds,
+        )  # fmt: skip
         n = rows.size
-        x, y = s.x[b, rows], s.y[b, rows]
-        lane = s.lane[b, rows]
+        x, y, heading, speed, x_along = columns
+        lane, ids = int_columns
         const = _constants(n)
         frame = LaneFrame(
             x=x,
             y=y,
-            heading=s.heading[b, rows],
-            speed=s.speed[b, rows],
+            heading=heading,
+            speed=speed,
             length=const["length"],
             width=const["width"],
             lane=lane,
-            s=x.copy(),
+            s=x_along,
             priority=const["priority"],
             changing=const["changing"],
             path_codes=lane[:, None],
@@ -132,20 +152,18 @@ class WorldEpisode:
             road=const["road"],
         )
         # on the road and crashed: only the live agents' are read (their slots are alive)
-        agents, slots = self._agent_slots()
-        agent_on_road = on_road(
-            s.x[b, slots], s.y[b, slots], s.lane[b, slots], self.world.lane_width_m,
-            self.world.lane_length_m,
-        )  # fmt: skip
-        vids = [self.layer.agent_id[a] for a in agents]
-        crashed = dict(zip(vids, s.crashed[b, slots].tolist(), strict=True))
+        crashed_agents, agent_on_road = agent_flags
+        vids = self._vids_of(agents)
+        crashed = dict(zip(vids, crashed_agents.tolist(), strict=True))
         offroad = dict(zip(vids, (~agent_on_road).tolist(), strict=True))
-        density = n / (cfg.road_length_m / 1000.0)
+        density = n / self._road_km
         state = self.layer.observe(
-            steps * cfg.dt_s, s.ids[b, rows], frame, density, crashed, offroad, kinematics
+            steps * cfg.dt_s, ids, frame, density, crashed, offroad, kinematics
         )
         state.update(rows=rows, agent_on_road=(agents, agent_on_road))
         self.last = state
+        # the agents' columns for _status, which reads them for this very state
+        self._agent_columns = (state, agent, agent_int, crashed_agents)
         return state
 
     def _agent_slots(self) -> tuple[tuple[str, ...], np.ndarray]:
@@ -158,17 +176,34 @@ class WorldEpisode:
             )  # fmt: skip
         return hit
 
+    def _start_x_of(self, agents: tuple[str, ...]) -> np.ndarray:
+        """The x at reset of ``agents`` [m] (kept until the agents change)."""
+        hit = self._start_x_cache
+        if hit is None or hit[0] != agents:
+            hit = self._start_x_cache = (
+                agents, np.array([self._start_x[a] for a in agents], dtype=np.float64)
+            )  # fmt: skip
+        return hit[1]
+
+    def _vids_of(self, agents: tuple[str, ...]) -> list[int]:
+        """The metrics ids of ``agents`` (kept until the agents change)."""
+        hit = self._vids_cache
+        if hit is None or hit[0] != agents:
+            hit = self._vids_cache = (agents, [self.layer.agent_id[a] for a in agents])
+        return hit[1]
+
     def _status(self, state: dict[str, Any], stepped: bool) -> AgentStatus:
         """The live agents' :class:`AgentStatus` from the arrays."""
         cfg = self.world.config
-        s, b = self.world.state, self.b
         agents, slots = self._agent_slots()
         on_road_agents, agent_on_road = state["agent_on_road"]
         assert on_road_agents == agents, "the status of the agents the frame was observed for"
+        assert self._agent_columns is not None, "observe before the status"
+        observed, agent, agent_int, crashed = self._agent_columns
+        assert observed is state, "the status of the frame last observed"
         a = slots.size
-        crashed = s.crashed[b, slots]
         offroad = ~agent_on_road
-        progress = s.x[b, slots] - np.array([self._start_x[n] for n in self.agents])
+        lateral, speed, progress = agent
         arrived = (
             (progress >= cfg.route_length_m) & ~crashed & ~offroad
             if stepped
@@ -179,10 +214,10 @@ class WorldEpisode:
             offroad=offroad,
             arrived=arrived,
             progress_m=progress,
-            lateral_m=s.y[b, slots],
-            lane_index=s.lane[b, slots],
-            target_lane_index=s.target_lane[b, slots],
-            speed_mps=s.speed[b, slots],
+            lateral_m=lateral,
+            lane_index=agent_int[0],
+            target_lane_index=agent_int[1],
+            speed_mps=speed,
             **_status_constants(a, self.world.lanes_count, self.world.lane_width_m),
         )
 

@@ -19,10 +19,14 @@ engine keeps driving exactly highway-env's trajectories:
    bases/exponents of every ``power`` MOBIL and IDM will need;
 2. (NumPy) ``np.power`` of those;
 3. :func:`decide` — MOBIL verdicts, the abort rule, IDM accelerations (all NPCs, in place);
-4. (NumPy) ``steering_control`` of every vehicle, and the slip angle ``atan(tan(δ)/2)``;
+4. (NumPy) ``steering_control``'s trigonometry of every vehicle
+   (:func:`.kinematics.steering_angles`), then its clip and the choice by steering mode
+   (:func:`apply_steering`), and the slip angle ``atan(tan(δ)/2)``;
 5. :func:`advance` — ``Vehicle.step`` of every vehicle, the closest lane, and the collision
    test over all pairs in list order (in place);
 6. :func:`recycle` — NPCs leaving the stretch re-enter at its other end.
+
+:func:`world_frame` gathers one world's frame for the episode layer after the step.
 
 Collisions are highway-env's ``RoadObject.handle_collisions`` for every pair ``(i, j)``, ``i``
 before ``j`` in ``road.vehicles``: a circle pre-check (no collision if ``|p_j − p_i| >
@@ -755,6 +759,21 @@ def recycle(
                     next_id[b] += 1
                     break
     return moved
+
+
+@njit(cache=True)
+def apply_steering(
+    mode: NDArray[np.int8], angle: FloatArray, max_angle: float, steering: FloatArray
+) -> None:
+    """The end of step 4: each slot's steering [rad] by its mode, in place — the angle
+    ``angle`` clipped to ±``max_angle`` (``np.minimum(np.maximum(…))``, as
+    ``steering_control`` clips it) for :data:`MODE_CONTROL`, 0 for :data:`MODE_ZERO`, kept
+    for :data:`MODE_KEEP`."""
+    for i in range(mode.size):
+        if mode[i] == MODE_CONTROL:
+            steering[i] = _minimum(_maximum(angle[i], -max_angle), max_angle)
+        elif mode[i] == MODE_ZERO:
+            steering[i] = 0.0
 
 
 @njit(cache=True)

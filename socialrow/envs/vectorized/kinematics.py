@@ -141,12 +141,27 @@ def steering_control(
     else:
         offset = np.broadcast_to(np.asarray(heading_offset_rad, np.float64), shape).ravel()
     target = np.ravel(np.asarray(target_lane, np.int64))
-    heading_command = np.arcsin(_steering_lateral(flat_y, flat_speed, target, lane_width_m))
-    slip_angle = np.arcsin(_steering_heading(heading_command, flat_heading, flat_speed, offset))
-    steering_angle = np.arctan(2 * np.tan(slip_angle))
+    steering_angle = steering_angles(flat_y, flat_heading, flat_speed, target, lane_width_m, offset)
     out: FloatArray = np.minimum(
         np.maximum(steering_angle, -MAX_STEERING_ANGLE), MAX_STEERING_ANGLE
     ).reshape(shape)
+    return out
+
+
+def steering_angles(
+    y: FloatArray,
+    heading: FloatArray,
+    speed: FloatArray,
+    target_lane: IntArray,
+    lane_width_m: float,
+    heading_offset_rad: FloatArray,
+) -> FloatArray:
+    """:func:`steering_control` before its clip to ±``MAX_STEERING_ANGLE``, on flat float64
+    arrays of one shape (``target_lane`` int64) without its conversions: the engine's step
+    calls it every step on its own arrays [m, rad, m/s; rad]."""
+    heading_command = np.arcsin(_steering_lateral(y, speed, target_lane, lane_width_m))
+    slip_angle = np.arcsin(_steering_heading(heading_command, heading, speed, heading_offset_rad))
+    out: FloatArray = np.arctan(2 * np.tan(slip_angle))
     return out
 
 

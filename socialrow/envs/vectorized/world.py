@@ -31,6 +31,8 @@ and length from :class:`BatchedWorld` (read from the configuration), never from 
 
 from __future__ import annotations
 
+import operator
+
 import numpy as np
 from highway_env.road.lane import AbstractLane
 from highway_env.road.road import Road
@@ -42,9 +44,10 @@ from socialrow.envs.traffic import MIN_RECYCLE_GAP_M, spawn
 from socialrow.envs.vectorized import kernels
 from socialrow.envs.vectorized.kinematics import (
     LENGTH_M,
+    MAX_STEERING_ANGLE,
     MIN_SPEED_MPS,
     WIDTH_M,
-    steering_control,
+    steering_angles,
 )
 from socialrow.envs.vectorized.state import BoolArray, FloatArray, IntArray, WorldState
 from socialrow.envs.vehicles import (
@@ -135,7 +138,8 @@ class BatchedWorld:
         self.steering_offset_rad = np.zeros((num_worlds, config.n_agents))
         self.acceleration_mps2 = np.zeros((num_worlds, config.n_agents))
         self.next_id = np.zeros(num_worlds, dtype=np.int64)
-        self._views: tuple[list[np.ndarray], dict[str, np.ndarray]] | None = None
+        self._views: tuple[tuple[np.ndarray, ...], dict[str, np.ndarray]] | None = None
+        self._agent_flat_of: tuple[tuple[bytes, int], IntArray] | None = None
         self._lane_preference = np.array(
             [
                 sorted(range(self.lanes_count), key=lambda i: (abs(i - p), i))
@@ -166,12 +170,8 @@ class BatchedWorld:
         The controls are clipped to the action bounds; they take effect at the next step.
         """
         self.maneuver[...] = maneuver
-        self.steering_offset_rad[...] = np.clip(
-            steering_offset_rad, -STEERING_BOUND_RAD, STEERING_BOUND_RAD
-        )
-        self.acceleration_mps2[...] = np.clip(
-            acceleration_mps2, -ACCELERATION_BOUND_MPS2, ACCELERATION_BOUND_MPS2
-        )
+        _clip_into(self.steering_offset_rad, steering_offset_rad, STEERING_BOUND_RAD)
+        _clip_into(self.acceleration_mps2, acceleration_mps2, ACCELERATION_BOUND_MPS2)
 
     # ------------------------------------------------------------------ step
     def step(self) -> BoolArray:
@@ -220,14 +220,10 @@ class BatchedWorld:
             n_worlds,
         )  # fmt: skip
         f["target_lane"][:] = target
-        steering = steering_control(
-            f["y"], f["heading"], f["speed"], target, self.lane_width_m, offset
-        )
-        f["steering"][:] = np.where(
-            mode == kernels.MODE_CONTROL,
-            steering,
-            np.where(mode == kernels.MODE_ZERO, 0.0, f["steering"]),
-        )
+        # steering_control's angle of every slot (its trigonometry NumPy's), then its clip and
+        # the choice by mode in one compiled loop
+        angle = steering_angles(f["y"], f["heading"], f["speed"], target, self.lane_width_m, offset)
+        kernels.apply_steering(mode, angle, MAX_STEERING_ANGLE, f["steering"])
 
     def physics_step(self) -> None:
         """``Road.step(dt)``: timers, the bicycle model and the collision test."""
@@ -315,17 +311,24 @@ class BatchedWorld:
     # ------------------------------------------------------------------ internals
     def _flat(self) -> dict[str, np.ndarray]:
         """:func:`_flat_views` of the state, rebuilt only when an array was replaced."""
-        sources = [getattr(self.state, name) for name in _KERNEL_FIELDS]
+        # one attrgetter call and a C-level identity test: this runs three times a step, and
+        # the Python loop over the 15 fields cost more than some of the kernels
+        sources = _kernel_arrays(self.state)
         cached = self._views
-        if cached is None or any(a is not b for a, b in zip(sources, cached[0], strict=True)):
+        if cached is None or not all(map(operator.is_, sources, cached[0])):
             self._views = cached = (sources, _flat_views(self.state))
         return cached[1]
 
     def _agent_flat(self) -> IntArray:
-        """Flat index ``b·N + slot`` of every agent, ``(B·A,)`` in (world, agent) order."""
+        """Flat index ``b·N + slot`` of every agent, ``(B·A,)`` in (world, agent) order (kept
+        while ``agent_slots`` holds the same slots: the kernels only read it)."""
         n = self.state.shape[1]
-        flat: IntArray = (self.agent_slots + np.arange(self.num_worlds)[:, None] * n).ravel()
-        return flat
+        key = (self.agent_slots.tobytes(), n)
+        cached = self._agent_flat_of
+        if cached is None or cached[0] != key:
+            flat: IntArray = (self.agent_slots + np.arange(self.num_worlds)[:, None] * n).ravel()
+            self._agent_flat_of = cached = (key, flat)
+        return cached[1]
 
     def _tables(self) -> tuple[IntArray, IntArray, FloatArray, FloatArray]:
         """Neighbour tables, ``trig`` and ``power`` bases (see :func:`.kernels.plan`)."""
@@ -339,6 +342,16 @@ class BatchedWorld:
             f["heading"], f["speed"], f["target_speed"], self.config.speed_limit_mps
         )
         return front, rear, trig, base
+
+
+def _clip_into(out: FloatArray, value: FloatArray, bound: float) -> None:
+    """``out[...] = np.clip(value, -bound, bound)``; a float64 array of ``out``'s shape goes
+    through ``np.clip``'s own two operations (``minimum(maximum(…))``) into ``out``, without
+    its Python-level wrapper (twice a step)."""
+    if type(value) is np.ndarray and value.dtype == np.float64 and value.shape == out.shape:
+        np.minimum(np.maximum(value, -bound), bound, out=out)
+    else:
+        out[...] = np.clip(value, -bound, bound)
 
 
 def _flat_views(state: WorldState) -> dict[str, np.ndarray]:
@@ -360,3 +373,5 @@ _KERNEL_FIELDS = (
     "x", "y", "heading", "speed", "lane", "target_lane", "target_speed", "delta", "timer",
     "steering", "acceleration", "crashed", "has_impact", "alive", "is_agent",
 )  # fmt: skip
+_kernel_arrays = operator.attrgetter(*_KERNEL_FIELDS)
+"""The state's ``_KERNEL_FIELDS`` arrays, as one tuple."""
