@@ -394,7 +394,8 @@ def scenario_vector_stepper(
 def scenario_cell(scenario: str, steps: int, n_agents: int = 1) -> dict[str, Any]:
     """One network scenario: stock highway-env's env of that road (topped up to as many
     vehicles, ``bench/env_speed.py``'s :func:`stock_stepper`), socialrow's ``parallel_env``
-    on the highway-env engine and on the vectorized engine (B = 1), interleaved; then
+    on the highway-env engine and on the vectorized engine (B = 1), interleaved, and stock's
+    and the vectorized engine's fastest blocks (as the highway's ``ratio, best blocks``); then
     ``vector_env(64, …)`` (B = 64) with the batched metrics layer, with the metrics world by
     world (``per_world``, the layer before it was batched) and with ``metrics=False``,
     alternating single steps."""
@@ -423,6 +424,17 @@ def scenario_cell(scenario: str, steps: int, n_agents: int = 1) -> dict[str, Any
     stock_rate = steps / stock_times[0]
     vec_rate = steps / vec.timer["t"]  # type: ignore[attr-defined]
     ref_rate = steps / ref.timer["t"]  # type: ignore[attr-defined]
+    stock_timer = {"t": 0.0}
+
+    def stock_timed() -> None:
+        before = stock_times[0]
+        stock()
+        stock_timer["t"] += stock_times[0] - before
+
+    stock_timed.timer = stock_timer  # type: ignore[attr-defined]
+    # uncontended B = 1 ratio, as on the highway: each side's fastest block
+    stock_best = best_rate(stock_timed, block=3)
+    vec_best = best_rate(vec, repeats=15, block=20)
     b64 = {
         "full": scenario_vector_stepper(scenario, n_agents),
         "per_world": scenario_vector_stepper(scenario, n_agents, per_world=True),
@@ -450,10 +462,19 @@ def scenario_cell(scenario: str, steps: int, n_agents: int = 1) -> dict[str, Any
         "vec_b1_steps_s": vec_rate,
         "b1_vs_stock": vec_rate / stock_rate,
         "b1_vs_reference": vec_rate / ref_rate,
+        "stock_best_steps_s": stock_best,
+        "vec_b1_best_steps_s": vec_best,
+        "b1_best_vs_stock": vec_best / stock_best,
         "vec_b64_vehicle_steps_s": rate["full"],
         "vec_b64_per_world_vehicle_steps_s": rate["per_world"],
         "vec_b64_lean_vehicle_steps_s": rate["lean"],
     }
+
+
+def _best(row: dict[str, Any]) -> str:
+    """The best-blocks ratio of a scenario row (absent from older JSONs)."""
+    ratio = row.get("b1_best_vs_stock")
+    return "–" if ratio is None else f"{ratio:.0f}×"
 
 
 def _rate(row: dict[str, Any], key: str) -> str:
@@ -495,16 +516,17 @@ def markdown(payload: dict[str, Any]) -> str:
         out += (
             "\n| scenario (medium, 1 controlled) | stock env | vehicles | stock `env.step` "
             "| socialrow highway-env engine | vectorized B=1 `env.step` | **vs stock** "
-            "| vs highway-env engine | B=64 `vector_env` step, metrics on / per world / off "
-            "[vehicle-steps/s] |\n"
-            "|---|---|---:|---:|---:|---:|---:|---:|---:|\n"
+            "| vs stock, best blocks | vs highway-env engine "
+            "| B=64 `vector_env` step, metrics on / per world / off [vehicle-steps/s] |\n"
+            "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|\n"
         )
         for r in scenarios:
             out += (
                 f"| {r['scenario']} | `{r['stock_id']}` | {r['vehicles_vectorized']:.0f} "
                 f"| {r['stock_steps_s']:.1f} | {r['reference_steps_s']:.1f} "
                 f"| {r['vec_b1_steps_s']:.0f} | **{r['b1_vs_stock']:.0f}×** "
-                f"| {r['b1_vs_reference']:.0f}× | {r['vec_b64_vehicle_steps_s']:,.0f} / "
+                f"| {_best(r)} | {r['b1_vs_reference']:.0f}× "
+                f"| {r['vec_b64_vehicle_steps_s']:,.0f} / "
                 f"{_rate(r, 'vec_b64_per_world_vehicle_steps_s')} / "
                 f"{_rate(r, 'vec_b64_lean_vehicle_steps_s')} |\n"
             )
@@ -611,7 +633,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(
             f"{name:>12}: stock {row['stock_steps_s']:.1f}, highway-env engine "
             f"{row['reference_steps_s']:.1f}, vectorized B=1 {row['vec_b1_steps_s']:.0f} steps/s "
-            f"({row['b1_vs_stock']:.0f}x stock); B=64 {row['vec_b64_vehicle_steps_s']:,.0f} "
+            f"({row['b1_vs_stock']:.0f}x stock, best blocks "
+            f"{row['b1_best_vs_stock']:.0f}x); B=64 {row['vec_b64_vehicle_steps_s']:,.0f} "
             f"(per world {row['vec_b64_per_world_vehicle_steps_s']:,.0f}, metrics=False "
             f"{row['vec_b64_lean_vehicle_steps_s']:,.0f}) vehicle-steps/s",
             flush=True,
