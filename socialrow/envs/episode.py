@@ -236,7 +236,12 @@ class RoadMetrics:
             leader, gap = frame_leaders(frame)
         if frame.path_codes.shape[1] > 1:
             # a lane graph: only moves between lanes of one road are lane changes
-            recorded = dataclasses.replace(snapshot, lane=self._lane_change_keys(ids, frame))
+            # (the snapshot's arrays are valid already: no second validation of them)
+            recorded = Snapshot.trusted(
+                snapshot.t_s, ids=snapshot.ids, x=snapshot.x, y=snapshot.y,
+                heading=snapshot.heading, speed=snapshot.speed, length=snapshot.length,
+                width=snapshot.width, lane=self._lane_change_keys(ids, frame), s=snapshot.s,
+            )  # fmt: skip
         self.recorder.update(
             recorded, violations, tracked, crashed=crashed, offroad=offroad, leaders=(leader, gap)
         )

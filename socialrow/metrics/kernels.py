@@ -1203,3 +1203,32 @@ def along_across(
         along[r] = x[r] * cr + y[r] * sr
         across[r] = -x[r] * sr + y[r] * cr
     return along, across
+
+
+@njit(cache=True)
+def zone_gap_columns(
+    x: FloatArray,
+    y: FloatArray,
+    cos_h: FloatArray,
+    sin_h: FloatArray,
+    length: FloatArray,
+    corners: FloatArray,
+) -> tuple[FloatArray, FloatArray]:
+    """:func:`~socialrow.metrics.pet.zone_gaps` of ``N`` vehicles and ``Z`` zones ``(Z, 4,
+    2)`` [m], ``cos_h``/``sin_h`` of the headings given (NumPy's, for their bits): ``(entry,
+    exit)`` ``(N, Z)`` [m] — the NumPy expression's operations in its order, so the same bits,
+    without its three ``(N, Z, 4)`` temporaries (most of a lane-graph PET step)."""
+    n, z = x.shape[0], corners.shape[0]
+    entry = np.empty((n, z))
+    exit_ = np.empty((n, z))
+    for i in range(n):
+        c, s, half = cos_h[i], sin_h[i], 0.5 * length[i]
+        for k in range(z):
+            lo = hi = (corners[k, 0, 0] - x[i]) * c + (corners[k, 0, 1] - y[i]) * s
+            for v in range(1, 4):
+                a = (corners[k, v, 0] - x[i]) * c + (corners[k, v, 1] - y[i]) * s
+                lo = a if a < lo else lo
+                hi = a if a > hi else hi
+            entry[i, k] = lo - half
+            exit_[i, k] = hi + half
+    return entry, exit_

@@ -183,15 +183,10 @@ def zone_gaps(
     q = np.asarray(zones, dtype=np.float64).reshape(-1, 4, 2)
     if not np.isfinite(q).all():
         raise ValueError("zones must be finite")
-    c, s = np.cos(th), np.sin(th)
-    # (N, Z, 4) coordinates of the zone corners along each vehicle's heading
-    along = (q[None, :, :, 0] - xs[:, None, None]) * c[:, None, None] + (
-        q[None, :, :, 1] - ys[:, None, None]
-    ) * s[:, None, None]
-    half = 0.5 * ln[:, None]
-    entry: FloatArray = along.min(axis=2) - half
-    exit_: FloatArray = along.max(axis=2) + half
-    return entry, exit_
+    from socialrow.metrics.kernels import zone_gap_columns  # compiled: imported when needed
+
+    # the corners' coordinates along each vehicle's heading, their least and largest
+    return zone_gap_columns(xs, ys, np.cos(th), np.sin(th), ln, np.ascontiguousarray(q))
 
 
 def crossing_time(
@@ -252,7 +247,7 @@ class PetTracker:
         self.n_zones = int(n_zones)
         self.horizon_s = float(horizon_s)
         self.measurements: list[PetMeasurement] = []
-        self._prev: tuple[float, dict[int, int], FloatArray, FloatArray] | None = None
+        self._prev: tuple[float, IntArray, FloatArray, FloatArray] | None = None
         self._inside: list[dict[int, int]] = [{} for _ in range(self.n_zones)]  # id -> side
         self._last_exit: list[list[tuple[float, int] | None]] = [
             [None, None] for _ in range(self.n_zones)
@@ -285,14 +280,18 @@ class PetTracker:
         exit_ = np.asarray(exit_m, dtype=np.float64).reshape(n, z)
         sd = np.asarray(side, dtype=np.int64).reshape(n, z)
         t = float(t_s)
-        row_of = {int(v): k for k, v in enumerate(vid.tolist())}
         new: list[PetMeasurement] = []
         prev = self._prev
         if prev is not None and z:
-            t0, prev_row, e0, x0 = prev
-            common = [(k, prev_row[v]) for v, k in row_of.items() if v in prev_row]
-            now = np.array([c[0] for c in common], dtype=np.int64)
-            was = np.array([c[1] for c in common], dtype=np.int64)
+            t0, prev_ids, e0, x0 = prev
+            # the rows of the vehicles also seen at the previous step, in this step's order,
+            # and their rows then (a sorted search: dicts of the ids cost more at 20-60 rows)
+            sorter = np.argsort(prev_ids, kind="stable")
+            ordered = prev_ids[sorter]
+            pos = np.minimum(np.searchsorted(ordered, vid), max(ordered.size - 1, 0))
+            seen = ordered[pos] == vid if ordered.size else np.zeros(n, dtype=bool)
+            now = np.flatnonzero(seen)
+            was = sorter[pos[now]]
             if now.size:
                 left = (x0[was] > 0.0) & (exit_[now] <= 0.0)
                 came = (e0[was] > 0.0) & (entry[now] <= 0.0) & (sd[now] >= 0)
@@ -315,10 +314,14 @@ class PetTracker:
                         new.append(PetMeasurement(int(zz), last[1], v, max(t_in - last[0], 0.0), t))
                     if exit_[now[r], zz] > 0.0:
                         self._inside[zz][v] = s
-        for inside in self._inside:  # vehicles that left the scene
-            for v in [v for v in inside if v not in row_of]:
-                del inside[v]
-        self._prev = (t, row_of, entry, exit_)
+        # vehicles that left the scene: every id inside a zone was present at the previous
+        # step (it is dropped when it is not), so only those gone since need looking up
+        gone = set() if prev is None else set(prev[1].tolist()).difference(vid.tolist())
+        if gone:
+            for inside in self._inside:
+                for v in gone.intersection(inside):
+                    del inside[v]
+        self._prev = (t, vid.copy(), entry, exit_)
         self.measurements.extend(new)
         return new
 

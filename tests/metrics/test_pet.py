@@ -68,6 +68,24 @@ def test_zone_gaps_by_hand() -> None:
     np.testing.assert_allclose(exit_[:, 0], [9.0, 9.0])
 
 
+def test_zone_gaps_equal_the_numpy_expression_bit_for_bit() -> None:
+    """The compiled pass keeps the expression's operations and their order: the same floats
+    (what the per-step and batched PET layers compare exactly)."""
+    rng = np.random.default_rng(3)
+    for _ in range(50):
+        n, z = int(rng.integers(0, 30)), int(rng.integers(0, 70))
+        x, y = rng.uniform(-500, 500, n), rng.uniform(-500, 500, n)
+        th, ln = rng.uniform(-7, 7, n), rng.uniform(1, 20, n)
+        q = rng.uniform(-600, 600, (z, 4, 2))
+        c, s = np.cos(th), np.sin(th)
+        along = (q[None, :, :, 0] - x[:, None, None]) * c[:, None, None] + (
+            q[None, :, :, 1] - y[:, None, None]
+        ) * s[:, None, None]
+        entry, exit_ = zone_gaps(x, y, th, ln, q)
+        np.testing.assert_array_equal(entry, along.min(axis=2) - 0.5 * ln[:, None])
+        np.testing.assert_array_equal(exit_, along.max(axis=2) + 0.5 * ln[:, None])
+
+
 def test_crossing_time_interpolates() -> None:
     assert crossing_time(1.0, 3.0, 2.0, -1.0)[()] == pytest.approx(1.75)
 
