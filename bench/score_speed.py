@@ -1,10 +1,13 @@
 """How fast ``score_trajectories`` scores recordings, against reading the same CSV with pyarrow.
 
 Generates highway traffic (4 lanes, one direction, a fixed number of vehicles per frame,
-rows sorted by vehicle like highD's tracks files), writes it as a generic CSV and, for each
-size, in a fresh process (so that peak memory is its own):
+rows sorted by vehicle like highD's tracks files) and writes it in two formats
+(``--formats``): a generic CSV of the 8 columns scoring needs (``generic``), and highD's own
+three files (``highd``: ``01_tracks.csv`` with all 25 of highD's columns, of which scoring reads
+9, beside ``01_tracksMeta.csv`` and ``01_recordingMeta.csv``, :func:`write_highd`). For each
+format and size, in a fresh process (so that peak memory is its own):
 
-* ``read``: ``pyarrow.csv.read_csv`` of the whole file (all columns, all cores),
+* ``read``: ``pyarrow.csv.read_csv`` of the whole (tracks) file (all columns, all cores),
 * ``load``: socialrow's reader (batches, checks, sorting, derived heading) alone,
 * ``score``: ``score_trajectories`` end to end (reading included),
 
@@ -28,6 +31,7 @@ the steadier one (a busy machine stretches wall time, not the work done).
 
     python bench/score_speed.py            # 10k, 100k, 1M, 10M rows
     python bench/score_speed.py --quick    # stops at 1M
+    python bench/score_speed.py --formats highd    # highD's files only
     python bench/score_speed.py --default-malloc   # without socialrow score's malloc setting
     python bench/score_speed.py --repeat 3         # best of 3 runs per size (10M: --repeat-large)
     python bench/score_speed.py --sizes 100000 --junction-sizes 1000000   # the junction row
@@ -43,6 +47,7 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pyarrow as pa
@@ -90,6 +95,120 @@ def generate(rows: int, per_frame: int, seed: int = 0) -> pa.Table:
     return table.slice(0, rows)
 
 
+HIGHD_TRACKS_COLUMNS = (
+    "frame", "id", "x", "y", "width", "height", "xVelocity", "yVelocity", "xAcceleration",
+    "yAcceleration", "frontSightDistance", "backSightDistance", "dhw", "thw", "ttc",
+    "precedingXVelocity", "precedingId", "followingId", "leftPrecedingId", "leftAlongsideId",
+    "leftFollowingId", "rightPrecedingId", "rightAlongsideId", "rightFollowingId", "laneId",
+)  # fmt: skip
+"""The 25 columns of highD's ``NN_tracks.csv``, in its order."""
+
+_HIGHD_WINDOW = 5  # frames each side of the central difference for yVelocity (1 s at 10 Hz)
+
+
+def _neighbour_ids(
+    frame: np.ndarray, lane: np.ndarray, x: np.ndarray, length: np.ndarray, vid: np.ndarray,
+    dlane: int,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:  # fmt: skip
+    """highD's ``(preceding, alongside, following)`` ids (1-based, 0 for none) of every row in
+    lane ``lane + dlane`` of the same frame: the nearest vehicle ahead and behind along x, and
+    the one alongside where the two footprints overlap along x."""
+    group = frame * 8 + lane  # 4 lanes: (frame, lane) groups in frame order
+    key = group * 1e4 + x  # x < 1e4 m: one sortable key per (frame, lane, x)
+    order = np.argsort(key, kind="stable")
+    skey, sgroup, sx = key[order], group[order], x[order]
+    want = group + dlane
+    pos = np.searchsorted(skey, want * 1e4 + x)
+    if dlane == 0:  # the row itself sits at pos: ahead is the next one
+        pos = pos + 1
+    ahead = np.minimum(pos, order.size - 1)
+    behind = np.maximum(pos - 1 - (dlane == 0), 0)
+    has_ahead = (pos < order.size) & (sgroup[ahead] == want)
+    has_behind = (pos - 1 - (dlane == 0) >= 0) & (sgroup[behind] == want)
+    out = []
+    for has, k in ((has_ahead, ahead), (has_behind, behind)):
+        j = order[k]
+        side = has & (np.abs(sx[k] - x) < 0.5 * (length[j] + length))
+        out.append((np.where(has & ~side, vid[j] + 1, 0), np.where(side, vid[j] + 1, 0)))
+    (prec, side_a), (foll, side_b) = out
+    return prec, np.maximum(side_a, side_b), foll
+
+
+def highd_tables(traffic: pa.Table) -> tuple[pa.Table, pa.Table, pa.Table]:
+    """:func:`generate`'s traffic as highD's three files: ``NN_tracks.csv`` with all 25
+    columns (bounding-box corner positions, velocities, accelerations, headways and the eight
+    neighbour ids, as highD defines them), ``NN_tracksMeta.csv`` (sizes, frames, class,
+    direction) and ``NN_recordingMeta.csv`` (``frameRate`` 10 Hz).
+
+    A real highD row carries ~25 numbers of which scoring reads 9, so the read it is compared
+    with parses ~3× the bytes of the generic CSV's 8 columns (:func:`generate`)."""
+    vid, frame = traffic["vehicle_id"].to_numpy(), traffic["frame"].to_numpy()
+    x, y = traffic["x_m"].to_numpy(), traffic["y_m"].to_numpy()
+    v, length = traffic["speed_mps"].to_numpy(), traffic["length_m"].to_numpy()
+    width = traffic["width_m"].to_numpy()
+    n = vid.size
+    # yVelocity: central difference within each vehicle over ±1 s (highD's are smooth)
+    k = np.arange(n)
+    first = np.r_[0, np.flatnonzero(vid[1:] != vid[:-1]) + 1]
+    start = np.repeat(first, np.diff(np.r_[first, n]))
+    end = np.repeat(np.r_[first[1:], n] - 1, np.diff(np.r_[first, n]))
+    lo, hi = np.maximum(k - _HIGHD_WINDOW, start), np.minimum(k + _HIGHD_WINDOW, end)
+    span = np.maximum(hi - lo, 1) * DT_S
+    vy = (y[hi] - y[lo]) / span
+    ax = (v[hi] - v[lo]) / span
+    ay = (vy[hi] - vy[lo]) / span
+    lane = np.clip(np.round(y / 3.7).astype(np.int64), 0, 3)
+    prec, _, foll = _neighbour_ids(frame, lane, x, length, vid, 0)
+    left = _neighbour_ids(frame, lane, x, length, vid, -1)
+    right = _neighbour_ids(frame, lane, x, length, vid, 1)
+    lead = np.where(prec > 0, prec - 1, 0)
+    # the leader's row in the same frame: rows are by vehicle, then frame
+    lead_row = np.clip(first[lead] + (frame - frame[first[lead]]), 0, n - 1)
+    pv = np.where(prec > 0, v[lead_row], 0.0)
+    dhw = np.where(prec > 0, x[lead_row] - x, 0.0)
+    gap = dhw - 0.5 * (length + length[lead_row])
+    thw = np.where(prec > 0, dhw / v, 0.0)
+    closing = v - pv
+    ttc = np.where((prec > 0) & (closing > 0), gap / np.where(closing > 0, closing, 1.0), 0.0)
+    r2 = lambda a: np.round(a, 2)  # noqa: E731 - highD's two decimals
+    columns = (
+        frame + 1, vid + 1, r2(x - 0.5 * length), r2(y - 0.5 * width), length, width,
+        r2(v), r2(vy), r2(ax), r2(ay), r2(400.0 - x % 400.0), r2(x % 400.0), r2(dhw), r2(thw),
+        r2(ttc), r2(pv), prec, foll, *left, *right, lane + 2,
+    )  # fmt: skip
+    tracks = pa.table(dict(zip(HIGHD_TRACKS_COLUMNS, columns, strict=True)))
+    ids = vid[first]
+    meta = pa.table(
+        {
+            "id": ids + 1,
+            "width": length[first],
+            "height": width[first],
+            "initialFrame": frame[first] + 1,
+            "finalFrame": frame[np.r_[first[1:], n] - 1] + 1,
+            "numFrames": np.diff(np.r_[first, n]),
+            "class": pa.array(["Car"] * ids.size),
+            "drivingDirection": np.full(ids.size, 2),
+            "traveledDistance": r2(x[np.r_[first[1:], n] - 1] - x[first]),
+            "minXVelocity": r2(np.minimum.reduceat(v, first)),
+            "maxXVelocity": r2(np.maximum.reduceat(v, first)),
+            "meanXVelocity": r2(np.add.reduceat(v, first) / np.diff(np.r_[first, n])),
+        }
+    )
+    recording = pa.table({"id": [1], "frameRate": [round(1.0 / DT_S)], "locationId": [1]})
+    return tracks, meta, recording
+
+
+def write_highd(folder: Path, rows: int, per_frame: int) -> Path:
+    """``rows`` of :func:`generate`'s traffic as a highD recording in ``folder``
+    (``01_tracks.csv`` and its two meta files); returns the tracks file."""
+    folder.mkdir(parents=True, exist_ok=True)
+    tracks, meta, recording = highd_tables(generate(rows, per_frame))
+    pacsv.write_csv(tracks, folder / "01_tracks.csv")
+    pacsv.write_csv(meta, folder / "01_tracksMeta.csv")
+    pacsv.write_csv(recording, folder / "01_recordingMeta.csv")
+    return folder / "01_tracks.csv"
+
+
 def write_junction(folder: Path, rows: int, per_frame: int = 40) -> Path:
     """A busy four-way junction (``tests/metrics/urban_scenes.busy_junction``: 2 lanes per
     direction, about ``per_frame`` vehicles per frame on 16 routes) as a generic Parquet
@@ -113,22 +232,32 @@ def peak_rss_mib() -> float:
 
 def warm_up(path: str) -> None:
     """Reads and scores the first rows of ``path`` once, untimed, so that one-time costs
-    (lazy imports such as scipy's, pyarrow's thread pool) are not charged to the first size."""
+    (lazy imports such as scipy's, pyarrow's thread pool) are not charged to the first size.
+    A highD tracks file's warm-up copy gets its meta files beside it, as the file has."""
     from socialrow.metrics.scoring import score_trajectories
 
+    source = Path(path)
+    extra: list[Path] = []
     if path.endswith(".parquet"):  # a junction recording: its first 2,000 rows, same map
-        small = Path(path).with_suffix(".warmup.parquet")
+        small = source.with_suffix(".warmup.parquet")
         pq.write_table(pq.read_table(path).slice(0, 2000), small)
         pq.read_table(small)
     else:
-        small = Path(path).with_suffix(".warmup.csv")
+        highd = source.name.endswith("_tracks.csv")
+        small = source.with_name("00_tracks.csv") if highd else source.with_suffix(".warmup.csv")
         with open(path, encoding="utf-8") as src, open(small, "w", encoding="utf-8") as dst:
             dst.writelines(line for _, line in zip(range(2001), src, strict=False))
+        for kind in ("tracksMeta", "recordingMeta") if highd else ():
+            extra.append(small.with_name(f"00_{kind}.csv"))
+            extra[-1].write_bytes(
+                source.with_name(source.name.replace("tracks", kind)).read_bytes()
+            )
         pacsv.read_csv(small)
     try:
         score_trajectories(str(small))
     finally:
-        small.unlink()
+        for done in (small, *extra):
+            done.unlink()
 
 
 def measure(path: str, keep_freed: bool = True) -> dict[str, float]:
@@ -202,6 +331,39 @@ def _fastest(runs: list[dict[str, float]]) -> dict[str, float]:
     return best
 
 
+FORMATS = ("generic", "highd")
+"""The highway files scored: ``generic`` (:func:`generate`'s 8 columns as one CSV) and
+``highd`` (the same traffic as highD's three files, :func:`write_highd`)."""
+
+FORMAT_KEYS = {"generic": "highway", "highd": "highd"}
+"""Each format's key in the JSON (``highway``: the generic CSV, as in earlier results)."""
+
+
+def _write(fmt: str, folder: Path, rows: int, per_frame: int) -> Path:
+    """Writes ``rows`` of generated traffic in format ``fmt``; returns the file to score."""
+    if fmt == "highd":
+        return write_highd(folder, rows, per_frame)
+    folder.mkdir(parents=True)
+    path = folder / "traffic.csv"
+    pacsv.write_csv(generate(rows, per_frame), path)
+    return path
+
+
+def format_row(fmt: str, r: dict[str, Any]) -> str:
+    """One printed line of a highway result."""
+    us = 1e6 * r["score_s"] / r["rows"]
+    ratio_cpu = r["score_cpu_s"] / max(r["read_cpu_s"], 1e-9)
+    return (
+        f"{fmt:>7} {r['rows']:>10,} rows {r['frames']:>8,} frames {r['file_mib']:7.1f} MiB"
+        f" ({r['columns']} columns) | read {r['read_s']:7.2f} s  load {r['load_s']:7.2f} s"
+        f"  score {r['score_s']:8.2f} s | {r['rows'] / r['score_s']:>9,.0f} rows/s"
+        f"  {us:6.2f} µs/row  score/read {r['score_s'] / r['read_s']:6.1f}x"
+        f" | CPU read {r['read_cpu_s']:7.2f} s  load {r['load_cpu_s']:7.2f} s"
+        f"  score {r['score_cpu_s']:8.2f} s  score/read {ratio_cpu:6.1f}x"
+        f" | peak RSS {r['peak_rss_mib']:7.0f} MiB  events {r['events']}"
+    )
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="stop at 1M rows")
@@ -232,8 +394,17 @@ def main(argv: list[str] | None = None) -> int:
         help="vehicles per frame of the junction recordings (INTERACTION's sample has ~10)",
     )
     parser.add_argument("--skip-junction", action="store_true", help="highway rows only")
+    parser.add_argument(
+        "--formats",
+        type=lambda t: t.split(","),
+        default=list(FORMATS),
+        help="highway file formats, comma-separated: generic (8-column CSV), highd (highD's files)",
+    )
     parser.add_argument("--_measure", type=str, default=None, help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
+    unknown = sorted(set(args.formats) - set(FORMATS))
+    if unknown:
+        parser.error(f"--formats: unknown {', '.join(unknown)} (choose from {', '.join(FORMATS)})")
     if args._measure:
         print(json.dumps(measure(args._measure, keep_freed=not args.default_malloc)))
         return 0
@@ -241,31 +412,22 @@ def main(argv: list[str] | None = None) -> int:
         sizes = [int(s) for s in args.sizes.split(",")]
     else:
         sizes = [10_000, 100_000, 1_000_000] + ([] if args.quick else [10_000_000])
-    results = []
-    with tempfile.TemporaryDirectory(prefix="socialrow-bench-") as tmp:
-        for n in sizes:
-            path = Path(tmp) / f"traffic_{n}.csv"
-            pacsv.write_csv(generate(n, args.per_frame), path)
-            runs = [
-                _measure_in_fresh_process(path, args.default_malloc)
-                for _ in range(max(1, args.repeat if n <= 1_000_000 else args.repeat_large))
-            ]
-            r = _fastest(runs)
-            r["file_mib"] = path.stat().st_size / 2**20
-            path.unlink()
-            results.append(r)
-            us = 1e6 * r["score_s"] / r["rows"]
-            ratio_cpu = r["score_cpu_s"] / max(r["read_cpu_s"], 1e-9)
-            print(
-                f"{r['rows']:>10,} rows {r['frames']:>8,} frames {r['file_mib']:7.1f} MiB | "
-                f"read {r['read_s']:7.2f} s  load {r['load_s']:7.2f} s  score {r['score_s']:8.2f} s"
-                f" | {r['rows'] / r['score_s']:>9,.0f} rows/s  {us:6.2f} µs/row"
-                f"  score/read {r['score_s'] / r['read_s']:6.1f}x"
-                f" | CPU read {r['read_cpu_s']:7.2f} s  load {r['load_cpu_s']:7.2f} s"
-                f"  score {r['score_cpu_s']:8.2f} s  score/read {ratio_cpu:6.1f}x"
-                f" | peak RSS {r['peak_rss_mib']:7.0f} MiB  events {r['events']}",
-                flush=True,
-            )
+    by_format: dict[str, list[dict[str, float]]] = {}
+    for fmt in args.formats:
+        results = by_format.setdefault(fmt, [])
+        with tempfile.TemporaryDirectory(prefix="socialrow-bench-") as tmp:
+            for n in sizes:
+                path = _write(fmt, Path(tmp) / f"{fmt}_{n}", n, args.per_frame)
+                runs = [
+                    _measure_in_fresh_process(path, args.default_malloc)
+                    for _ in range(max(1, args.repeat if n <= 1_000_000 else args.repeat_large))
+                ]
+                r = _fastest(runs)
+                r["file_mib"] = path.stat().st_size / 2**20
+                r["columns"] = len(pacsv.open_csv(path).schema.names)
+                path.unlink()
+                results.append(r)
+                print(format_row(fmt, r), flush=True)
     urban = []
     if not args.skip_junction:
         with tempfile.TemporaryDirectory(prefix="socialrow-bench-junction-") as tmp:
@@ -290,16 +452,19 @@ def main(argv: list[str] | None = None) -> int:
                     f" | events {r['events']}  PETs {r['pets']}",
                     flush=True,
                 )
-    if len(results) >= 3:  # per-row cost of the largest size against the second smallest
-        ref, big = results[1], results[-1]
-        growth = (big["score_s"] / big["rows"]) / (ref["score_s"] / ref["rows"])
-        growth_cpu = (big["score_cpu_s"] / big["rows"]) / (ref["score_cpu_s"] / ref["rows"])
-        print(
-            f"cost per row, {big['rows']:,} vs {ref['rows']:,} rows: {growth:.2f}x wall,"
-            f" {growth_cpu:.2f}x CPU"
-        )
+    for fmt, results in by_format.items():
+        if len(results) >= 3:  # per-row cost of the largest size against the second smallest
+            ref, big = results[1], results[-1]
+            growth = (big["score_s"] / big["rows"]) / (ref["score_s"] / ref["rows"])
+            growth_cpu = (big["score_cpu_s"] / big["rows"]) / (ref["score_cpu_s"] / ref["rows"])
+            print(
+                f"{fmt}: cost per row, {big['rows']:,} vs {ref['rows']:,} rows: {growth:.2f}x"
+                f" wall, {growth_cpu:.2f}x CPU"
+            )
     if args.json:
-        payload = results if args.skip_junction else {"highway": results, "junction": urban}
+        payload: dict[str, Any] = {FORMAT_KEYS[f]: r for f, r in by_format.items()}
+        if not args.skip_junction:
+            payload["junction"] = urban
         args.json.write_text(json.dumps(payload, indent=1))
     return 0
 
