@@ -560,6 +560,67 @@ def frame_overlaps(
     return ia[:n].copy(), ib[:n].copy(), area[:n].copy(), depth[:n].copy()
 
 
+STEP_SAMPLE_COLUMNS = ("slot", "t", "x", "y", "speed", "heading", "lane", "gap", "lead_speed")
+"""Columns of one step's buffered samples (:func:`step_samples`, ``EpisodeRecorder``)."""
+
+
+@njit(cache=True)
+def step_samples(
+    ids: IntArray,
+    tids: IntArray,
+    t_s: float,
+    x: FloatArray,
+    y: FloatArray,
+    speed: FloatArray,
+    heading: FloatArray,
+    lane: IntArray,
+    gap: FloatArray,
+    leader: IntArray,
+) -> tuple[IntArray, FloatArray]:
+    """One step's samples of the tracked vehicles present: the gather of
+    :meth:`EpisodeRecorder._accumulate <socialrow.metrics.recorder.EpisodeRecorder._accumulate>`
+    in one pass instead of ~20 NumPy calls per step.
+
+    Args:
+        ids: ``(N,)`` the snapshot's vehicle ids, unique.
+        tids: ``(K,)`` the tracked ids (repeats and any order allowed: each is sampled once).
+        t_s: the step's time [s].
+        x: ``(N,)`` centre x [m]; ``y`` [m], ``speed`` [m/s], ``heading`` [rad], ``lane``
+            and ``gap`` [m] (the bumper gap to the lane leader) likewise.
+        leader: ``(N,)`` row of each vehicle's lane leader, −1 for none.
+
+    Returns:
+        ``(present, sample)``: the tracked ids found in ``ids`` (ascending) and their
+        ``(M, len(STEP_SAMPLE_COLUMNS))`` samples, the slot column left to the caller.
+    """
+    n = ids.shape[0]
+    tids = np.unique(tids)
+    order = np.argsort(ids)
+    sorted_ids = ids[order]
+    rows = np.empty(tids.shape[0], dtype=np.int64)
+    m = 0
+    for q in range(tids.shape[0]):
+        p = min(np.searchsorted(sorted_ids, tids[q]), n - 1)
+        if n and sorted_ids[p] == tids[q]:
+            rows[m] = order[p]
+            m += 1
+    present = np.empty(m, dtype=np.int64)
+    sample = np.empty((m, 9))
+    for r in range(m):
+        i = rows[r]
+        present[r] = ids[i]
+        sample[r, 1] = t_s
+        sample[r, 2] = x[i]
+        sample[r, 3] = y[i]
+        sample[r, 4] = speed[i]
+        sample[r, 5] = heading[i]
+        sample[r, 6] = lane[i]
+        sample[r, 7] = gap[i]
+        lead = leader[i]
+        sample[r, 8] = speed[lead] if lead >= 0 else 0.0
+    return present, sample
+
+
 @njit(cache=True)
 def record_samples(
     t_frame: FloatArray,

@@ -28,6 +28,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from socialrow.metrics.geometry import FloatArray, IntArray, _as_int_vector
 from socialrow.metrics.headway import _lane_leaders, _time_headway, _time_to_collision
+from socialrow.metrics.kernels import STEP_SAMPLE_COLUMNS, step_samples
 from socialrow.metrics.kinematics import wrap_angle
 from socialrow.metrics.snapshot import IdIndex, Snapshot
 from socialrow.metrics.violations import StepViolations
@@ -121,12 +122,7 @@ _STATE: dict[str, tuple[type, float]] = {
 }
 
 
-_SAMPLE: dict[str, int] = {
-    name: k
-    for k, name in enumerate(
-        ("slot", "t", "x", "y", "speed", "heading", "lane", "gap", "lead_speed")
-    )
-}
+_SAMPLE: dict[str, int] = {name: k for k, name in enumerate(STEP_SAMPLE_COLUMNS)}
 """Columns of a buffered sample of :class:`EpisodeRecorder`."""
 _FLUSH_SAMPLES = 4096
 """Buffered samples that trigger accumulation."""
@@ -263,7 +259,7 @@ class EpisodeRecorder:
         if violations is not None and violations.t_s != t:
             raise ValueError(f"violations are for t={violations.t_s}, snapshot for t={t}")
         self._t_s = t
-        tids = np.unique(_as_int_vector("track_ids", np.asarray(track_ids).reshape(-1)))
+        tids = _as_int_vector("track_ids", np.asarray(track_ids).reshape(-1))
         self._accumulate(snapshot, tids, leaders)
         if violations is not None:
             self._count_events(violations)
@@ -273,31 +269,20 @@ class EpisodeRecorder:
     def _accumulate(
         self, snap: Snapshot, tids: IntArray, leaders: tuple[IntArray, FloatArray] | None = None
     ) -> None:
-        """Buffers the samples of the tracked vehicles present in ``snap`` (see :meth:`_flush`)."""
+        """Buffers the samples of the tracked vehicles present in ``snap`` (see :meth:`_flush`);
+        ``tids`` may repeat ids and come in any order (each is sampled once)."""
         if snap.n == 0 or tids.size == 0:
             return
-        order = np.argsort(snap.ids)
-        sorted_ids = snap.ids[order]
-        pos = np.minimum(np.searchsorted(sorted_ids, tids), sorted_ids.size - 1)
-        present = sorted_ids[pos] == tids
-        if not present.any():
-            return
-        rows = order[pos[present]]
-        slots = self._slots(tids[present])
         leader, gap = leaders or _lane_leaders(snap.lane, snap.s, snap.length)
-        lead = leader[rows]
-        sample = np.empty((rows.size, len(_SAMPLE)))
-        sample[:, _SAMPLE["slot"]] = slots
-        sample[:, _SAMPLE["t"]] = snap.t_s
-        sample[:, _SAMPLE["x"]] = snap.x[rows]
-        sample[:, _SAMPLE["y"]] = snap.y[rows]
-        sample[:, _SAMPLE["speed"]] = snap.speed[rows]
-        sample[:, _SAMPLE["heading"]] = snap.heading[rows]
-        sample[:, _SAMPLE["lane"]] = snap.lane[rows]
-        sample[:, _SAMPLE["gap"]] = gap[rows]
-        sample[:, _SAMPLE["lead_speed"]] = np.where(lead >= 0, snap.speed[lead], 0.0)
+        present, sample = step_samples(
+            snap.ids, tids, snap.t_s, snap.x, snap.y, snap.speed, snap.heading, snap.lane,
+            gap, leader,
+        )  # fmt: skip
+        if present.size == 0:
+            return
+        sample[:, _SAMPLE["slot"]] = self._slots(present)
         self._pending.append(sample)
-        self._pending_samples += rows.size
+        self._pending_samples += present.size
         if self._pending_samples >= _FLUSH_SAMPLES:
             self._flush()
 

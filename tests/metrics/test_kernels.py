@@ -443,3 +443,34 @@ def test_rows_in_frame_equals_the_vectorized_search() -> None:
     np.testing.assert_array_equal(got_found, want_found)
     np.testing.assert_array_equal(got_row[want_found], want_row[want_found])
     np.testing.assert_array_equal(got_row, want_row)
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_step_samples_equal_the_numpy_gather(seed: int) -> None:
+    """The recorder's per-step gather against the NumPy statements it replaced: tracked ids
+    absent from the step, repeated, unsorted; vehicles without a leader; empty steps."""
+    rng = np.random.default_rng(seed)
+    n = int(rng.integers(0, 40))
+    ids = rng.permutation(200)[:n].astype(np.int64)
+    tids = rng.choice(np.r_[ids, rng.integers(200, 260, 5)], size=int(rng.integers(1, 12)))
+    x, y, speed, heading, gap = (rng.normal(size=n) for _ in range(5))
+    lane = rng.integers(-1, 4, n).astype(np.int64)
+    leader = rng.integers(-1, max(n, 1), n).astype(np.int64) if n else np.zeros(0, np.int64)
+    present, sample = kernels.step_samples(ids, tids, 2.5, x, y, speed, heading, lane, gap, leader)
+    want = np.unique(tids)
+    if n:
+        order = np.argsort(ids)
+        pos = np.minimum(np.searchsorted(ids[order], want), n - 1)
+        found = ids[order][pos] == want
+        rows = order[pos[found]]
+    else:
+        found, rows = np.zeros(want.size, dtype=bool), np.zeros(0, dtype=np.int64)
+    assert np.array_equal(present, want[found])
+    lead = leader[rows]
+    columns = dict(zip(kernels.STEP_SAMPLE_COLUMNS, sample.T, strict=True))
+    assert sample.shape == (rows.size, len(kernels.STEP_SAMPLE_COLUMNS))
+    for name, values in (("x", x), ("y", y), ("speed", speed), ("heading", heading)):
+        assert columns[name].tobytes() == values[rows].tobytes()
+    assert np.array_equal(columns["lane"], lane[rows]) and np.all(columns["t"] == 2.5)
+    assert columns["gap"].tobytes() == gap[rows].tobytes()
+    assert np.array_equal(columns["lead_speed"], np.where(lead >= 0, speed[lead], 0.0))
