@@ -194,24 +194,28 @@ def _signed_gaps(corners: FloatArray, box: ArowBoxes) -> tuple[FloatArray, Float
 class _Frame:
     """One step's geometry, kept for attribution at the next step."""
 
-    __slots__ = ("boxes", "codes", "footprints", "ids", "order", "sorted_ids")
+    __slots__ = ("_order", "_sorted_ids", "boxes", "codes", "footprints", "ids")
 
     def __init__(
         self, ids: IntArray, codes: IntArray, boxes: ArowBoxes, footprints: FloatArray
     ) -> None:
         self.ids = ids
         self.codes = codes
-        self.order = np.argsort(ids, kind="stable")
-        self.sorted_ids = ids[self.order]
         self.boxes = boxes
         self.footprints = footprints
+        # sorted on the first lookup: only a step that starts events looks up the step before
+        self._order: IntArray | None = None
+        self._sorted_ids: IntArray = ids
 
     def lookup(self, query: IntArray) -> tuple[IntArray, NDArray[np.bool_]]:
         """Row of each queried id in this frame, and whether it was present."""
-        if self.sorted_ids.size == 0:
+        if self.ids.size == 0:
             return np.zeros(query.shape, dtype=np.int64), np.zeros(query.shape, dtype=bool)
-        pos = np.minimum(np.searchsorted(self.sorted_ids, query), self.sorted_ids.size - 1)
-        return self.order[pos], self.sorted_ids[pos] == query
+        if self._order is None:
+            self._order = np.argsort(self.ids, kind="stable")
+            self._sorted_ids = self.ids[self._order]
+        pos = np.minimum(np.searchsorted(self._sorted_ids, query), self._sorted_ids.size - 1)
+        return self._order[pos], self._sorted_ids[pos] == query
 
 
 class _EventTable:
