@@ -1293,3 +1293,96 @@ def zone_gap_columns(
             entry[i, k] = lo - half
             exit_[i, k] = hi + half
     return entry, exit_
+
+
+@njit(cache=True)
+def zone_inputs_valid(
+    x: FloatArray, y: FloatArray, heading: FloatArray, length: FloatArray, corners: FloatArray
+) -> bool:
+    """Whether :func:`~socialrow.metrics.pet.zone_gaps`'s arrays are all finite and every
+    length > 0 (its checks, in one pass; the caller re-checks one by one to name what is
+    wrong)."""
+    for i in range(x.shape[0]):
+        if not (
+            np.isfinite(x[i]) and np.isfinite(y[i]) and np.isfinite(heading[i])
+            and np.isfinite(length[i]) and length[i] > 0.0
+        ):  # fmt: skip
+            return False
+    for k in range(corners.shape[0]):
+        for v in range(4):
+            if not (np.isfinite(corners[k, v, 0]) and np.isfinite(corners[k, v, 1])):
+                return False
+    return True
+
+
+@njit(cache=True)
+def zone_transitions(
+    prev_ids: IntArray,
+    ids: IntArray,
+    prev_entry: FloatArray,
+    prev_exit: FloatArray,
+    entry: FloatArray,
+    exit_: FloatArray,
+    side: IntArray,
+) -> tuple[IntArray, IntArray, IntArray, IntArray, IntArray, IntArray, IntArray]:
+    """The zone exits and entries between two steps of
+    :meth:`PetTracker.update <socialrow.metrics.pet.PetTracker.update>`, and the vehicles
+    gone since (one pass instead of ~15 NumPy calls a step).
+
+    Args:
+        prev_ids: ``(P,)`` the previous step's ids, unique; ``ids`` ``(N,)`` this step's.
+        prev_entry: ``(P, Z)`` the previous step's entry gaps [m]; ``prev_exit`` its exit gaps.
+        entry: ``(N, Z)`` this step's entry gaps [m]; ``exit_`` its exit gaps.
+        side: ``(N, Z)`` this step's lane side of each zone (0, 1, −1 for neither).
+
+    Returns:
+        ``(left_row, left_prev, left_zone, came_row, came_prev, came_zone, gone)``: for each
+        exit (an exit gap from > 0 to <= 0) and each entry from a side (an entry gap from > 0
+        to <= 0), this step's row, the previous step's row and the zone, ordered by row, then
+        zone (NumPy's ``nonzero`` order over the vehicles seen at both steps); then the ids of
+        the previous step absent from this one.
+    """
+    n, p, z = ids.shape[0], prev_ids.shape[0], entry.shape[1]
+    sorter = np.argsort(prev_ids)
+    ordered = prev_ids[sorter]
+    cap = 16
+    n_left = n_came = 0
+    lefts = np.empty((3, cap), dtype=np.int64)
+    cames = np.empty((3, cap), dtype=np.int64)
+    for i in range(n):
+        q = min(np.searchsorted(ordered, ids[i]), p - 1) if p else 0
+        if p == 0 or ordered[q] != ids[i]:
+            continue
+        j = sorter[q]
+        for k in range(z):
+            if prev_exit[j, k] > 0.0 and exit_[i, k] <= 0.0:
+                if n_left == lefts.shape[1]:
+                    lefts = _grow_rows(lefts)
+                lefts[0, n_left], lefts[1, n_left], lefts[2, n_left] = i, j, k
+                n_left += 1
+            if prev_entry[j, k] > 0.0 and entry[i, k] <= 0.0 and side[i, k] >= 0:
+                if n_came == cames.shape[1]:
+                    cames = _grow_rows(cames)
+                cames[0, n_came], cames[1, n_came], cames[2, n_came] = i, j, k
+                n_came += 1
+    now_sorted = np.sort(ids)
+    gone = np.empty(p, dtype=np.int64)
+    n_gone = 0
+    for j in range(p):
+        q = min(np.searchsorted(now_sorted, prev_ids[j]), n - 1) if n else 0
+        if n == 0 or now_sorted[q] != prev_ids[j]:
+            gone[n_gone] = prev_ids[j]
+            n_gone += 1
+    return (
+        lefts[0, :n_left].copy(), lefts[1, :n_left].copy(), lefts[2, :n_left].copy(),
+        cames[0, :n_came].copy(), cames[1, :n_came].copy(), cames[2, :n_came].copy(),
+        gone[:n_gone].copy(),
+    )  # fmt: skip
+
+
+@njit(cache=True)
+def _grow_rows(a: IntArray) -> IntArray:
+    """``a`` ``(R, C)`` with twice the columns (the first ``C`` copied)."""
+    out = np.empty((a.shape[0], 2 * a.shape[1]), dtype=a.dtype)
+    out[:, : a.shape[1]] = a
+    return out

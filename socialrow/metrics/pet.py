@@ -153,6 +153,34 @@ def crossing_zones(
     )
 
 
+def _plain_vectors(*arrays: object) -> bool:
+    """Whether every argument is a C-contiguous 1-D float64 array, all of one length."""
+    first = arrays[0]
+    if not isinstance(first, np.ndarray):
+        return False
+    n = first.shape
+    return all(
+        isinstance(a, np.ndarray)
+        and a.dtype == np.float64
+        and a.ndim == 1
+        and a.shape == n
+        and a.flags.c_contiguous
+        for a in arrays
+    )
+
+
+def _plain_zones(zones: object, n: int) -> bool:
+    """Whether ``zones`` is a C-contiguous ``(Z, 4, 2)`` float64 array (``n`` > 0 vehicles)."""
+    return (
+        n > 0
+        and isinstance(zones, np.ndarray)
+        and zones.dtype == np.float64
+        and zones.ndim == 3
+        and zones.shape[1:] == (4, 2)
+        and zones.flags.c_contiguous
+    )
+
+
 def zone_gaps(
     x: ArrayLike,
     y: ArrayLike,
@@ -176,15 +204,27 @@ def zone_gaps(
     Returns:
         ``(entry, exit)``, each ``(N, Z)`` [m].
     """
-    n = np.asarray(x).reshape(-1).shape[0]
+    from socialrow.metrics.kernels import (  # compiled: imported when needed
+        zone_gap_columns,
+        zone_inputs_valid,
+    )
+
+    arrays = np.asarray(x), np.asarray(y), np.asarray(heading), np.asarray(length)
+    q = np.asarray(zones)
+    if (
+        _plain_vectors(*arrays)
+        and _plain_zones(q, arrays[0].shape[0])
+        and zone_inputs_valid(*arrays, q)
+    ):  # the arrays a simulator step passes: one compiled check instead of five
+        xa, ya, tha, lna = arrays
+        return zone_gap_columns(xa, ya, np.cos(tha), np.sin(tha), lna, q)
+    n = arrays[0].reshape(-1).shape[0]
     xs, ys = _as_vector("x", x, n), _as_vector("y", y, n)
     th = _as_vector("heading", heading, n)
     ln = _as_vector("length", length, n, strictly_positive=True)
     q = np.asarray(zones, dtype=np.float64).reshape(-1, 4, 2)
     if not np.isfinite(q).all():
         raise ValueError("zones must be finite")
-    from socialrow.metrics.kernels import zone_gap_columns  # compiled: imported when needed
-
     # the corners' coordinates along each vehicle's heading, their least and largest
     return zone_gap_columns(xs, ys, np.cos(th), np.sin(th), ln, np.ascontiguousarray(q))
 
@@ -284,43 +324,40 @@ class PetTracker:
         prev = self._prev
         if prev is not None and z:
             t0, prev_ids, e0, x0 = prev
-            # the rows of the vehicles also seen at the previous step, in this step's order,
-            # and their rows then (a sorted search: dicts of the ids cost more at 20-60 rows)
-            sorter = np.argsort(prev_ids, kind="stable")
-            ordered = prev_ids[sorter]
-            pos = np.minimum(np.searchsorted(ordered, vid), max(ordered.size - 1, 0))
-            seen = ordered[pos] == vid if ordered.size else np.zeros(n, dtype=bool)
-            now = np.flatnonzero(seen)
-            was = sorter[pos[now]]
-            if now.size:
-                left = (x0[was] > 0.0) & (exit_[now] <= 0.0)
-                came = (e0[was] > 0.0) & (entry[now] <= 0.0) & (sd[now] >= 0)
-                for r, zz in zip(*np.nonzero(left), strict=True):
-                    v = int(vid[now[r]])
-                    s = self._inside[zz].pop(v, None)
-                    if s is not None:
-                        t_out = float(crossing_time(t0, x0[was[r], zz], t, exit_[now[r], zz]))
-                        last = self._last_exit[zz][s]
-                        if last is None or t_out >= last[0]:
-                            self._last_exit[zz][s] = (t_out, v)
-                for r, zz in zip(*np.nonzero(came), strict=True):
-                    v, s = int(vid[now[r]]), int(sd[now[r], zz])
-                    t_in = float(crossing_time(t0, e0[was[r], zz], t, entry[now[r], zz]))
-                    others = [o for o, os in self._inside[zz].items() if os != s and o != v]
-                    last = self._last_exit[zz][1 - s]
-                    if others:
-                        new.append(PetMeasurement(int(zz), others[0], v, 0.0, t))
-                    elif last is not None and last[1] != v and t_in - last[0] <= self.horizon_s:
-                        new.append(PetMeasurement(int(zz), last[1], v, max(t_in - last[0], 0.0), t))
-                    if exit_[now[r], zz] > 0.0:
-                        self._inside[zz][v] = s
-        # vehicles that left the scene: every id inside a zone was present at the previous
-        # step (it is dropped when it is not), so only those gone since need looking up
-        gone = set() if prev is None else set(prev[1].tolist()).difference(vid.tolist())
-        if gone:
-            for inside in self._inside:
-                for v in gone.intersection(inside):
-                    del inside[v]
+            from socialrow.metrics.kernels import zone_transitions  # compiled: when needed
+
+            # this step's row, the previous step's row and the zone of each exit and entry
+            # (ordered by row, then zone), and the ids gone since the previous step
+            lv, lw, lz, cv, cw, cz, gone_ids = zone_transitions(
+                prev_ids, vid, e0, x0, entry, exit_, sd
+            )
+            for i, j, zz in zip(lv.tolist(), lw.tolist(), lz.tolist(), strict=True):
+                v = int(vid[i])
+                s = self._inside[zz].pop(v, None)
+                if s is not None:
+                    t_out = float(crossing_time(t0, x0[j, zz], t, exit_[i, zz]))
+                    last = self._last_exit[zz][s]
+                    if last is None or t_out >= last[0]:
+                        self._last_exit[zz][s] = (t_out, v)
+            for i, j, zz in zip(cv.tolist(), cw.tolist(), cz.tolist(), strict=True):
+                v, s = int(vid[i]), int(sd[i, zz])
+                t_in = float(crossing_time(t0, e0[j, zz], t, entry[i, zz]))
+                others = [o for o, os in self._inside[zz].items() if os != s and o != v]
+                last = self._last_exit[zz][1 - s]
+                if others:
+                    new.append(PetMeasurement(zz, others[0], v, 0.0, t))
+                elif last is not None and last[1] != v and t_in - last[0] <= self.horizon_s:
+                    new.append(PetMeasurement(zz, last[1], v, max(t_in - last[0], 0.0), t))
+                if exit_[i, zz] > 0.0:
+                    self._inside[zz][v] = s
+            # vehicles that left the scene: every id inside a zone was present at the
+            # previous step (it is dropped when it is not), so only those gone since need
+            # looking up
+            if gone_ids.size:
+                gone = set(gone_ids.tolist())
+                for inside in self._inside:
+                    for v in gone.intersection(inside):
+                        del inside[v]
         self._prev = (t, vid.copy(), entry, exit_)
         self.measurements.extend(new)
         return new

@@ -474,3 +474,33 @@ def test_step_samples_equal_the_numpy_gather(seed: int) -> None:
     assert np.array_equal(columns["lane"], lane[rows]) and np.all(columns["t"] == 2.5)
     assert columns["gap"].tobytes() == gap[rows].tobytes()
     assert np.array_equal(columns["lead_speed"], np.where(lead >= 0, speed[lead], 0.0))
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_zone_transitions_equal_the_numpy_statements(seed: int) -> None:
+    """PetTracker's per-step matching against the NumPy statements it replaced: vehicles that
+    come and go, gaps crossing zero both ways, vehicles on neither side."""
+    rng = np.random.default_rng(seed)
+    p, n, z = (int(v) for v in rng.integers(0, 30, 3))
+    prev_ids = rng.permutation(60)[:p].astype(np.int64)
+    ids = rng.permutation(np.r_[rng.choice(prev_ids, min(p, n), replace=False), 60 + np.arange(n)])
+    ids = ids[:n].astype(np.int64)
+    e0, x0 = rng.normal(size=(p, z)), rng.normal(size=(p, z))
+    entry, exit_ = rng.normal(size=(n, z)), rng.normal(size=(n, z))
+    side = rng.integers(-1, 2, (n, z)).astype(np.int64)
+    got = kernels.zone_transitions(prev_ids, ids, e0, x0, entry, exit_, side)
+    sorter = np.argsort(prev_ids, kind="stable")
+    ordered = prev_ids[sorter]
+    pos = np.minimum(np.searchsorted(ordered, ids), max(ordered.size - 1, 0))
+    seen = ordered[pos] == ids if ordered.size else np.zeros(n, dtype=bool)
+    now = np.flatnonzero(seen)
+    was = sorter[pos[now]]
+    left = (x0[was] > 0.0) & (exit_[now] <= 0.0)
+    came = (e0[was] > 0.0) & (entry[now] <= 0.0) & (side[now] >= 0)
+    lr, lz = np.nonzero(left)
+    cr, cz = np.nonzero(came)
+    want = (now[lr], was[lr], lz, now[cr], was[cr], cz, np.setdiff1d(prev_ids, ids))
+    assert all(np.array_equal(a, b) for a, b in zip(got[:6], want[:6], strict=True))
+    assert np.array_equal(np.sort(got[6]), want[6])
+    if now.size * z > 20:  # the case is not vacuous: zones were entered and left
+        assert lr.size and cr.size
