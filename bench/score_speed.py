@@ -227,6 +227,16 @@ def write_junction(folder: Path, rows: int, per_frame: int = 40) -> Path:
 
 
 def peak_rss_mib() -> float:
+    """This process's peak resident memory [MiB]: Linux's ``VmHWM``, the high-water mark of
+    its own address space. ``ru_maxrss`` survives ``exec``: a measuring process started by a
+    parent that had just generated a 10M-row table reported the parent's 1.2 GiB as its own."""
+    try:
+        with open("/proc/self/status", encoding="ascii") as status:
+            for line in status:
+                if line.startswith("VmHWM:"):
+                    return int(line.split()[1]) / 1024.0
+    except OSError:
+        pass
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
 
 
