@@ -41,6 +41,7 @@ import numpy as np
 from highway_env.road.regulation import RegulatedRoad
 from highway_env.road.road import Road, RoadNetwork
 from highway_env.vehicle.behavior import IDMVehicle
+from numba import njit
 
 from socialrow.envs.vectorized.kinematics import LENGTH_M, WIDTH_M
 from socialrow.envs.vectorized.lanes import LaneArrays
@@ -185,6 +186,23 @@ class GraphState:
         live = np.flatnonzero(self.alive[b])
         out: IntArray = live[np.argsort(self.order[b, live], kind="stable")]
         return out
+
+
+@njit(cache=True)
+def stable_argsort(keys: IntArray) -> IntArray:
+    """``np.argsort(keys, kind="stable")`` of an ``(N,)`` int array (a stable sort's result is
+    unique): an insertion sort, hand-written because the keys (list orders) come nearly
+    sorted and NumPy's merge sort costs seconds of compile time in each kernel using it."""
+    n = keys.size
+    out = np.arange(n)
+    for i in range(1, n):
+        moving = out[i]
+        j = i - 1
+        while j >= 0 and keys[out[j]] > keys[moving]:  # equal keys keep their order
+            out[j + 1] = out[j]
+            j -= 1
+        out[j + 1] = moving
+    return out
 
 
 def free_slot(state: GraphState, b: int) -> int:
@@ -351,14 +369,17 @@ _EMPTY: dict[str, object] = {
     "is_yielding": False,
 }
 """Values of a dead slot (0 elsewhere)."""
+_CLEARED = tuple(
+    (f.name, _EMPTY.get(f.name, 0)) for f in fields(GraphState) if f.name != "regulation_steps"
+)
+"""Each per-slot field and its dead value (:func:`clear_slot`'s, read once)."""
 
 
-__all__ = ["GraphState", "clear_slot", "free_slot", "load_road", "road_view"]
+__all__ = ["GraphState", "clear_slot", "free_slot", "load_road", "road_view", "stable_argsort"]
 
 
 def clear_slot(state: GraphState, b: int, k: int) -> None:
     """Give slot ``k`` of world ``b`` the values of a dead slot (those :func:`load_road` leaves
     in unused slots): a new vehicle starts from them (``alive`` stays False until it is set)."""
-    for f in fields(state):
-        if f.name != "regulation_steps":
-            getattr(state, f.name)[b, k] = _EMPTY.get(f.name, 0)
+    for name, value in _CLEARED:
+        getattr(state, name)[b, k] = value

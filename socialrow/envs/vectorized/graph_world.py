@@ -77,7 +77,7 @@ from socialrow.envs.vectorized.graph_kernels import (
     idm_command,
     steering_control,
 )
-from socialrow.envs.vectorized.graph_state import GraphState, load_road, road_view
+from socialrow.envs.vectorized.graph_state import GraphState, load_road, road_view, stable_argsort
 from socialrow.envs.vectorized.kernels import collide_span
 from socialrow.envs.vectorized.kinematics import LENGTH_M, WIDTH_M
 from socialrow.envs.vectorized.lanes import (
@@ -457,14 +457,118 @@ def step_worlds(
         )  # fmt: skip
 
 
+@njit(cache=True)
+def _list_order(alive: BoolArray, order: IntArray) -> tuple[IntArray, bool]:
+    """``(B, N)`` each world's slots by ``order`` (live ones; the dead after them, by slot) and
+    whether any world's differ from slot order: NumPy's stable argsort of ``where(alive,
+    order, int64 max)`` row by row (a stable sort's result is unique), without its
+    temporaries."""
+    b_count, n = alive.shape
+    perm = np.empty((b_count, n), np.int64)
+    key = np.empty(n, np.int64)
+    moved = False
+    largest = np.iinfo(np.int64).max
+    for b in range(b_count):
+        for k in range(n):
+            key[k] = order[b, k] if alive[b, k] else largest
+        perm[b] = stable_argsort(key)
+        for k in range(n):
+            moved = moved or perm[b, k] != k
+    return perm, moved
+
+
 def list_permutation(state: GraphState) -> IntArray | None:
     """``(B, N)`` slots of each world in list order (live by ``order``, then dead), or None
     when every world's slots already are (no permutation needed)."""
-    key = np.where(state.alive, state.order, np.iinfo(np.int64).max)
-    perm: IntArray = np.argsort(key, axis=1, kind="stable")
-    if np.array_equal(perm, np.broadcast_to(np.arange(key.shape[1]), key.shape)):
-        return None
-    return perm
+    perm, moved = _list_order(state.alive, state.order)
+    return perm if moved else None
+
+
+@njit(cache=True)
+def step_worlds_listed(
+    t: LaneTables,
+    x: FloatArray,
+    y: FloatArray,
+    heading: FloatArray,
+    speed: FloatArray,
+    lane: IntArray,
+    target_lane: IntArray,
+    target_speed: FloatArray,
+    delta: FloatArray,
+    timer: FloatArray,
+    steering: FloatArray,
+    acceleration: FloatArray,
+    crashed: BoolArray,
+    impact: FloatArray,
+    has_impact: BoolArray,
+    alive: BoolArray,
+    is_agent: BoolArray,
+    route_roads: IntArray,
+    route_ids: IntArray,
+    route_length: IntArray,
+    route_head: IntArray,
+    is_yielding: BoolArray,
+    yield_timer: IntArray,
+    maneuver: IntArray,
+    steering_offset: FloatArray,
+    acceleration_command: FloatArray,
+    regulate: BoolArray,
+    dt: float,
+    connected: bool,
+    perm: IntArray,
+) -> None:
+    """:func:`step_worlds` on each world's slots taken in the order ``perm`` ``(B, N)``
+    (:func:`list_permutation`): world ``b``'s rows gathered at ``perm[b]``, stepped and put
+    back, as ``step_worlds`` on ``field[rows, perm]`` and its scatter back did (in one call:
+    the 25 NumPy gathers and scatters cost about as much as the step of a small world); an
+    identity ``perm`` is :func:`step_worlds` itself."""
+    # one call site of step_world (each one costs seconds of compile time): every world's
+    # rows gathered, in slot order too (a copy of a few dozen rows is cheap here)
+    for b in range(x.shape[0]):  # worlds are independent: one sequential world step each
+        p = perm[b]
+        xb, yb, hb, vb = x[b][p], y[b][p], heading[b][p], speed[b][p]
+        lb, tlb, tsb, db = lane[b][p], target_lane[b][p], target_speed[b][p], delta[b][p]
+        tb, sb, ab, cb = timer[b][p], steering[b][p], acceleration[b][p], crashed[b][p]
+        ib, hib, alb, iab = impact[b][p], has_impact[b][p], alive[b][p], is_agent[b][p]
+        rrb, rib, rlb = route_roads[b][p], route_ids[b][p], route_length[b][p]
+        rhb, iyb, ytb, mb = route_head[b][p], is_yielding[b][p], yield_timer[b][p], maneuver[b][p]
+        sob, acb = steering_offset[b][p], acceleration_command[b][p]
+        step_world(
+            t, xb, yb, hb, vb, lb, tlb, tsb, db, tb, sb, ab, cb, ib, hib, alb, iab, rrb, rib,
+            rlb, rhb, iyb, ytb, mb, sob, acb, regulate[b], dt, connected,
+        )  # fmt: skip
+        _put(x[b], p, xb)
+        _put(y[b], p, yb)
+        _put(heading[b], p, hb)
+        _put(speed[b], p, vb)
+        _put(lane[b], p, lb)
+        _put(target_lane[b], p, tlb)
+        _put(target_speed[b], p, tsb)
+        _put(delta[b], p, db)
+        _put(timer[b], p, tb)
+        _put(steering[b], p, sb)
+        _put(acceleration[b], p, ab)
+        _put(crashed[b], p, cb)
+        _put(impact[b], p, ib)
+        _put(has_impact[b], p, hib)
+        _put(alive[b], p, alb)
+        _put(is_agent[b], p, iab)
+        _put(route_roads[b], p, rrb)
+        _put(route_ids[b], p, rib)
+        _put(route_length[b], p, rlb)
+        _put(route_head[b], p, rhb)
+        _put(is_yielding[b], p, iyb)
+        _put(yield_timer[b], p, ytb)
+        _put(maneuver[b], p, mb)
+        _put(steering_offset[b], p, sob)
+        _put(acceleration_command[b], p, acb)
+
+
+@njit(cache=True)
+def _put(target: np.ndarray, p: IntArray, values: np.ndarray) -> None:
+    """``target[p] = values`` along the first axis (rows of any width)."""
+    for k in range(p.size):
+        target[p[k]] = values[k]
 
 
 class GraphWorld:
@@ -508,6 +612,9 @@ class GraphWorld:
         self.connected_lanes = bool(connected_lanes)
         size = route_size if path_size is None else path_size
         self.state = GraphState.empty(num_worlds, num_slots, route_size, size)
+        self._identity = np.tile(np.arange(num_slots), (num_worlds, 1))
+        """``(B, N)`` slot order, the permutation :meth:`step` takes when no slot is out of
+        list order."""
 
     @property
     def num_worlds(self) -> int:
@@ -565,18 +672,14 @@ class GraphWorld:
         due = self.regulation_due()
         state.regulation_steps += 1
         perm = list_permutation(state)
-        if perm is None:
-            arrays = {name: getattr(state, name) for name in _MOVED_FIELDS}
-        else:
-            rows = np.arange(perm.shape[0])[:, None]
-            arrays = {name: getattr(state, name)[rows, perm] for name in _MOVED_FIELDS}
-        step_worlds(
-            self.lanes.tables, **arrays, regulate=due, dt=self.dt_s,
-            connected=self.connected_lanes,
+        if perm is None:  # slot order is list order: the identity (one compiled step for both)
+            if self._identity.shape != state.shape:
+                self._identity = np.tile(np.arange(state.shape[1]), (state.shape[0], 1))
+            perm = self._identity
+        step_worlds_listed(
+            self.lanes.tables, **{name: getattr(state, name) for name in _MOVED_FIELDS},
+            regulate=due, dt=self.dt_s, connected=self.connected_lanes, perm=perm,
         )  # fmt: skip
-        if perm is not None:
-            for name, values in arrays.items():
-                getattr(state, name)[rows, perm] = values
         return due
 
 
@@ -595,4 +698,5 @@ __all__ = [
     "move_world",
     "step_world",
     "step_worlds",
+    "step_worlds_listed",
 ]
