@@ -277,23 +277,42 @@ def _route_position(
 
 
 @njit(cache=True)
-def _done_many(
+def _clear_leavers(
     t: LaneTables,
+    alive: BoolArray,
+    is_agent: BoolArray,
+    crashed: BoolArray,
+    crashed_s: FloatArray,
     lane: IntArray,
     x: FloatArray,
     y: FloatArray,
     path: IntArray,
     path_length: IntArray,
     route_k: IntArray,
-) -> tuple[BoolArray, IntArray, BoolArray]:
-    """``_is_done`` of each NPC: ``(done, new route_k, failed)`` (``failed``: the fallback of
-    ``route_position`` found no lane)."""
-    n = x.size
+    order: IntArray,
+    ids: IntArray,
+    dt_s: float,
+    clear_s: float,
+) -> bool:
+    """The leavers of one world (its ``(N,)`` rows, changed in place): crashed NPCs'
+    ``crashed_s`` advanced by ``dt_s`` [s] and cleared from ``clear_s`` [s] on, the other NPCs
+    tested by ``_is_done`` (``route_k`` updated) and cleared when done (``alive`` False,
+    ``order`` and ``ids`` −1). Returns whether a route position failed (``route_position``'s
+    fallback found no lane); then only ``crashed_s`` has changed."""
+    n = alive.size
     done = np.zeros(n, np.bool_)
-    failed = np.zeros(n, np.bool_)
     new_k = route_k.copy()
+    failed = False
+    for i in range(n):  # crashed NPCs' clock first, as the NumPy formulation did
+        if alive[i] and not is_agent[i] and crashed[i]:
+            crashed_s[i] += dt_s
     # a hand loop: per vehicle a route search of its own length and lane formulas of its lanes
     for i in range(n):
+        if not alive[i] or is_agent[i]:
+            continue
+        if crashed[i]:
+            done[i] = crashed_s[i] >= clear_s
+            continue
         s, lat = local_coordinates(t, lane[i], x[i], y[i])
         if abs(lat) > OFF_NETWORK_M:
             done[i] = True
@@ -305,10 +324,18 @@ def _done_many(
         k, s, new_k[i] = _route_position(
             t, path[i], path_length[i], route_k[i], lane[i], x[i], y[i]
         )
-        failed[i] = k < 0
+        failed = failed or k < 0
         last = path[i, path_length[i] - 1]
         done[i] = k == path_length[i] - 1 and s >= t.geometry[last, LENGTH]
-    return done, new_k, failed
+    if failed:
+        return True
+    for i in range(n):
+        route_k[i] = new_k[i]
+        if done[i]:
+            alive[i] = False
+            order[i] = -1
+            ids[i] = -1
+    return False
 
 
 @njit(cache=True)
@@ -430,37 +457,26 @@ def maintain_world(
             f"{state.path.shape[2]} lanes; the scenario needs {tables.route_size} and "
             f"{tables.path_size}"
         )
-    npc = state.alive[b] & ~state.is_agent[b]
-    crashed = npc & state.crashed[b]
-    state.crashed_s[b, crashed] += config.dt_s
-    gone = crashed & (state.crashed_s[b] >= CRASH_CLEAR_S - 1e-9)
-    tested = np.flatnonzero(npc & ~state.crashed[b])
-    done, new_k, failed = _done_many(
-        tables.lanes.tables,
-        state.lane[b, tested],
-        state.x[b, tested],
-        state.y[b, tested],
-        state.path[b, tested],
-        state.path_length[b, tested],
-        state.route_k[b, tested],
-    )
-    if failed.any():
+    failed = _clear_leavers(
+        tables.lanes.tables, state.alive[b], state.is_agent[b], state.crashed[b],
+        state.crashed_s[b], state.lane[b], state.x[b], state.y[b], state.path[b],
+        state.path_length[b], state.route_k[b], state.order[b], state.ids[b],
+        float(config.dt_s), CRASH_CLEAR_S - 1e-9,
+    )  # fmt: skip
+    if failed:
         raise ValueError("route_position found no route lane (route_k past the route)")
-    state.route_k[b, tested] = new_k
-    gone[tested[done]] = True
-    state.alive[b, gone] = False
-    state.order[b, gone] = -1
-    state.ids[b, gone] = -1
 
     added: list[int] = []
     # the original's control flow, line by line: it decides what is drawn, and in which order
+    on_road = int(state.alive[b].sum())  # each _spawn brings one dead slot to life
     for i in rng.permutation(tables.entry_count).tolist():
-        if int(state.alive[b].sum()) >= n_target or len(added) >= SPAWNS_PER_STEP:
+        if on_road >= n_target or len(added) >= SPAWNS_PER_STEP:
             break
         if _blocked(state, b, tables, i):
             continue
         added.append(_spawn(state, b, tables, config, rng, np_random, i))
-    room = min(n_target - int(state.alive[b].sum()), SPAWNS_PER_STEP - len(added))
+        on_road += 1
+    room = min(n_target - on_road, SPAWNS_PER_STEP - len(added))
     if room > 0:
         # the entries are blocked or cannot keep up: the rest on free slots out of sight
         added += _spawn_in_slots(state, b, tables, config, rng, np_random, agents, room)
@@ -500,9 +516,8 @@ def _spawn_in_slots(
 
 def _blocked(state: GraphState, b: int, tables: TrafficTables, point: int) -> bool:
     """Whether a live vehicle of world ``b`` is :func:`too_close` to spawn point ``point``."""
-    live = np.flatnonzero(state.alive[b])
     px, py = float(tables.point_x[point]), float(tables.point_y[point])
-    near = live[np.hypot(state.x[b, live] - px, state.y[b, live] - py) < _NEAR_M]
+    near = _near_slots(state.alive[b], state.x[b], state.y[b], px, py, _NEAR_M)
     position, heading = np.array([px, py]), float(tables.point_heading[point])
     # a hand loop over the few vehicles within reach: the original's test decides each
     for k in near.tolist():
@@ -510,6 +525,22 @@ def _blocked(state: GraphState, b: int, tables: TrafficTables, point: int) -> bo
         if too_close(position, heading, other, float(state.heading[b, k])):
             return True
     return False
+
+
+@njit(cache=True)
+def _near_slots(
+    alive: BoolArray, x: FloatArray, y: FloatArray, px: float, py: float, reach_m: float
+) -> IntArray:
+    """The live slots (of one world's ``(N,)`` rows) whose centre is nearer than ``reach_m``
+    to ``(px, py)`` [m], in slot order: :func:`_blocked`'s pre-filter (its margin over
+    :func:`too_close`'s own threshold keeps the last bit of ``hypot`` from mattering)."""
+    out = np.empty(alive.size, np.int64)
+    n = 0
+    for k in range(alive.size):
+        if alive[k] and math.hypot(x[k] - px, y[k] - py) < reach_m:
+            out[n] = k
+            n += 1
+    return out[:n]
 
 
 def _spawn(
@@ -562,17 +593,44 @@ def _leader_distance_m(
 ) -> float:
     """``NetworkScenario._leader_distance_m`` of a new vehicle at ``own_m`` along route ``q``
     among world ``b``'s live vehicles [m] (inf when none is ahead in the route's lanes)."""
-    live = np.flatnonzero(state.alive[b])
-    k = tables.route_where[q, state.lane[b, live]]
-    on_route = live[k >= 0]
-    if on_route.size == 0:
-        return math.inf
-    s, _ = tables.lanes.local_coordinates(
-        state.lane[b, on_route], state.x[b, on_route], state.y[b, on_route]
+    return float(
+        _nearest_ahead_m(
+            tables.lanes.tables,
+            tables.route_where[q],
+            tables.route_cumulative[q],
+            state.alive[b],
+            state.lane[b],
+            state.x[b],
+            state.y[b],
+            own_m,
+        )
     )
-    ahead = tables.route_cumulative[q, k[k >= 0]] + s - own_m
-    ahead = ahead[ahead > 0.0]
-    return float(ahead.min()) if ahead.size else math.inf
+
+
+@njit(cache=True)
+def _nearest_ahead_m(
+    t: LaneTables,
+    where: IntArray,
+    cumulative: FloatArray,
+    alive: BoolArray,
+    lane: IntArray,
+    x: FloatArray,
+    y: FloatArray,
+    own_m: float,
+) -> float:
+    """Least ``cumulative[where[lane]] + s − own_m`` over one world's live vehicles on a
+    route's lanes (``where`` −1 off them) that is positive [m]; inf when there is none (the
+    NumPy formulation's ``min`` of the positive ones: the same sums, and a minimum does not
+    depend on the order)."""
+    best = math.inf
+    for k in range(alive.size):
+        if not alive[k] or where[lane[k]] < 0:
+            continue
+        s, _ = local_coordinates(t, lane[k], x[k], y[k])
+        ahead = cumulative[where[lane[k]]] + s - own_m
+        if ahead > 0.0 and ahead < best:
+            best = ahead
+    return best
 
 
 __all__ = [
