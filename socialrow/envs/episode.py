@@ -35,8 +35,10 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
+from numba import njit
 
 from socialrow.envs.episode_kernels import (
+    _np_maximum,
     agent_leader_columns,
     frame_kinematics,
     lane_leader_headways,
@@ -46,7 +48,7 @@ from socialrow.envs.lane_graph import LaneFrame
 from socialrow.envs.observation import build_observations
 from socialrow.metrics.arow import ArowBoxes, ArowConfig
 from socialrow.metrics.geometry import FloatArray, IntArray
-from socialrow.metrics.headway import lane_leaders, time_headway, time_to_collision
+from socialrow.metrics.headway import lane_leaders
 from socialrow.metrics.map_kernels import frame_path_leaders
 from socialrow.metrics.pet import ConflictZones, PetTracker, zone_gaps
 from socialrow.metrics.priority import RULES, owner_has_priority, paths_cross, priority_rules
@@ -298,15 +300,16 @@ class RoadMetrics:
         same road ``(from, to)``; following the route onto the next road (a turn, a ramp
         joining, entering a roundabout) is none — as the recorder's lane ids, so that it
         counts exactly those moves."""
-        keys = np.empty(ids.shape[0], dtype=np.int64)
         seen = self._lane_keys
-        for k, vid in enumerate(ids.tolist()):
-            road, lane = frame.road[k], int(frame.lane[k])
+        keys: list[int] = []
+        # one dict lookup per vehicle, in row order (a repeated id sees its earlier row's
+        # entry); the columns as Python scalars at once rather than one NumPy read per row
+        for vid, road, lane in zip(ids.tolist(), frame.road, frame.lane.tolist(), strict=True):
             prev = seen.get(vid)
             key = 0 if prev is None else prev[2] + (prev[0] == road and prev[1] != lane)
             seen[vid] = (road, lane, key)
-            keys[k] = key
-        return keys
+            keys.append(key)
+        return np.array(keys, dtype=np.int64)
 
     def _judge_priority(
         self, step: StepViolations, ids: IntArray, frame: LaneFrame
@@ -317,19 +320,20 @@ class RoadMetrics:
         heading = frame.heading
         # changing at the previous step, or a lane change completed since, counts too
         changing = frame.changing.copy()
-        for k, vid in enumerate(ids.tolist()):
-            prev = self._prev_changing.get(vid)
-            if prev is not None and (
-                prev[0] or (prev[2] == frame.road[k] and prev[1] != frame.lane[k])
-            ):
+        # the columns as Python scalars at once (the same values as a NumPy read per row)
+        id_list, lanes, now = ids.tolist(), frame.lane.tolist(), frame.changing.tolist()
+        previous = self._prev_changing
+        for k, (vid, road, lane) in enumerate(zip(id_list, frame.road, lanes, strict=True)):
+            prev = previous.get(vid)
+            if prev is not None and (prev[0] or (prev[2] == road and prev[1] != lane)):
                 changing[k] = True
         self._prev_changing = {
-            vid: (bool(frame.changing[k]), int(frame.lane[k]), frame.road[k])
-            for k, vid in enumerate(ids.tolist())
+            vid: (bool(c), int(lane), road)
+            for vid, c, lane, road in zip(id_list, now, lanes, frame.road, strict=True)
         }
         for ev in step.ended:
             self._charged.pop((ev.owner_id, ev.intruder_id), None)
-        row_of = {vid: k for k, vid in enumerate(ids.tolist())}
+        row_of = {vid: k for k, vid in enumerate(id_list)}
         started = [
             ev
             for ev in step.started
@@ -374,12 +378,33 @@ class RoadMetrics:
         zones = self.zones
         assert zones is not None
         entry, exit_ = zone_gaps(frame.x, frame.y, frame.heading, frame.length, zones.corners)
-        # the lanes the vehicle will drive (not those diverging from them)
-        codes = np.where(np.isinf(frame.path_max_s), frame.path_codes, -1)
-        on_a = (codes[:, :, None] == zones.lanes[None, None, :, 0]).any(axis=1)
-        on_b = (codes[:, :, None] == zones.lanes[None, None, :, 1]).any(axis=1)
-        side = np.where(on_a, 0, np.where(on_b, 1, -1))
+        side = zone_sides(frame.path_codes, frame.path_max_s, zones.lanes)
         self.pet.update(t_s, ids, entry, exit_, side)
+
+
+@njit(cache=True)
+def zone_sides(path_codes: IntArray, path_max_s: FloatArray, zone_lanes: IntArray) -> IntArray:
+    """Which of each conflict zone's two lanes each vehicle will drive: ``(N, Z)`` 0 (lane
+    ``a``), 1 (lane ``b``, not ``a``) or −1 (neither), from the lanes of its path it drives
+    (``path_max_s`` inf; a lane diverging from the path has a finite limit [m] and counts as
+    −1, as does padding) and ``zone_lanes`` ``(Z, 2)``.
+
+    The NumPy formulation (``np.where(np.isinf(max_s), codes, -1)`` compared with each zone's
+    lanes over an ``(N, W, Z)`` temporary) element by element: the same integer tests, without
+    the temporaries (two ~10 µs broadcasts a step)."""
+    rows, width = path_codes.shape
+    zones = zone_lanes.shape[0]
+    side = np.empty((rows, zones), np.int64)
+    for r in range(rows):
+        for z in range(zones):
+            on_a = False
+            on_b = False
+            for j in range(width):
+                driven = path_codes[r, j] if np.isinf(path_max_s[r, j]) else -1
+                on_a = on_a or driven == zone_lanes[z, 0]
+                on_b = on_b or driven == zone_lanes[z, 1]
+            side[r, z] = 0 if on_a else (1 if on_b else -1)
+    return side
 
 
 class LeanRoadMetrics(RoadMetrics):
@@ -409,6 +434,17 @@ class LeanRoadMetrics(RoadMetrics):
         if headways:
             out["thw"], out["ttc"] = leader_headways(leader, gap, frame.speed)
         return out
+
+    def counts(self, ids: IntArray) -> tuple[IntArray, IntArray, IntArray, IntArray]:
+        """Zero counts: no violation is tracked and no priority judged (what
+        :meth:`RoadMetrics.counts` reads off the untouched tracker, without its id search)."""
+        n = np.shape(ids)[0]
+        return (
+            np.zeros(n, dtype=np.int64),
+            np.zeros(n, dtype=np.int64),
+            np.zeros(n, dtype=np.int64),
+            np.zeros(n, dtype=np.int64),
+        )
 
     def finish(self, arrived: dict[int, bool]) -> dict[int, EpisodeMetrics]:
         """No episode metrics (nothing was recorded)."""
@@ -440,10 +476,38 @@ def leader_headways(
     leader: IntArray, gap: FloatArray, speed: FloatArray
 ) -> tuple[FloatArray, FloatArray]:
     """THW and TTC [s] of every vehicle to its leader (row ``leader``, -1 for none; bumper
-    ``gap`` [m]; ``speed`` [m/s] of every vehicle): inf where there is none."""
-    lead_speed = np.where(leader >= 0, speed[np.maximum(leader, 0)], 0.0)
-    thw = time_headway(gap, speed, check=False)
-    ttc = np.where(leader >= 0, time_to_collision(gap, speed, lead_speed, check=False), np.inf)
+    ``gap`` [m]; ``speed`` [m/s] of every vehicle): inf where there is none.
+
+    :func:`~socialrow.metrics.headway.time_headway` and
+    :func:`~socialrow.metrics.headway.time_to_collision` (with the leader's speed, inf without
+    a leader) in one compiled pass (:func:`_leader_headways`): the NumPy formulation was ~10
+    calls a step, mostly call overhead at a few dozen vehicles."""
+    return _leader_headways(
+        np.asarray(leader, dtype=np.int64),
+        np.asarray(gap, dtype=np.float64),
+        np.asarray(speed, dtype=np.float64),
+    )
+
+
+@njit(cache=True)
+def _leader_headways(
+    leader: IntArray, gap: FloatArray, speed: FloatArray
+) -> tuple[FloatArray, FloatArray]:
+    """:func:`leader_headways`' THW ``max(gap, 0) / v`` [s] (inf where ``v <= 0``) and TTC
+    ``max(gap, 0) / (v − v_leader)`` [s] (inf without a leader, while not closing in or for an
+    infinite gap): NumPy's ``maximum`` and the same divisions, element by element (the
+    headway loop of :func:`~socialrow.envs.episode_kernels.lane_leader_headways`)."""
+    n = gap.shape[0]
+    thw = np.full(n, np.inf)
+    ttc = np.full(n, np.inf)
+    for i in range(n):
+        clamped = _np_maximum(gap[i], 0.0)
+        if speed[i] > 0.0:
+            thw[i] = clamped / speed[i]
+        if leader[i] >= 0:
+            closing = speed[i] - speed[leader[i]]
+            if closing > 0.0 and np.isfinite(gap[i]):
+                ttc[i] = clamped / closing
     return thw, ttc
 
 
@@ -815,4 +879,5 @@ __all__ = [
     "RoadMetrics",
     "frame_leaders",
     "leader_headways",
+    "zone_sides",
 ]

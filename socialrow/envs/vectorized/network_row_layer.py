@@ -50,7 +50,7 @@ from typing import TYPE_CHECKING, Any, ClassVar
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from socialrow.envs.episode import PriorityRecord, RoadMetrics, leader_headways
+from socialrow.envs.episode import PriorityRecord, RoadMetrics, leader_headways, zone_sides
 from socialrow.envs.lane_graph import LaneFrame
 from socialrow.envs.vectorized.graph_world import GraphWorld
 from socialrow.envs.vectorized.lanes import ROAD
@@ -350,10 +350,7 @@ class NetworkRowLayer(_EventLayer):
             x, y, th = state[0][mine], state[1][mine], state[2][mine]
             entry, exit_ = zone_gaps(x, y, th, length[mine], reference.corners)
             # the lanes the vehicle will drive (not those diverging from them)
-            driven = np.where(np.isinf(max_s[mine]), codes[mine], -1)
-            on_a = (driven[:, :, None] == reference.lanes[None, None, :, 0]).any(axis=1)
-            on_b = (driven[:, :, None] == reference.lanes[None, None, :, 1]).any(axis=1)
-            side = np.where(on_a, 0, np.where(on_b, 1, -1))
+            side = zone_sides(codes[mine], max_s[mine], reference.lanes)
         at = 0
         for k, b in enumerate(ws.tolist()):
             r0, r1 = int(starts[k]), int(starts[k + 1])
