@@ -86,34 +86,36 @@ def frame_tables(lanes: LaneArrays, graph: LaneGraph) -> FrameTables:
 
 @njit(cache=True)
 def _next_lane(
-    t: LaneTables, f: FrameTables, current: int, roads: IntArray, ids: IntArray, head: int,
-    length: int,
+    lane_graph: IntArray, road_graph: IntArray, node_graph: IntArray, lane_start: FloatArray,
+    lane_end: FloatArray, current: int, roads: IntArray, ids: IntArray, head: int, length: int,
 ) -> int:  # fmt: skip
-    """:func:`socialrow.envs.lane_graph.next_lane` on codes (−1 for ``None``)."""
-    here_road = t.lane_graph[current, ROAD]
-    to_node = t.lane_graph[current, TO_NODE]
+    """:func:`socialrow.envs.lane_graph.next_lane` on codes (−1 for ``None``); the arrays of
+    :class:`LaneTables` and :class:`FrameTables` it reads, not the named tuples (passing those
+    to a function called per path lane cost half of :func:`_paths`)."""
+    here_road = lane_graph[current, ROAD]
+    to_node = lane_graph[current, TO_NODE]
     next_road, next_id = -1, -1
     for q in range(head, length):
         road = roads[q]
-        if t.road_graph[road, ROAD_FROM] == to_node and road != here_road:
+        if road_graph[road, ROAD_FROM] == to_node and road != here_road:
             next_road, next_id = road, ids[q]
             break
     if next_road < 0:
-        if t.node_graph[to_node, ROAD_COUNT] != 1:
+        if node_graph[to_node, ROAD_COUNT] != 1:
             return -1
-        next_road = t.node_graph[to_node, FIRST_ROAD]
-    count = t.road_graph[next_road, LANE_COUNT]
-    first = t.road_graph[next_road, FIRST_LANE]
+        next_road = node_graph[to_node, FIRST_ROAD]
+    count = road_graph[next_road, LANE_COUNT]
+    first = road_graph[next_road, FIRST_LANE]
     if count == 0:
         return -1
     if 0 <= next_id < count:
         return first + next_id
-    if count == t.road_graph[here_road, LANE_COUNT]:
-        return first + t.lane_graph[current, LANE_ID]
-    ex, ey = f.lane_end[current, 0], f.lane_end[current, 1]
+    if count == road_graph[here_road, LANE_COUNT]:
+        return first + lane_graph[current, LANE_ID]
+    ex, ey = lane_end[current, 0], lane_end[current, 1]
     best, best_distance = 0, math.inf
     for k in range(count):  # min(range, key=hypot): the first nearest
-        d = math.hypot(f.lane_start[first + k, 0] - ex, f.lane_start[first + k, 1] - ey)
+        d = math.hypot(lane_start[first + k, 0] - ex, lane_start[first + k, 1] - ey)
         if d < best_distance:
             best, best_distance = k, d
     return first + best
@@ -133,7 +135,11 @@ def _paths(
     """``LaneGraph.path`` + ``_with_diverging`` of every row: codes, offsets and limits
     ``(N, W)`` (−1, 0, inf padded)."""
     n = lane.size
-    width = path_lanes * (1 + f.diverging.shape[1])
+    # the tables' arrays as locals, read out of the named tuples once
+    diverging, shared, lane_length = f.diverging, f.diverging_shared, f.lane_length
+    lane_graph, road_graph, node_graph = t.lane_graph, t.road_graph, t.node_graph
+    lane_start, lane_end = f.lane_start, f.lane_end
+    width = path_lanes * (1 + diverging.shape[1])
     codes = np.full((n, width), -1, dtype=np.int64)
     offsets = np.zeros((n, width))
     limits = np.full((n, width), np.inf)
@@ -142,20 +148,24 @@ def _paths(
         current = lane[i]
         codes[i, 0] = current
         k = 1
-        end = f.lane_length[current]
+        end = lane_length[current]
+        route_roads, route_ids = roads[i], ids[i]
         while k < path_lanes:
-            nxt = _next_lane(t, f, current, roads[i], ids[i], head[i], length[i])
+            nxt = _next_lane(
+                lane_graph, road_graph, node_graph, lane_start, lane_end, current, route_roads,
+                route_ids, head[i], length[i],
+            )  # fmt: skip
             if nxt < 0:
                 break
             codes[i, k], offsets[i, k] = nxt, end
-            end += f.lane_length[nxt]
+            end += lane_length[nxt]
             current = nxt
             k += 1
         own = k
         for p in range(own):
             code = codes[i, p]
-            for q in range(f.diverging.shape[1]):
-                other = f.diverging[code, q]
+            for q in range(diverging.shape[1]):
+                other = diverging[code, q]
                 if other < 0:
                     break
                 seen = False
@@ -166,7 +176,7 @@ def _paths(
                     codes[i, k], offsets[i, k], limits[i, k] = (
                         other,
                         offsets[i, p],
-                        (f.diverging_shared[code, q]),
+                        (shared[code, q]),
                     )
                     k += 1
         used = max(used, k)

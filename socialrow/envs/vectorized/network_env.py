@@ -34,18 +34,10 @@ from socialrow.envs.highway import HighwayParallelEnv, _lane_graph, parse_action
 from socialrow.envs.lane_graph import LaneFrame, LaneGraph
 from socialrow.envs.scenarios import SCENARIOS, get_scenario
 from socialrow.envs.scenarios.network import NetworkScenario
-from socialrow.envs.vectorized.graph_frame import (
-    FrameTables,
-    agent_road,
-    frame_tables,
-    lane_frame,
-)
+from socialrow.envs.vectorized.graph_episode import WorldFrame, world_frame
+from socialrow.envs.vectorized.graph_frame import FrameTables, frame_tables
 from socialrow.envs.vectorized.graph_state import load_road, road_view
-from socialrow.envs.vectorized.graph_traffic import (
-    TrafficTables,
-    maintain_world,
-    progress_and_arrival,
-)
+from socialrow.envs.vectorized.graph_traffic import TrafficTables, maintain_world
 from socialrow.envs.vectorized.graph_world import GraphWorld
 
 if TYPE_CHECKING:
@@ -99,6 +91,12 @@ class NetworkWorldEpisode:
         """The frame of the last :meth:`advance` (or reset) and each row's slot."""
         self.offroad = np.zeros(len(self.possible_agents), dtype=bool)
         """``(A,)`` whether each live agent is off the road in :attr:`frame` (agent order)."""
+        self._where: WorldFrame | None = None
+        """What :meth:`_frame` read of the world with :attr:`frame` (its agents' columns)."""
+        self._live = np.zeros(0, dtype=np.int64)
+        """``(A,)`` the live agents' slots (:attr:`agents` order), kept with :attr:`agents`."""
+        self._live_rows: list[int] = []
+        """Each live agent's index in :attr:`possible_agents`."""
 
     @property
     def time_s(self) -> float:
@@ -151,6 +149,7 @@ class NetworkWorldEpisode:
         s = self.world.state
         self.episode.start({a: int(s.ids[b, k]) for a, k in self.agent_slot.items()})
         self.agents = list(self.possible_agents)
+        self._agents_changed()
         self.steps = 0
         self._finished = 0
         self.episode_metrics = self.episode.episode_metrics
@@ -186,10 +185,9 @@ class NetworkWorldEpisode:
         self.steps += 1
         assert self._rng is not None and self._np_random is not None
         wanted = cfg.vehicles_at(self.time_s) - self._finished
-        live = np.array([self.agent_slot[a] for a in self.agents], dtype=np.int64)
         s = self.world.state
         for slot in maintain_world(
-            s, b, self.traffic, cfg, self._rng, self._np_random, live, wanted
+            s, b, self.traffic, cfg, self._rng, self._np_random, self._live, wanted
         ):
             s.ids[b, slot] = self.next_id
             self.next_id += 1
@@ -219,7 +217,13 @@ class NetworkWorldEpisode:
                 s.order[b, self.agent_slot[agent]] = -1
             self._finished += len(finished)
             self.agents = list(self.episode.agents)
+            self._agents_changed()
         return out
+
+    def _agents_changed(self) -> None:
+        """Refresh :attr:`_live` and :attr:`_live_rows` after :attr:`agents` changed."""
+        self._live = np.array([self.agent_slot[a] for a in self.agents], dtype=np.int64)
+        self._live_rows = [self.possible_agents.index(a) for a in self.agents]
 
     def _observe(self) -> dict[str, Any]:
         """One frame of every vehicle from the arrays, the episode layer's metrics on it."""
@@ -227,34 +231,36 @@ class NetworkWorldEpisode:
         return self._observe_frame()
 
     def _frame(self) -> None:
-        """One frame of every vehicle from the arrays (:attr:`frame`) and the live agents'
-        place on the road (:attr:`offroad`)."""
-        s, b = self.world.state, self.b
+        """One frame of every vehicle from the arrays (:attr:`frame`), the live agents'
+        place on the road (:attr:`offroad`), their route progress and the columns
+        :meth:`_status` reads (one compiled call: :func:`~.graph_episode.world_frame`)."""
         assert self._frame_tables is not None
-        self.frame = lane_frame(
-            s, b, self.world.lanes, self._frame_tables, self.scenario.path_lanes
+        where = world_frame(
+            self.world.state,
+            self.b,
+            self._live,
+            self.world.lanes,
+            self._frame_tables,
+            self.scenario.path_lanes,
         )
-        live = np.array([self.agent_slot[a] for a in self.agents], dtype=np.int64)
-        self._where = agent_road(s, b, live, self.world.lanes)
+        self._where = where
+        self.frame = (where.frame, where.slots)
         self.offroad = np.zeros(len(self.possible_agents), dtype=bool)
-        self.offroad[[self.possible_agents.index(a) for a in self.agents]] = ~self._where.on_road
+        self.offroad[self._live_rows] = ~where.road.on_road
 
     def _observe_frame(self) -> dict[str, Any]:
         """The episode layer's metrics on :attr:`frame` (the batched layer's results where
         it runs; it advances this world alone when :meth:`advance` was not followed by its
         update, as after a reset)."""
         s, b = self.world.state, self.b
-        assert self.frame is not None
+        assert self.frame is not None and self._where is not None
         frame, slots = self.frame
+        where = self._where
         self.rows = slots
-        ids = s.ids[b, slots].copy()
         density = slots.shape[0] / (self.config.road_length_m / 1000.0)
-        live = np.array([self.agent_slot[a] for a in self.agents], dtype=np.int64)
-        crashed = {int(s.ids[b, k]): bool(s.crashed[b, k]) for k in live.tolist()}
-        offroad = {
-            int(s.ids[b, k]): not bool(on)
-            for k, on in zip(live.tolist(), self._where.on_road.tolist(), strict=True)
-        }
+        agent_ids = where.agent_ids.tolist()
+        crashed = dict(zip(agent_ids, where.crashed.tolist(), strict=True))
+        offroad = dict(zip(agent_ids, (~where.road.on_road).tolist(), strict=True))
         if self.row is not None and not self.row.fresh[b]:
             worlds = s.shape[0]
             only = np.zeros(worlds, dtype=bool)
@@ -264,32 +270,31 @@ class NetworkWorldEpisode:
             off = np.zeros((worlds, self.offroad.shape[0]), dtype=bool)
             off[b] = self.offroad
             self.row.update(only, frames, np.full(worlds, self.time_s), off)
-        self.last = self.episode.observe(self.time_s, ids, frame, density, crashed, offroad)
+        self.last = self.episode.observe(self.time_s, where.ids, frame, density, crashed, offroad)
         return self.last
 
     def _status(self) -> AgentStatus:
-        """The live agents' :class:`AgentStatus` from the arrays."""
-        s, b = self.world.state, self.b
-        slots = np.array([self.agent_slot[a] for a in self.agents], dtype=np.int64)
+        """The live agents' :class:`AgentStatus` from the arrays (read with :attr:`frame`)."""
+        assert self._where is not None
         where = self._where
-        crashed = s.crashed[b, slots].copy()
-        offroad = ~where.on_road
-        progress, done = progress_and_arrival(s, b, slots, self.traffic)
-        n = slots.shape[0]
-        arrived = done & ~crashed & ~offroad if self.steps else np.zeros(n, dtype=bool)
+        road = where.road
+        crashed = where.crashed
+        offroad = ~road.on_road
+        n = crashed.shape[0]
+        arrived = where.at_end & ~crashed & ~offroad if self.steps else np.zeros(n, dtype=bool)
         return AgentStatus(
             crashed=crashed,
             offroad=offroad,
             arrived=arrived,
-            progress_m=progress,
-            lateral_m=where.lateral_m,
-            lane_index=where.lane_id,
-            target_lane_index=where.target_lane_id,
-            lanes_count=where.lanes_count,
-            lane_width_m=where.lane_width_m,
-            lane_straight=where.lane_straight,
-            speed_mps=s.speed[b, slots].copy(),
-            must_yield=s.is_yielding[b, slots].copy(),
+            progress_m=where.progress_m,
+            lateral_m=road.lateral_m,
+            lane_index=road.lane_id,
+            target_lane_index=road.target_lane_id,
+            lanes_count=road.lanes_count,
+            lane_width_m=road.lane_width_m,
+            lane_straight=road.lane_straight,
+            speed_mps=where.speed_mps,
+            must_yield=where.yielding,
         )
 
 
