@@ -38,10 +38,10 @@ import numpy as np
 from numba import njit
 
 from socialrow.envs.episode_kernels import (
-    _np_maximum,
     agent_leader_columns,
     frame_kinematics,
     lane_leader_headways,
+    leader_headway_columns,
     sce_terms,
 )
 from socialrow.envs.lane_graph import LaneFrame
@@ -480,35 +480,13 @@ def leader_headways(
 
     :func:`~socialrow.metrics.headway.time_headway` and
     :func:`~socialrow.metrics.headway.time_to_collision` (with the leader's speed, inf without
-    a leader) in one compiled pass (:func:`_leader_headways`): the NumPy formulation was ~10
-    calls a step, mostly call overhead at a few dozen vehicles."""
-    return _leader_headways(
+    a leader) in one compiled pass (:func:`~.episode_kernels.leader_headway_columns`): the
+    NumPy formulation was ~10 calls a step, mostly call overhead at a few dozen vehicles."""
+    return leader_headway_columns(
         np.asarray(leader, dtype=np.int64),
         np.asarray(gap, dtype=np.float64),
         np.asarray(speed, dtype=np.float64),
     )
-
-
-@njit(cache=True)
-def _leader_headways(
-    leader: IntArray, gap: FloatArray, speed: FloatArray
-) -> tuple[FloatArray, FloatArray]:
-    """:func:`leader_headways`' THW ``max(gap, 0) / v`` [s] (inf where ``v <= 0``) and TTC
-    ``max(gap, 0) / (v − v_leader)`` [s] (inf without a leader, while not closing in or for an
-    infinite gap): NumPy's ``maximum`` and the same divisions, element by element (the
-    headway loop of :func:`~socialrow.envs.episode_kernels.lane_leader_headways`)."""
-    n = gap.shape[0]
-    thw = np.full(n, np.inf)
-    ttc = np.full(n, np.inf)
-    for i in range(n):
-        clamped = _np_maximum(gap[i], 0.0)
-        if speed[i] > 0.0:
-            thw[i] = clamped / speed[i]
-        if leader[i] >= 0:
-            closing = speed[i] - speed[leader[i]]
-            if closing > 0.0 and np.isfinite(gap[i]):
-                ttc[i] = clamped / closing
-    return thw, ttc
 
 
 class Episode:

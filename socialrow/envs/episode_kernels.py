@@ -127,6 +127,21 @@ def lane_leader_headways(
             if lane[fol] == lane[lead] and lane[fol] >= 0:
                 leader[fol] = lead
                 gap[fol] = (s[lead] - 0.5 * length[lead]) - (s[fol] + 0.5 * length[fol])
+    thw, ttc = leader_headway_columns(leader, gap, speed)
+    return leader, gap, thw, ttc
+
+
+@njit(cache=True, inline="always")
+def leader_headway_columns(
+    leader: IntArray, gap: FloatArray, speed: FloatArray
+) -> tuple[FloatArray, FloatArray]:
+    """THW ``max(gap, 0) / v`` [s] (inf where ``v <= 0``) and TTC ``max(gap, 0) /
+    (v − v_leader)`` [s] (inf without a leader, while not closing in or for an infinite gap)
+    of every vehicle to its leader (row ``leader``, −1 for none; bumper ``gap`` [m]; ``speed``
+    [m/s]): :func:`~socialrow.metrics.headway.time_headway` and
+    :func:`~socialrow.metrics.headway.time_to_collision` element by element, with NumPy's
+    ``maximum``."""
+    n = gap.shape[0]
     thw = np.full(n, np.inf)
     ttc = np.full(n, np.inf)
     for i in range(n):
@@ -137,7 +152,7 @@ def lane_leader_headways(
             closing = speed[i] - speed[leader[i]]
             if closing > 0.0 and np.isfinite(gap[i]):
                 ttc[i] = clamped / closing
-    return leader, gap, thw, ttc
+    return thw, ttc
 
 
 @njit(cache=True)
@@ -252,4 +267,10 @@ def agent_leader_columns(
     return out
 
 
-__all__ = ["agent_leader_columns", "frame_kinematics", "lane_leader_headways", "sce_terms"]
+__all__ = [
+    "agent_leader_columns",
+    "frame_kinematics",
+    "lane_leader_headways",
+    "leader_headway_columns",
+    "sce_terms",
+]

@@ -414,50 +414,6 @@ def step_world(
 
 
 @njit(cache=True)
-def step_worlds(
-    t: LaneTables,
-    x: FloatArray,
-    y: FloatArray,
-    heading: FloatArray,
-    speed: FloatArray,
-    lane: IntArray,
-    target_lane: IntArray,
-    target_speed: FloatArray,
-    delta: FloatArray,
-    timer: FloatArray,
-    steering: FloatArray,
-    acceleration: FloatArray,
-    crashed: BoolArray,
-    impact: FloatArray,
-    has_impact: BoolArray,
-    alive: BoolArray,
-    is_agent: BoolArray,
-    route_roads: IntArray,
-    route_ids: IntArray,
-    route_length: IntArray,
-    route_head: IntArray,
-    is_yielding: BoolArray,
-    yield_timer: IntArray,
-    maneuver: IntArray,
-    steering_offset: FloatArray,
-    acceleration_command: FloatArray,
-    regulate: BoolArray,
-    dt: float,
-    connected: bool,
-) -> None:
-    """:func:`step_world` of each of B worlds: the same arguments with a leading world axis
-    (``(B, N)``; ``impact`` ``(B, N, 2)``, routes ``(B, N, R)``, ``regulate`` ``(B,)``)."""
-    for b in range(x.shape[0]):  # worlds are independent: one sequential world step each
-        step_world(
-            t, x[b], y[b], heading[b], speed[b], lane[b], target_lane[b], target_speed[b],
-            delta[b], timer[b], steering[b], acceleration[b], crashed[b], impact[b],
-            has_impact[b], alive[b], is_agent[b], route_roads[b], route_ids[b],
-            route_length[b], route_head[b], is_yielding[b], yield_timer[b], maneuver[b],
-            steering_offset[b], acceleration_command[b], regulate[b], dt, connected,
-        )  # fmt: skip
-
-
-@njit(cache=True)
 def _list_order(alive: BoolArray, order: IntArray) -> tuple[IntArray, bool]:
     """``(B, N)`` each world's slots by ``order`` (live ones; the dead after them, by slot) and
     whether any world's differ from slot order: NumPy's stable argsort of ``where(alive,
@@ -485,7 +441,7 @@ def list_permutation(state: GraphState) -> IntArray | None:
 
 
 @njit(cache=True)
-def step_worlds_listed(
+def step_worlds(
     t: LaneTables,
     x: FloatArray,
     y: FloatArray,
@@ -517,11 +473,12 @@ def step_worlds_listed(
     connected: bool,
     perm: IntArray,
 ) -> None:
-    """:func:`step_worlds` on each world's slots taken in the order ``perm`` ``(B, N)``
-    (:func:`list_permutation`): world ``b``'s rows gathered at ``perm[b]``, stepped and put
-    back, as ``step_worlds`` on ``field[rows, perm]`` and its scatter back did (in one call:
-    the 25 NumPy gathers and scatters cost about as much as the step of a small world); an
-    identity ``perm`` is :func:`step_worlds` itself."""
+    """:func:`step_world` of each of B worlds, on world ``b``'s slots taken in the order
+    ``perm[b]`` (:func:`list_permutation`; the identity where slot order is list order): the
+    same arguments with a leading world axis (``(B, N)``; ``impact`` ``(B, N, 2)``, routes
+    ``(B, N, R)``, ``regulate`` ``(B,)``), each world's rows gathered at ``perm[b]``, stepped
+    and put back in this one call (the 25 NumPy gathers and scatters it replaced cost about as
+    much as the step of a small world)."""
     # one call site of step_world (each one costs seconds of compile time): every world's
     # rows gathered, in slot order too (a copy of a few dozen rows is cheap here)
     for b in range(x.shape[0]):  # worlds are independent: one sequential world step each
@@ -676,7 +633,7 @@ class GraphWorld:
             if self._identity.shape != state.shape:
                 self._identity = np.tile(np.arange(state.shape[1]), (state.shape[0], 1))
             perm = self._identity
-        step_worlds_listed(
+        step_worlds(
             self.lanes.tables, **{name: getattr(state, name) for name in _MOVED_FIELDS},
             regulate=due, dt=self.dt_s, connected=self.connected_lanes, perm=perm,
         )  # fmt: skip
@@ -698,5 +655,4 @@ __all__ = [
     "move_world",
     "step_world",
     "step_worlds",
-    "step_worlds_listed",
 ]
